@@ -1,0 +1,163 @@
+"""Typed, frozen configuration from TOML.
+
+One generic loader turns a parsed TOML table into a tree of frozen dataclasses.
+Every error is a :class:`ConfigError` that names the file, the key path (for
+example ``members[2].start_ecef_km``) and what was expected, so a user can fix
+the file without reading this code.
+
+Supported field types: ``bool``, ``int``, ``float`` (an int is accepted),
+``str``, ``Literal[...]`` of strings, ``tuple[float, ...]`` / ``tuple[float,
+float, float]``, nested dataclasses, ``tuple[Dataclass, ...]`` (a TOML array of
+tables) and ``X | None`` for optional fields with a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin
+
+T = TypeVar("T")
+
+__all__ = ["ConfigError", "from_mapping", "load_toml"]
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        self.source = source
+        self.key = key
+        self.message = message
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where}: {message}")
+
+
+def _describe(value: object) -> str:
+    if isinstance(value, bool):
+        return f"boolean {value!r}"
+    if isinstance(value, int | float):
+        return f"number {value!r}"
+    if isinstance(value, str):
+        return f"string {value!r}"
+    if isinstance(value, list):
+        return f"array of {len(value)}"
+    if isinstance(value, dict):
+        return "table"
+    return type(value).__name__
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _convert(tp: Any, value: object, source: str, path: str) -> object:
+    origin = get_origin(tp)
+    if origin is typing.Union or origin is types.UnionType:
+        members = [a for a in get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        if len(members) != 1:
+            raise TypeError(f"unsupported union {tp!r}")
+        return _convert(members[0], value, source, path)
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            allowed = ", ".join(repr(c) for c in choices)
+            raise ConfigError(source, path, f"expected one of {allowed}, got {_describe(value)}")
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list):
+            raise ConfigError(source, path, f"expected an array, got {_describe(value)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, source, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(
+                source, path, f"expected an array of {len(args)} values, got {len(value)}"
+            )
+        return tuple(
+            _convert(a, v, source, f"{path}[{i}]")
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if not isinstance(value, dict):
+            raise ConfigError(source, path, f"expected a table, got {_describe(value)}")
+        return _build(tp, value, source, path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, path, f"expected a boolean, got {_describe(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(source, path, f"expected an integer, got {_describe(value)}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(source, path, f"expected a number, got {_describe(value)}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(source, path, f"expected a string, got {_describe(value)}")
+        return value
+    raise TypeError(f"unsupported config field type {tp!r}")
+
+
+def _build(cls: type[T], table: dict[str, object], source: str, path: str) -> T:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        known = ", ".join(sorted(fields))
+        raise ConfigError(source, _join(path, unknown[0]), f"unknown key (known keys: {known})")
+    kwargs: dict[str, object] = {}
+    for name, field in fields.items():
+        key = _join(path, name)
+        if name not in table:
+            no_default = (
+                field.default is dataclasses.MISSING
+                and field.default_factory is dataclasses.MISSING
+            )
+            if no_default:
+                raise ConfigError(source, key, f"missing key (expected {_type_name(hints[name])})")
+            continue
+        kwargs[name] = _convert(hints[name], table[name], source, key)
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        # Re-anchor a validation error raised in __post_init__ at this table's path.
+        raise ConfigError(source, _join(path, exc.key), exc.message) from None
+
+
+def _type_name(tp: Any) -> str:
+    origin = get_origin(tp)
+    if origin is tuple:
+        return "an array"
+    if origin is Literal:
+        return "one of " + ", ".join(repr(c) for c in get_args(tp))
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return {float: "a number", int: "an integer", str: "a string", bool: "a boolean"}.get(
+        tp, str(tp)
+    )
+
+
+def from_mapping(cls: type[T], table: dict[str, object], *, source: str = "<config>") -> T:
+    """Build the dataclass ``cls`` from an already-parsed mapping."""
+    return _build(cls, table, source, "")
+
+
+def load_toml(cls: type[T], path: str | Path) -> T:
+    """Parse the TOML file at ``path`` into the frozen dataclass ``cls``."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            table = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(str(p), "", "file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(p), "", f"not valid TOML: {exc}") from None
+    return _build(cls, table, str(p), "")

@@ -1,0 +1,96 @@
+"""Truth tracks out: CSV and a plot like the paper's Figure 3."""
+
+from __future__ import annotations
+
+import csv
+import logging
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pymap3d
+
+from emulator.trajectory import FlightTruth
+
+__all__ = ["CSV_HEADER", "local_en", "plot_tracks", "write_csv"]
+
+log = logging.getLogger(__name__)
+
+CSV_HEADER = ("t_s", "uav", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "segment")
+
+
+def write_csv(truth: FlightTruth, path: str | Path) -> int:
+    """Write one row per time and UAV; returns the number of rows."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    rows = 0
+    with p.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_HEADER)
+        for k, t in enumerate(truth.t_s):
+            for i, sysid in enumerate(truth.sysids):
+                x, y, z = truth.position[k, i]
+                lat, lon, alt = truth.geodetic[k, i]
+                w.writerow(
+                    [
+                        f"{t:.3f}",
+                        sysid,
+                        f"{x:.4f}",
+                        f"{y:.4f}",
+                        f"{z:.4f}",
+                        f"{lat:.9f}",
+                        f"{lon:.9f}",
+                        f"{alt:.4f}",
+                        int(truth.segment[k]),
+                    ]
+                )
+                rows += 1
+    log.info("wrote %d rows to %s", rows, p)
+    return rows
+
+
+def local_en(truth: FlightTruth) -> np.ndarray:
+    """East and north (T, n, 2) km from the leader's start point."""
+    lat0, lon0, h0 = truth.geodetic[0, 0]
+    p = truth.position
+    e, n, _ = pymap3d.ecef2enu(p[..., 0], p[..., 1], p[..., 2], lat0, lon0, h0)
+    return np.stack([e, n], axis=-1) / 1e3
+
+
+def plot_tracks(truth: FlightTruth, names: list[str], path: str | Path) -> None:
+    """Tracks in a local east/north frame: the whole flight and the turns."""
+    en = local_en(truth)
+    fig, (ax_all, ax_turn) = plt.subplots(1, 2, figsize=(13, 5.5), width_ratios=[1.6, 1])
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    turns = truth.segment > 0
+    straight_end = int(np.argmax(turns)) - 1 if np.any(turns) else len(truth.t_s) - 1
+    for i, name in enumerate(names):
+        c = colors[i % len(colors)]
+        for ax in (ax_all, ax_turn):
+            ax.plot(en[:, i, 0], en[:, i, 1], color=c, lw=1.2 if i == 0 else 0.8, label=name)
+        ax_all.plot(*en[0, i], "+", color=c, ms=10, mew=2)
+        ax_all.plot(*en[straight_end, i], "+", color="k", ms=8)
+        ax_turn.plot(*en[straight_end, i], "*", color=c, ms=9)
+        ax_turn.plot(*en[-1, i], "o", color=c, ms=6, mfc="none")
+    ax_all.set_title("Formation flight (+ start, black + end of the straight leg)")
+    ax_turn.set_title("The turns (* start, o end)")
+    for ax in (ax_all, ax_turn):
+        ax.set_xlabel("east, km")
+        ax.set_ylabel("north, km")
+        ax.grid(True, alpha=0.3)
+    ax_all.legend(loc="lower left", fontsize=8)
+    ax_turn.set_aspect("equal", adjustable="box")
+    if np.any(turns):
+        sel = en[turns]
+        pad = 0.5
+        ax_turn.set_xlim(sel[..., 0].min() - pad, sel[..., 0].max() + pad)
+        ax_turn.set_ylim(sel[..., 1].min() - pad, sel[..., 1].max() + pad)
+    fig.tight_layout()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    log.info("wrote %s", p)

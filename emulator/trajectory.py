@@ -1,0 +1,363 @@
+"""Truth: the formation's flight, the paper's section 2.1 done at constant height.
+
+The leader flies a path parametrised by its arc length ``s`` on the surface
+of constant height ``h`` above the WGS-84 ellipsoid. Its state is geodetic
+latitude, longitude and azimuth ``(phi, lam, alpha)``, obeying
+
+    dphi/ds   = cos(alpha) / (M + h)
+    dlam/ds   = sin(alpha) / ((N + h) cos(phi))
+    dalpha/ds = kappa(s) + sin(alpha) tan(phi) / (N + h)
+
+with M, N the meridian and prime-vertical radii of curvature. ``kappa = 0``
+is a geodesic of that surface (Clairaut's relation ``(N + h) cos(phi)
+sin(alpha) = const``); a constant ``kappa = 1/R`` is a coordinated turn of
+radius R in the local horizontal plane. The speed along the path is exactly
+``speed_mps`` because ``s = speed * t`` is arc length. Turns roll in and out
+with a linear curvature ramp, so curvature is continuous and so are the
+velocities of the members, which keep their Table 1 offsets in the leader's
+along-track/right-track frame. The equations are integrated once with
+DOP853 (rtol 1e-13), and the dense output is evaluated for arrays of times.
+
+The paper's own straight leg, eq. (1)-(2), is a straight line in ECEF; it is
+available as ``straight = "ecef_chord"`` and sags about 133 m below 1850 m
+mid-leg. The paper's turns, eq. (6), are circles in the ECEF x-y plane at
+constant z; their height is not constant (see :func:`paper_turn_height_swing`).
+
+Units: metres, seconds; angles in degrees at the interface, radians inside.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+import pymap3d.vincenty
+from numpy.typing import NDArray
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+
+from emulator.scenario import Scenario
+
+__all__ = ["FlightTruth", "FormationFlight", "paper_turn_height_swing"]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+_A = 6378137.0  # WGS-84 semi-major axis, m
+_F = 1.0 / 298.257223563
+_E2 = _F * (2.0 - _F)
+_RTOL = 1e-13
+_ATOL = 1e-15
+
+
+def _radii(phi: F64 | float) -> tuple[F64, F64]:
+    """Meridian (M) and prime-vertical (N) radii of curvature of WGS-84, m."""
+    w2 = 1.0 - _E2 * np.sin(phi) ** 2
+    n = _A / np.sqrt(w2)
+    m = _A * (1.0 - _E2) / (w2 * np.sqrt(w2))
+    return np.asarray(m), np.asarray(n)
+
+
+@dataclass(frozen=True)
+class FlightTruth:
+    """True states of every UAV at an array of times.
+
+    Attributes
+    ----------
+    t_s : (T,) s
+    sysids : (n,) MAVLink system ids, leader first
+    position : (T, n, 3) ECEF m
+    velocity : (T, n, 3) ECEF m/s
+    geodetic : (T, n, 3) latitude deg, longitude deg, height m
+    segment : (T,) 0 for the straight leg, 1.. for the turns
+    """
+
+    t_s: F64
+    sysids: tuple[int, ...]
+    position: F64
+    velocity: F64
+    geodetic: F64
+    segment: NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """One integrated piece of the leader's path, valid for s in [s0, s1]."""
+
+    s0: float
+    s1: float
+    segment: int
+    sol: object  # scipy OdeSolution, callable on arrays of s
+
+
+def _make_rhs(h: float, kappa0: float, dkappa: float, s0: float):  # type: ignore[no-untyped-def]
+    """Right-hand side with curvature kappa(s) = kappa0 + dkappa * (s - s0)."""
+
+    def rhs(s: float, y: F64) -> list[float]:
+        phi, _lam, alpha = y
+        m, n = _radii(phi)
+        kappa = kappa0 + dkappa * (s - s0)
+        return [
+            math.cos(alpha) / (float(m) + h),
+            math.sin(alpha) / ((float(n) + h) * math.cos(phi)),
+            kappa + math.sin(alpha) * math.tan(phi) / (float(n) + h),
+        ]
+
+    return rhs
+
+
+def _integrate(
+    h: float, y0: F64, s0: float, s1: float, kappa0: float, dkappa: float, dense: bool
+) -> tuple[F64, object]:
+    sol = solve_ivp(
+        _make_rhs(h, kappa0, dkappa, s0),
+        (s0, s1),
+        y0,
+        method="DOP853",
+        rtol=_RTOL,
+        atol=_ATOL,
+        dense_output=dense,
+    )
+    if not sol.success:  # pragma: no cover - DOP853 on a smooth ODE
+        raise RuntimeError(f"trajectory integration failed: {sol.message}")
+    return np.asarray(sol.y[:, -1], dtype=float), sol.sol
+
+
+def _enu_basis(phi: F64, lam: F64) -> tuple[F64, F64, F64]:
+    """East, north and up unit vectors in ECEF, each (..., 3)."""
+    sp, cp, sl, cl = np.sin(phi), np.cos(phi), np.sin(lam), np.cos(lam)
+    east = np.stack([-sl, cl, np.zeros_like(sl)], axis=-1)
+    north = np.stack([-sp * cl, -sp * sl, cp], axis=-1)
+    up = np.stack([cp * cl, cp * sl, sp], axis=-1)
+    return east, north, up
+
+
+def _geodetic2ecef(phi: F64, lam: F64, h: F64 | float) -> F64:
+    phi, lam, h = np.broadcast_arrays(np.asarray(phi), np.asarray(lam), np.asarray(h))
+    x, y, z = pymap3d.geodetic2ecef(phi, lam, h, deg=False)
+    return np.stack([np.reshape(c, phi.shape) for c in (x, y, z)], axis=-1)
+
+
+def _ecef2geodetic(p: F64) -> tuple[F64, F64, F64]:
+    lat, lon, alt = pymap3d.ecef2geodetic(p[..., 0], p[..., 1], p[..., 2], deg=False)
+    shape = p.shape[:-1]
+    return tuple(np.reshape(np.asarray(c, dtype=float), shape) for c in (lat, lon, alt))  # type: ignore[return-value]
+
+
+class FormationFlight:
+    """The formation's truth model for one scenario (the paper's section 2.1).
+
+    Build once (it integrates the leader's path), then call :meth:`states`
+    with any array of times in ``[0, duration_s]``.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        fl = scenario.flight
+        self.speed = fl.speed_mps
+        self.height = fl.height_m
+        self.sysids = scenario.sysids
+        p0 = scenario.leader.start_ecef_m
+        if scenario.leader.end_ecef_km is None:
+            raise ValueError(f"scenario {scenario.name!r}: leader.end_ecef_km is required")
+        p1 = np.asarray(scenario.leader.end_ecef_km, dtype=float) * 1e3
+        phi0, lam0, _ = _ecef2geodetic(p0)
+        phi1, lam1, _ = _ecef2geodetic(p1)
+        self._chord: tuple[F64, F64] | None = None
+        if fl.straight == "geodesic":
+            alpha0, length = self._shoot(float(phi0), float(lam0), float(phi1), float(lam1))
+            y0 = np.array([float(phi0), float(lam0), alpha0])
+            y_end, sol = _integrate(self.height, y0, 0.0, length, 0.0, 0.0, dense=True)
+            self._pieces = [_Piece(0.0, length, 0, sol)]
+            heading0 = alpha0
+        else:
+            chord = p1 - p0
+            length = float(np.linalg.norm(chord))
+            self._chord = (p0, chord / length)
+            east, north, _ = _enu_basis(phi1, lam1)
+            alpha_end = math.atan2(float(chord @ east), float(chord @ north))
+            y_end = np.array([float(phi1), float(lam1), alpha_end])
+            self._pieces = [_Piece(0.0, length, 0, None)]
+            e0, n0, _ = _enu_basis(phi0, lam0)
+            heading0 = math.atan2(float(chord @ e0), float(chord @ n0))
+        self.straight_length_m = length
+        self._build_turns(y_end, length)
+        self.duration_s = self._pieces[-1].s1 / self.speed
+        self.segment_bounds_s = self._segment_bounds()
+        self._offsets = self._formation_offsets(float(phi0), float(lam0), heading0)
+        log.debug("flight %s: %.1f s, %d pieces", scenario.name, self.duration_s, len(self._pieces))
+
+    # -- construction -------------------------------------------------------------
+
+    def _shoot(self, phi0: float, lam0: float, phi1: float, lam1: float) -> tuple[float, float]:
+        """Initial azimuth and length of the constant-height geodesic to (phi1, lam1)."""
+        dist, az = pymap3d.vincenty.vdist(
+            math.degrees(phi0), math.degrees(lam0), math.degrees(phi1), math.degrees(lam1)
+        )
+        m1, n1 = _radii(phi1)
+
+        def miss(x: F64) -> F64:
+            y_end, _ = _integrate(self.height, np.array([phi0, lam0, x[0]]), 0.0, x[1], 0, 0, False)
+            return np.array(
+                [
+                    (y_end[0] - phi1) * (float(m1) + self.height),
+                    (y_end[1] - lam1) * (float(n1) + self.height) * math.cos(phi1),
+                ]
+            )
+
+        guess = np.array([math.radians(float(az)), float(dist) * (1.0 + self.height / _A)])
+        res = root(miss, guess, method="hybr", options={"xtol": 1e-14})
+        err = float(np.max(np.abs(miss(res.x))))
+        if err > 1e-6:
+            raise RuntimeError(f"could not reach the straight leg's end point: miss {err:.3g} m")
+        return float(res.x[0]), float(res.x[1])
+
+    def _build_turns(self, y: F64, s: float) -> None:
+        for index, turn in enumerate(self.scenario.turns, start=1):
+            sign = 1.0 if turn.direction == "right" else -1.0
+            kappa = sign / turn.radius_m
+            ramp = min(self.speed * turn.roll_s, 0.5 * math.radians(turn.angle_deg) * turn.radius_m)
+            # heading change = kappa * (L - ramp) when both ramps are linear
+            length = math.radians(turn.angle_deg) * turn.radius_m + ramp
+            parts = [(ramp, 0.0, kappa / ramp if ramp > 0 else 0.0)]
+            parts.append((length - 2.0 * ramp, kappa, 0.0))
+            parts.append((ramp, kappa, -kappa / ramp if ramp > 0 else 0.0))
+            for part_len, k0, dk in parts:
+                if part_len <= 0.0:
+                    continue
+                y_next, sol = _integrate(self.height, y, s, s + part_len, k0, dk, dense=True)
+                self._pieces.append(_Piece(s, s + part_len, index, sol))
+                y, s = y_next, s + part_len
+
+    def _segment_bounds(self) -> F64:
+        bounds = [0.0]
+        for a, b in zip(self._pieces, self._pieces[1:], strict=False):
+            if b.segment != a.segment:
+                bounds.append(a.s1 / self.speed)
+        bounds.append(self._pieces[-1].s1 / self.speed)
+        return np.asarray(bounds)
+
+    def _formation_offsets(self, phi0: float, lam0: float, heading0: float) -> F64:
+        """Along-track and right-track offsets (n, 2) m of every UAV from the leader."""
+        p0 = self.scenario.leader.start_ecef_m
+        east, north, _ = _enu_basis(np.asarray(phi0), np.asarray(lam0))
+        fwd = math.sin(heading0) * east + math.cos(heading0) * north
+        right = math.cos(heading0) * east - math.sin(heading0) * north
+        out = np.zeros((len(self.sysids), 2))
+        for i, uav in enumerate(self.scenario.uavs):
+            d = uav.start_ecef_m - p0
+            out[i] = (float(d @ fwd), float(d @ right))
+        return out
+
+    # -- evaluation ---------------------------------------------------------------
+
+    def _leader_geodetic(self, s: F64) -> tuple[F64, F64, F64, F64, NDArray[np.int64]]:
+        """phi, lam, alpha (rad), height (m) and segment of the leader at arc lengths s."""
+        ends = np.array([p.s1 for p in self._pieces])
+        idx = np.clip(np.searchsorted(ends, s, side="left"), 0, len(self._pieces) - 1)
+        phi, lam, alpha = (np.empty_like(s) for _ in range(3))
+        height = np.full_like(s, self.height)
+        seg = np.empty(s.shape, dtype=np.int64)
+        for k, piece in enumerate(self._pieces):
+            sel = idx == k
+            if not np.any(sel):
+                continue
+            seg[sel] = piece.segment
+            if piece.sol is None:  # the ECEF chord
+                assert self._chord is not None
+                p0, u = self._chord
+                pos = p0 + s[sel, None] * u
+                phi[sel], lam[sel], height[sel] = _ecef2geodetic(pos)
+                east, north, _ = _enu_basis(phi[sel], lam[sel])
+                alpha[sel] = np.arctan2(east @ u, north @ u)
+            else:
+                y = piece.sol(s[sel])  # type: ignore[operator]
+                phi[sel], lam[sel], alpha[sel] = y[0], y[1], y[2]
+        return phi, lam, alpha, height, seg
+
+    def _positions(self, t: F64) -> tuple[F64, NDArray[np.int64]]:
+        """ECEF positions (T, n, 3) m and segment (T,) at times t (no range check)."""
+        s = np.asarray(t, dtype=float) * self.speed
+        phi, lam, alpha, h, seg = self._leader_geodetic(s)
+        east, north, _ = _enu_basis(phi, lam)
+        fwd = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
+        right = np.cos(alpha)[:, None] * east - np.sin(alpha)[:, None] * north
+        leader = _geodetic2ecef(phi, lam, h)
+        if self._chord is not None:
+            chord_sel = seg == 0
+            p0, u = self._chord
+            leader[chord_sel] = p0 + s[chord_sel, None] * u
+        a = self._offsets[:, 0]
+        r = self._offsets[:, 1]
+        flat = (
+            leader[:, None, :]
+            + a[None, :, None] * fwd[:, None, :]
+            + r[None, :, None] * right[:, None, :]
+        )
+        # back onto the leader's height: the tangent plane rises d^2 / 2R above it
+        mlat, mlon, _ = _ecef2geodetic(flat[:, 1:])
+        pos = np.empty_like(flat)
+        pos[:, 0] = leader
+        pos[:, 1:] = _geodetic2ecef(mlat, mlon, h[:, None])
+        return pos, seg
+
+    def states(self, t_s: F64 | list[float] | float) -> FlightTruth:
+        """True position, velocity and geodetic coordinates at times ``t_s`` (s)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        if t.ndim != 1:
+            raise ValueError(f"t_s must be a scalar or a 1-D array, got shape {t.shape}")
+        bad = (t < 0.0) | (t > self.duration_s) | ~np.isfinite(t)
+        if np.any(bad):
+            raise ValueError(
+                f"t_s = {t[bad][0]!r} is outside the flight [0, {self.duration_s:.3f}] s"
+            )
+        pos, seg = self._positions(t)
+        # central differences; 0.1 ms keeps both rounding (~1e-5 m/s) and the
+        # error at a jump of the members' acceleration (~3e-4 m/s) small
+        dt = 1e-4
+        p_plus, _ = self._positions(t + dt)
+        p_minus, _ = self._positions(t - dt)
+        vel = (p_plus - p_minus) / (2.0 * dt)
+        # the leader's velocity is known exactly: speed along the path's tangent
+        s = t * self.speed
+        phi, lam, alpha, _, _ = self._leader_geodetic(s)
+        east, north, _ = _enu_basis(phi, lam)
+        tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
+        if self._chord is not None:
+            tangent[seg == 0] = self._chord[1]
+        vel[:, 0] = self.speed * tangent
+        lat, lon, alt = _ecef2geodetic(pos)
+        geod = np.stack([np.degrees(lat), np.degrees(lon), alt], axis=-1)
+        return FlightTruth(t, self.sysids, pos, vel, geod, seg)
+
+    def times(self, rate_hz: float) -> F64:
+        """Sample times from 0 to the end of the flight at ``rate_hz``."""
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+        n = math.floor(self.duration_s * rate_hz + 1e-9) + 1
+        return np.arange(n) / rate_hz
+
+
+def paper_turn_height_swing(
+    center_ecef: F64, radius_m: float, samples: int = 721
+) -> tuple[float, float]:
+    """Min and max height (m) along the paper's eq. (6) circle.
+
+    Eq. (6) puts the turn in the ECEF x-y plane at constant z around
+    ``center_ecef``; the height above the ellipsoid along it is not constant.
+    """
+    t = np.linspace(0.0, 2.0 * math.pi, samples)
+    p = np.stack(
+        [
+            center_ecef[0] + radius_m * np.cos(t),
+            center_ecef[1] + radius_m * np.sin(t),
+            np.full_like(t, center_ecef[2]),
+        ],
+        axis=-1,
+    )
+    _, _, h = _ecef2geodetic(p)
+    return float(h.min()), float(h.max())

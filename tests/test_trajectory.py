@@ -1,0 +1,172 @@
+"""The formation flight model against the paper's tables and against physics."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pymap3d
+import pytest
+
+from emulator.cli import main
+from emulator.scenario import Scenario
+from emulator.trajectory import FormationFlight, paper_turn_height_swing
+
+SPEED = 86.1
+HEIGHT = 1850.0
+
+
+@pytest.fixture(scope="module")
+def truth(flight: FormationFlight):  # type: ignore[no-untyped-def]
+    return flight.states(flight.times(10.0))
+
+
+def test_shapes_and_segments(flight: FormationFlight, truth) -> None:  # type: ignore[no-untyped-def]
+    n = len(truth.t_s)
+    assert truth.position.shape == (n, 5, 3)
+    assert truth.velocity.shape == (n, 5, 3)
+    assert truth.geodetic.shape == (n, 5, 3)
+    assert set(np.unique(truth.segment)) == {0, 1, 2, 3}
+    # straight leg: the geodesic distance at 1850 m over 86.1 m/s
+    assert flight.segment_bounds_s[1] == pytest.approx(82498.77 / SPEED, abs=0.01)
+    assert 1100.0 < flight.duration_s < 1150.0
+
+
+def test_leader_speed_is_exact(truth) -> None:  # type: ignore[no-untyped-def]
+    speed = np.linalg.norm(truth.velocity[:, 0], axis=-1)
+    assert np.max(np.abs(speed - SPEED)) < 1e-6
+
+
+def test_leader_velocity_is_the_derivative_of_position(flight: FormationFlight) -> None:
+    t = np.linspace(1.0, flight.duration_s - 1.0, 500)
+    dt = 1e-3
+    fd = (flight.states(t + dt).position - flight.states(t - dt).position) / (2 * dt)
+    assert np.max(np.abs(fd[:, 0] - flight.states(t).velocity[:, 0])) < 1e-4
+
+
+def test_height_is_constant_in_geodesic_mode(truth) -> None:  # type: ignore[no-untyped-def]
+    assert np.max(np.abs(truth.geodetic[..., 2] - HEIGHT)) < 0.01
+
+
+def test_continuity_at_every_boundary(flight: FormationFlight) -> None:
+    # segment boundaries and the roll-in/roll-out joints inside each turn
+    joints = [p.s0 / flight.speed for p in flight._pieces[1:]]
+    assert len(joints) == 9
+    eps = 1e-6
+    for tb in joints:
+        a, b = flight.states([tb - eps]), flight.states([tb + eps])
+        predicted = a.position + a.velocity * 2 * eps
+        assert np.max(np.linalg.norm(b.position - predicted, axis=-1)) < 1e-3, tb
+        assert np.max(np.linalg.norm(b.velocity - a.velocity, axis=-1)) < 1e-3, tb
+
+
+def test_heading_change_of_each_turn(flight: FormationFlight) -> None:
+    bounds = flight.segment_bounds_s
+    v = flight.states(bounds).velocity[:, 0]
+    lat, lon = flight.states(bounds).geodetic[:, 0, 0], flight.states(bounds).geodetic[:, 0, 1]
+    e, n, _ = pymap3d.ecef2enuv(v[:, 0], v[:, 1], v[:, 2], lat, lon)
+    heading = np.degrees(np.arctan2(e, n))
+    turns = np.diff(heading[1:])
+    # left 90, right 90, left 90 in the local horizontal (geodesic curvature adds ~0.01 deg)
+    assert turns == pytest.approx([-90.0, 90.0, -90.0], abs=0.05)
+
+
+def test_end_of_straight_leg_against_table_2(paper: Scenario, flight: FormationFlight) -> None:
+    end = flight.states([flight.segment_bounds_s[1]]).position[0]
+    table_ecef = {u.name: np.asarray(u.end_ecef_km) * 1e3 for u in paper.uavs}
+    table_ll = {
+        u.name: np.asarray(pymap3d.geodetic2ecef(*u.end_latlon_deg, HEIGHT)) for u in paper.uavs
+    }
+    miss = {
+        u.name: float(np.linalg.norm(end[i] - table_ecef[u.name])) for i, u in enumerate(paper.uavs)
+    }
+    miss_ll = {
+        u.name: float(np.linalg.norm(end[i] - table_ll[u.name])) for i, u in enumerate(paper.uavs)
+    }
+    # The leader flies to T_VP (0.6 m is T_VP's own 1849.4 m height).
+    assert miss["ZP_V"] < 1.0
+    # The inner members keep Table 1's formation and land within 5 m of Table 2.
+    assert miss["ZP_1"] < 5.0 and miss["ZP_3"] < 5.0
+    # Table 2's outer members sit 22-24 m wider than Table 1's formation (README).
+    assert 20.0 < miss["ZP_4"] < 30.0
+    assert 20.0 < miss_ll["ZP_2"] < 30.0
+    # T_2P's ECEF disagrees with its own latitude/longitude by 267 m: a typo.
+    assert 250.0 < miss["ZP_2"] < 270.0
+    assert np.linalg.norm(table_ecef["ZP_2"] - table_ll["ZP_2"]) == pytest.approx(267.5, abs=1.0)
+
+
+def test_distances_inside_the_paper_constraints(truth) -> None:  # type: ignore[no-untyped-def]
+    p = truth.position
+    to_leader = np.linalg.norm(p[:, 1:] - p[:, :1], axis=-1)
+    assert to_leader.max() <= 1000.0
+    pair = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)
+    i, j = np.triu_indices(5, 1)
+    assert pair[:, i, j].min() >= 300.0
+    # the formation is rigid: leader distances constant to a millimetre
+    assert np.ptp(to_leader, axis=0).max() < 1e-3
+
+
+def test_bank_angle_within_mq9_limit(flight: FormationFlight) -> None:
+    t = np.linspace(flight.segment_bounds_s[1], flight.duration_s, 4000)
+    v = flight.states(t).velocity
+    a = np.gradient(v, t, axis=0)
+    speed = np.linalg.norm(v, axis=-1)
+    lateral = np.linalg.norm(np.cross(a, v / speed[..., None]), axis=-1)
+    bank = np.degrees(np.arctan(lateral / 9.80665))
+    assert bank.max() <= 30.0
+    assert bank[:, 0].max() == pytest.approx(16.8, abs=0.2)
+
+
+def test_out_of_range_time_is_an_error(flight: FormationFlight) -> None:
+    with pytest.raises(ValueError, match="outside the flight"):
+        flight.states([-1.0])
+    with pytest.raises(ValueError, match="outside the flight"):
+        flight.states([flight.duration_s + 1.0])
+
+
+def test_ecef_chord_mode_sags(paper: Scenario) -> None:
+    chord = dataclasses.replace(
+        paper, flight=dataclasses.replace(paper.flight, straight="ecef_chord")
+    )
+    f = FormationFlight(chord)
+    t = np.linspace(0.0, f.segment_bounds_s[1], 201)
+    h = f.states(t).geodetic[:, 0, 2]
+    assert HEIGHT - h.min() == pytest.approx(133.0, abs=1.0)
+    speed = np.linalg.norm(f.states(t).velocity[:, 0], axis=-1)
+    assert np.max(np.abs(speed - SPEED)) < 1e-6
+    # it ends on T_VP exactly, as eq. (2) does at t = 1
+    end = f.states([f.segment_bounds_s[1]]).position[0, 0]
+    assert np.linalg.norm(end - np.asarray(paper.leader.end_ecef_km) * 1e3) < 1e-6
+
+
+def test_paper_eq6_turn_does_not_keep_height(paper: Scenario) -> None:
+    lo, hi = paper_turn_height_swing(np.asarray(paper.leader.end_ecef_km) * 1e3, 2500.0)
+    # a 2.5 km circle in the ECEF x-y plane climbs and dives by kilometres
+    assert hi - lo > 3000.0
+
+
+def test_cli_trajectory_csv_and_plot(tmp_path: Path, flight: FormationFlight) -> None:
+    out, png = tmp_path / "t.csv", tmp_path / "t.png"
+    assert main(["trajectory", "--rate", "1", "--csv", str(out), "--plot", str(png)]) == 0
+    with out.open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["t_s", "uav", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "segment"]
+    n_epochs = int(flight.duration_s) + 1
+    assert len(rows) == 1 + 5 * n_epochs
+    first = rows[1]
+    assert first[1] == "1"
+    assert float(first[5]) == pytest.approx(48.62875, abs=1e-5)
+    assert float(first[6]) == pytest.approx(19.61922, abs=1e-5)
+    assert {r[8] for r in rows[1:]} == {"0", "1", "2", "3"}
+    assert png.stat().st_size > 20_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_reports_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n')
+    assert main(["trajectory", "--scenario", str(bad), "--csv", str(tmp_path / "o.csv")]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "flight" in err and "missing key" in err
