@@ -1,0 +1,280 @@
+"""The exactly determined fix (n = 4) in structure-of-arrays form, for speed.
+
+The algorithm is :func:`emulator.solvers.closed_form_roots` for four anchors;
+here every quantity is a flat array over epochs (no small trailing axes), the
+work runs in cache-sized chunks, and the 4x4 solve of the Newton polish is
+written out by the Laplace expansion in 2x2 minors. This is what lets the
+closed form run at over a million fixes per second on one core
+(bench/bench_fix.py).
+
+Why a Newton polish: when the four anchors are nearly coplanar (a formation
+at one height: 6 cm out of plane over 860 m) the two roots lie 6 cm apart
+and the quadratic's near-double root turns float64 rounding of ~1e-9 m in
+the linear part into ~1e-5 m of position. One Newton step on the exact
+square system from the algebraic root restores full precision (quadratic
+convergence), and it changes nothing that is already exact.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["closed_form4", "fix4", "newton4", "polish4", "solve4"]
+
+F64 = NDArray[np.float64]
+Vec = tuple[F64, F64, F64]
+
+CHUNK = 4096
+
+
+def _det3(u: Vec, v: Vec, w: Vec) -> F64:
+    """u . (v x w) for 3-vectors given as component arrays."""
+    return (
+        u[0] * (v[1] * w[2] - v[2] * w[1])
+        + u[1] * (v[2] * w[0] - v[0] * w[2])
+        + u[2] * (v[0] * w[1] - v[1] * w[0])
+    )
+
+
+def solve4(m: list[list[F64]], v: list[F64]) -> list[F64]:
+    """Solve m x = v for 4x4 m given as m[row][col] arrays (Laplace expansion)."""
+    (a00, a01, a02, a03), (a10, a11, a12, a13) = m[0], m[1]
+    (a20, a21, a22, a23), (a30, a31, a32, a33) = m[2], m[3]
+    s0 = a00 * a11 - a10 * a01
+    s1 = a00 * a12 - a10 * a02
+    s2 = a00 * a13 - a10 * a03
+    s3 = a01 * a12 - a11 * a02
+    s4 = a01 * a13 - a11 * a03
+    s5 = a02 * a13 - a12 * a03
+    c5 = a22 * a33 - a32 * a23
+    c4 = a21 * a33 - a31 * a23
+    c3 = a21 * a32 - a31 * a22
+    c2 = a20 * a33 - a30 * a23
+    c1 = a20 * a32 - a30 * a22
+    c0 = a20 * a31 - a30 * a21
+    inv_det = 1.0 / (s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0)
+    v0, v1, v2, v3 = v
+    x0 = (
+        (a11 * c5 - a12 * c4 + a13 * c3) * v0
+        + (-a01 * c5 + a02 * c4 - a03 * c3) * v1
+        + (a31 * s5 - a32 * s4 + a33 * s3) * v2
+        + (-a21 * s5 + a22 * s4 - a23 * s3) * v3
+    )
+    x1 = (
+        (-a10 * c5 + a12 * c2 - a13 * c1) * v0
+        + (a00 * c5 - a02 * c2 + a03 * c1) * v1
+        + (-a30 * s5 + a32 * s2 - a33 * s1) * v2
+        + (a20 * s5 - a22 * s2 + a23 * s1) * v3
+    )
+    x2 = (
+        (a10 * c4 - a11 * c2 + a13 * c0) * v0
+        + (-a00 * c4 + a01 * c2 - a03 * c0) * v1
+        + (a30 * s4 - a31 * s2 + a33 * s0) * v2
+        + (-a20 * s4 + a21 * s2 - a23 * s0) * v3
+    )
+    x3 = (
+        (-a10 * c3 + a11 * c1 - a12 * c0) * v0
+        + (a00 * c3 - a01 * c1 + a02 * c0) * v1
+        + (-a30 * s3 + a31 * s1 - a32 * s0) * v2
+        + (a20 * s3 - a21 * s1 + a22 * s0) * v3
+    )
+    return [x0 * inv_det, x1 * inv_det, x2 * inv_det, x3 * inv_det]
+
+
+def newton4(ax: list[F64], ay: list[F64], az: list[F64], r: list[F64], y: list[F64]) -> list[F64]:
+    """One Newton step of rho_i = |p - a_i| + b on centred data (component arrays)."""
+    px, py, pz, b = y
+    rows: list[list[F64]] = []
+    res: list[F64] = []
+    for i in range(4):
+        dx, dy, dz = px - ax[i], py - ay[i], pz - az[i]
+        d = np.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / d
+        rows.append([dx * inv, dy * inv, dz * inv, np.ones_like(d)])
+        res.append(r[i] - d - b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = solve4(rows, res)
+    ok = np.isfinite(step[0]) & np.isfinite(step[1]) & np.isfinite(step[2]) & np.isfinite(step[3])
+    return [np.where(ok, c + s, c) for c, s in zip(y, step, strict=True)]
+
+
+class _Roots(NamedTuple):
+    """Both algebraic roots of one chunk, in centred coordinates."""
+
+    centre: list[F64]  # cx, cy, cz, rho_mean
+    ax: list[F64]  # centred anchors and ranges, 4 arrays each
+    ay: list[F64]
+    az: list[F64]
+    r: list[F64]
+    y1: list[F64]  # the roots (x, y, z, b), 4 arrays each
+    y2: list[F64]
+    f1: NDArray[np.bool_]  # finite masks
+    f2: NDArray[np.bool_]
+    complex_roots: NDArray[np.bool_]
+
+
+def _roots(a: F64, rho: F64) -> _Roots:
+    """Both algebraic roots for one chunk: a (4, 3, m) and rho (4, m)."""
+    cx = 0.25 * (a[0, 0] + a[1, 0] + a[2, 0] + a[3, 0])
+    cy = 0.25 * (a[0, 1] + a[1, 1] + a[2, 1] + a[3, 1])
+    cz = 0.25 * (a[0, 2] + a[1, 2] + a[2, 2] + a[3, 2])
+    rm = 0.25 * (rho[0] + rho[1] + rho[2] + rho[3])
+    ax = [a[i, 0] - cx for i in range(4)]
+    ay = [a[i, 1] - cy for i in range(4)]
+    az = [a[i, 2] - cz for i in range(4)]
+    r = [rho[i] - rm for i in range(4)]
+    a2 = [ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i] for i in range(4)]
+    # rows k = 0..2: 2 (a3 - ak) . p + 2 (rk - r3) b = rk^2 - r3^2 - |ak|^2 + |a3|^2
+    cols: list[Vec] = [
+        (2.0 * (ax[3] - ax[0]), 2.0 * (ax[3] - ax[1]), 2.0 * (ax[3] - ax[2])),
+        (2.0 * (ay[3] - ay[0]), 2.0 * (ay[3] - ay[1]), 2.0 * (ay[3] - ay[2])),
+        (2.0 * (az[3] - az[0]), 2.0 * (az[3] - az[1]), 2.0 * (az[3] - az[2])),
+        (2.0 * (r[0] - r[3]), 2.0 * (r[1] - r[3]), 2.0 * (r[2] - r[3])),
+    ]
+    q3 = r[3] * r[3] - a2[3]
+    rhs: Vec = (r[0] * r[0] - a2[0] - q3, r[1] * r[1] - a2[1] - q3, r[2] * r[2] - a2[2] - q3)
+    # for each free unknown j: its determinant (the j-th null component) and,
+    # by Cramer's rule, the other three unknowns with y_j = 0
+    null: list[F64] = []
+    free: list[list[F64]] = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for j in range(4):
+            i0, i1, i2 = (k for k in range(4) if k != j)
+            c0, c1, c2 = cols[i0], cols[i1], cols[i2]
+            det = _det3(c0, c1, c2)
+            inv = 1.0 / det
+            comp = [np.zeros_like(det)] * 4
+            comp[i0] = _det3(rhs, c1, c2) * inv
+            comp[i1] = _det3(c0, rhs, c2) * inv
+            comp[i2] = _det3(c0, c1, rhs) * inv
+            null.append(det if j % 2 == 0 else -det)
+            free.append(comp)
+    pivot = np.argmax(np.abs(np.stack(null)), axis=0)
+    yp = [np.choose(pivot, [free[j][k] for j in range(4)]) for k in range(4)]
+    norm = np.sqrt(null[0] ** 2 + null[1] ** 2 + null[2] ** 2 + null[3] ** 2)
+    n = [c / norm for c in null]
+    # mean of the squared equations: |p|^2 - b^2 + <|a|^2> - <r^2> = 0 along y = yp + t n
+    qa = n[0] * n[0] + n[1] * n[1] + n[2] * n[2] - n[3] * n[3]
+    qb = 2.0 * (yp[0] * n[0] + yp[1] * n[1] + yp[2] * n[2] - yp[3] * n[3])
+    mean_a2 = 0.25 * (a2[0] + a2[1] + a2[2] + a2[3])
+    mean_r2 = 0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
+    qc = yp[0] * yp[0] + yp[1] * yp[1] + yp[2] * yp[2] - yp[3] * yp[3] + mean_a2 - mean_r2
+    disc = qb * qb - 4.0 * qa * qc
+    complex_roots = disc < 0.0
+    sq = np.sqrt(np.where(complex_roots, 0.0, disc))
+    q = -0.5 * (qb + np.copysign(sq, qb))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = q / qa
+        t2 = np.where(q != 0.0, qc / q, -0.5 * qb / qa)
+    f1, f2 = np.isfinite(t1), np.isfinite(t2)
+    t1 = np.where(f1, t1, 0.0)
+    t2 = np.where(f2, t2, 0.0)
+    y1 = [yp[k] + t1 * n[k] for k in range(4)]
+    y2 = [yp[k] + t2 * n[k] for k in range(4)]
+    return _Roots([cx, cy, cz, rm], ax, ay, az, r, y1, y2, f1, f2, complex_roots)
+
+
+def _chunk(
+    a: F64, rho: F64, prior: F64 | None, negative_range_m: float
+) -> tuple[F64, F64, NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+    """Roots, choice and polish for one chunk.
+
+    Returns chosen (4, m), other (4, m), pick (m) in {0, 1}, the physical
+    masks (2, m) and the complex-roots mask (m); all un-centred.
+    """
+    centre, ax, ay, az, r, y1, y2, f1, f2, complex_roots = _roots(a, rho)
+    rmin = np.minimum(np.minimum(r[0], r[1]), np.minimum(r[2], r[3]))
+    phys1 = f1 & (rmin - y1[3] >= negative_range_m)
+    phys2 = f2 & (rmin - y2[3] >= negative_range_m)
+    if prior is not None:
+        px, py, pz = prior[0] - centre[0], prior[1] - centre[1], prior[2] - centre[2]
+        k1 = (y1[0] - px) ** 2 + (y1[1] - py) ** 2 + (y1[2] - pz) ** 2
+        k2 = (y2[0] - px) ** 2 + (y2[1] - py) ** 2 + (y2[2] - pz) ** 2
+    else:  # nothing tells two exact roots apart: prefer the one nearer the anchors
+        k1 = y1[0] ** 2 + y1[1] ** 2 + y1[2] ** 2
+        k2 = y2[0] ** 2 + y2[1] ** 2 + y2[2] ** 2
+    k1 = np.where(phys1, k1, np.inf)
+    k2 = np.where(phys2, k2, np.inf)
+    pick2 = k2 < k1
+    chosen = [np.where(pick2, v2, v1) for v1, v2 in zip(y1, y2, strict=True)]
+    other = [np.where(pick2, v1, v2) for v1, v2 in zip(y1, y2, strict=True)]
+    chosen = newton4(ax, ay, az, r, chosen)
+    out_c = np.stack([chosen[k] + centre[k] for k in range(4)])
+    out_o = np.stack([other[k] + centre[k] for k in range(4)])
+    return out_c, out_o, pick2.astype(np.int64), np.stack([phys1, phys2]), complex_roots
+
+
+def fix4(
+    anchors: F64, rho: F64, prior: F64 | None, negative_range_m: float
+) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_]]:
+    """The n = 4 closed-form fix, root chosen and polished, in one pass.
+
+    anchors (N, 4, 3), rho (N, 4), prior (N, 3) or None. Returns chosen
+    (N, 4) and other (N, 4) as (x, y, z, b), the physical masks of both
+    roots (N, 2) and the complex-roots mask (N,). The choice: roots with a
+    negative range are out; then the one nearest the prior, or without a
+    prior the one nearest the anchors' centre (then it is ambiguous).
+    """
+    num = anchors.shape[0]
+    a_t = np.ascontiguousarray(np.moveaxis(anchors, 0, -1))  # (4, 3, N)
+    r_t = np.ascontiguousarray(rho.T)  # (4, N)
+    p_t = None if prior is None else np.ascontiguousarray(prior.T)
+    chosen = np.empty((4, num))
+    other = np.empty((4, num))
+    physical = np.empty((2, num), dtype=bool)
+    complex_roots = np.empty(num, dtype=bool)
+    for lo in range(0, num, CHUNK):
+        hi = min(lo + CHUNK, num)
+        c, o, _, ph, cr = _chunk(
+            a_t[..., lo:hi], r_t[:, lo:hi], None if p_t is None else p_t[:, lo:hi], negative_range_m
+        )
+        chosen[:, lo:hi] = c
+        other[:, lo:hi] = o
+        physical[:, lo:hi] = ph
+        complex_roots[lo:hi] = cr
+    return chosen.T, other.T, physical.T, complex_roots
+
+
+def closed_form4(anchors: F64, rho: F64) -> tuple[F64, NDArray[np.bool_], NDArray[np.bool_]]:
+    """Both algebraic roots (no choice, no polish); anchors (N, 4, 3), rho (N, 4).
+
+    Returns y (N, 2, 4) as (x, y, z, b), the finite mask (N, 2) and the
+    complex-roots mask (N,).
+    """
+    num = anchors.shape[0]
+    a_t = np.ascontiguousarray(np.moveaxis(anchors, 0, -1))
+    r_t = np.ascontiguousarray(rho.T)
+    y = np.empty((2, 4, num))
+    finite = np.empty((2, num), dtype=bool)
+    complex_roots = np.empty(num, dtype=bool)
+    for lo in range(0, num, CHUNK):
+        hi = min(lo + CHUNK, num)
+        rt = _roots(a_t[..., lo:hi], r_t[:, lo:hi])
+        y[0, :, lo:hi] = [rt.y1[k] + rt.centre[k] for k in range(4)]
+        y[1, :, lo:hi] = [rt.y2[k] + rt.centre[k] for k in range(4)]
+        finite[:, lo:hi] = [rt.f1, rt.f2]
+        complex_roots[lo:hi] = rt.complex_roots
+    return np.moveaxis(y, -1, 0), finite.T, complex_roots
+
+
+def polish4(anchors: F64, rho: F64, y: F64) -> F64:
+    """One Newton step from y (N, 4) for anchors (N, 4, 3) and rho (N, 4)."""
+    num = anchors.shape[0]
+    a_t = np.moveaxis(anchors, 0, -1)  # (4, 3, N)
+    out = np.empty((4, num))
+    for lo in range(0, num, CHUNK):
+        hi = min(lo + CHUNK, num)
+        a = a_t[..., lo:hi]
+        c = [0.25 * (a[0, k] + a[1, k] + a[2, k] + a[3, k]) for k in range(3)]
+        rm = 0.25 * (rho[lo:hi, 0] + rho[lo:hi, 1] + rho[lo:hi, 2] + rho[lo:hi, 3])
+        ax = [a[i, 0] - c[0] for i in range(4)]
+        ay = [a[i, 1] - c[1] for i in range(4)]
+        az = [a[i, 2] - c[2] for i in range(4)]
+        r = [rho[lo:hi, i] - rm for i in range(4)]
+        yc = [y[lo:hi, 0] - c[0], y[lo:hi, 1] - c[1], y[lo:hi, 2] - c[2], y[lo:hi, 3] - rm]
+        yn = newton4(ax, ay, az, r, yc)
+        out[:, lo:hi] = [yn[0] + c[0], yn[1] + c[1], yn[2] + c[2], yn[3] + rm]
+    return out.T

@@ -1,0 +1,354 @@
+"""The telemetric fix: the leader's position and clock bias, with diagnostics.
+
+:func:`solve_fix` is the public entry point. It validates its input, runs a
+kernel from :mod:`emulator.solvers`, chooses one of the two roots, and
+returns a :class:`Fix` with the dilution of precision (DOP) and the
+Cramér-Rao covariance available per epoch.
+
+Units: metres; positions ECEF.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Literal
+
+import numpy as np
+import pymap3d
+from numpy.typing import ArrayLike, NDArray
+
+from emulator.closed_form4 import fix4
+from emulator.solvers import (
+    EARTH_RADIUS_PAPER_M,
+    closed_form_roots,
+    gauss_newton,
+    line_of_sight_matrix,
+    paper_roots,
+    polish,
+)
+
+__all__ = ["METHODS", "Dop", "Fix", "FixStatus", "Method", "dop", "solve_fix"]
+
+F64 = NDArray[np.float64]
+Method = Literal["paper", "closed_form", "wls"]
+METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
+
+#: Two anchors closer than this are the same point: no fix can use both.
+COINCIDENT_M = 1e-3
+#: A root whose ranges minus bias go below this is not a physical solution.
+NEGATIVE_RANGE_M = -1e-6
+
+
+class FixStatus(enum.IntFlag):
+    """Per-epoch flags of a fix; 0 is a clean fix."""
+
+    OK = 0
+    #: Both roots are physical and nothing available tells them apart
+    #: (n = 4 and no prior): the fix may be the mirror solution.
+    AMBIGUOUS = 1
+    #: The quadratic had a negative discriminant (noisy data): the double
+    #: root, the closest real answer, was taken.
+    COMPLEX_ROOTS = 2
+    #: No root gave positive ranges or the geometry is singular.
+    DEGENERATE = 4
+    #: Gauss-Newton did not converge within its iterations.
+    NOT_CONVERGED = 8
+
+
+@dataclass(frozen=True)
+class Dop:
+    """Dilution of precision in the local east/north/up frame at the fix, each (...)."""
+
+    gdop: F64
+    pdop: F64
+    hdop: F64
+    vdop: F64
+    tdop: F64
+    edop: F64
+    ndop: F64
+
+
+@dataclass(frozen=True)
+class Fix:
+    """One fix per epoch.
+
+    Attributes
+    ----------
+    position : (..., 3) ECEF m
+    bias : (...) m, the clock bias b = c * dt (paper eq. (9))
+    status : (...) int, :class:`FixStatus` flags
+    residual_rms_m : (...) RMS of the pseudo-range residuals, m
+    chi2 : (...) weighted sum of squared residuals (sigma-normalised)
+    alt_position, alt_bias : the root not chosen, (..., 3) and (...)
+    root_separation_m : (...) distance between the two roots' positions
+    iterations : (...) Gauss-Newton iterations (0 for the direct methods)
+    method : the solver used
+    """
+
+    position: F64
+    bias: F64
+    status: NDArray[np.int64]
+    residual_rms_m: F64
+    chi2: F64
+    alt_position: F64
+    alt_bias: F64
+    root_separation_m: F64
+    iterations: NDArray[np.int64]
+    method: Method
+    anchors: F64
+    sigma_m: F64
+
+    @property
+    def ambiguous(self) -> NDArray[np.bool_]:
+        return np.asarray((self.status & FixStatus.AMBIGUOUS) != 0)
+
+    @property
+    def ok(self) -> NDArray[np.bool_]:
+        """Epochs with a usable fix (ambiguity and clamped roots are warnings)."""
+        bad = FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED
+        return np.asarray((self.status & bad) == 0)
+
+    @cached_property
+    def dop(self) -> Dop:
+        return dop(self.anchors, self.position)
+
+    @cached_property
+    def covariance(self) -> F64:
+        """Cramér-Rao covariance (..., 4, 4) of (x, y, z, b) in ECEF m^2.
+
+        sigma^2 (H^T W H)^-1 with W = diag(1 / sigma_i^2): the bound for
+        unbiased estimators under independent Gaussian range noise.
+        """
+        h = line_of_sight_matrix(self.position, self.anchors)
+        w = 1.0 / self.sigma_m**2
+        info = np.einsum("...ki,...k,...kj->...ij", h, w, h)
+        return np.asarray(np.linalg.inv(info))
+
+
+def _distances(p: F64, a: F64) -> F64:
+    """|p - a_i| (..., n) for p (..., 3) and a (..., n, 3), without small-axis reductions."""
+    dx = a[..., 0] - p[..., 0, None]
+    dy = a[..., 1] - p[..., 1, None]
+    dz = a[..., 2] - p[..., 2, None]
+    return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz))
+
+
+def _enu_rotation(position: F64) -> F64:
+    """Rows east, north, up (..., 3, 3) at the geodetic point below ``position``."""
+    lat, lon, _ = pymap3d.ecef2geodetic(
+        position[..., 0], position[..., 1], position[..., 2], deg=False
+    )
+    lat = np.reshape(np.asarray(lat, dtype=float), position.shape[:-1])
+    lon = np.reshape(np.asarray(lon, dtype=float), position.shape[:-1])
+    sp, cp, sl, cl = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    zero = np.zeros_like(sp)
+    return np.stack(
+        [
+            np.stack([-sl, cl, zero], axis=-1),
+            np.stack([-sp * cl, -sp * sl, cp], axis=-1),
+            np.stack([cp * cl, cp * sl, sp], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
+    """DOP of pseudo-ranging from ``anchors (..., n, 3)`` at ``position (..., 3)``.
+
+    Q = (H^T H)^-1 with H the unit line-of-sight rows and a 1 for the bias;
+    the position block is rotated into local east/north/up at the position
+    (Misra & Enge, Global Positioning System, sec. 6.1).
+    """
+    a = np.asarray(anchors, dtype=float)
+    p = np.asarray(position, dtype=float)
+    h = line_of_sight_matrix(p, a)
+    q = np.linalg.inv(np.einsum("...ki,...kj->...ij", h, h))
+    rot = _enu_rotation(p)
+    q_enu = np.einsum("...ij,...jk,...lk->...il", rot, q[..., :3, :3], rot)
+    e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
+    t = q[..., 3, 3]
+    return Dop(
+        gdop=np.sqrt(e + n + u + t),
+        pdop=np.sqrt(e + n + u),
+        hdop=np.sqrt(e + n),
+        vdop=np.sqrt(u),
+        tdop=np.sqrt(t),
+        edop=np.sqrt(e),
+        ndop=np.sqrt(n),
+    )
+
+
+def _validate(
+    anchors: ArrayLike, pseudoranges: ArrayLike, prior: ArrayLike | None, sigma_m: ArrayLike
+) -> tuple[F64, F64, F64 | None, F64]:
+    a = np.asarray(anchors, dtype=float)
+    r = np.asarray(pseudoranges, dtype=float)
+    if a.ndim < 2 or a.shape[-1] != 3:
+        raise ValueError(f"anchors must have shape (..., n, 3), got {a.shape}")
+    n = a.shape[-2]
+    if n < 4:
+        raise ValueError(f"a fix needs at least 4 anchors (position and bias), got {n}")
+    if r.shape != a.shape[:-1]:
+        raise ValueError(
+            f"pseudoranges must have shape {a.shape[:-1]} to match anchors {a.shape}, got {r.shape}"
+        )
+    for name, arr in (("anchors", a), ("pseudoranges", r)):
+        if not np.all(np.isfinite(arr)):
+            idx = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+            raise ValueError(f"{name} contain NaN or inf, first at index {idx}")
+    p: F64 | None = None
+    if prior is not None:
+        p = np.asarray(prior, dtype=float)
+        if p.shape != (*a.shape[:-2], 3):
+            raise ValueError(f"prior must have shape {(*a.shape[:-2], 3)}, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise ValueError("prior contains NaN or inf")
+    s = np.broadcast_to(np.asarray(sigma_m, dtype=float), r.shape)
+    if not np.all(s > 0.0):
+        raise ValueError(f"sigma_m must be positive, got min {float(s.min())}")
+    for i in range(n - 1):
+        gap = _distances(a[..., i, :], a[..., i + 1 :, :])
+        close = gap < COINCIDENT_M
+        if np.any(close):
+            where = np.argwhere(close)[0]
+            j = i + 1 + int(where[-1])
+            epoch = tuple(int(k) for k in where[:-1])
+            at = f" in epoch {epoch}" if epoch else ""
+            raise ValueError(f"anchors {i} and {j} coincide{at} (closer than {COINCIDENT_M} m)")
+    return a, r, p, s
+
+
+def _choose(
+    y: F64,
+    finite: NDArray[np.bool_],
+    anchors: F64,
+    rho: F64,
+    prior: F64 | None,
+    rule: Literal["closed_form", "paper"],
+) -> tuple[F64, F64, NDArray[np.int64]]:
+    """Pick one of the two roots y (..., 2, 4); returns chosen, other, status."""
+    p, b = y[..., :3], y[..., 3]
+    ranges = rho[..., None, :] - b[..., None]  # (..., 2, n)
+    physical = finite & (np.min(ranges, axis=-1) >= NEGATIVE_RANGE_M)
+    n = anchors.shape[-2]
+    both = physical[..., 0] & physical[..., 1]
+    ambiguous = np.zeros(b.shape[:-1], dtype=bool)
+    if rule == "paper":
+        # eq. (33): the root whose norm is nearest the Earth's radius
+        key = np.abs(np.linalg.norm(p, axis=-1) - EARTH_RADIUS_PAPER_M)
+        key = np.where(finite, key, np.inf)
+    elif n > 4:
+        # over-determined: the smaller residual decides; a prior breaks ties
+        dist = _distances(p, anchors[..., None, :, :])
+        resid = np.sqrt(np.mean((ranges - dist) ** 2, axis=-1))
+        key = np.where(physical, resid, np.inf)
+        tie = both & (np.abs(resid[..., 0] - resid[..., 1]) <= 1e-9 * (1.0 + resid.max()))
+        if prior is not None:
+            near = np.linalg.norm(p - prior[..., None, :], axis=-1)
+            key = np.where(tie[..., None] & physical, near, key)
+        else:
+            ambiguous = tie
+    elif prior is not None:
+        key = np.linalg.norm(p - prior[..., None, :], axis=-1)
+        key = np.where(physical, key, np.inf)
+    else:
+        # nothing tells two exact roots apart; prefer the one nearer the anchors
+        centre = anchors.mean(axis=-2)
+        key = np.linalg.norm(p - centre[..., None, :], axis=-1)
+        key = np.where(physical, key, np.inf)
+        ambiguous = both
+    pick = np.argmin(key, axis=-1)
+    chosen = np.take_along_axis(y, pick[..., None, None], axis=-2)[..., 0, :]
+    other = np.take_along_axis(y, (1 - pick)[..., None, None], axis=-2)[..., 0, :]
+    status = np.zeros(b.shape[:-1], dtype=np.int64)
+    status |= np.where(ambiguous, int(FixStatus.AMBIGUOUS), 0)
+    none = ~np.any(physical if rule != "paper" else finite, axis=-1)
+    status |= np.where(none, int(FixStatus.DEGENERATE), 0)
+    return chosen, other, status
+
+
+def solve_fix(
+    anchors: ArrayLike,
+    pseudoranges: ArrayLike,
+    *,
+    prior: ArrayLike | None = None,
+    method: Method = "closed_form",
+    sigma_m: ArrayLike = 1.0,
+    centre: bool = False,
+) -> Fix:
+    """Solve the leader's position and clock bias from n >= 4 pseudo-ranges.
+
+    Parameters
+    ----------
+    anchors : (..., n, 3) ECEF m
+        The members' reported positions.
+    pseudoranges : (..., n) m
+        ``rho_i = |p - anchor_i| + bias`` (paper eq. (10)-(11)).
+    prior : (..., 3) ECEF m, optional
+        A position near the expected answer (the previous fix carried forward,
+        or a point at the known height); it chooses between the two roots.
+    method : "paper", "closed_form" or "wls"
+        "paper" is the paper's section 2.3 (only the first four anchors, the
+        Earth-radius root test; the prior is not used); "closed_form" the exact
+        algebraic solution of :func:`emulator.solvers.closed_form_roots`;
+        "wls" Gauss-Newton weighted least squares started from it.
+    sigma_m : scalar or (..., n) m
+        Range noise standard deviation: the weights of "wls", the chi-square
+        normalisation and the Cramér-Rao covariance.
+    centre : bool
+        For "paper" only: centre the coordinates on the anchors' mean first.
+
+    Raises
+    ------
+    ValueError
+        Fewer than four anchors, NaN or inf, mismatched shapes, coincident
+        anchors, a non-positive sigma, an unknown method. A degenerate epoch
+        inside a batch is flagged in ``status`` instead.
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    a, r, p_prior, s = _validate(anchors, pseudoranges, prior, sigma_m)
+    if method == "paper":
+        y, finite, complex_roots = paper_roots(a, r, centre=centre)
+        chosen, other, status = _choose(y, finite, a[..., :4, :], r[..., :4], None, "paper")
+    elif a.shape[-2] == 4:
+        batch = a.shape[:-2]
+        chosen, other, physical, complex_roots = fix4(
+            a.reshape(-1, 4, 3),
+            r.reshape(-1, 4),
+            None if p_prior is None else p_prior.reshape(-1, 3),
+            NEGATIVE_RANGE_M,
+        )
+        chosen, other = chosen.reshape(*batch, 4), other.reshape(*batch, 4)
+        physical, complex_roots = physical.reshape(*batch, 2), complex_roots.reshape(batch)
+        status = np.where(physical.all(axis=-1) & (p_prior is None), int(FixStatus.AMBIGUOUS), 0)
+        status |= np.where(physical.any(axis=-1), 0, int(FixStatus.DEGENERATE))
+    else:
+        y, finite, complex_roots = closed_form_roots(a, r)
+        chosen, other, status = _choose(y, finite, a, r, p_prior, "closed_form")
+        chosen = polish(a, r, chosen)
+    status |= np.where(complex_roots, int(FixStatus.COMPLEX_ROOTS), 0)
+    iterations = np.zeros(status.shape, dtype=np.int64)
+    if method == "wls":
+        chosen, converged, iterations = gauss_newton(a, r, chosen, 1.0 / s**2)
+        status |= np.where(converged, 0, int(FixStatus.NOT_CONVERGED))
+    bad = ~np.all(np.isfinite(chosen), axis=-1)
+    status |= np.where(bad, int(FixStatus.DEGENERATE), 0)
+    pos, bias = chosen[..., :3], chosen[..., 3]
+    res = r - _distances(pos, a) - bias[..., None]
+    return Fix(
+        position=pos,
+        bias=bias,
+        status=status,
+        residual_rms_m=np.sqrt(np.mean(res**2, axis=-1)),
+        chi2=np.sum((res / s) ** 2, axis=-1),
+        alt_position=other[..., :3],
+        alt_bias=other[..., 3],
+        root_separation_m=np.linalg.norm(chosen[..., :3] - other[..., :3], axis=-1),
+        iterations=iterations,
+        method=method,
+        anchors=a,
+        sigma_m=s,
+    )
