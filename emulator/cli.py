@@ -41,6 +41,100 @@ def _cmd_trajectory(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _methods(text: str) -> list[str]:
+    from emulator.fix import METHODS
+
+    out = [m.strip() for m in text.split(",") if m.strip()]
+    for m in out:
+        if m not in METHODS:
+            raise argparse.ArgumentTypeError(
+                f"unknown method {m!r}; expected one of {', '.join(METHODS)}"
+            )
+    return out
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import json
+
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.table import Table
+
+    from emulator.scenario import load_scenario
+    from emulator.sweep import run_sweep
+    from emulator.sweep_plots import plot_against_k, plot_trace
+    from emulator.trajectory import FormationFlight
+
+    scenario = load_scenario(args.scenario)
+    flight = FormationFlight(scenario)
+    truth = flight.states(flight.times(args.rate))
+    seed = scenario.seed if args.seed is None else args.seed
+    total = len(args.k) * len(args.method) * args.draws
+    console = Console(stderr=True)
+    with Progress(
+        TextColumn("sweep"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} draws"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("sweep", total=total)
+        rows, traces = run_sweep(
+            truth,
+            args.k,
+            args.method,
+            draws=args.draws,
+            model=args.model,
+            seed=seed,
+            progress=lambda n: bar.advance(task, n),
+        )
+    doc = {
+        "scenario": scenario.name,
+        "straight": scenario.flight.straight,
+        "seed": seed,
+        "rate_hz": args.rate,
+        "command": "tsitl sweep " + " ".join(args.argv),
+        "rows": [r.to_dict() for r in rows],
+    }
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(doc, indent=2) + "\n")
+    table = Table(
+        title=f"k sweep, model {args.model}, {args.draws} draws x {len(truth.t_s)} epochs"
+    )
+    for col in ("k", "method", "mean m", "var m²", "rms m", "p95 m", "|Δd| min-max m"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(
+            f"{r.k:g}",
+            r.method,
+            f"{r.error_mean_m:.4g}",
+            f"{r.error_var_m2:.4g}",
+            f"{r.error_rms_m:.4g}",
+            f"{r.error_p95_m:.4g}",
+            f"{r.range_error_min_m:.3g}-{r.range_error_max_m:.3g}",
+        )
+    Console(width=max(120, Console().width)).print(table)
+    print(f"json -> {args.json}")
+    if args.plots is not None:
+        names = [m.name for m in scenario.members]
+        for k in args.k:
+            sel = [t for t in traces if t.k == k]
+            plot_trace(sel, names, args.plots)
+        plot_against_k(rows, args.plots)
+        print(f"plots -> {args.plots}/")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     ns = argparse.Namespace(
@@ -67,6 +161,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, default=None, help="output PNG path (like Figure 3)")
     p.set_defaults(func=_cmd_trajectory)
 
+    p = sub.add_parser("sweep", help="the paper's error study: Monte Carlo over k (Figures 9-19)")
+    _add_scenario(p)
+    p.add_argument("--k", type=_floats, required=True, help="comma-separated k values")
+    p.add_argument("--draws", type=int, default=20, help="Monte Carlo draws per k (default 20)")
+    p.add_argument("--model", choices=("fixed", "white"), default="fixed")
+    p.add_argument(
+        "--method", type=_methods, default=["paper", "closed_form", "wls"], help="comma-separated"
+    )
+    p.add_argument("--seed", type=int, default=None, help="default: the scenario's seed")
+    p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
+    p.add_argument("--json", type=Path, required=True)
+    p.add_argument("--plots", type=Path, default=None, help="directory for the PNG plots")
+    p.set_defaults(func=_cmd_sweep)
+
     p = sub.add_parser("demo", help="the main job: run the paper's flight end to end")
     _add_scenario(p)
     p.add_argument("--run-dir", type=Path, default=Path("runs/demo"))
@@ -78,6 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``tsitl``; returns the process exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)[1:]
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

@@ -28,6 +28,8 @@ F64 = NDArray[np.float64]
 Vec = tuple[F64, F64, F64]
 
 CHUNK = 4096
+_INV_A2 = 1.0 / 6378137.0**2  # WGS-84 semi-axes
+_INV_B2 = 1.0 / 6356752.314245179**2
 
 
 def _det3(u: Vec, v: Vec, w: Vec) -> F64:
@@ -178,12 +180,12 @@ def _roots(a: F64, rho: F64) -> _Roots:
 
 
 def _chunk(
-    a: F64, rho: F64, prior: F64 | None, negative_range_m: float
-) -> tuple[F64, F64, NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+    a: F64, rho: F64, prior: F64 | None, negative_range_m: float, ambiguity_m: float
+) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
     """Roots, choice and polish for one chunk.
 
-    Returns chosen (4, m), other (4, m), pick (m) in {0, 1}, the physical
-    masks (2, m) and the complex-roots mask (m); all un-centred.
+    Returns chosen (4, m), other (4, m), the ambiguous mask (m), the physical
+    masks (2, m) and the complex-roots mask (m); positions un-centred.
     """
     centre, ax, ay, az, r, y1, y2, f1, f2, complex_roots = _roots(a, rho)
     rmin = np.minimum(np.minimum(r[0], r[1]), np.minimum(r[2], r[3]))
@@ -191,32 +193,45 @@ def _chunk(
     phys2 = f2 & (rmin - y2[3] >= negative_range_m)
     if prior is not None:
         px, py, pz = prior[0] - centre[0], prior[1] - centre[1], prior[2] - centre[2]
-        k1 = (y1[0] - px) ** 2 + (y1[1] - py) ** 2 + (y1[2] - pz) ** 2
-        k2 = (y2[0] - px) ** 2 + (y2[1] - py) ** 2 + (y2[2] - pz) ** 2
-    else:  # nothing tells two exact roots apart: prefer the one nearer the anchors
-        k1 = y1[0] ** 2 + y1[1] ** 2 + y1[2] ** 2
-        k2 = y2[0] ** 2 + y2[1] ** 2 + y2[2] ** 2
+        k1 = np.sqrt((y1[0] - px) ** 2 + (y1[1] - py) ** 2 + (y1[2] - pz) ** 2)
+        k2 = np.sqrt((y2[0] - px) ** 2 + (y2[1] - py) ** 2 + (y2[2] - pz) ** 2)
+    else:
+        # "the formation flies level": the root nearest the anchors' local
+        # horizontal, with the ellipsoid normal (x/a^2, y/a^2, z/b^2) as up
+        ux, uy, uz = centre[0] * _INV_A2, centre[1] * _INV_A2, centre[2] * _INV_B2
+        inv = 1.0 / np.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux * inv, uy * inv, uz * inv
+        k1 = np.abs(y1[0] * ux + y1[1] * uy + y1[2] * uz)
+        k2 = np.abs(y2[0] * ux + y2[1] * uy + y2[2] * uz)
+    ambiguous = phys1 & phys2 & (np.abs(k1 - k2) < ambiguity_m)
     k1 = np.where(phys1, k1, np.inf)
     k2 = np.where(phys2, k2, np.inf)
     pick2 = k2 < k1
     chosen = [np.where(pick2, v2, v1) for v1, v2 in zip(y1, y2, strict=True)]
     other = [np.where(pick2, v1, v2) for v1, v2 in zip(y1, y2, strict=True)]
-    chosen = newton4(ax, ay, az, r, chosen)
+    # at a double root (negative discriminant clamped) the Jacobian is
+    # singular and a Newton step goes anywhere: keep the algebraic answer
+    polished = newton4(ax, ay, az, r, chosen)
+    chosen = [np.where(complex_roots, c, p) for c, p in zip(chosen, polished, strict=True)]
     out_c = np.stack([chosen[k] + centre[k] for k in range(4)])
     out_o = np.stack([other[k] + centre[k] for k in range(4)])
-    return out_c, out_o, pick2.astype(np.int64), np.stack([phys1, phys2]), complex_roots
+    return out_c, out_o, ambiguous, np.stack([phys1, phys2]), complex_roots
 
 
 def fix4(
-    anchors: F64, rho: F64, prior: F64 | None, negative_range_m: float
-) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_]]:
+    anchors: F64, rho: F64, prior: F64 | None, negative_range_m: float, ambiguity_m: float
+) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
     """The n = 4 closed-form fix, root chosen and polished, in one pass.
 
     anchors (N, 4, 3), rho (N, 4), prior (N, 3) or None. Returns chosen
-    (N, 4) and other (N, 4) as (x, y, z, b), the physical masks of both
-    roots (N, 2) and the complex-roots mask (N,). The choice: roots with a
-    negative range are out; then the one nearest the prior, or without a
-    prior the one nearest the anchors' centre (then it is ambiguous).
+    (N, 4) and other (N, 4) as (x, y, z, b), the ambiguous mask (N,), the
+    physical masks of both roots (N, 2) and the complex-roots mask (N,).
+
+    The choice: a root with a negative range (rho_i - b < 0) is out; of the
+    rest, the one nearest the prior or, without a prior, the one nearest the
+    anchors' local horizontal (a formation flies level). Where both are in
+    and their distances to that reference differ by less than
+    ``ambiguity_m``, the choice is flagged ambiguous.
     """
     num = anchors.shape[0]
     a_t = np.ascontiguousarray(np.moveaxis(anchors, 0, -1))  # (4, 3, N)
@@ -226,16 +241,22 @@ def fix4(
     other = np.empty((4, num))
     physical = np.empty((2, num), dtype=bool)
     complex_roots = np.empty(num, dtype=bool)
+    ambiguous = np.empty(num, dtype=bool)
     for lo in range(0, num, CHUNK):
         hi = min(lo + CHUNK, num)
-        c, o, _, ph, cr = _chunk(
-            a_t[..., lo:hi], r_t[:, lo:hi], None if p_t is None else p_t[:, lo:hi], negative_range_m
+        c, o, amb, ph, cr = _chunk(
+            a_t[..., lo:hi],
+            r_t[:, lo:hi],
+            None if p_t is None else p_t[:, lo:hi],
+            negative_range_m,
+            ambiguity_m,
         )
         chosen[:, lo:hi] = c
         other[:, lo:hi] = o
+        ambiguous[lo:hi] = amb
         physical[:, lo:hi] = ph
         complex_roots[lo:hi] = cr
-    return chosen.T, other.T, physical.T, complex_roots
+    return chosen.T, other.T, ambiguous, physical.T, complex_roots
 
 
 def closed_form4(anchors: F64, rho: F64) -> tuple[F64, NDArray[np.bool_], NDArray[np.bool_]]:

@@ -39,14 +39,18 @@ METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
 COINCIDENT_M = 1e-3
 #: A root whose ranges minus bias go below this is not a physical solution.
 NEGATIVE_RANGE_M = -1e-6
+#: Two physical roots whose distances to the deciding reference (the prior,
+#: or the anchors' local horizontal) differ by less than this are ambiguous.
+AMBIGUITY_M = 1.0
 
 
 class FixStatus(enum.IntFlag):
     """Per-epoch flags of a fix; 0 is a clean fix."""
 
     OK = 0
-    #: Both roots are physical and nothing available tells them apart
-    #: (n = 4 and no prior): the fix may be the mirror solution.
+    #: Both roots are physical and the deciding reference (the prior, or
+    #: for n = 4 without one the anchors' local horizontal) does not tell them
+    #: apart by AMBIGUITY_M: the fix may be the other root.
     AMBIGUOUS = 1
     #: The quadratic had a negative discriminant (noisy data): the double
     #: root, the closest real answer, was taken.
@@ -124,7 +128,18 @@ class Fix:
         h = line_of_sight_matrix(self.position, self.anchors)
         w = 1.0 / self.sigma_m**2
         info = np.einsum("...ki,...k,...kj->...ij", h, w, h)
-        return np.asarray(np.linalg.inv(info))
+        return _safe_inv(info)
+
+
+def _safe_inv(m: F64) -> F64:
+    """Inverse of a stack of square matrices; singular ones give inf, not an error."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        det = np.linalg.det(m)
+    bad = ~np.isfinite(det) | (np.abs(det) < 1e-300)
+    eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
+    inv = np.asarray(np.linalg.inv(np.where(bad[..., None, None], eye, m)))
+    inv[bad] = np.inf
+    return inv
 
 
 def _distances(p: F64, a: F64) -> F64:
@@ -164,7 +179,7 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
     a = np.asarray(anchors, dtype=float)
     p = np.asarray(position, dtype=float)
     h = line_of_sight_matrix(p, a)
-    q = np.linalg.inv(np.einsum("...ki,...kj->...ij", h, h))
+    q = _safe_inv(np.einsum("...ki,...kj->...ij", h, h))
     rot = _enu_rotation(p)
     q_enu = np.einsum("...ij,...jk,...lk->...il", rot, q[..., :3, :3], rot)
     e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
@@ -315,15 +330,16 @@ def solve_fix(
         chosen, other, status = _choose(y, finite, a[..., :4, :], r[..., :4], None, "paper")
     elif a.shape[-2] == 4:
         batch = a.shape[:-2]
-        chosen, other, physical, complex_roots = fix4(
+        chosen, other, ambiguous, physical, complex_roots = fix4(
             a.reshape(-1, 4, 3),
             r.reshape(-1, 4),
             None if p_prior is None else p_prior.reshape(-1, 3),
             NEGATIVE_RANGE_M,
+            AMBIGUITY_M,
         )
         chosen, other = chosen.reshape(*batch, 4), other.reshape(*batch, 4)
         physical, complex_roots = physical.reshape(*batch, 2), complex_roots.reshape(batch)
-        status = np.where(physical.all(axis=-1) & (p_prior is None), int(FixStatus.AMBIGUOUS), 0)
+        status = np.where(ambiguous.reshape(batch), int(FixStatus.AMBIGUOUS), 0)
         status |= np.where(physical.any(axis=-1), 0, int(FixStatus.DEGENERATE))
     else:
         y, finite, complex_roots = closed_form_roots(a, r)

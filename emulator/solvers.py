@@ -158,6 +158,20 @@ def paper_roots(
     f = -2.0 * (d[..., :3] - d[..., 3:4])
     c0, c1, c2 = mat[..., :, 0], mat[..., :, 1], mat[..., :, 2]
     det = _det3(c0, c1, c2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _paper_quadratic(a, d, shift, det, (c0, c1, c2), e, f)
+
+
+def _paper_quadratic(
+    a: F64,
+    d: F64,
+    shift: F64,
+    det: F64,
+    cols: tuple[F64, F64, F64],
+    e: F64,
+    f: F64,
+) -> tuple[F64, NDArray[np.bool_], NDArray[np.bool_]]:
+    c0, c1, c2 = cols
     # Cramer's rule for the constant part p0 and the slope q of p = p0 + q b
     p0 = np.stack([_det3(e, c1, c2), _det3(c0, e, c2), _det3(c0, c1, e)], axis=-1) / det[..., None]
     q = np.stack([_det3(f, c1, c2), _det3(c0, f, c2), _det3(c0, c1, f)], axis=-1) / det[..., None]
@@ -183,21 +197,31 @@ def line_of_sight_matrix(position: F64, anchors: F64) -> F64:
     return np.concatenate([diff / dist, np.ones_like(dist)], axis=-1)
 
 
+def _cost(a: F64, rho: F64, y: F64, weights: F64) -> F64:
+    pred = np.linalg.norm(y[..., None, :3] - a, axis=-1) + y[..., 3:4]
+    return np.asarray(np.sum(weights * (rho - pred) ** 2, axis=-1))
+
+
 def gauss_newton(
     anchors: F64,
     rho: F64,
     y0: F64,
     weights: F64,
     *,
-    max_iter: int = 20,
+    max_iter: int = 30,
     tol_m: float = 1e-7,
 ) -> tuple[F64, NDArray[np.bool_], NDArray[np.int64]]:
-    """Iterative weighted least squares (Gauss-Newton) from ``y0 (..., 4)``.
+    """Iterative weighted least squares from ``y0 (..., 4)``, Levenberg-Marquardt damped.
 
     Minimises ``sum_i w_i (rho_i - |p - a_i| - b)^2``; ``weights (..., n)``
-    are 1/sigma_i^2. Epochs stop individually when the step is below
-    ``tol_m``. Returns y (..., 4), the converged mask and the iteration count.
-    Coordinates are centred on the anchors' mean for the iteration.
+    are 1/sigma_i^2. Each epoch takes Gauss-Newton steps on
+    (H^T W H + lambda diag(H^T W H)) dy = H^T W r, accepts a step only if the
+    cost does not grow, and adapts lambda (Marquardt 1963): near-singular
+    geometry (a formation at one height) otherwise makes plain Gauss-Newton
+    diverge from a root where the Jacobian is singular. Epochs stop
+    individually when the accepted step is below ``tol_m``. Returns y (..., 4),
+    the converged mask and the iteration count. Coordinates are centred on
+    the anchors' mean for the iteration.
     """
     centre = anchors.mean(axis=-2, keepdims=True)
     a = anchors - centre
@@ -205,6 +229,9 @@ def gauss_newton(
     y[..., :3] -= centre[..., 0, :]
     converged = np.zeros(y.shape[:-1], dtype=bool)
     iters = np.zeros(y.shape[:-1], dtype=np.int64)
+    lam = np.full(y.shape[:-1], 1e-9)
+    cost = _cost(a, rho, y, weights)
+    eye = np.eye(4)
     for _ in range(max_iter):
         active = ~converged
         if not np.any(active):
@@ -215,14 +242,22 @@ def gauss_newton(
         hw = h * weights[..., None]
         normal = np.einsum("...ki,...kj->...ij", hw, h)
         grad = np.einsum("...ki,...k->...i", hw, res)
-        with np.errstate(invalid="ignore"):
+        diag = np.einsum("...ii->...i", normal)
+        damped = normal + lam[..., None, None] * (diag[..., None, :] * eye)
+        with np.errstate(invalid="ignore", over="ignore"):
             try:
-                step = np.linalg.solve(normal, grad[..., None])[..., 0]
+                step = np.linalg.solve(damped, grad[..., None])[..., 0]
             except np.linalg.LinAlgError:
-                step = np.einsum("...ij,...j->...i", np.linalg.pinv(normal), grad)
+                step = np.einsum("...ij,...j->...i", np.linalg.pinv(damped), grad)
         step = np.where(active[..., None] & np.isfinite(step), step, 0.0)
-        y = y + step
+        trial = y + step
+        new_cost = _cost(a, rho, trial, weights)
+        accept = active & (new_cost <= cost)
+        y = np.where(accept[..., None], trial, y)
+        cost = np.where(accept, new_cost, cost)
+        lam = np.where(accept, np.maximum(lam * 0.1, 1e-12), np.minimum(lam * 10.0, 1e12))
         iters = iters + active
-        converged = converged | (np.max(np.abs(step), axis=-1) < tol_m)
+        small = np.max(np.abs(step), axis=-1) < tol_m
+        converged = converged | (active & small) | (active & (cost == 0.0))
     y[..., :3] += centre[..., 0, :]
     return y, converged, iters

@@ -1,0 +1,199 @@
+"""The paper's error study (section 2.4 and 3, eq. (34)-(43), Figures 9-19).
+
+Members report their positions with a navigation error k * N(0, 1) per
+coordinate (eq. (34)-(41)); the leader measures the true distances to them
+(plus a common clock bias); the fix is solved from the reported positions.
+The range error each member's report implies is eq. (43):
+``Delta d_i = D_i - d_i``, with D_i the true distance and d_i (eq. (42)) the
+distance from the leader to the reported position.
+
+Two error models:
+
+- ``fixed`` (the paper's): one draw per coordinate per member, held over the
+  whole flight. That is why the paper's distance errors scale with k
+  (0.11-0.31 m at k = 0.5, 0.67-1.88 m at k = 3).
+- ``white``: a new draw every epoch.
+
+A draw is one realisation of the flight; results depend on the seed only.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.fix import Method, solve_fix
+from emulator.trajectory import FlightTruth
+
+__all__ = ["ErrorModel", "SweepRow", "SweepTrace", "run_sweep", "simulate"]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+ErrorModel = Literal["fixed", "white"]
+
+#: The leader's clock bias in the study, m (any constant: the fix estimates it).
+STUDY_BIAS_M = 1000.0
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One row of the sweep's JSON: one k and one method."""
+
+    k: float
+    method: str
+    model: str
+    draws: int
+    epochs: int
+    error_mean_m: float
+    error_var_m2: float
+    error_rms_m: float
+    error_p95_m: float
+    error_median_m: float
+    range_error_min_m: float
+    range_error_max_m: float
+    mean_x_m: float
+    var_x_m2: float
+    ambiguous_fraction: float
+    complex_fraction: float
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class SweepTrace:
+    """The first draw of one k and method over the flight, for the plots."""
+
+    k: float
+    method: str
+    t_s: F64
+    range_error_m: F64  # (T, n) eq. (43)
+    error_enu_m: F64  # (T, 3) east, north, up of fix minus truth
+    error_ecef_m: F64  # (T, 3)
+
+
+def _navigation_error(
+    rng: np.random.Generator, k: float, model: ErrorModel, epochs: int, members: int
+) -> F64:
+    if model == "fixed":
+        return k * np.broadcast_to(rng.standard_normal((1, members, 3)), (epochs, members, 3))
+    return k * rng.standard_normal((epochs, members, 3))
+
+
+def _enu_rows(truth: FlightTruth) -> F64:
+    """East, north, up unit vectors (T, 3, 3) at the leader's true position."""
+    lat = np.radians(truth.geodetic[:, 0, 0])
+    lon = np.radians(truth.geodetic[:, 0, 1])
+    sp, cp, sl, cl = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    z = np.zeros_like(sp)
+    return np.stack(
+        [
+            np.stack([-sl, cl, z], -1),
+            np.stack([-sp * cl, -sp * sl, cp], -1),
+            np.stack([cp * cl, cp * sl, sp], -1),
+        ],
+        axis=-2,
+    )
+
+
+def simulate(
+    truth: FlightTruth,
+    k: float,
+    method: Method,
+    *,
+    model: ErrorModel,
+    rng: np.random.Generator,
+) -> tuple[F64, F64, F64, NDArray[np.int64]]:
+    """One draw of the study: returns the fix error (T, 3) ECEF m, the range
+    errors (T, n) m (eq. (43)), the fix positions (T, 3) and the status (T,)."""
+    leader = truth.position[:, 0]
+    members = truth.position[:, 1:]
+    epochs, n = members.shape[:2]
+    reported = members + _navigation_error(rng, k, model, epochs, n)
+    true_dist = np.linalg.norm(members - leader[:, None], axis=-1)
+    reported_dist = np.linalg.norm(reported - leader[:, None], axis=-1)  # eq. (42)
+    range_error = true_dist - reported_dist  # eq. (43)
+    fix = solve_fix(reported, true_dist + STUDY_BIAS_M, method=method)
+    return fix.position - leader, range_error, fix.position, fix.status
+
+
+def run_sweep(
+    truth: FlightTruth,
+    ks: Sequence[float],
+    methods: Sequence[Method],
+    *,
+    draws: int,
+    model: ErrorModel,
+    seed: int,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[list[SweepRow], list[SweepTrace]]:
+    """Monte Carlo over the flight for every k and method.
+
+    Every method sees the same navigation errors: draw d of value k uses
+    the generator seeded by (seed, index of k, d). ``progress`` is called
+    with the number of draws done after each draw.
+    """
+    if draws < 1:
+        raise ValueError(f"draws must be at least 1, got {draws}")
+    for k in ks:
+        if not (np.isfinite(k) and k >= 0.0):
+            raise ValueError(f"k must be a finite number >= 0, got {k}")
+    rows: list[SweepRow] = []
+    traces: list[SweepTrace] = []
+    enu = _enu_rows(truth)
+    epochs = len(truth.t_s)
+    for ik, k in enumerate(ks):
+        for method in methods:
+            errs, rmin, rmax, status = [], [], [], []
+            for d in range(draws):
+                rng = np.random.default_rng([seed, ik, d])
+                err, range_error, _, st = simulate(truth, k, method, model=model, rng=rng)
+                errs.append(err)
+                status.append(st)
+                absr = np.abs(range_error)
+                rmin.append(float(absr.min()))
+                rmax.append(float(absr.max()))
+                if d == 0:
+                    traces.append(
+                        SweepTrace(
+                            k=k,
+                            method=method,
+                            t_s=truth.t_s,
+                            range_error_m=range_error,
+                            error_enu_m=np.einsum("tij,tj->ti", enu, err),
+                            error_ecef_m=err,
+                        )
+                    )
+                if progress is not None:
+                    progress(1)
+            e = np.concatenate(errs)
+            st_all = np.concatenate(status)
+            norm = np.linalg.norm(e, axis=-1)
+            rows.append(
+                SweepRow(
+                    k=float(k),
+                    method=method,
+                    model=model,
+                    draws=draws,
+                    epochs=epochs,
+                    error_mean_m=float(norm.mean()),
+                    error_var_m2=float(norm.var()),
+                    error_rms_m=float(np.sqrt(np.mean(norm**2))),
+                    error_p95_m=float(np.quantile(norm, 0.95)),
+                    error_median_m=float(np.median(norm)),
+                    range_error_min_m=float(np.mean(rmin)),
+                    range_error_max_m=float(np.mean(rmax)),
+                    mean_x_m=float(e[:, 0].mean()),
+                    var_x_m2=float(e[:, 0].var()),
+                    ambiguous_fraction=float(np.mean((st_all & 1) != 0)),
+                    complex_fraction=float(np.mean((st_all & 2) != 0)),
+                )
+            )
+            log.info("k=%g %s: mean error %.3g m", k, method, rows[-1].error_mean_m)
+    return rows, traces

@@ -1,0 +1,88 @@
+"""Plots of the error study, analogous to the paper's Figures 9-19."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from emulator.sweep import SweepRow, SweepTrace
+
+__all__ = ["plot_against_k", "plot_trace"]
+
+log = logging.getLogger(__name__)
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    log.info("wrote %s", path)
+    return path
+
+
+def plot_trace(traces: Sequence[SweepTrace], names: Sequence[str], out_dir: Path) -> list[Path]:
+    """For one k: range errors (Figures 9, 12, 14) and fix errors (10, 11, 13, 15)."""
+    k = traces[0].k
+    tag = f"{k:g}".replace(".", "p")
+    paths = []
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for i, name in enumerate(names):
+        ax.plot(traces[0].t_s, traces[0].range_error_m[:, i], lw=1, label=name)
+    ax.set_title(f"Distance measurement errors, eq. (43), k = {k:g} (first draw)")
+    ax.set_xlabel("t, s")
+    ax.set_ylabel("Δd, m")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out_dir / f"range_errors_k{tag}.png"))
+
+    fig, axes = plt.subplots(len(traces), 1, figsize=(9, 2.8 * len(traces)), squeeze=False)
+    for ax, tr in zip(axes[:, 0], traces, strict=True):
+        t = tr.t_s
+        for j, lab in enumerate(("east", "north", "up")):
+            ax.plot(t, tr.error_enu_m[:, j], lw=0.8, label=lab)
+        ax.plot(t, np.linalg.norm(tr.error_ecef_m, axis=-1), color="red", lw=1.2, label="|error|")
+        ax.set_title(f"{tr.method}: fix error, k = {k:g} (first draw)")
+        ax.set_ylabel("m")
+        ax.set_yscale("symlog", linthresh=1e-2)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=4)
+    axes[-1, 0].set_xlabel("t, s")
+    paths.append(_save(fig, out_dir / f"position_errors_k{tag}.png"))
+    return paths
+
+
+def plot_against_k(rows: Sequence[SweepRow], out_dir: Path) -> Path:
+    """m_x, sigma_x^2, m_p and sigma_p^2 against k (Figures 16-19)."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    panels = [
+        ("mean_x_m", "m_x, m (Fig. 16)", False),
+        ("var_x_m2", "σ_x², m² (Fig. 17)", True),
+        ("error_mean_m", "m_p, m (Fig. 18)", True),
+        ("error_var_m2", "σ_p², m² (Fig. 19)", True),
+    ]
+    methods = list(dict.fromkeys(r.method for r in rows))
+    for ax, (field, label, log_y) in zip(axes.flat, panels, strict=True):
+        for m in methods:
+            sel = [r for r in rows if r.method == m and r.k > 0]
+            ks = [r.k for r in sel]
+            vals = [getattr(r, field) for r in sel]
+            ax.plot(ks, vals, "o-", label=m)
+        ax.set_xscale("log")
+        if log_y:
+            ax.set_yscale("log")
+        else:
+            ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_xlabel("k")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Fix error against the navigation error constant k")
+    return _save(fig, out_dir / "errors_vs_k.png")

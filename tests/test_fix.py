@@ -1,0 +1,240 @@
+"""The telemetric fix: exactness, invariances, DOP, the Cramér-Rao bound, failure paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from emulator import FixStatus, FormationFlight, dop, solve_fix
+from emulator.closed_form4 import solve4
+
+CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])  # ZP_V, Table 1
+
+
+def random_geometry(
+    rng: np.random.Generator, count: int, n: int, spread: float = 2e4
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Anchors and leaders in a 3-D box around Sliač; keep well-conditioned epochs."""
+    anchors = CENTRE + rng.uniform(-spread, spread, size=(count, n, 3))
+    leader = CENTRE + rng.uniform(-spread, spread, size=(count, 3))
+    bias = rng.uniform(-3e5, 3e5, size=count)
+    g = dop(anchors, leader).gdop
+    keep = g < 30.0
+    return anchors[keep], leader[keep], bias[keep]
+
+
+def pseudoranges(anchors: np.ndarray, leader: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(anchors - leader[..., None, :], axis=-1) + bias[..., None]
+
+
+@pytest.fixture(scope="module")
+def paper_flight(flight: FormationFlight):  # type: ignore[no-untyped-def]
+    truth = flight.states(flight.times(10.0))
+    leader, members = truth.position[:, 0], truth.position[:, 1:]
+    rho = np.linalg.norm(members - leader[:, None], axis=-1) + 1234.5
+    return leader, members, rho
+
+
+@pytest.mark.parametrize("n", [4, 5, 8])
+@pytest.mark.parametrize("method", ["closed_form", "wls"])
+def test_exact_data_random_geometry(n: int, method: str) -> None:
+    rng = np.random.default_rng(n)
+    anchors, leader, bias = random_geometry(rng, 20000, n)
+    assert len(leader) > 5000
+    rho = pseudoranges(anchors, leader, bias)
+    # n = 4 has two exact roots: a prior 1 m off decides; n > 4 needs none
+    prior = leader + rng.normal(0.0, 1.0, leader.shape) if n == 4 else None
+    fix = solve_fix(anchors, rho, prior=prior, method=method)  # type: ignore[arg-type]
+    err = np.linalg.norm(fix.position - leader, axis=-1)
+    assert err.max() <= 1e-6
+    assert np.abs(fix.bias - bias).max() <= 1e-6
+    assert np.all(fix.ok)
+
+
+@pytest.mark.parametrize("method", ["closed_form", "wls"])
+def test_exact_data_paper_formation_whole_flight(paper_flight, method: str) -> None:  # type: ignore[no-untyped-def]
+    leader, members, rho = paper_flight
+    # The formation flies at one height: the anchors are 6 cm out of plane over
+    # 860 m and the two exact roots are mirror images 5.7 cm apart.
+    bare = solve_fix(members, rho, method=method)  # type: ignore[arg-type]
+    assert np.all(bare.ambiguous)
+    assert np.median(bare.root_separation_m) == pytest.approx(0.0573, abs=0.001)
+    assert np.linalg.norm(bare.position - leader, axis=-1).max() <= 1e-6
+    # A prior that knows the height (1 m off horizontally) decides the root.
+    east = np.cross([0.0, 0.0, 1.0], leader)
+    east /= np.linalg.norm(east, axis=-1, keepdims=True)
+    fix = solve_fix(members, rho, prior=leader + east, method=method)  # type: ignore[arg-type]
+    err = np.linalg.norm(fix.position - leader, axis=-1)
+    assert err.max() <= 1e-6
+    assert np.abs(fix.bias - 1234.5).max() <= 1e-6
+
+
+def test_paper_method_figure_is_reported(paper_flight) -> None:  # type: ignore[no-untyped-def]
+    leader, members, rho = paper_flight
+    err = np.linalg.norm(solve_fix(members, rho, method="paper").position - leader, axis=-1)
+    centred = solve_fix(members, rho, method="paper", centre=True).position
+    err_c = np.linalg.norm(centred - leader, axis=-1)
+    # The paper reports 0.044 m mean and 2.9 m^2 variance with exact data. Its
+    # method here: 0.12 m mean, 0.009 m^2 variance; centring barely helps,
+    # because the loss is the near-double root, not the squared coordinates.
+    assert err.mean() == pytest.approx(0.117, abs=0.01)
+    assert err.var() == pytest.approx(0.0093, abs=0.002)
+    assert err_c.mean() == pytest.approx(0.086, abs=0.01)
+
+
+def test_paper_geometry_dop(paper_flight, paper) -> None:  # type: ignore[no-untyped-def]
+    leader, members, _ = paper_flight
+    d = dop(members, leader)
+    # modelled formation, everyone at exactly 1850 m
+    assert np.median(d.vdop) == pytest.approx(73700, rel=0.02)
+    assert np.median(d.edop) == pytest.approx(171, rel=0.02)
+    # Table 1's own points (heights 1849.6-1850.5 m): the DESIGN.md figures
+    t1 = np.array([u.start_ecef_m for u in paper.uavs])
+    d1 = dop(t1[1:], t1[0])
+    assert float(d1.vdop) == pytest.approx(2816, rel=0.01)
+    assert float(d1.edop) == pytest.approx(90.7, rel=0.01)
+    assert float(d1.ndop) == pytest.approx(2.01, rel=0.01)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    shift=st.tuples(*[st.floats(-5e4, 5e4) for _ in range(3)]),
+    offset=st.floats(-1e6, 1e6),
+    seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([4, 6]),
+    method=st.sampled_from(["closed_form", "wls", "paper"]),
+)
+def test_translation_and_common_offset_invariance(
+    shift: tuple[float, float, float], offset: float, seed: int, n: int, method: str
+) -> None:
+    rng = np.random.default_rng(seed)
+    anchors, leader, bias = random_geometry(rng, 40, n)
+    if len(leader) == 0:
+        return
+    rho = pseudoranges(anchors, leader, bias)
+    prior = leader + 0.5
+    base = solve_fix(anchors, rho, prior=prior, method=method)  # type: ignore[arg-type]
+    # The paper's root test (the norm nearest 6372.797 km) depends on where
+    # the Earth's centre is, so its method is not translation invariant.
+    d = np.zeros(3) if method == "paper" else np.asarray(shift)
+    moved = solve_fix(anchors + d, rho + offset, prior=prior + d, method=method)  # type: ignore[arg-type]
+    tol = 1e-6 if method != "paper" else 5e-3  # the paper's uncentred squares lose digits
+    assert np.allclose(moved.position, base.position + d, rtol=0.0, atol=tol)
+    assert np.allclose(moved.bias, base.bias + offset, rtol=0.0, atol=tol)
+
+
+def test_dop_hand_computed() -> None:
+    # On the equator at longitude 0 east = +y, north = +z, up = +x.
+    p = np.array([6378137.0 + 1000.0, 0.0, 0.0])
+    up, east, north = np.eye(3)
+    anchors = np.stack([p + 1e3 * up, p + 1e3 * east, p - 1e3 * east, p + 1e3 * north])
+    # H^T H = [[2,0,0,0],[0,1,0,-1],[0,0,1,-1],[0,-1,-1,4]] in (e, n, u, b); its
+    # inverse has diagonal 1/2, 3/2, 3/2, 1/2
+    d = dop(anchors, p)
+    assert float(d.edop) == pytest.approx(np.sqrt(0.5))
+    assert float(d.ndop) == pytest.approx(np.sqrt(1.5))
+    assert float(d.vdop) == pytest.approx(np.sqrt(1.5))
+    assert float(d.tdop) == pytest.approx(np.sqrt(0.5))
+    assert float(d.hdop) == pytest.approx(np.sqrt(2.0))
+    assert float(d.pdop) == pytest.approx(np.sqrt(3.5))
+    assert float(d.gdop) == pytest.approx(2.0)
+
+
+def test_cramer_rao_matches_monte_carlo() -> None:
+    rng = np.random.default_rng(7)
+    anchors = CENTRE + rng.uniform(-2e4, 2e4, size=(6, 3))
+    leader = CENTRE + np.array([100.0, -300.0, 250.0])
+    sigma = 0.05
+    draws = 20000
+    rho = pseudoranges(anchors, leader, np.array(500.0)) + rng.normal(0, sigma, (draws, 6))
+    fix = solve_fix(np.broadcast_to(anchors, (draws, 6, 3)), rho, method="wls", sigma_m=sigma)
+    y = np.concatenate([fix.position, fix.bias[:, None]], axis=-1)
+    mc = np.cov(y.T)
+    crb = fix.covariance[0]
+    assert np.allclose(np.diag(mc), np.diag(crb), rtol=0.10)
+    # correlations too: the whole matrix within 10% of the CRB's scale
+    scale = np.sqrt(np.outer(np.diag(crb), np.diag(crb)))
+    assert np.max(np.abs(mc - crb) / scale) < 0.10
+
+
+def test_wls_chi_square_has_n_minus_4_degrees_of_freedom() -> None:
+    rng = np.random.default_rng(3)
+    anchors = CENTRE + rng.uniform(-2e4, 2e4, size=(8, 3))
+    leader = CENTRE + 10.0
+    rho = pseudoranges(anchors, leader, np.array(0.0)) + rng.normal(0, 0.1, (5000, 8))
+    fix = solve_fix(np.broadcast_to(anchors, (5000, 8, 3)), rho, method="wls", sigma_m=0.1)
+    assert fix.chi2.mean() == pytest.approx(4.0, rel=0.05)
+
+
+def test_bad_input_errors_name_the_problem() -> None:
+    a = CENTRE + np.random.default_rng(0).uniform(-1e3, 1e3, size=(4, 3))
+    r = np.full(4, 1e3)
+    with pytest.raises(ValueError, match="at least 4 anchors"):
+        solve_fix(a[:3], r[:3])
+    with pytest.raises(ValueError, match=r"pseudoranges must have shape \(4,\)"):
+        solve_fix(a, r[:3])
+    with pytest.raises(ValueError, match=r"anchors must have shape"):
+        solve_fix(a[:, :2], r)
+    bad = a.copy()
+    bad[2, 1] = np.nan
+    with pytest.raises(ValueError, match=r"anchors contain NaN or inf, first at index \(2, 1\)"):
+        solve_fix(bad, r)
+    with pytest.raises(ValueError, match="pseudoranges contain NaN or inf"):
+        solve_fix(a, np.array([1.0, np.inf, 1.0, 1.0]))
+    dup = a.copy()
+    dup[3] = dup[1]
+    with pytest.raises(ValueError, match="anchors 1 and 3 coincide"):
+        solve_fix(dup, r)
+    batch = np.stack([a, dup])
+    with pytest.raises(ValueError, match=r"anchors 1 and 3 coincide in epoch \(1,\)"):
+        solve_fix(batch, np.stack([r, r]))
+    with pytest.raises(ValueError, match="method must be one of paper, closed_form, wls"):
+        solve_fix(a, r, method="magic")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"prior must have shape \(3,\)"):
+        solve_fix(a, r, prior=np.zeros(2))
+    with pytest.raises(ValueError, match="sigma_m must be positive"):
+        solve_fix(a, r, sigma_m=0.0)
+
+
+@pytest.mark.parametrize("n", [4, 6])
+@pytest.mark.parametrize("method", ["closed_form", "wls", "paper"])
+def test_degenerate_epoch_in_batch_is_flagged(n: int, method: str) -> None:
+    rng = np.random.default_rng(11)
+    anchors, leader, bias = random_geometry(rng, 50, n)
+    good_a, good_p = anchors[0], leader[0]
+    good_r = pseudoranges(good_a, good_p, bias[0])
+    line = CENTRE + np.outer(np.arange(1.0, n + 1.0), [300.0, 200.0, 100.0])  # collinear
+    batch_a = np.stack([good_a, line])
+    batch_r = np.stack([good_r, np.linalg.norm(line - CENTRE, axis=-1)])
+    fix = solve_fix(batch_a, batch_r, method=method, prior=np.stack([good_p, CENTRE]))  # type: ignore[arg-type]
+    assert fix.status[1] & FixStatus.DEGENERATE
+    assert not fix.ok[1]
+    assert fix.ok[0]
+    if method == "paper":
+        # its Earth-radius test may take either exact root; it must be one of them
+        ref = solve_fix(good_a[:4], good_r[:4], prior=good_p)
+        roots = np.stack([ref.position, ref.alt_position])
+        assert np.min(np.linalg.norm(roots - fix.position[0], axis=-1)) < 1e-2
+    else:
+        assert np.linalg.norm(fix.position[0] - good_p) < 1e-6
+
+
+def test_solve4_matches_lapack() -> None:
+    rng = np.random.default_rng(5)
+    m = rng.normal(size=(4, 4, 100))
+    v = rng.normal(size=(4, 100))
+    x = np.array(solve4([[m[i, j] for j in range(4)] for i in range(4)], list(v)))
+    ref = np.linalg.solve(np.moveaxis(m, -1, 0), v.T[..., None])[..., 0].T
+    assert np.allclose(x, ref, rtol=1e-10, atol=1e-12)
+
+
+def test_scalar_epoch_shapes() -> None:
+    rng = np.random.default_rng(2)
+    anchors, leader, bias = random_geometry(rng, 10, 4)
+    fix = solve_fix(anchors[0], pseudoranges(anchors[0], leader[0], bias[0]), prior=leader[0])
+    assert fix.position.shape == (3,)
+    assert fix.bias.shape == ()
+    assert fix.covariance.shape == (4, 4)
+    assert np.linalg.norm(fix.position - leader[0]) < 1e-6
