@@ -13,15 +13,15 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
-import platform
-import sys
-import time
-from collections.abc import Callable
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 
-import numpy as np
-from scipy.optimize import least_squares
+import numpy as np  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
 
-from emulator import FormationFlight, dop, load_scenario, solve_fix
+from emulator import FormationFlight, dop, load_scenario, solve_fix  # noqa: E402
 
 CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])
 
@@ -101,9 +101,8 @@ def main() -> int:
         print(f"{name:<44}{rate:>14,.0f}{rate * t_sp:>10,.0f}{batch:>10,}")
     print(f"target >= 1,000,000 closed-form fixes/s: {'met' if rate_cf >= 1e6 else 'NOT met'}")
     ratio = rate_cf * t_sp
-    print(
-        f"target >= 1000x scipy (closed_form n=4): {ratio:,.0f}x, {'met' if ratio >= 1000 else 'NOT met'}"
-    )
+    verdict = "met" if ratio >= 1000 else "NOT met"
+    print(f"target >= 1000x scipy (closed_form n=4): {ratio:,.0f}x, {verdict}")
     return 0
 
 

@@ -98,7 +98,7 @@ def test_cli_sweep_writes_json_and_plots(tmp_path: Path) -> None:
     assert doc["seed"] == 1
     rows = doc["rows"]
     assert len(rows) == 4
-    assert FIELDS <= set(rows[0])
+    assert set(rows[0]) >= FIELDS
     assert [(r["k"], r["method"]) for r in rows] == [
         (0.0, "paper"),
         (0.0, "wls"),
