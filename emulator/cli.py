@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from emulator.config import ConfigError
+from emulator.scenario import Scenario
 
 __all__ = ["main"]
 
@@ -20,14 +21,32 @@ def _add_scenario(p: argparse.ArgumentParser) -> None:
         default=None,
         help="scenario TOML file (default: scenarios/paper.toml, the paper's flight)",
     )
+    p.add_argument(
+        "--straight",
+        choices=("geodesic", "ecef_chord"),
+        default=None,
+        help="override the scenario's straight-leg model (ecef_chord: the paper's eq. (1)-(2))",
+    )
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario file with the command-line overrides applied."""
+    import dataclasses
+
+    from emulator.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if getattr(args, "straight", None) is not None:
+        flight = dataclasses.replace(scenario.flight, straight=args.straight)
+        scenario = dataclasses.replace(scenario, flight=flight)
+    return scenario
 
 
 def _cmd_trajectory(args: argparse.Namespace) -> int:
-    from emulator.scenario import load_scenario
     from emulator.tracks import plot_tracks, write_csv
     from emulator.trajectory import FormationFlight
 
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args)
     flight = FormationFlight(scenario)
     truth = flight.states(flight.times(args.rate))
     rows = write_csv(truth, args.csv)
@@ -69,12 +88,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
     from rich.table import Table
 
-    from emulator.scenario import load_scenario
     from emulator.sweep import run_sweep
     from emulator.sweep_plots import plot_against_k, plot_trace
     from emulator.trajectory import FormationFlight
 
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args)
     flight = FormationFlight(scenario)
     truth = flight.states(flight.times(args.rate))
     seed = scenario.seed if args.seed is None else args.seed
@@ -139,11 +157,28 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     ns = argparse.Namespace(
         scenario=args.scenario,
+        straight=None,
         rate=10.0,
         csv=run_dir / "truth.csv",
         plot=run_dir / "tracks.png",
     )
-    return _cmd_trajectory(ns)
+    code = _cmd_trajectory(ns)
+    if code != 0:
+        return code
+    sweep = argparse.Namespace(
+        scenario=args.scenario,
+        straight=None,
+        k=[0.0, 0.5, 3.0],
+        draws=10,
+        model="fixed",
+        method=["paper", "closed_form", "wls"],
+        seed=None,
+        rate=1.0,
+        json=run_dir / "sweep.json",
+        plots=run_dir / "sweep",
+        argv=["--k", "0,0.5,3", "--draws", "10"],
+    )
+    return _cmd_sweep(sweep)
 
 
 def _parser() -> argparse.ArgumentParser:
