@@ -153,6 +153,50 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run(p: argparse.ArgumentParser, *, process: bool) -> None:
+    """Flags shared by `uav`, `ground` and `up`; each overrides the scenario only when given."""
+    p.add_argument("--scenario", type=Path, default=None, help="scenario TOML (default: paper)")
+    p.add_argument("--speedup", type=float, default=None, help="sim seconds per wall second")
+    p.add_argument("--seed", type=int, default=None, help="default: the scenario's seed")
+    p.add_argument("--k", type=float, default=None, help="members' navigation error k (m)")
+    p.add_argument("--model", choices=("fixed", "white"), default=None)
+    p.add_argument("--duration", type=float, default=None, help="sim seconds (default: all)")
+    p.add_argument("--start", type=float, default=None, help="sim time of the first frame, s")
+    p.add_argument("--base-port", type=int, default=None, help="UAV N on B+10N, ground B+100")
+    p.add_argument("--method", choices=("paper", "closed_form", "wls"), default=None)
+    p.add_argument("--no-align", action="store_true", help="do not bring ranges to one epoch")
+    p.add_argument("--gcs", default=None, help="GCS output HOST:PORT (default 127.0.0.1:14550)")
+    p.add_argument("--bind", default=None, help="address to bind (default 127.0.0.1)")
+    p.add_argument("--uav-host", default=None, help="UAV address, may hold {sysid}")
+    p.add_argument("--ground-host", default=None, help="ground address (default 127.0.0.1)")
+    if process:
+        p.add_argument("--epoch", type=float, default=None, help="wall time of sim time --start")
+        p.add_argument("--sync-dir", type=Path, default=None, help="(tsitl up) start handshake")
+
+
+def _cmd_uav(args: argparse.Namespace) -> int:
+    from emulator.launcher import options_from_args, run_uav
+
+    return run_uav(options_from_args(args), args.sysid)
+
+
+def _cmd_ground(args: argparse.Namespace) -> int:
+    from emulator.launcher import options_from_args, run_ground_process
+
+    summary = run_ground_process(options_from_args(args))
+    keys = ("frames", "fixes", "lost_slots", "availability", "error_mean_m", "error_rms_m")
+    print("summary: " + ", ".join(f"{k} {summary[k]}" for k in keys))
+    print(f"digest {summary['digest']}")
+    print(f"-> {args.run_dir}/summary.json, metrics.sqlite, error.png, tracks.png")
+    return 0
+
+
+def _cmd_up(args: argparse.Namespace) -> int:
+    from emulator.launcher import options_from_args, up
+
+    return up(options_from_args(args), verbose=args.verbose)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     run_dir: Path = args.run_dir
     ns = argparse.Namespace(
@@ -209,6 +253,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--plots", type=Path, default=None, help="directory for the PNG plots")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("uav", help="one UAV process (member or leader by its sysid)")
+    _add_run(p, process=True)
+    p.add_argument("--sysid", type=int, required=True)
+    p.set_defaults(func=_cmd_uav)
+
+    p = sub.add_parser("ground", help="the ground monitor process")
+    _add_run(p, process=True)
+    p.add_argument("--run-dir", type=Path, default=Path("runs/latest"))
+    p.add_argument("--no-progress", action="store_true", help="no live table")
+    p.set_defaults(func=_cmd_ground)
+
+    p = sub.add_parser("up", help="start five UAV processes and the ground on loopback")
+    _add_run(p, process=False)
+    p.add_argument("--run-dir", type=Path, default=Path("runs/latest"))
+    p.add_argument("--no-progress", action="store_true", help="no live table")
+    p.set_defaults(func=_cmd_up)
 
     p = sub.add_parser("demo", help="the main job: run the paper's flight end to end")
     _add_scenario(p)

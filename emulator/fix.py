@@ -59,6 +59,8 @@ class FixStatus(enum.IntFlag):
     DEGENERATE = 4
     #: Gauss-Newton did not converge within its iterations.
     NOT_CONVERGED = 8
+    #: The frame had fewer than four usable ranges: no fix (set by the leader).
+    UNAVAILABLE = 16
 
 
 @dataclass(frozen=True)
@@ -111,7 +113,7 @@ class Fix:
     @property
     def ok(self) -> NDArray[np.bool_]:
         """Epochs with a usable fix (ambiguity and clamped roots are warnings)."""
-        bad = FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED
+        bad = FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED | FixStatus.UNAVAILABLE
         return np.asarray((self.status & bad) == 0)
 
     @cached_property
@@ -184,6 +186,12 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
     q_enu = np.einsum("...ij,...jk,...lk->...il", rot, q[..., :3, :3], rot)
     e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
     t = q[..., 3, 3]
+    # a numerically singular geometry can round a variance below zero: NaN there
+    with np.errstate(invalid="ignore"):
+        return _dop(e, n, u, t)
+
+
+def _dop(e: F64, n: F64, u: F64, t: F64) -> Dop:
     return Dop(
         gdop=np.sqrt(e + n + u + t),
         pdop=np.sqrt(e + n + u),

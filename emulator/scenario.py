@@ -22,6 +22,10 @@ from emulator.config import ConfigError, load_toml
 
 __all__ = [
     "DEFAULT_SCENARIO",
+    "ClockConfig",
+    "FixConfig",
+    "NavigationConfig",
+    "TdmaConfig",
     "FlightConfig",
     "Scenario",
     "TurnConfig",
@@ -100,6 +104,61 @@ class FlightConfig:
 
 
 @dataclass(frozen=True)
+class TdmaConfig:
+    """The TDMA frame: slot 0 is the leader's, slots 1..n the members'."""
+
+    frame_ms: float = 100.0
+    slot_ms: float = 20.0
+    guard_ms: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("frame_ms", "slot_ms"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError("", name, f"expected > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.guard_ms < self.slot_ms:
+            raise ConfigError("", "guard_ms", f"expected 0 <= guard_ms < slot_ms, got {self.guard_ms}")
+
+
+@dataclass(frozen=True)
+class ClockConfig:
+    """A clock: local = true + offset_s + drift * true + N(0, noise_s^2)."""
+
+    offset_s: float = 0.0
+    #: fractional frequency offset (1e-6 is 1 ppm; b then moves 300 m/s)
+    drift: float = 0.0
+    noise_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.noise_s >= 0.0:
+            raise ConfigError("", "noise_s", f"expected >= 0, got {self.noise_s}")
+        if not abs(self.drift) < 1e-3:
+            raise ConfigError("", "drift", f"expected |drift| < 1e-3, got {self.drift}")
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """The members' navigation error: k * N(0, 1) per ECEF axis (paper eq. (34)-(41))."""
+
+    k: float = 0.0
+    model: Literal["fixed", "white"] = "fixed"
+
+    def __post_init__(self) -> None:
+        if not self.k >= 0.0:
+            raise ConfigError("", "k", f"expected k >= 0, got {self.k}")
+
+
+@dataclass(frozen=True)
+class FixConfig:
+    """The leader's flight software."""
+
+    method: Literal["paper", "closed_form", "wls"] = "wls"
+    #: bring the frame's ranges to one epoch with the leader's own motion
+    align: bool = True
+    #: correct the ranges for the bias rate estimated from the last fixes
+    bias_rate: Literal["estimate", "off"] = "estimate"
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     flight: FlightConfig
@@ -107,6 +166,10 @@ class Scenario:
     members: tuple[UavConfig, ...]
     turns: tuple[TurnConfig, ...] = field(default=())
     seed: int = 0
+    tdma: TdmaConfig = field(default_factory=TdmaConfig)
+    leader_clock: ClockConfig = field(default_factory=ClockConfig)
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    fix: FixConfig = field(default_factory=FixConfig)
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:
@@ -118,6 +181,14 @@ class Scenario:
         sysids = [self.leader.sysid, *(m.sysid for m in self.members)]
         if len(set(sysids)) != len(sysids):
             raise ConfigError("", "members", f"sysids must be unique, got {sysids}")
+        slots = len(sysids)
+        if slots * self.tdma.slot_ms > self.tdma.frame_ms:
+            raise ConfigError(
+                "",
+                "tdma.slot_ms",
+                f"{slots} slots of {self.tdma.slot_ms} ms do not fit in a "
+                f"{self.tdma.frame_ms} ms frame",
+            )
         lead = self.leader.start_ecef_m
         for i, m in enumerate(self.members):
             d = float(np.linalg.norm(m.start_ecef_m - lead))

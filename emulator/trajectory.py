@@ -262,10 +262,9 @@ class FormationFlight:
         phi, lam, alpha = (np.empty_like(s) for _ in range(3))
         height = np.full_like(s, self.height)
         seg = np.empty(s.shape, dtype=np.int64)
-        for k, piece in enumerate(self._pieces):
+        for k in np.unique(idx):
+            piece = self._pieces[k]
             sel = idx == k
-            if not np.any(sel):
-                continue
             seg[sel] = piece.segment
             if piece.sol is None:  # the ECEF chord
                 assert self._chord is not None
@@ -333,6 +332,58 @@ class FormationFlight:
         lat, lon, alt = _ecef2geodetic(pos)
         geod = np.stack([np.degrees(lat), np.degrees(lon), alt], axis=-1)
         return FlightTruth(t, self.sysids, pos, vel, geod, seg)
+
+    def leader_position(self, t_s: F64) -> F64:
+        """The leader's ECEF position (T, 3) m at times ``t_s`` (no range check).
+
+        The fast path for the radio's light-time solution: only the leader,
+        no geodetic output, no velocities.
+        """
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        s = t * self.speed
+        phi, lam, _alpha, h, seg = self._leader_geodetic(s)
+        pos = _geodetic2ecef(phi, lam, h)
+        if self._chord is not None:
+            chord_sel = seg == 0
+            p0, u = self._chord
+            pos[chord_sel] = p0 + s[chord_sel, None] * u
+        return pos
+
+    def leader_state(self, t_s: F64) -> tuple[F64, F64]:
+        """The leader's ECEF position and exact velocity (T, 3) at ``t_s``, in one pass."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        s = t * self.speed
+        phi, lam, alpha, h, seg = self._leader_geodetic(s)
+        pos = _geodetic2ecef(phi, lam, h)
+        east, north, _ = _enu_basis(phi, lam)
+        vel = self.speed * (np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north)
+        if self._chord is not None:
+            chord_sel = seg == 0
+            p0, u = self._chord
+            pos[chord_sel] = p0 + s[chord_sel, None] * u
+            vel[chord_sel] = self.speed * u
+        return pos, np.asarray(vel)
+
+    def leader_motion(self, t_s: F64) -> tuple[F64, F64, F64]:
+        """The leader's ECEF position, velocity and acceleration (T, 3) at ``t_s``.
+
+        Velocity is exact (speed along the tangent); acceleration is the
+        central difference of velocity over 1 ms (error ~ jerk * 1e-7 m/s^2).
+        """
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+
+        def vel(tt: F64) -> F64:
+            s = tt * self.speed
+            phi, lam, alpha, _, seg = self._leader_geodetic(s)
+            east, north, _ = _enu_basis(phi, lam)
+            tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
+            if self._chord is not None:
+                tangent[seg == 0] = self._chord[1]
+            return np.asarray(self.speed * tangent)
+
+        h = 1e-3
+        acc = (vel(t + h) - vel(t - h)) / (2.0 * h)
+        return self.leader_position(t), vel(t), acc
 
     def times(self, rate_hz: float) -> F64:
         """Sample times from 0 to the end of the flight at ``rate_hz``."""

@@ -1,0 +1,230 @@
+"""The leader: its emulated radio, its inertial sensor and its flight software.
+
+Data flow of one frame (DESIGN.md):
+
+1. :class:`LeaderRadio` takes each member's datagram with its truth sidecar,
+   solves the true arrival time from truth (light time, the leader moving
+   while the signal flies), reads it on the leader's clock, strips the truth
+   and hands the flight software a :class:`RangeMeasurement`.
+2. :class:`FlightSoftware` turns the frame's measurements into pseudo-ranges
+   ``rho_i = c (t_rx_i - t_tx_i)``, brings them to one epoch and solves the
+   fix. It never sees truth: its only other input is its own inertial
+   velocity and acceleration (:class:`InertialSensor`, an emulated sensor).
+
+Epoch alignment (the model): the ranges of one frame are received at
+different instants t_i (20 ms apart; the leader moves 1.7 m per slot). The
+fix epoch t_e is their mean. The leader's inertial navigation gives its own
+displacement D_i = p(t_i) - p(t_e) over those few tens of milliseconds (dead
+reckoning; the emulated sensor is exact by default), so each range is a range
+from p(t_e) to the shifted anchor a_i - D_i. A velocity-and-acceleration
+(second-order) model instead leaves the jerk term, ~1e-6 m in a turn, which
+this geometry turns into centimetres. The bias moves too: b(t_i) = b(t_e) +
+bdot (t_i - t_e), with bdot the slope of a straight-line fit to the last 50
+fixes' biases, so rho_i + bdot (t_e - t_i) is referred to t_e.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.fix import Fix, FixStatus, Method, solve_fix
+from emulator.scenario import ClockConfig
+from emulator.trajectory import FormationFlight
+from protocol.codec import Beacon, Truth
+from protocol.timebase import Instant
+
+__all__ = [
+    "C_MPS",
+    "ClockModel",
+    "FixOutput",
+    "FlightSoftware",
+    "InertialSensor",
+    "LeaderRadio",
+    "RangeMeasurement",
+]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+#: Speed of light in vacuum, m/s.
+C_MPS = 299_792_458.0
+
+
+@dataclass(frozen=True)
+class ClockModel:
+    """local = true + offset + drift * true + noise; noise drawn per reading."""
+
+    config: ClockConfig
+    seed: int = 0
+    _rng: np.random.Generator = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_rng", np.random.default_rng([self.seed, 0xC10C]))
+
+    def offset_s(self, true_s: float) -> float:
+        """local - true at true time ``true_s`` (no noise), s."""
+        return self.config.offset_s + self.config.drift * true_s
+
+    def read(self, true: Instant) -> Instant:
+        """The clock's reading at the true instant ``true``."""
+        noise = self.config.noise_s * float(self._rng.standard_normal()) if self.config.noise_s else 0.0
+        return true.plus(self.offset_s(true.seconds) + noise)
+
+    def true_of(self, local: Instant) -> Instant:
+        """The true instant at which the clock reads ``local`` (noise-free)."""
+        c = self.config
+        approx = (local.seconds - c.offset_s) / (1.0 + c.drift)
+        return local.plus(-(c.offset_s + c.drift * approx))
+
+    def bias_m(self, true_s: float) -> float:
+        return C_MPS * self.offset_s(true_s)
+
+
+@dataclass(frozen=True)
+class RangeMeasurement:
+    """What the flight software gets for one member in one frame (no truth)."""
+
+    sysid: int
+    frame: int
+    t_tx_ps: int
+    t_rx: Instant  # leader's clock
+    position: tuple[float, float, float]  # the member's reported position
+
+
+class LeaderRadio:
+    """The leader's emulated receiver: truth in, measurements out."""
+
+    def __init__(self, flight: FormationFlight, clock: ClockModel) -> None:
+        self.flight = flight
+        self.clock = clock
+
+    def arrival_delays(self, t_tx_s: F64, p_tx: F64, iterations: int = 2) -> F64:
+        """Light time tau (n,) s: |p_leader(t_tx + tau) - p_tx| = c tau, by iteration.
+
+        Each iteration shrinks the error by v/c ~ 3e-7: from the leader's 0.2 mm
+        of motion during the flight time, two reach 1e-17 m.
+        """
+        tau = np.linalg.norm(self.flight.leader_position(t_tx_s) - p_tx, axis=-1) / C_MPS
+        for _ in range(iterations):
+            tau = np.linalg.norm(self.flight.leader_position(t_tx_s + tau) - p_tx, axis=-1) / C_MPS
+        return np.asarray(tau)
+
+    def receive(self, pairs: list[tuple[Beacon, Truth]]) -> list[RangeMeasurement]:
+        """Measurements of one batch of member beacons (each with its truth)."""
+        if not pairs:
+            return []
+        t_true = [Instant(tr.t_ps, tr.t_frac_ps) for _, tr in pairs]
+        t_s = np.array([t.seconds for t in t_true])
+        p_tx = np.array([tr.position for _, tr in pairs])
+        tau = self.arrival_delays(t_s, p_tx)
+        out = []
+        for (beacon, _), t0, dt in zip(pairs, t_true, tau, strict=True):
+            t_rx_local = self.clock.read(t0.plus(float(dt)))
+            out.append(
+                RangeMeasurement(beacon.sysid, beacon.frame, beacon.t_tx_ps, t_rx_local, beacon.position)
+            )
+        return out
+
+
+class InertialSensor:
+    """The leader's own motion: truth plus its error (default none)."""
+
+    def __init__(self, flight: FormationFlight, clock: ClockModel) -> None:
+        self.flight = flight
+        self.clock = clock
+
+    def motion(self, local: Instant) -> tuple[F64, F64]:
+        """Velocity and acceleration (3,) ECEF at the leader's clock reading ``local``."""
+        t = self.clock.true_of(local).seconds
+        _, v, a = self.flight.leader_motion(np.array([t]))
+        return v[0], a[0]
+
+    def displacement(self, epoch: Instant, at: list[Instant]) -> F64:
+        """p(at_i) - p(epoch), (n, 3) ECEF m, for clock readings near ``epoch``."""
+        t_e = self.clock.true_of(epoch)
+        dt = np.array([self.clock.true_of(x).minus(t_e) for x in at])
+        t0 = t_e.seconds
+        p = self.flight.leader_position(np.concatenate([[t0], t0 + dt]))
+        return np.asarray(p[1:] - p[0])
+
+
+@dataclass(frozen=True)
+class FixOutput:
+    """The flight software's result for one frame."""
+
+    frame: int
+    epoch: Instant  # leader's clock
+    fix: Fix | None  # None when fewer than four ranges
+    members_heard: int
+
+    @property
+    def available(self) -> bool:
+        return self.fix is not None and bool(self.fix.ok)
+
+    @property
+    def status(self) -> int:
+        return int(FixStatus.UNAVAILABLE) if self.fix is None else int(self.fix.status)
+
+
+class FlightSoftware:
+    """The leader's telemetric fix, frame by frame (sans-I/O, no truth)."""
+
+    def __init__(
+        self,
+        ins: InertialSensor,
+        *,
+        method: Method = "wls",
+        align: bool = True,
+        bias_rate: bool = True,
+    ) -> None:
+        self.ins = ins
+        self.method = method
+        self.align = align
+        self.bias_rate = bias_rate
+        self._history: list[tuple[Instant, F64, float]] = []  # epoch, position, bias
+
+    HISTORY = 50
+
+    def _bias_rate(self) -> float:
+        """Slope of a straight line through the last fixes' biases, m/s."""
+        if not self.bias_rate or len(self._history) < 2:
+            return 0.0
+        t_ref = self._history[-1][0]
+        t = np.array([h[0].minus(t_ref) for h in self._history])
+        b = np.array([h[2] for h in self._history])
+        tc = t - t.mean()
+        denom = float(tc @ tc)
+        return float(tc @ (b - b.mean()) / denom) if denom > 0 else 0.0
+
+    def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
+        heard = len(ranges)
+        if heard == 0:
+            return FixOutput(frame, Instant(0), None, 0)
+        base = ranges[0].t_rx
+        offsets = np.array([m.t_rx.minus(base) for m in ranges])
+        epoch = base.plus(float(offsets.mean()))
+        if heard < 4:
+            return FixOutput(frame, epoch, None, heard)
+        rho = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in ranges])
+        anchors = np.array([m.position for m in ranges], dtype=float)
+        d = np.array([epoch.minus(m.t_rx) for m in ranges])
+        # one inertial call: the displacement to every reception and to the last fix
+        at = [m.t_rx for m in ranges] + ([self._history[-1][0]] if self._history else [])
+        moved = self.ins.displacement(epoch, at)
+        if self.align:
+            anchors = anchors - moved[:heard]
+            rho = rho + self._bias_rate() * d
+        prior = None
+        if self._history:
+            # the previous fix carried forward by dead reckoning
+            prior = self._history[-1][1] - moved[heard]
+        fix = solve_fix(anchors, rho, prior=prior, method=self.method)
+        if fix.ok:
+            self._history.append((epoch, fix.position.copy(), float(fix.bias)))
+            del self._history[: -self.HISTORY]
+        return FixOutput(frame, epoch, fix, heard)

@@ -1,0 +1,109 @@
+"""The run's summary (summary.json) and plots, from the stored fixes."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pymap3d
+
+from ground.monitor import FixRow
+
+__all__ = ["digest", "plot_run", "summarise", "write_summary"]
+
+log = logging.getLogger(__name__)
+
+
+def digest(rows: list[FixRow]) -> str:
+    """SHA-256 of the per-fix errors in frame order: equal runs, equal digests."""
+    h = hashlib.sha256()
+    for r in sorted(rows, key=lambda r: r.frame):
+        h.update(f"{r.frame}:{r.err_e_m!r}:{r.err_n_m!r}:{r.err_u_m!r}:{r.bias_err_m!r};".encode())
+    return h.hexdigest()
+
+
+def summarise(
+    rows: list[FixRow], *, expected_frames: int, members: int, seed: int, method: str
+) -> dict[str, Any]:
+    seen = len(rows)
+    ok = [r for r in rows if r.available]
+    err = np.array([r.err_m for r in ok])
+    bias = np.array([r.bias_err_m for r in ok])
+    lost = sum(members - min(r.members_heard, members) for r in rows)
+    lost += members * max(0, expected_frames - seen)
+
+    def stat(fn: Any, a: np.ndarray) -> float | None:
+        return float(fn(a)) if a.size else None
+
+    return {
+        "frames": expected_frames,
+        "frames_reported": seen,
+        "fixes": len(ok),
+        "lost_slots": int(lost),
+        "availability": len(ok) / expected_frames if expected_frames else 0.0,
+        "error_mean_m": stat(np.mean, err),
+        "error_var_m2": stat(np.var, err),
+        "error_rms_m": stat(lambda a: np.sqrt(np.mean(a**2)), err),
+        "error_p95_m": stat(lambda a: np.quantile(a, 0.95), err),
+        "error_max_m": stat(np.max, err),
+        "bias_error_rms_m": stat(lambda a: np.sqrt(np.mean(a**2)), bias),
+        "seed": seed,
+        "method": method,
+        "digest": digest(rows),
+    }
+
+
+def write_summary(summary: dict[str, Any], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary, indent=2) + "\n")
+    log.info("wrote %s", path)
+
+
+def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
+    """The error over time (like Figure 10) and the truth and fix tracks."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ok = [r for r in rows if r.available]
+    paths = []
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    if ok:
+        t = np.array([r.t_s for r in ok])
+        for name, lab in (("err_e_m", "east"), ("err_n_m", "north"), ("err_u_m", "up")):
+            ax.plot(t, [getattr(r, name) for r in ok], lw=0.8, label=lab)
+        ax.plot(t, [r.err_m for r in ok], color="red", lw=1.2, label="|error|")
+        ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("t, s")
+    ax.set_ylabel("fix error, m")
+    ax.set_title("Telemetric fix error of the leader (like the paper's Figure 10)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, ncol=4)
+    fig.tight_layout()
+    paths.append(out_dir / "error.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 6))
+    if ok:
+        truth = np.array([(r.true_x_m, r.true_y_m, r.true_z_m) for r in ok])
+        fix = np.array([(r.x_m, r.y_m, r.z_m) for r in ok])
+        lat0, lon0, h0 = pymap3d.ecef2geodetic(*truth[0])
+        for arr, lab, style in ((truth, "truth", "-"), (fix, "fix", ".")):
+            e, n, _ = pymap3d.ecef2enu(arr[:, 0], arr[:, 1], arr[:, 2], lat0, lon0, h0)
+            ax.plot(np.asarray(e) / 1e3, np.asarray(n) / 1e3, style, ms=2, lw=1, label=lab)
+    ax.set_xlabel("east, km")
+    ax.set_ylabel("north, km")
+    ax.set_title("Leader: truth and telemetric fix")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out_dir / "tracks.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths

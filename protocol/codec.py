@@ -1,0 +1,276 @@
+"""Datagram codec: typed events <-> one UDP datagram of MAVLink 2 frames.
+
+One :class:`Link` per sender: it owns the pymavlink MAVLink object (and so
+its sequence numbers). One :class:`Decoder` per receiver: it parses each
+datagram on its own (a malformed datagram cannot poison the next), turns
+frames into events, counts what it drops and the sequence gaps per sender.
+Malformed or foreign datagrams never raise.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from protocol.dialect import load
+
+__all__ = [
+    "Beacon",
+    "Decoder",
+    "Event",
+    "FixReport",
+    "GlobalPosition",
+    "Heartbeat",
+    "Link",
+    "Other",
+    "Truth",
+]
+
+log = logging.getLogger(__name__)
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Beacon:
+    """RANGING_BEACON: a member's send timestamp and reported position."""
+
+    sysid: int
+    frame: int
+    slot: int
+    t_tx_ps: int
+    position: Vec3
+    accuracy_m: float
+
+    def __post_init__(self) -> None:
+        if self.t_tx_ps < 0:
+            raise ValueError(f"t_tx_ps must be >= 0, got {self.t_tx_ps}")
+
+
+@dataclass(frozen=True)
+class Truth:
+    """SIM_TRUTH: the sender's true state (simulation only)."""
+
+    sysid: int
+    frame: int
+    t_ps: int
+    t_frac_ps: float
+    position: Vec3
+    velocity: Vec3
+    bias_m: float
+
+
+@dataclass(frozen=True)
+class FixReport:
+    """TELEMETRIC_FIX: the leader's fix of one frame."""
+
+    sysid: int
+    frame: int
+    t_epoch_ps: int
+    position: Vec3
+    bias_m: float
+    gdop: float
+    hdop: float
+    vdop: float
+    tdop: float
+    residual_m: float
+    status: int
+    members_used: int
+    members_heard: int
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    sysid: int
+
+
+@dataclass(frozen=True)
+class GlobalPosition:
+    """GLOBAL_POSITION_INT, in its natural units."""
+
+    sysid: int
+    time_boot_ms: int
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    velocity_ned: Vec3
+
+
+@dataclass(frozen=True)
+class Other:
+    """Any other MAVLink message, kept as pymavlink's object."""
+
+    sysid: int
+    msg: Any
+
+
+Event = Beacon | Truth | FixReport | Heartbeat | GlobalPosition | Other
+
+_MAV_TYPE_FIXED_WING = 1
+_MAV_AUTOPILOT_GENERIC = 0
+
+
+def _f32(v: float) -> float:
+    return float(v) if abs(v) < 3.0e38 else float("inf")
+
+
+class Link:
+    """Encodes events from one sender (sysid, compid) into datagrams."""
+
+    def __init__(self, sysid: int, compid: int = 1) -> None:
+        self.sysid = sysid
+        self._m = load()
+        self._mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+
+    @property
+    def seq(self) -> int:
+        return int(self._mav.seq)
+
+    def _message(self, ev: Event) -> Any:
+        m = self._m
+        if isinstance(ev, Beacon):
+            return m.MAVLink_ranging_beacon_message(
+                ev.t_tx_ps, *ev.position, ev.frame, _f32(ev.accuracy_m), ev.slot
+            )
+        if isinstance(ev, Truth):
+            return m.MAVLink_sim_truth_message(
+                ev.t_ps, *ev.position, ev.bias_m, ev.t_frac_ps, ev.frame, *ev.velocity
+            )
+        if isinstance(ev, FixReport):
+            return m.MAVLink_telemetric_fix_message(
+                ev.t_epoch_ps,
+                *ev.position,
+                ev.bias_m,
+                ev.frame,
+                _f32(ev.gdop),
+                _f32(ev.hdop),
+                _f32(ev.vdop),
+                _f32(ev.tdop),
+                _f32(ev.residual_m),
+                ev.status,
+                ev.members_used,
+                ev.members_heard,
+            )
+        if isinstance(ev, Heartbeat):
+            return m.MAVLink_heartbeat_message(
+                _MAV_TYPE_FIXED_WING, _MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3
+            )
+        if isinstance(ev, GlobalPosition):
+            vn, ve, vd = ev.velocity_ned
+            return m.MAVLink_global_position_int_message(
+                ev.time_boot_ms & 0xFFFFFFFF,
+                round(ev.lat_deg * 1e7),
+                round(ev.lon_deg * 1e7),
+                round(ev.alt_m * 1000.0),
+                round(ev.alt_m * 1000.0),
+                max(-32768, min(32767, round(vn * 100.0))),
+                max(-32768, min(32767, round(ve * 100.0))),
+                max(-32768, min(32767, round(vd * 100.0))),
+                65535,
+            )
+        return ev.msg
+
+    def encode(self, events: Iterable[Event]) -> bytes:
+        """One datagram holding one MAVLink 2 frame per event."""
+        return b"".join(self._message(ev).pack(self._mav) for ev in events)
+
+
+def _event(msg: Any) -> Event:
+    sysid = int(msg.get_srcSystem())
+    name = msg.get_type()
+    if name == "RANGING_BEACON":
+        return Beacon(sysid, msg.frame, msg.slot, msg.t_tx_ps, (msg.x, msg.y, msg.z), msg.accuracy)
+    if name == "SIM_TRUTH":
+        return Truth(
+            sysid,
+            msg.frame,
+            msg.t_ps,
+            msg.t_frac_ps,
+            (msg.x, msg.y, msg.z),
+            (msg.vx, msg.vy, msg.vz),
+            msg.bias,
+        )
+    if name == "TELEMETRIC_FIX":
+        return FixReport(
+            sysid,
+            msg.frame,
+            msg.t_epoch_ps,
+            (msg.x, msg.y, msg.z),
+            msg.bias,
+            msg.gdop,
+            msg.hdop,
+            msg.vdop,
+            msg.tdop,
+            msg.residual,
+            msg.status,
+            msg.members_used,
+            msg.members_heard,
+        )
+    if name == "HEARTBEAT":
+        return Heartbeat(sysid)
+    if name == "GLOBAL_POSITION_INT":
+        return GlobalPosition(
+            sysid,
+            msg.time_boot_ms,
+            msg.lat / 1e7,
+            msg.lon / 1e7,
+            msg.alt / 1000.0,
+            (msg.vx / 100.0, msg.vy / 100.0, msg.vz / 100.0),
+        )
+    return Other(sysid, msg)
+
+
+@dataclass
+class DecoderStats:
+    datagrams: int = 0
+    frames: int = 0
+    malformed: int = 0
+    seq_gaps: int = 0
+    last_seq: dict[int, int] = field(default_factory=dict)
+
+
+class Decoder:
+    """Parses datagrams into events; counts malformed ones and sequence gaps."""
+
+    def __init__(self) -> None:
+        self._m = load()
+        self.stats = DecoderStats()
+
+    def decode(self, datagram: bytes) -> list[Event]:
+        """Events of one datagram; [] (and a count) for anything malformed."""
+        return [ev for ev, _ in self.decode_raw(datagram)]
+
+    def decode_raw(self, datagram: bytes) -> list[tuple[Event, bytes]]:
+        """Events of one datagram, each with its MAVLink frame's bytes."""
+        self.stats.datagrams += 1
+        # a fresh parser per datagram: a truncated frame cannot eat the next one
+        mav = self._m.MAVLink(None)
+        mav.robust_parsing = True
+        try:
+            msgs = mav.parse_buffer(datagram) or []
+        except (self._m.MAVError, ValueError, TypeError, IndexError, KeyError) as exc:
+            log.debug("malformed datagram (%d bytes): %s", len(datagram), exc)
+            self.stats.malformed += 1
+            return []
+        out: list[tuple[Event, bytes]] = []
+        bad = False
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA" or bytes(msg.get_msgbuf()[:1]) != b"\xfd":
+                bad = True
+                continue
+            self._count_seq(int(msg.get_srcSystem()), int(msg.get_seq()))
+            out.append((_event(msg), bytes(msg.get_msgbuf())))
+        if bad or not out or mav.buf_len() > 0:  # bad frames, nothing, or a cut-off tail
+            self.stats.malformed += 1
+        self.stats.frames += len(out)
+        return out
+
+    def _count_seq(self, sysid: int, seq: int) -> None:
+        last = self.stats.last_seq.get(sysid)
+        if last is not None:
+            gap = (seq - last - 1) % 256
+            if gap < 128:
+                self.stats.seq_gaps += gap
+        self.stats.last_seq[sysid] = seq

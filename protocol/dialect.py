@@ -1,0 +1,106 @@
+"""The telemetric MAVLink dialect, generated with pymavlink's mavgen on first use.
+
+``protocol/telemetric.xml`` includes common.xml. Its Python module is
+generated into a cache directory keyed by a hash of the XML files and the
+pymavlink version, so it is rebuilt whenever either changes and never edited
+by hand. Concurrent processes (five UAVs starting at once) serialise the
+generation with a lock file and publish it with an atomic rename.
+
+The cache is ``$TSITL_CACHE_DIR`` or ``$XDG_CACHE_HOME/telemetric-sitl``
+(default ``~/.cache/telemetric-sitl``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import importlib.util
+import logging
+import os
+import shutil
+import sys
+import tempfile
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+
+import pymavlink
+from pymavlink.generator import mavgen
+
+__all__ = ["DIALECT_XML", "cache_dir", "generate", "load"]
+
+log = logging.getLogger(__name__)
+
+DIALECT_XML = Path(__file__).resolve().parent / "telemetric.xml"
+_INCLUDES = ("common.xml", "standard.xml", "minimal.xml")
+_MODULE = "telemetric_mavlink"
+
+
+def _definitions_dir() -> Path:
+    return Path(pymavlink.__file__).resolve().parent / "dialects" / "v20"
+
+
+def cache_dir() -> Path:
+    env = os.environ.get("TSITL_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "telemetric-sitl"
+
+
+def _key() -> str:
+    h = hashlib.sha256()
+    h.update(DIALECT_XML.read_bytes())
+    for name in _INCLUDES:
+        h.update((_definitions_dir() / name).read_bytes())
+    h.update(getattr(pymavlink, "__version__", "?").encode())
+    h.update(Path(mavgen.__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def generate(out_dir: Path) -> Path:
+    """Run mavgen on the dialect into ``out_dir``; returns the module path."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        work = Path(tmp)
+        shutil.copy(DIALECT_XML, work / "telemetric.xml")
+        for name in _INCLUDES:
+            shutil.copy(_definitions_dir() / name, work / name)
+        target = work / f"{_MODULE}.py"
+        opts = mavgen.Opts(str(target), wire_protocol="2.0", language="Python3", validate=True)
+        # mavgen prints its progress; keep it out of our output
+        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+            ok = mavgen.mavgen(opts, [str(work / "telemetric.xml")])
+        if not ok or not target.exists():
+            raise RuntimeError(f"mavgen failed to generate the dialect from {DIALECT_XML}")
+        final = out_dir / f"{_MODULE}.py"
+        os.replace(target, final)
+    log.info("generated the MAVLink dialect into %s", final)
+    return final
+
+
+def _module_path() -> Path:
+    out = cache_dir() / f"mavlink-{_key()}"
+    path = out / f"{_MODULE}.py"
+    if path.exists():
+        return path
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not path.exists():
+            generate(out)
+    return path
+
+
+@cache
+def load() -> ModuleType:
+    """The generated dialect module (pymavlink's MAVLink class and messages)."""
+    path = _module_path()
+    spec = importlib.util.spec_from_file_location(_MODULE, path)
+    if spec is None or spec.loader is None:  # pragma: no cover - file just checked
+        raise ImportError(f"cannot load the generated dialect at {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[_MODULE] = module
+    spec.loader.exec_module(module)
+    return module
