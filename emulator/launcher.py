@@ -23,6 +23,7 @@ from typing import Any
 from emulator.node import NodeConfig, UavNode, schedule_of
 from emulator.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.shell import Address, serve
+from emulator.sync import release, reset
 from emulator.trajectory import FormationFlight
 from protocol.timebase import Timebase
 
@@ -90,11 +91,14 @@ class RunOptions:
         (self.sync_dir / f"{name}.ready").touch()
         epoch_file = self.sync_dir / "epoch"
         deadline = time.time() + timeout_s
-        while not epoch_file.exists():
+        while True:
+            if epoch_file.exists():
+                epoch = float(epoch_file.read_text())
+                if epoch > time.time() - 5.0:  # not a stale one from an earlier run
+                    return replace(self, epoch=epoch)
             if time.time() > deadline:
                 raise TimeoutError(f"no epoch in {epoch_file} after {timeout_s} s")
             await asyncio.sleep(0.02)
-        return replace(self, epoch=float(epoch_file.read_text()))
 
 
 def addresses(opts: RunOptions, scenario: Scenario) -> dict[str, Address]:
@@ -147,7 +151,9 @@ async def _ground_main(opts: RunOptions) -> dict[str, Any]:
     from ground.service import GroundConfig, run_ground
 
     scenario = opts.scenario()
-    leader = NodeConfig(scenario, scenario.leader.sysid, start_s=opts.start, duration_s=opts.duration)
+    leader = NodeConfig(
+        scenario, scenario.leader.sysid, start_s=opts.start, duration_s=opts.duration
+    )
     flight = FormationFlight(scenario)
     frames = leader.frames(flight)
     tdma = schedule_of(scenario)
@@ -162,6 +168,8 @@ async def _ground_main(opts: RunOptions) -> dict[str, Any]:
         seed=cfg.seed,
         method=cfg.method,
         progress=opts.progress,
+        frame_s=tdma.frame_s,
+        frame_end_offset_s=tdma.frame_end_ps(0) / 1e12,
     )
     from protocol.codec import Decoder
 
@@ -185,7 +193,9 @@ def run_ground_process(opts: RunOptions) -> dict[str, Any]:
 def child_args(opts: RunOptions, epoch: float) -> list[str]:
     """The flags every child gets, so that all share one run."""
     args = ["--scenario", str(opts.scenario_path)]
-    args += ["--epoch", repr(epoch)] if opts.sync_dir is None else ["--sync-dir", str(opts.sync_dir)]
+    args += (
+        ["--epoch", repr(epoch)] if opts.sync_dir is None else ["--sync-dir", str(opts.sync_dir)]
+    )
     args += ["--speedup", repr(opts.speedup), "--base-port", str(opts.base_port)]
     args += ["--start", repr(opts.start)]
     for flag, value in (
@@ -218,10 +228,7 @@ def up(opts: RunOptions, *, verbose: bool = False) -> int:
     logs = run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     sync = run_dir / "sync"
-    if sync.exists():
-        for old in sync.iterdir():
-            old.unlink()
-    sync.mkdir(exist_ok=True)
+    reset(sync)
     common = child_args(replace(opts, sync_dir=sync), 0.0)
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
     procs: dict[str, tuple[subprocess.Popen[bytes], Path]] = {}
@@ -230,7 +237,8 @@ def up(opts: RunOptions, *, verbose: bool = False) -> int:
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
     print(
         f"tsitl up: {scenario.name}, {len(frames)} frames ({sim_s:.1f} s of flight) at "
-        f"speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up), run dir {run_dir}",
+        f"speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up), "
+        f"run dir {run_dir}",
         flush=True,
     )
     try:
@@ -258,24 +266,24 @@ def up(opts: RunOptions, *, verbose: bool = False) -> int:
 
 def _release(procs: dict[str, tuple[subprocess.Popen[bytes], Path]], sync: Path) -> bool:
     """Wait until every child is ready, then give them all one epoch."""
-    started = time.time()
-    while len(list(sync.glob("*.ready"))) < len(procs):
+
+    def failed() -> str | None:
         for name, (p, log_path) in procs.items():
             if p.poll() is not None:
-                print(f"tsitl up: {name} exited with code {p.returncode} while starting:", file=sys.stderr)
-                print(_tail(log_path), file=sys.stderr)
-                _stop(procs)
-                return False
-        if time.time() - started > 120.0:
-            print("tsitl up: the processes did not start within 120 s", file=sys.stderr)
-            _stop(procs)
-            return False
-        time.sleep(0.02)
-    epoch = time.time() + 0.5
-    tmp = sync / "epoch.tmp"
-    tmp.write_text(repr(epoch))
-    tmp.rename(sync / "epoch")
-    print(f"tsitl up: all {len(procs)} processes ready after {time.time() - started:.1f} s", flush=True)
+                return f"{name} exited with code {p.returncode} while starting:\n{_tail(log_path)}"
+        return None
+
+    started = time.time()
+    try:
+        release(sync, len(procs), failed=failed)
+    except (RuntimeError, TimeoutError) as exc:
+        print(f"tsitl up: {exc}", file=sys.stderr)
+        _stop(procs)
+        return False
+    print(
+        f"tsitl up: all {len(procs)} processes ready after {time.time() - started:.1f} s",
+        flush=True,
+    )
     return True
 
 
@@ -291,7 +299,9 @@ def _stop(procs: dict[str, tuple[subprocess.Popen[bytes], Path]]) -> None:
             p.kill()
 
 
-def _wait(procs: dict[str, tuple[subprocess.Popen[bytes], Path]], ground: subprocess.Popen[bytes]) -> int:
+def _wait(
+    procs: dict[str, tuple[subprocess.Popen[bytes], Path]], ground: subprocess.Popen[bytes]
+) -> int:
     while True:
         for name, (p, log_path) in procs.items():
             code = p.poll()

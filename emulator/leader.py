@@ -72,7 +72,9 @@ class ClockModel:
 
     def read(self, true: Instant) -> Instant:
         """The clock's reading at the true instant ``true``."""
-        noise = self.config.noise_s * float(self._rng.standard_normal()) if self.config.noise_s else 0.0
+        noise = (
+            self.config.noise_s * float(self._rng.standard_normal()) if self.config.noise_s else 0.0
+        )
         return true.plus(self.offset_s(true.seconds) + noise)
 
     def true_of(self, local: Instant) -> Instant:
@@ -126,7 +128,9 @@ class LeaderRadio:
         for (beacon, _), t0, dt in zip(pairs, t_true, tau, strict=True):
             t_rx_local = self.clock.read(t0.plus(float(dt)))
             out.append(
-                RangeMeasurement(beacon.sysid, beacon.frame, beacon.t_tx_ps, t_rx_local, beacon.position)
+                RangeMeasurement(
+                    beacon.sysid, beacon.frame, beacon.t_tx_ps, t_rx_local, beacon.position
+                )
             )
         return out
 

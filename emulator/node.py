@@ -134,9 +134,13 @@ class UavNode:
             self.fixes = 0
         else:
             self.clock = ClockModel(ClockConfig(), seed=config.seed)
-            self._nav_fixed = config.k * np.random.default_rng([config.seed, config.sysid]).standard_normal(3)
+            self._nav_fixed = config.k * np.random.default_rng(
+                [config.seed, config.sysid]
+            ).standard_normal(3)
             # the member's truth at every send time of the run, in one vectorised call
-            t_send = np.array([self.tdma.send_time_ps(f, config.sysid) for f in self.frames]) / PS_PER_S
+            t_send = (
+                np.array([self.tdma.send_time_ps(f, config.sysid) for f in self.frames]) / PS_PER_S
+            )
             states = self.flight.states(t_send)
             self._truth_p = states.position[:, self.index]
             self._truth_v = states.velocity[:, self.index]
@@ -208,7 +212,12 @@ class UavNode:
                 lat, lon, alt = pymap3d.ecef2geodetic(p[0], p[1], p[2])
                 v = self._last_velocity
                 gpi = GlobalPosition(
-                    self.config.sysid, boot_ms, float(lat), float(lon), float(alt), _ned(lat, lon, v)
+                    self.config.sysid,
+                    boot_ms,
+                    float(lat),
+                    float(lon),
+                    float(alt),
+                    _ned(lat, lon, v),
                 )
                 events.append(gpi)
             if events:
@@ -220,7 +229,12 @@ class UavNode:
         lat, lon, alt = pymap3d.ecef2geodetic(reported[0], reported[1], reported[2])
         events.append(
             GlobalPosition(
-                self.config.sysid, boot_ms, float(lat), float(lon), float(alt), _ned(lat, lon, v_true)
+                self.config.sysid,
+                boot_ms,
+                float(lat),
+                float(lon),
+                float(alt),
+                _ned(lat, lon, v_true),
             )
         )
         events.append(

@@ -24,10 +24,10 @@ __all__ = [
     "DEFAULT_SCENARIO",
     "ClockConfig",
     "FixConfig",
-    "NavigationConfig",
-    "TdmaConfig",
     "FlightConfig",
+    "NavigationConfig",
     "Scenario",
+    "TdmaConfig",
     "TurnConfig",
     "UavConfig",
     "load_scenario",
@@ -116,7 +116,9 @@ class TdmaConfig:
             if not getattr(self, name) > 0.0:
                 raise ConfigError("", name, f"expected > 0, got {getattr(self, name)}")
         if not 0.0 <= self.guard_ms < self.slot_ms:
-            raise ConfigError("", "guard_ms", f"expected 0 <= guard_ms < slot_ms, got {self.guard_ms}")
+            raise ConfigError(
+                "", "guard_ms", f"expected 0 <= guard_ms < slot_ms, got {self.guard_ms}"
+            )
 
 
 @dataclass(frozen=True)

@@ -274,7 +274,7 @@ class FormationFlight:
                 east, north, _ = _enu_basis(phi[sel], lam[sel])
                 alpha[sel] = np.arctan2(east @ u, north @ u)
             else:
-                y = piece.sol(s[sel])  # type: ignore[operator]
+                y = piece.sol(s[sel])
                 phi[sel], lam[sel], alpha[sel] = y[0], y[1], y[2]
         return phi, lam, alpha, height, seg
 

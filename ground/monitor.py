@@ -18,7 +18,7 @@ import pymap3d
 from emulator.fix import FixStatus
 from protocol.codec import Decoder, FixReport, Other, Truth
 
-__all__ = ["FixRow", "GroundMonitor", "Aggregates"]
+__all__ = ["Aggregates", "FixRow", "GroundMonitor"]
 
 log = logging.getLogger(__name__)
 
@@ -121,7 +121,11 @@ class GroundMonitor:
             self._out.append(("gcs", b"".join(forward)))
 
     def _route_from_gcs(self, ev: object, raw: bytes) -> None:
-        target = getattr(getattr(ev, "msg", None), "target_system", None) if isinstance(ev, Other) else None
+        target = (
+            getattr(getattr(ev, "msg", None), "target_system", None)
+            if isinstance(ev, Other)
+            else None
+        )
         if target is None:
             return
         targets = self.sysids if target == 0 else ((target,) if target in self.sysids else ())

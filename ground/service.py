@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
@@ -36,6 +37,8 @@ class GroundConfig:
     method: str
     grace_s: float = 1.0  # wall seconds to wait after end_s for late fixes
     progress: bool = True
+    frame_s: float = 0.1
+    frame_end_offset_s: float = 0.1  # end of the last slot within a frame
 
 
 class GroundNode:
@@ -48,13 +51,19 @@ class GroundNode:
         self.timebase = timebase
         self.done = False
         self.rows_stored = 0
+        #: wall seconds from the end of a frame's last slot to its fix at the ground
+        self.latency_s: list[float] = []
 
     def receive_datagram(self, data: bytes, now_s: float) -> None:
         self.monitor.receive_datagram(data, now_s)
-        self._store()
+        self._store(now_s)
 
-    def _store(self) -> None:
+    def _store(self, now_s: float) -> None:
         rows = self.monitor.rows()
+        c = self.config
+        for r in rows:
+            end = r.frame * c.frame_s + c.frame_end_offset_s
+            self.latency_s.append((now_s - end) / self.timebase.speedup)
         if rows:
             self.rows_stored += self.store.add(rows)
         if self.rows_stored >= self.config.expected_frames:
@@ -74,7 +83,16 @@ class GroundNode:
 def _table(node: GroundNode, started: float) -> Table:
     a = node.monitor.agg
     t = Table(title="telemetric-sitl ground monitor", show_header=True)
-    for col in ("frames", "of", "availability", "lost slots", "mean m", "RMS m", "last m", "wall s"):
+    for col in (
+        "frames",
+        "of",
+        "availability",
+        "lost slots",
+        "mean m",
+        "RMS m",
+        "last m",
+        "wall s",
+    ):
         t.add_column(col, justify="right")
     t.add_row(
         str(a.frames),
@@ -130,6 +148,10 @@ async def run_ground(
             method=config.method,
         )
         summary["malformed_datagrams"] = node.monitor.decoder.stats.malformed
+        if node.latency_s:
+            lat = np.array(node.latency_s) * 1e3
+            summary["fix_latency_median_ms"] = float(np.median(lat))
+            summary["fix_latency_p99_ms"] = float(np.percentile(lat, 99))
         summary["wall_s"] = time.time() - started
         summary["ground_cpu_s"] = time.process_time()
         write_summary(summary, config.run_dir / "summary.json")

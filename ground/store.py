@@ -6,6 +6,7 @@ import dataclasses
 import sqlite3
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 from ground.monitor import FixRow
 
@@ -39,15 +40,14 @@ class FixStore:
         cur = self.db.execute(f"SELECT {', '.join(_COLUMNS)} FROM fixes ORDER BY frame")
         # SQLite stores NaN as NULL: read it back as NaN
         nan = float("nan")
-        return [
-            FixRow(
-                *(
-                    bool(v) if c == "available" else (nan if v is None else v)
-                    for c, v in zip(_COLUMNS, r, strict=True)
-                )
-            )
-            for r in cur
-        ]
+        out = []
+        for r in cur:
+            values: dict[str, Any] = {
+                c: (bool(v) if c == "available" else (nan if v is None else v))
+                for c, v in zip(_COLUMNS, r, strict=True)
+            }
+            out.append(FixRow(**values))
+        return out
 
     def close(self) -> None:
         self.db.close()

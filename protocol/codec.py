@@ -123,10 +123,11 @@ class Link:
         self.sysid = sysid
         self._m = load()
         self._mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._seq = 0  # ours: pymavlink only advances it in send()
 
     @property
     def seq(self) -> int:
-        return int(self._mav.seq)
+        return self._seq
 
     def _message(self, ev: Event) -> Any:
         m = self._m
@@ -174,7 +175,12 @@ class Link:
 
     def encode(self, events: Iterable[Event]) -> bytes:
         """One datagram holding one MAVLink 2 frame per event."""
-        return b"".join(self._message(ev).pack(self._mav) for ev in events)
+        frames = []
+        for ev in events:
+            self._mav.seq = self._seq
+            frames.append(self._message(ev).pack(self._mav))
+            self._seq = (self._seq + 1) % 256
+        return b"".join(frames)
 
 
 def _event(msg: Any) -> Event:

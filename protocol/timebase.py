@@ -30,14 +30,16 @@ class Instant:
 
     @classmethod
     def from_seconds(cls, t_s: float) -> Instant:
-        whole = math.floor(t_s * PS_PER_S)
-        return cls(int(whole), t_s * PS_PER_S - whole)
+        return cls(0).plus(t_s)
 
     def plus(self, dt_s: float) -> Instant:
         """This instant moved by a small interval ``dt_s`` (seconds)."""
         total = self.frac + dt_s * PS_PER_S
         whole = math.floor(total)
-        return Instant(self.ps + int(whole), total - whole)
+        frac = total - whole
+        if frac >= 1.0:  # a tiny negative total rounds to exactly 1
+            whole, frac = whole + 1, 0.0
+        return Instant(self.ps + int(whole), frac)
 
     def minus(self, other: Instant) -> float:
         """``self - other`` in seconds, exact for nearby instants."""

@@ -1,0 +1,12 @@
+# One image for every role: `tsitl uav --sysid N` or `tsitl ground`.
+FROM python:3.11-slim
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY emulator ./emulator
+COPY ground ./ground
+COPY protocol ./protocol
+COPY scenarios ./scenarios
+RUN pip install --no-cache-dir -e . \
+    && python -c "from protocol.dialect import load; load()"
+ENV TSITL_CACHE_DIR=/root/.cache/telemetric-sitl
+ENTRYPOINT ["tsitl"]

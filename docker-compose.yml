@@ -1,0 +1,48 @@
+# The paper's formation as six containers on one network; peers by service name.
+# `docker compose up` runs the whole flight at --speedup 25 with a shared start:
+# every service waits for the others through the `sync` volume (tsitl --sync-dir).
+# Validated here with `docker-compose config` (tests/test_compose.py).
+x-tsitl: &tsitl
+  build: .
+  image: telemetric-sitl
+  networks: [formation]
+  volumes:
+    - sync:/sync
+    - ./runs:/app/runs
+
+services:
+  uav1:
+    <<: *tsitl
+    command: uav --sysid 1 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    expose: ["14610/udp"]
+  uav2:
+    <<: *tsitl
+    command: uav --sysid 2 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    expose: ["14620/udp"]
+  uav3:
+    <<: *tsitl
+    command: uav --sysid 3 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    expose: ["14630/udp"]
+  uav4:
+    <<: *tsitl
+    command: uav --sysid 4 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    expose: ["14640/udp"]
+  uav5:
+    <<: *tsitl
+    command: uav --sysid 5 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    expose: ["14650/udp"]
+  ground:
+    <<: *tsitl
+    command: ground --run-dir runs/compose --no-progress --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    expose: ["14700/udp"]
+    extra_hosts: ["host.docker.internal:host-gateway"]
+  sync:
+    <<: *tsitl
+    # releases the start once all six are ready (what `tsitl up` does on one host)
+    entrypoint: ["python", "-m", "emulator.sync", "/sync", "6"]
+
+networks:
+  formation: {}
+
+volumes:
+  sync: {}

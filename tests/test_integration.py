@@ -1,0 +1,145 @@
+"""Integration over loopback: real processes, real UDP sockets, real SQLite files."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from emulator.cli import main
+from emulator.scenario import DEFAULT_SCENARIO
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def ideal_scenario(tmp_path: Path) -> Path:
+    """The paper's scenario with an ideal leader clock."""
+    text = DEFAULT_SCENARIO.read_text()
+    text = text.replace("offset_s = 2.5e-6", "offset_s = 0.0").replace(
+        "drift = 1.0e-11", "drift = 0.0"
+    )
+    path = tmp_path / "ideal.toml"
+    path.write_text(text)
+    return path
+
+
+def up(tmp_path: Path, name: str, port: int, *args: str) -> dict:  # type: ignore[type-arg]
+    run_dir = tmp_path / name
+    argv = ["up", "--run-dir", str(run_dir), "--base-port", str(port), "--no-progress"]
+    argv += ["--gcs", f"127.0.0.1:{port + 99}", *args]
+    assert main(argv) == 0
+    return json.loads((run_dir / "summary.json").read_text())  # type: ignore[no-any-return]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:  # type: ignore[type-arg]
+    tmp = tmp_path_factory.mktemp("runs")
+    ideal = str(ideal_scenario(tmp))
+    # 950-990 s: the end of the straight leg, the roll-in and the start of turn 1
+    seg = ["--start", "950", "--duration", "40"]
+    return {
+        "ideal": up(tmp, "ideal", 17600, "--scenario", ideal, *seg, "--speedup", "20"),
+        "ideal_slow": up(tmp, "ideal_slow", 17800, "--scenario", ideal, *seg, "--speedup", "8"),
+        "no_align": up(
+            tmp, "no_align", 18000, "--scenario", ideal, *seg, "--speedup", "20", "--no-align"
+        ),
+        "default": up(tmp, "default", 18200, "--duration", "30", "--speedup", "20"),
+        "dir": {"path": str(tmp)},
+    }
+
+
+def test_short_flight_no_lost_slots(runs: dict) -> None:  # type: ignore[type-arg]
+    s = runs["ideal"]
+    assert s["frames"] == 400
+    assert s["lost_slots"] == 0
+    assert s["availability"] == 1.0
+    for key in ("fixes", "error_var_m2", "error_p95_m", "error_max_m", "seed", "method", "digest"):
+        assert key in s
+
+
+def test_k0_ideal_clock_mean_error_below_a_centimetre_turn_included(runs: dict) -> None:  # type: ignore[type-arg]
+    assert runs["ideal"]["error_mean_m"] <= 0.01
+    # the run's rows are in a real SQLite file, one per frame, the turn included
+    db = sqlite3.connect(Path(runs["dir"]["path"]) / "ideal" / "metrics.sqlite")
+    t_min, t_max, n = db.execute("SELECT MIN(t_s), MAX(t_s), COUNT(*) FROM fixes").fetchone()
+    assert n == 400 and t_min < 958.2 < t_max  # 958.2 s: the end of the straight leg
+    (turn_mean,) = db.execute("SELECT AVG(err_m) FROM fixes WHERE t_s > 958.2").fetchone()
+    assert turn_mean <= 0.01
+
+
+def test_without_alignment_the_error_is_metres(runs: dict) -> None:  # type: ignore[type-arg]
+    assert runs["no_align"]["error_mean_m"] > 1.0
+
+
+def test_default_clock_bias_within_a_centimetre(runs: dict) -> None:  # type: ignore[type-arg]
+    s = runs["default"]
+    assert s["availability"] == 1.0
+    assert s["bias_error_rms_m"] <= 0.01
+
+
+def test_same_seed_same_digest_whatever_the_speedup(runs: dict) -> None:  # type: ignore[type-arg]
+    assert runs["ideal_slow"]["lost_slots"] == 0
+    assert runs["ideal"]["digest"] == runs["ideal_slow"]["digest"]
+    assert runs["ideal"]["digest"] != runs["no_align"]["digest"]
+
+
+def test_plots_and_store_written(runs: dict) -> None:  # type: ignore[type-arg]
+    d = Path(runs["dir"]["path"]) / "default"
+    for name in ("error.png", "tracks.png"):
+        assert (d / name).read_bytes()[:4] == b"\x89PNG"
+    assert (d / "logs" / "uav1.log").exists()
+
+
+def test_mavutil_client_sees_five_vehicles(tmp_path: Path) -> None:
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:14550", source_system=255)
+    seen_hb: set[int] = set()
+    positions: dict[int, tuple[float, float, float]] = {}
+    done = threading.Event()
+    result: list[int] = []
+
+    def run() -> None:
+        result.append(
+            main(
+                [
+                    "up",
+                    "--run-dir",
+                    str(tmp_path / "gcs"),
+                    "--base-port",
+                    "18400",
+                    "--no-progress",
+                    "--duration",
+                    "8",
+                    "--speedup",
+                    "4",
+                ]
+            )
+        )
+        done.set()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    deadline = time.time() + 60.0
+    while time.time() < deadline and not done.is_set() and (len(seen_hb) < 5 or len(positions) < 5):
+        msg = conn.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.5)
+        if msg is None:
+            continue
+        sysid = msg.get_srcSystem()
+        if msg.get_type() == "HEARTBEAT":
+            seen_hb.add(sysid)
+        else:
+            positions[sysid] = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0)
+    thread.join(timeout=90.0)
+    conn.close()
+    assert result == [0]
+    assert seen_hb == {1, 2, 3, 4, 5}
+    assert set(positions) == {1, 2, 3, 4, 5}
+    for lat, lon, alt in positions.values():
+        # near Sliač: the start of the flight, at 1850 m
+        assert 48.5 < lat < 48.7 and 19.55 < lon < 19.75
+        assert alt == pytest.approx(1850.0, abs=1.0)

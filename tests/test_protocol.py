@@ -1,0 +1,130 @@
+"""protocol/: the generated dialect, the datagram codec, the TDMA schedule, time."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from protocol import dialect
+from protocol.codec import Beacon, Decoder, FixReport, GlobalPosition, Heartbeat, Link, Truth
+from protocol.tdma import TdmaSchedule
+from protocol.timebase import Instant, Timebase
+
+
+def test_dialect_regenerates_from_xml(tmp_path: Path) -> None:
+    path = dialect.generate(tmp_path)
+    spec = importlib.util.spec_from_file_location("regenerated", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.MAVLINK_MSG_ID_RANGING_BEACON == 43100
+    assert mod.MAVLINK_MSG_ID_TELEMETRIC_FIX == 43101
+    assert mod.MAVLINK_MSG_ID_SIM_TRUTH == 43102
+    # common.xml is included: the standard messages are there too
+    assert mod.MAVLINK_MSG_ID_GLOBAL_POSITION_INT == 33
+    # and it is the same code the cache holds
+    assert path.read_text() == Path(dialect.load().__file__).read_text()
+
+
+def test_round_trip_every_event() -> None:
+    link, dec = Link(3), Decoder()
+    events = [
+        Heartbeat(3),
+        GlobalPosition(3, 123456, 48.6287506, 19.6192240, 1850.0, (1.25, 86.0, -0.5)),
+        Beacon(3, 9, 2, 957_123_456_789_012, (3979461.123456789, 1418527.5, 4764761.25), 0.5),
+        Truth(3, 9, 957_123_456_789_012, 0.375, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0), 749.48),
+        FixReport(3, 9, 10**15, (1.5, 2.5, 3.5), 749.5, 2.0, 1.5, 70000.0, 120.0, 1e-6, 1, 4, 4),
+    ]
+    got = dec.decode(link.encode(events))
+    assert got[0] == events[0]
+    assert got[2] == events[2]  # picoseconds and doubles exactly
+    assert got[3] == events[3]
+    gpi = got[1]
+    assert isinstance(gpi, GlobalPosition)
+    assert gpi.lat_deg == pytest.approx(48.6287506, abs=1e-7)
+    assert gpi.alt_m == pytest.approx(1850.0, abs=1e-3)
+    assert gpi.velocity_ned == pytest.approx((1.25, 86.0, -0.5), abs=0.01)
+    fix = got[4]
+    assert isinstance(fix, FixReport)
+    assert fix.position == events[4].position and fix.bias_m == 749.5
+    assert fix.vdop == pytest.approx(70000.0)
+    assert dec.stats.malformed == 0
+    assert dec.stats.frames == 5
+
+
+def test_sequence_numbers_per_link_and_gaps() -> None:
+    link, dec = Link(2), Decoder()
+    for _ in range(3):
+        dec.decode(link.encode([Heartbeat(2)]))
+    link.encode([Heartbeat(2)])  # lost on the way
+    link.encode([Heartbeat(2)])
+    dec.decode(link.encode([Heartbeat(2)]))
+    assert dec.stats.seq_gaps == 2
+    assert link.seq == 6
+
+
+@pytest.mark.parametrize(
+    "data",
+    [b"", b"garbage", b"\xfd" * 40, b"\xfe\x09" + bytes(20)],
+    ids=["empty", "text", "magic-only", "mavlink1-ish"],
+)
+def test_malformed_datagrams_are_counted_and_dropped(data: bytes) -> None:
+    dec = Decoder()
+    assert dec.decode(data) == []
+    assert dec.stats.malformed == 1
+
+
+def test_truncated_and_corrupted_frames() -> None:
+    link, dec = Link(2), Decoder()
+    good = link.encode([Heartbeat(2), Beacon(2, 1, 1, 5, (1.0, 2.0, 3.0), 0.0)])
+    assert len(dec.decode(good[:-4])) == 1  # the complete first frame survives
+    corrupt = bytearray(good)
+    corrupt[15] ^= 0xFF  # inside the first frame's payload: bad CRC
+    events = dec.decode(bytes(corrupt))
+    assert all(isinstance(e, Beacon) for e in events)
+    assert dec.stats.malformed == 2
+
+
+@given(st.binary(max_size=300))
+def test_decoder_never_raises(data: bytes) -> None:
+    Decoder().decode(data)
+
+
+def test_tdma_schedule() -> None:
+    tdma = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3, 4, 5))
+    assert tdma.slot_of(1) == 0 and tdma.slot_of(5) == 4
+    assert tdma.send_time_ps(0, 1) == 1_000_000_000
+    assert tdma.send_time_ps(7, 3) == 7 * 10**11 + 2 * 2 * 10**10 + 10**9
+    assert tdma.frame_end_ps(0) == 10**11
+    assert tdma.frames_in(1.0) == 10
+    assert tdma.frames_in(1.05) == 10
+    with pytest.raises(ValueError, match="sysid 9 has no slot"):
+        tdma.slot_of(9)
+    with pytest.raises(ValueError, match="do not fit"):
+        TdmaSchedule.from_ms(50.0, 20.0, 1.0, (1, 2, 3))
+    with pytest.raises(ValueError, match="guard"):
+        TdmaSchedule.from_ms(100.0, 20.0, 20.0, (1, 2))
+
+
+@given(
+    st.integers(0, 2 * 10**15),
+    st.floats(0.0, 0.999999),
+    st.floats(-1e-3, 1e-3, allow_nan=False),
+)
+def test_instant_arithmetic_is_exact_for_small_steps(ps: int, frac: float, dt: float) -> None:
+    a = Instant(ps, frac)
+    b = a.plus(dt)
+    assert 0.0 <= b.frac < 1.0
+    assert b.minus(a) == pytest.approx(dt, rel=1e-15, abs=1e-24)
+
+
+def test_timebase() -> None:
+    tb = Timebase(1000.0, 20.0)
+    assert tb.sim(1001.0) == 20.0
+    assert tb.wall(40.0) == 1002.0
+    with pytest.raises(ValueError, match="speedup must be positive"):
+        Timebase(0.0, 0.0)
