@@ -29,6 +29,7 @@ test: lint typecheck pytest
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_fix.py
+	$(BIN)/python bench/bench_flight.py --speedup 25,30
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -198,6 +198,9 @@ def _cmd_up(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    """The main job: the paper's flight as five UAV processes and the ground, then the k study."""
+    from emulator.launcher import RunOptions, up
+
     run_dir: Path = args.run_dir
     ns = argparse.Namespace(
         scenario=args.scenario,
@@ -207,6 +210,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         plot=run_dir / "tracks.png",
     )
     code = _cmd_trajectory(ns)
+    if code != 0:
+        return code
+    from emulator.scenario import DEFAULT_SCENARIO
+
+    scenario = DEFAULT_SCENARIO if args.scenario is None else args.scenario
+    code = up(RunOptions(scenario_path=scenario, speedup=args.speedup, run_dir=run_dir / "flight"))
     if code != 0:
         return code
     sweep = argparse.Namespace(
@@ -274,6 +283,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the main job: run the paper's flight end to end")
     _add_scenario(p)
     p.add_argument("--run-dir", type=Path, default=Path("runs/demo"))
+    p.add_argument("--speedup", type=float, default=25.0, help="default 25: about a minute")
     p.set_defaults(func=_cmd_demo)
     return parser
 

@@ -137,7 +137,8 @@ async def _uav_main(opts: RunOptions, sysid: int) -> int:
     log.info("uav %d done: sent %d, received %d%s", sysid, stats.sent, stats.received, extra)
     print(
         f"uav {sysid} ({role}): sent {stats.sent}, received {stats.received}, "
-        f"malformed {node.decoder.stats.malformed}{extra}, cpu {time.process_time():.2f} s",
+        f"malformed {node.decoder.stats.malformed}{extra}, timer calls {stats.timer_calls}, "
+        f"cpu {time.process_time():.2f} s",
         file=sys.stderr,
     )
     return 0

@@ -26,6 +26,7 @@ fixes' biases, so rho_i + bdot (t_e - t_i) is referred to t_e.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,7 +34,6 @@ from numpy.typing import NDArray
 
 from emulator.fix import Fix, FixStatus, Method, solve_fix
 from emulator.scenario import ClockConfig
-from emulator.trajectory import FormationFlight
 from protocol.codec import Beacon, Truth
 from protocol.timebase import Instant
 
@@ -98,22 +98,26 @@ class RangeMeasurement:
     position: tuple[float, float, float]  # the member's reported position
 
 
+#: The leader's true ECEF position (T, 3) at true times (T,) s.
+LeaderTruth = Callable[[F64], F64]
+
+
 class LeaderRadio:
     """The leader's emulated receiver: truth in, measurements out."""
 
-    def __init__(self, flight: FormationFlight, clock: ClockModel) -> None:
-        self.flight = flight
+    def __init__(self, leader_position: LeaderTruth, clock: ClockModel) -> None:
+        self.leader_position = leader_position
         self.clock = clock
 
-    def arrival_delays(self, t_tx_s: F64, p_tx: F64, iterations: int = 2) -> F64:
+    def arrival_delays(self, t_tx_s: F64, p_tx: F64, iterations: int = 1) -> F64:
         """Light time tau (n,) s: |p_leader(t_tx + tau) - p_tx| = c tau, by iteration.
 
-        Each iteration shrinks the error by v/c ~ 3e-7: from the leader's 0.2 mm
-        of motion during the flight time, two reach 1e-17 m.
+        Each iteration shrinks the error by v/c ~ 3e-7: from the leader's 0.24 mm
+        of motion while the signal flies, one leaves 7e-11 m.
         """
-        tau = np.linalg.norm(self.flight.leader_position(t_tx_s) - p_tx, axis=-1) / C_MPS
+        tau = np.linalg.norm(self.leader_position(t_tx_s) - p_tx, axis=-1) / C_MPS
         for _ in range(iterations):
-            tau = np.linalg.norm(self.flight.leader_position(t_tx_s + tau) - p_tx, axis=-1) / C_MPS
+            tau = np.linalg.norm(self.leader_position(t_tx_s + tau) - p_tx, axis=-1) / C_MPS
         return np.asarray(tau)
 
     def receive(self, pairs: list[tuple[Beacon, Truth]]) -> list[RangeMeasurement]:
@@ -138,22 +142,16 @@ class LeaderRadio:
 class InertialSensor:
     """The leader's own motion: truth plus its error (default none)."""
 
-    def __init__(self, flight: FormationFlight, clock: ClockModel) -> None:
-        self.flight = flight
+    def __init__(self, leader_position: LeaderTruth, clock: ClockModel) -> None:
+        self.leader_position = leader_position
         self.clock = clock
-
-    def motion(self, local: Instant) -> tuple[F64, F64]:
-        """Velocity and acceleration (3,) ECEF at the leader's clock reading ``local``."""
-        t = self.clock.true_of(local).seconds
-        _, v, a = self.flight.leader_motion(np.array([t]))
-        return v[0], a[0]
 
     def displacement(self, epoch: Instant, at: list[Instant]) -> F64:
         """p(at_i) - p(epoch), (n, 3) ECEF m, for clock readings near ``epoch``."""
         t_e = self.clock.true_of(epoch)
         dt = np.array([self.clock.true_of(x).minus(t_e) for x in at])
         t0 = t_e.seconds
-        p = self.flight.leader_position(np.concatenate([[t0], t0 + dt]))
+        p = self.leader_position(np.concatenate([[t0], t0 + dt]))
         return np.asarray(p[1:] - p[0])
 
 
@@ -216,7 +214,7 @@ class FlightSoftware:
             return FixOutput(frame, epoch, None, heard)
         rho = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in ranges])
         anchors = np.array([m.position for m in ranges], dtype=float)
-        d = np.array([epoch.minus(m.t_rx) for m in ranges])
+        d = np.array([epoch.minus(m.t_rx) for m in ranges])  # t_e - t_i
         # one inertial call: the displacement to every reception and to the last fix
         at = [m.t_rx for m in ranges] + ([self._history[-1][0]] if self._history else [])
         moved = self.ins.displacement(epoch, at)

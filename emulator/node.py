@@ -31,7 +31,7 @@ from emulator.leader import (
     LeaderRadio,
 )
 from emulator.scenario import ClockConfig, Scenario
-from emulator.trajectory import FormationFlight
+from emulator.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import (
     Beacon,
     Decoder,
@@ -121,8 +121,12 @@ class UavNode:
         self.leader_name = f"uav{sc.leader.sysid}"
         if self.is_leader:
             self.clock = ClockModel(sc.leader_clock, seed=config.seed)
-            self.radio = LeaderRadio(self.flight, self.clock)
-            self.ins = InertialSensor(self.flight, self.clock)
+            # its own truth, tabulated once for the run (the radio asks ~10 times a frame)
+            t0 = self.frames.start * self.tdma.frame_s - 1.0
+            t1 = self.frames.stop * self.tdma.frame_s + 1.0
+            self.track = HermiteTrack.leader(self.flight, t0, t1)
+            self.radio = LeaderRadio(self.track.position, self.clock)
+            self.ins = InertialSensor(self.track.position, self.clock)
             self.fsw = FlightSoftware(
                 self.ins, method=config.method, align=config.align, bias_rate=config.bias_rate
             )
@@ -296,7 +300,8 @@ class UavNode:
         self.last_fix = out if out.fix is not None else self.last_fix
         epoch = out.epoch if out.fix is not None else Instant(self.tdma.frame_end_ps(out.frame))
         true_t = self.clock.true_of(epoch)
-        p_true, v_true = self.flight.leader_state(np.array([true_t.seconds]))
+        t = np.array([true_t.seconds])
+        p_true, v_true = self.track.position(t), self.track.velocity(t)
         self._last_velocity = v_true[0]  # the inertial velocity, exact by default
         if out.fix is not None:
             fix = out.fix

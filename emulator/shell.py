@@ -1,15 +1,16 @@
 """The thin asyncio shell: moves datagrams between a UDP socket and a node.
 
-After hypercorn and aioquic: the receive callback only enqueues into a
-bounded queue (and drops on overflow: it is UDP); one loop feeds the node
-datagrams and timer calls with the sim time read from the shared timebase,
-and sends what the node wants sent. Nothing here decides anything.
+After aioquic's adapter: the datagram callback hands each datagram to the
+node with the sim time read from the shared timebase, one timer handle is
+re-armed for the node's next timer after every call, and whatever the node
+wants sent is sent at once. Nothing here decides anything. (A bounded queue
+between the callback and the node, hypercorn's way, cost a task switch per
+datagram, a fifth of the leader's CPU at 250 frames a second.)
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import socket
 import time
@@ -42,21 +43,19 @@ class Node(Protocol):
 class ShellStats:
     received: int = 0
     sent: int = 0
-    dropped_queue: int = 0
     send_errors: int = 0
     unknown_destinations: int = 0
+    timer_calls: int = 0
 
 
-class _Receiver(asyncio.DatagramProtocol):
-    def __init__(self, queue: asyncio.Queue[bytes], stats: ShellStats) -> None:
-        self.queue = queue
-        self.stats = stats
+class _Endpoint(asyncio.DatagramProtocol):
+    """Feeds each datagram to the node as it arrives (aioquic's pattern)."""
+
+    def __init__(self, on_datagram: Callable[[bytes], None]) -> None:
+        self.on_datagram = on_datagram
 
     def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
-        try:
-            self.queue.put_nowait(data)
-        except asyncio.QueueFull:
-            self.stats.dropped_queue += 1
+        self.on_datagram(data)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable from a peer not up yet: it is UDP
@@ -71,20 +70,21 @@ async def serve(
     timebase: Timebase,
     shutdown: asyncio.Event | None = None,
     on_idle: Callable[[], None] | None = None,
-    queue_size: int = 4096,
 ) -> ShellStats:
-    """Run ``node`` on a UDP socket bound to ``bind`` until it is done or shut down."""
+    """Run ``node`` on a UDP socket bound to ``bind`` until it is done or shut down.
+
+    Datagrams go to the node as they arrive, timers are re-armed after every
+    call, and whatever the node wants sent is sent at once.
+    """
     loop = asyncio.get_running_loop()
     stats = ShellStats()
-    queue: asyncio.Queue[bytes] = asyncio.Queue(maxsize=queue_size)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-    sock.bind(bind)
-    transport, _ = await loop.create_datagram_endpoint(lambda: _Receiver(queue, stats), sock=sock)
-    stop = shutdown or asyncio.Event()
+    finished = asyncio.Event()
     resolved: dict[str, Address] = {}
+    timer: list[asyncio.TimerHandle | None] = [None]
+    transport_box: list[asyncio.DatagramTransport] = []
 
     def flush() -> None:
+        transport = transport_box[0]
         for dest, data in node.datagrams_to_send():
             addr = addresses.get(dest)
             if addr is None:
@@ -99,32 +99,52 @@ async def serve(
                 stats.send_errors += 1
                 log.debug("send to %s failed: %s", dest, exc)
 
+    def after_call() -> None:
+        flush()
+        if on_idle is not None:
+            on_idle()
+        if node.done:
+            finished.set()
+            return
+        arm()
+
+    def arm() -> None:
+        if timer[0] is not None:
+            timer[0].cancel()
+        t_next = node.next_timer()
+        if t_next is None:
+            timer[0] = loop.call_later(0.05, on_timer)  # keep on_idle ticking
+            return
+        delay = max(0.0, timebase.wall(t_next) - time.time())
+        timer[0] = loop.call_later(delay, on_timer)
+
+    def on_timer() -> None:
+        timer[0] = None
+        stats.timer_calls += 1
+        node.handle_timer(timebase.sim(time.time()))
+        after_call()
+
+    def on_datagram(data: bytes) -> None:
+        stats.received += 1
+        node.receive_datagram(data, timebase.sim(time.time()))
+        after_call()
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    sock.bind(bind)
+    transport, _ = await loop.create_datagram_endpoint(lambda: _Endpoint(on_datagram), sock=sock)
+    transport_box.append(transport)
+    stop = shutdown or asyncio.Event()
     try:
-        while not node.done and not stop.is_set():
-            t_next = node.next_timer()
-            now = time.time()
-            deadline = timebase.wall(t_next) if t_next is not None else now + 0.05
-            timeout = max(0.0, deadline - now)
-            get = asyncio.ensure_future(queue.get())
-            stopper = asyncio.ensure_future(stop.wait())
-            await asyncio.wait({get, stopper}, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
-            stopper.cancel()
-            if not get.done():
-                get.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await get
-            if get.done() and not get.cancelled():
-                node.receive_datagram(get.result(), timebase.sim(time.time()))
-                stats.received += 1
-                while not queue.empty():
-                    node.receive_datagram(queue.get_nowait(), timebase.sim(time.time()))
-                    stats.received += 1
-            if t_next is not None and time.time() >= deadline:
-                node.handle_timer(timebase.sim(time.time()))
-            flush()
-            if on_idle is not None:
-                on_idle()
+        arm()
+        stopper = asyncio.ensure_future(stop.wait())
+        done_wait = asyncio.ensure_future(finished.wait())
+        await asyncio.wait({stopper, done_wait}, return_when=asyncio.FIRST_COMPLETED)
+        for fut in (stopper, done_wait):
+            fut.cancel()
     finally:
+        if timer[0] is not None:
+            timer[0].cancel()
         flush()
         transport.close()
     return stats

@@ -41,7 +41,7 @@ from scipy.optimize import root
 
 from emulator.scenario import Scenario
 
-__all__ = ["FlightTruth", "FormationFlight", "paper_turn_height_swing"]
+__all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "paper_turn_height_swing"]
 
 log = logging.getLogger(__name__)
 
@@ -364,33 +364,64 @@ class FormationFlight:
             vel[chord_sel] = self.speed * u
         return pos, np.asarray(vel)
 
-    def leader_motion(self, t_s: F64) -> tuple[F64, F64, F64]:
-        """The leader's ECEF position, velocity and acceleration (T, 3) at ``t_s``.
-
-        Velocity is exact (speed along the tangent); acceleration is the
-        central difference of velocity over 1 ms (error ~ jerk * 1e-7 m/s^2).
-        """
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
-
-        def vel(tt: F64) -> F64:
-            s = tt * self.speed
-            phi, lam, alpha, _, seg = self._leader_geodetic(s)
-            east, north, _ = _enu_basis(phi, lam)
-            tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
-            if self._chord is not None:
-                tangent[seg == 0] = self._chord[1]
-            return np.asarray(self.speed * tangent)
-
-        h = 1e-3
-        acc = (vel(t + h) - vel(t - h)) / (2.0 * h)
-        return self.leader_position(t), vel(t), acc
-
     def times(self, rate_hz: float) -> F64:
         """Sample times from 0 to the end of the flight at ``rate_hz``."""
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be positive, got {rate_hz}")
         n = math.floor(self.duration_s * rate_hz + 1e-9) + 1
         return np.arange(n) / rate_hz
+
+
+class HermiteTrack:
+    """One UAV's truth tabulated once and interpolated (cubic Hermite on p and v).
+
+    For a process that asks for its own position thousands of times a second
+    (the leader's radio and inertial sensor). With nodes 10 ms apart the
+    interpolation error is about h^4 |d4p/dt4| / 384, below 1e-9 m on this
+    flight (tests/test_trajectory.py measures it).
+    """
+
+    def __init__(self, t0_s: float, step_s: float, position: F64, velocity: F64) -> None:
+        self.t0 = t0_s
+        self.step = step_s
+        self.p = position
+        self.v = velocity
+
+    @classmethod
+    def leader(
+        cls, flight: FormationFlight, t0_s: float, t1_s: float, step_s: float = 0.01
+    ) -> HermiteTrack:
+        n = math.ceil((t1_s - t0_s) / step_s) + 1
+        t = np.asarray(t0_s + step_s * np.arange(n), dtype=np.float64)
+        p, v = flight.leader_state(t)
+        return cls(t0_s, step_s, p, v)
+
+    def _locate(self, t_s: F64) -> tuple[NDArray[np.int64], F64]:
+        u = (np.atleast_1d(np.asarray(t_s, dtype=float)) - self.t0) / self.step
+        i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
+        return i, u - i
+
+    def position(self, t_s: F64) -> F64:
+        """Position (T, 3) ECEF m at times ``t_s`` inside the table."""
+        i, x = self._locate(t_s)
+        x = x[:, None]
+        x2, x3 = x * x, x * x * x
+        h10, h01, h11 = x3 - 2 * x2 + x, -2 * x3 + 3 * x2, x3 - x2
+        h = self.step
+        p, v = self.p, self.v
+        # h00 + h01 = 1: interpolate the small step from node i, not the ECEF sum
+        step = h01 * (p[i + 1] - p[i]) + h * (h10 * v[i] + h11 * v[i + 1])
+        return np.asarray(p[i] + step)
+
+    def velocity(self, t_s: F64) -> F64:
+        """Velocity (T, 3) ECEF m/s, the derivative of :meth:`position`."""
+        i, x = self._locate(t_s)
+        x = x[:, None]
+        x2 = x * x
+        d00, d10 = 6 * x2 - 6 * x, 3 * x2 - 4 * x + 1
+        d01, d11 = -6 * x2 + 6 * x, 3 * x2 - 2 * x
+        p, v = self.p, self.v
+        return np.asarray((d00 * p[i] + d01 * p[i + 1]) / self.step + d10 * v[i] + d11 * v[i + 1])
 
 
 def paper_turn_height_swing(

@@ -170,3 +170,14 @@ def test_cli_reports_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["trajectory", "--scenario", str(bad), "--csv", str(tmp_path / "o.csv")]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "flight" in err and "missing key" in err
+
+
+def test_hermite_track_matches_the_model(flight: FormationFlight) -> None:
+    from emulator.trajectory import HermiteTrack
+
+    track = HermiteTrack.leader(flight, 0.0, flight.duration_s)
+    t = np.random.default_rng(0).uniform(0.0, flight.duration_s, 50_000)
+    p, v = flight.leader_state(t)
+    # the leader's radio and inertial sensor read this table: nanometres off the model
+    assert np.abs(track.position(t) - p).max() < 1e-8
+    assert np.abs(track.velocity(t) - v).max() < 1e-5
