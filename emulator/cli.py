@@ -305,6 +305,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"tsitl: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a port taken, a host that does not resolve, a full disk
+        print(f"tsitl: error: {exc}", file=sys.stderr)
+        return 1
     return code
 
 

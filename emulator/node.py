@@ -73,6 +73,14 @@ class NodeConfig:
     bias_rate: bool = True
     fix_deadline_s: float = 0.5
 
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.k) and self.k >= 0.0):
+            raise ValueError(f"k must be a finite number >= 0, got {self.k}")
+        if self.model not in ("fixed", "white"):
+            raise ValueError(f"model must be 'fixed' or 'white', got {self.model!r}")
+        if self.duration_s is not None and not self.duration_s > 0.0:
+            raise ValueError(f"duration must be positive, got {self.duration_s} s")
+
     def frames(self, flight: FormationFlight) -> range:
         """The frames this run flies: whole frames inside [start, start + duration]."""
         tdma = schedule_of(self.scenario)

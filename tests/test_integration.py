@@ -143,3 +143,50 @@ def test_mavutil_client_sees_five_vehicles(tmp_path: Path) -> None:
         # near Sliač: the start of the flight, at 1850 m
         assert 48.5 < lat < 48.7 and 19.55 < lon < 19.75
         assert alt == pytest.approx(1850.0, abs=1.0)
+
+
+def test_up_rejects_bad_values_before_starting(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["up", "--run-dir", str(tmp_path / "bad"), "--base-port", "18600", "--k", "-1"]
+    assert main(argv) == 2
+    assert "k must be a finite number >= 0, got -1.0" in capsys.readouterr().err
+
+
+def test_up_reports_a_dead_child(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+
+    # somebody else holds uav3's port: that child cannot bind and exits
+    squatter = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    squatter.bind(("127.0.0.1", 18630))
+    try:
+        argv = ["up", "--run-dir", str(tmp_path / "dead"), "--base-port", "18600"]
+        argv += ["--no-progress", "--gcs", "127.0.0.1:18699", "--duration", "5"]
+        assert main(argv) == 1
+    finally:
+        squatter.close()
+    err = capsys.readouterr().err
+    assert "uav3 exited with code 1" in err
+    assert "Address already in use" in err
+
+
+def test_up_stops_cleanly_on_ctrl_c_and_still_writes_the_summary(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    run_dir = tmp_path / "int"
+    cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
+    cmd += ["--base-port", "18800", "--gcs", "127.0.0.1:18899", "--no-progress", "--speedup", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 60.0
+    while not (run_dir / "sync" / "epoch").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)  # a few seconds of flight
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["frames"] == 11250  # the whole flight was planned
+    assert 0 < summary["frames_reported"] < 11250
+    assert summary["fixes"] > 0
