@@ -184,7 +184,7 @@ def test_up_stops_cleanly_on_ctrl_c_and_still_writes_the_summary(tmp_path: Path)
         time.sleep(0.1)
     time.sleep(2.0)  # a few seconds of flight
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["frames"] == 11250  # the whole flight was planned
