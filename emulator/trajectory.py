@@ -278,18 +278,31 @@ class FormationFlight:
                 phi[sel], lam[sel], alpha[sel] = y[0], y[1], y[2]
         return phi, lam, alpha, height, seg
 
+    def _leader_ecef(self, s: F64) -> tuple[F64, F64, tuple[F64, F64, F64, F64], NDArray[np.int64]]:
+        """Position and unit tangent (T, 3) of the leader at arc lengths s.
+
+        Also returns (phi, lam, alpha, height) and the segment. On the ECEF
+        chord the position and tangent are the chord's own.
+        """
+        phi, lam, alpha, h, seg = self._leader_geodetic(s)
+        pos = _geodetic2ecef(phi, lam, h)
+        east, north, _ = _enu_basis(phi, lam)
+        tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
+        if self._chord is not None:
+            on_chord = seg == 0
+            p0, u = self._chord
+            pos[on_chord] = p0 + s[on_chord, None] * u
+            tangent[on_chord] = u
+        return pos, np.asarray(tangent), (phi, lam, alpha, h), seg
+
     def _positions(self, t: F64) -> tuple[F64, NDArray[np.int64]]:
         """ECEF positions (T, n, 3) m and segment (T,) at times t (no range check)."""
         s = np.asarray(t, dtype=float) * self.speed
-        phi, lam, alpha, h, seg = self._leader_geodetic(s)
+        leader, _, (phi, lam, alpha, h), seg = self._leader_ecef(s)
         east, north, _ = _enu_basis(phi, lam)
+        # the formation's frame is horizontal: heading from the azimuth
         fwd = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
         right = np.cos(alpha)[:, None] * east - np.sin(alpha)[:, None] * north
-        leader = _geodetic2ecef(phi, lam, h)
-        if self._chord is not None:
-            chord_sel = seg == 0
-            p0, u = self._chord
-            leader[chord_sel] = p0 + s[chord_sel, None] * u
         a = self._offsets[:, 0]
         r = self._offsets[:, 1]
         flat = (
@@ -322,47 +335,21 @@ class FormationFlight:
         p_minus, _ = self._positions(t - dt)
         vel = (p_plus - p_minus) / (2.0 * dt)
         # the leader's velocity is known exactly: speed along the path's tangent
-        s = t * self.speed
-        phi, lam, alpha, _, _ = self._leader_geodetic(s)
-        east, north, _ = _enu_basis(phi, lam)
-        tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
-        if self._chord is not None:
-            tangent[seg == 0] = self._chord[1]
+        _, tangent, _, _ = self._leader_ecef(t * self.speed)
         vel[:, 0] = self.speed * tangent
         lat, lon, alt = _ecef2geodetic(pos)
         geod = np.stack([np.degrees(lat), np.degrees(lon), alt], axis=-1)
         return FlightTruth(t, self.sysids, pos, vel, geod, seg)
 
     def leader_position(self, t_s: F64) -> F64:
-        """The leader's ECEF position (T, 3) m at times ``t_s`` (no range check).
-
-        The fast path for the radio's light-time solution: only the leader,
-        no geodetic output, no velocities.
-        """
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        s = t * self.speed
-        phi, lam, _alpha, h, seg = self._leader_geodetic(s)
-        pos = _geodetic2ecef(phi, lam, h)
-        if self._chord is not None:
-            chord_sel = seg == 0
-            p0, u = self._chord
-            pos[chord_sel] = p0 + s[chord_sel, None] * u
-        return pos
+        """The leader's ECEF position (T, 3) m at times ``t_s`` (no range check)."""
+        return self.leader_state(t_s)[0]
 
     def leader_state(self, t_s: F64) -> tuple[F64, F64]:
         """The leader's ECEF position and exact velocity (T, 3) at ``t_s``, in one pass."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        s = t * self.speed
-        phi, lam, alpha, h, seg = self._leader_geodetic(s)
-        pos = _geodetic2ecef(phi, lam, h)
-        east, north, _ = _enu_basis(phi, lam)
-        vel = self.speed * (np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north)
-        if self._chord is not None:
-            chord_sel = seg == 0
-            p0, u = self._chord
-            pos[chord_sel] = p0 + s[chord_sel, None] * u
-            vel[chord_sel] = self.speed * u
-        return pos, np.asarray(vel)
+        pos, tangent, _, _ = self._leader_ecef(t * self.speed)
+        return pos, self.speed * tangent
 
     def times(self, rate_hz: float) -> F64:
         """Sample times from 0 to the end of the flight at ``rate_hz``."""
