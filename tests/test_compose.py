@@ -21,12 +21,12 @@ def _docker_compose() -> str | None:
     exe = shutil.which("docker-compose")
     if exe is None and os.geteuid() == 0 and shutil.which("apt-get"):
         # the test's own tool: install it from the distribution when missing
-        subprocess.run(
+        # (a new machine may need its package lists first)
+        for step in (
+            ["apt-get", "update", "-q"],
             ["apt-get", "install", "-y", "-q", "docker-compose"],
-            capture_output=True,
-            timeout=300,
-            check=False,
-        )
+        ):
+            subprocess.run(step, capture_output=True, timeout=300, check=False)
         exe = shutil.which("docker-compose")
     return exe
 
