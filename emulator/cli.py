@@ -197,6 +197,29 @@ def _cmd_up(args: argparse.Namespace) -> int:
     return up(options_from_args(args), verbose=args.verbose)
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from emulator.launcher import options_from_args
+    from emulator.simnet import simulate
+
+    summary = simulate(options_from_args(args))
+    keys = ("frames", "fixes", "lost_slots", "availability", "error_mean_m", "error_rms_m")
+    print("summary: " + ", ".join(f"{k} {summary[k]}" for k in keys))
+    for w in summary["fault_windows"]:
+        print(
+            f"  fault {w['index']} {w['kind']} {w['start_s']:g}-{w['end_s']:g} s: "
+            f"availability {w['availability']}, error mean {w['error_mean_m']}"
+        )
+    print(f"digest {summary['digest']}")
+    print(f"-> {args.run_dir}/summary.json, metrics.sqlite, error.png, tracks.png")
+    return 0
+
+
+def _cmd_fault(args: argparse.Namespace) -> int:
+    from emulator.faultcli import run_fault
+
+    return run_fault(args)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     """The main job: the paper's flight as five UAV processes and the ground, then the k study."""
     from emulator.launcher import RunOptions, up
@@ -279,6 +302,26 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", type=Path, default=Path("runs/latest"))
     p.add_argument("--no-progress", action="store_true", help="no live table")
     p.set_defaults(func=_cmd_up)
+
+    p = sub.add_parser("simulate", help="the same run as `up`, in one process without sockets")
+    _add_run(p, process=False)
+    p.add_argument("--run-dir", type=Path, default=Path("runs/latest"))
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("fault", help="inject or clear a fault, or set SIM_* parameters, at runtime")
+    p.add_argument("--sysid", type=int, required=True, help="the UAV to address")
+    p.add_argument("--via", choices=("ground", "direct"), default="ground")
+    p.add_argument("--base-port", type=int, default=14600)
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the answer")
+    fsub = p.add_subparsers(dest="action", required=True)
+    q = fsub.add_parser("link", help="MAV_CMD_INJECT_FAILURE on the UAV's MAVLink signal")
+    q.add_argument("type", choices=("ok", "off", "intermittent", "garbage", "delayed"))
+    q = fsub.add_parser("set", help="PARAM_SET a SIM_* parameter")
+    q.add_argument("name")
+    q.add_argument("value", type=float)
+    fsub.add_parser("params", help="PARAM_REQUEST_LIST: list the SIM_* parameters")
+    p.set_defaults(func=_cmd_fault)
 
     p = sub.add_parser("demo", help="the main job: run the paper's flight end to end")
     _add_scenario(p)

@@ -25,6 +25,7 @@ from emulator.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.shell import Address, serve
 from emulator.sync import release, reset
 from emulator.trajectory import FormationFlight
+from ground.service import GroundConfig
 from protocol.timebase import Timebase
 
 __all__ = ["RunOptions", "addresses", "run_ground_process", "run_uav", "up"]
@@ -148,18 +149,12 @@ def run_uav(opts: RunOptions, sysid: int) -> int:
     return asyncio.run(_uav_main(opts, sysid))
 
 
-async def _ground_main(opts: RunOptions) -> dict[str, Any]:
-    from ground.service import GroundConfig, run_ground
-
-    scenario = opts.scenario()
-    leader = NodeConfig(
-        scenario, scenario.leader.sysid, start_s=opts.start, duration_s=opts.duration
-    )
-    flight = FormationFlight(scenario)
-    frames = leader.frames(flight)
-    tdma = schedule_of(scenario)
+def ground_config(opts: RunOptions, scenario: Scenario, flight: FormationFlight) -> GroundConfig:
+    """What the ground needs to know of the run."""
     cfg = opts.node_config(scenario, scenario.leader.sysid)
-    gconf = GroundConfig(
+    frames = cfg.frames(flight)
+    tdma = schedule_of(scenario)
+    return GroundConfig(
         run_dir=opts.run_dir,
         leader_sysid=scenario.leader.sysid,
         sysids=scenario.sysids,
@@ -171,9 +166,16 @@ async def _ground_main(opts: RunOptions) -> dict[str, Any]:
         progress=opts.progress,
         frame_s=tdma.frame_s,
         frame_end_offset_s=tdma.frame_end_ps(0) / 1e12,
+        windows=fault_windows(scenario, flight.duration_s),
     )
+
+
+async def _ground_main(opts: RunOptions) -> dict[str, Any]:
+    from ground.service import run_ground
     from protocol.codec import Decoder
 
+    scenario = opts.scenario()
+    gconf = ground_config(opts, scenario, FormationFlight(scenario))
     Decoder()  # load the dialect before the clock starts
     opts = await opts.synchronise("ground")
     stop = asyncio.Event()
@@ -189,6 +191,20 @@ async def _ground_main(opts: RunOptions) -> dict[str, Any]:
 
 def run_ground_process(opts: RunOptions) -> dict[str, Any]:
     return asyncio.run(_ground_main(opts))
+
+
+def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any], ...]:
+    """The scenario's fault windows, clipped to the flight, for the summary."""
+    return tuple(
+        {
+            "index": i,
+            "kind": f.kind,
+            "start_s": f.start_s,
+            "end_s": min(f.end_s, duration_s),
+            "sysids": list(f.sysids),
+        }
+        for i, f in enumerate(scenario.faults)
+    )
 
 
 def child_args(opts: RunOptions, epoch: float) -> list[str]:

@@ -27,13 +27,15 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.clock import C_MPS, ClockModel
+from emulator.commands import RuntimeLink
 from emulator.fix import Fix, FixStatus, Method, solve_fix
-from emulator.scenario import ClockConfig
+from emulator.link import LinkModel
 from protocol.codec import Beacon, Truth
 from protocol.timebase import Instant
 
@@ -50,41 +52,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
-
-#: Speed of light in vacuum, m/s.
-C_MPS = 299_792_458.0
-
-
-@dataclass(frozen=True)
-class ClockModel:
-    """local = true + offset + drift * true + noise; noise drawn per reading."""
-
-    config: ClockConfig
-    seed: int = 0
-    _rng: np.random.Generator = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "_rng", np.random.default_rng([self.seed, 0xC10C]))
-
-    def offset_s(self, true_s: float) -> float:
-        """local - true at true time ``true_s`` (no noise), s."""
-        return self.config.offset_s + self.config.drift * true_s
-
-    def read(self, true: Instant) -> Instant:
-        """The clock's reading at the true instant ``true``."""
-        noise = (
-            self.config.noise_s * float(self._rng.standard_normal()) if self.config.noise_s else 0.0
-        )
-        return true.plus(self.offset_s(true.seconds) + noise)
-
-    def true_of(self, local: Instant) -> Instant:
-        """The true instant at which the clock reads ``local`` (noise-free)."""
-        c = self.config
-        approx = (local.seconds - c.offset_s) / (1.0 + c.drift)
-        return local.plus(-(c.offset_s + c.drift * approx))
-
-    def bias_m(self, true_s: float) -> float:
-        return C_MPS * self.offset_s(true_s)
 
 
 @dataclass(frozen=True)
@@ -103,11 +70,31 @@ LeaderTruth = Callable[[F64], F64]
 
 
 class LeaderRadio:
-    """The leader's emulated receiver: truth in, measurements out."""
+    """The leader's emulated receiver: truth in, measurements out.
 
-    def __init__(self, leader_position: LeaderTruth, clock: ClockModel) -> None:
+    ``channel`` (the scenario's channel faults) and ``runtime`` (link faults set
+    over MAVLink) decide per beacon whether it is lost and how late it arrives;
+    ``jammers(t)`` gives the true positions of the jammers active at sim time t.
+    """
+
+    def __init__(
+        self,
+        leader_position: LeaderTruth,
+        clock: ClockModel,
+        *,
+        channel: LinkModel | None = None,
+        runtime: RuntimeLink | None = None,
+        jammers: Callable[[float], dict[int, F64]] | None = None,
+        seed: int = 0,
+    ) -> None:
         self.leader_position = leader_position
         self.clock = clock
+        self.channel = channel
+        self.runtime = runtime
+        self.jammers = jammers
+        self.seed = seed
+        self.lost = 0
+        self.last_sinr_db: dict[int, float] = {}
 
     def arrival_delays(self, t_tx_s: F64, p_tx: F64, iterations: int = 1) -> F64:
         """Light time tau (n,) s: |p_leader(t_tx + tau) - p_tx| = c tau, by iteration.

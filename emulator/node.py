@@ -22,14 +22,16 @@ import numpy as np
 import pymap3d
 from numpy.typing import NDArray
 
+from emulator.clock import ClockModel
+from emulator.commands import CommandHandler, RuntimeLink
 from emulator.fix import FixStatus, Method
 from emulator.leader import (
-    ClockModel,
     FixOutput,
     FlightSoftware,
     InertialSensor,
     LeaderRadio,
 )
+from emulator.link import LinkModel
 from emulator.scenario import ClockConfig, Scenario
 from emulator.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import (
@@ -40,6 +42,7 @@ from protocol.codec import (
     GlobalPosition,
     Heartbeat,
     Link,
+    Other,
     Truth,
 )
 from protocol.tdma import TdmaSchedule
@@ -127,13 +130,31 @@ class UavNode:
         self._next_frame = self.frames.start  # next frame to transmit in
         self.done = False
         self.leader_name = f"uav{sc.leader.sysid}"
+        self._commands: CommandHandler | None = None
+        span = (
+            self.frames.start * self.tdma.frame_s - 1.0,
+            self.frames.stop * self.tdma.frame_s + 1.0,
+        )
+        self.runtime = RuntimeLink()
+        self.nav_k = [config.k]
         if self.is_leader:
-            self.clock = ClockModel(sc.leader_clock, seed=config.seed)
+            leader_faults = tuple(
+                f for f in sc.faults if f.kind in ("clock_step", "clock_ppm", "clock_ramp")
+            )
+            self.clock = ClockModel(sc.leader_clock, config.seed, leader_faults, span)
             # its own truth, tabulated once for the run (the radio asks ~10 times a frame)
-            t0 = self.frames.start * self.tdma.frame_s - 1.0
-            t1 = self.frames.stop * self.tdma.frame_s + 1.0
-            self.track = HermiteTrack.leader(self.flight, t0, t1)
-            self.radio = LeaderRadio(self.track.position, self.clock)
+            self.track = HermiteTrack.leader(self.flight, *span)
+            channel = LinkModel(
+                sc.faults, sc.radio, config.seed, tuple(m.sysid for m in sc.members)
+            )
+            self.radio = LeaderRadio(
+                self.track.position,
+                self.clock,
+                channel=channel,
+                runtime=self.runtime,
+                jammers=self._jammers,
+                seed=config.seed,
+            )
             self.ins = InertialSensor(self.track.position, self.clock)
             self.fsw = FlightSoftware(
                 self.ins, method=config.method, align=config.align, bias_rate=config.bias_rate
@@ -145,10 +166,12 @@ class UavNode:
             self.late = 0
             self.fixes = 0
         else:
-            self.clock = ClockModel(ClockConfig(), seed=config.seed)
-            self._nav_fixed = config.k * np.random.default_rng(
-                [config.seed, config.sysid]
-            ).standard_normal(3)
+            own = tuple(
+                f for f in sc.faults if f.kind == "member_clock" and f.touches(config.sysid)
+            )
+            self.clock = ClockModel(ClockConfig(), config.seed, own, span)
+            self._off = [f for f in sc.faults if f.kind == "off" and f.touches(config.sysid)]
+            self._nav_unit = np.random.default_rng([config.seed, config.sysid]).standard_normal(3)
             # the member's truth at every send time of the run, in one vectorised call
             t_send = (
                 np.array([self.tdma.send_time_ps(f, config.sysid) for f in self.frames]) / PS_PER_S
@@ -156,6 +179,13 @@ class UavNode:
             states = self.flight.states(t_send)
             self._truth_p = states.position[:, self.index]
             self._truth_v = states.velocity[:, self.index]
+
+    @property
+    def commands(self) -> CommandHandler:
+        if self._commands is None:
+            nav = None if self.is_leader else self.nav_k
+            self._commands = CommandHandler(self.config.sysid, self.runtime, self.clock, nav)
+        return self._commands
 
     # -- the sans-I/O interface -------------------------------------------------
 
@@ -186,6 +216,15 @@ class UavNode:
 
     def receive_datagram(self, data: bytes, now_s: float) -> None:
         events = self.decoder.decode(data)
+        replies = []
+        for ev in events:
+            if isinstance(ev, Other):
+                replies += self.commands.handle(ev.msg, now_s)
+        if replies:
+            # to whoever sent the command: the ground (from a GCS) or a client
+            self._out.append(
+                ("sender", self.link.encode([Other(self.config.sysid, r) for r in replies]))
+            )
         if self.is_leader:
             for ev in events:
                 self._leader_event(ev)
@@ -205,10 +244,24 @@ class UavNode:
         self.done = not sending and not solving
 
     def _navigation_error(self, frame: int) -> F64:
+        k = self.nav_k[0]
         if self.config.model == "white":
             rng = np.random.default_rng([self.config.seed, self.config.sysid, frame])
-            return self.config.k * rng.standard_normal(3)
-        return np.asarray(self._nav_fixed)
+            return k * rng.standard_normal(3)
+        return np.asarray(k * self._nav_unit)
+
+    def _jammers(self, t_s: float) -> dict[int, F64]:
+        """True positions of the jammers active at sim time ``t_s``."""
+        out: dict[int, F64] = {}
+        for i, f in enumerate(self.config.scenario.faults):
+            if f.kind != "jammer" or not f.active(t_s):
+                continue
+            if f.position_ecef_km is not None:
+                out[i] = np.asarray(f.position_ecef_km) * 1e3
+            else:
+                k = self.config.scenario.sysids.index(int(f.carrier_sysid or 0))
+                out[i] = self.flight.states([min(t_s, self.flight.duration_s)]).position[0, k]
+        return out
 
     def _transmit(self, frame: int) -> None:
         t_ps = self.tdma.send_time_ps(frame, self.config.sysid)
@@ -235,8 +288,21 @@ class UavNode:
             if events:
                 self._out.append(("ground", self.link.encode(events)))
             return
-        p_true = self._truth_p[frame - self.frames.start]
-        v_true = self._truth_v[frame - self.frames.start]
+        if any(f.active(t_s) for f in self._off):
+            return  # silent: the fault "off", as if killed
+        lost, garbage, delay = self.runtime.effect(frame, self.config.sysid, self.config.seed)
+        if lost:
+            return
+        # it sends when its own clock reads the slot time: when is that, truly?
+        if self.clock.ideal:
+            t_true = Instant(t_ps)
+            p_true = self._truth_p[frame - self.frames.start]
+            v_true = self._truth_v[frame - self.frames.start]
+        else:
+            t_true = self.clock.true_of(Instant(t_ps))
+            st = self.flight.states([min(max(t_true.seconds, 0.0), self.flight.duration_s)])
+            p_true, v_true = st.position[0, self.index], st.velocity[0, self.index]
+        t_signal = t_true.plus(delay)  # DELAYED and SIM_JAM_NOISE act on the signal
         reported = p_true + self._navigation_error(frame)
         lat, lon, alt = pymap3d.ecef2geodetic(reported[0], reported[1], reported[2])
         events.append(
@@ -263,14 +329,16 @@ class UavNode:
             Truth(
                 self.config.sysid,
                 frame,
-                t_ps,
-                0.0,
+                t_signal.ps,
+                t_signal.frac,
                 (float(p_true[0]), float(p_true[1]), float(p_true[2])),
                 (float(v_true[0]), float(v_true[1]), float(v_true[2])),
                 0.0,
             )
         )
         data = self.link.encode(events)
+        if garbage:  # FAILURE_TYPE_GARBAGE: every frame's payload corrupted
+            data = bytes(b ^ 0x5A if i % 7 == 3 else b for i, b in enumerate(data))
         self._out.append((self.leader_name, data))
         self._out.append(("ground", data))
 

@@ -23,9 +23,11 @@ from emulator.config import ConfigError, load_toml
 __all__ = [
     "DEFAULT_SCENARIO",
     "ClockConfig",
+    "FaultConfig",
     "FixConfig",
     "FlightConfig",
     "NavigationConfig",
+    "RadioConfig",
     "Scenario",
     "TdmaConfig",
     "TurnConfig",
@@ -121,20 +123,163 @@ class TdmaConfig:
             )
 
 
+#: Allan parameters of a TCXO (Brown & Hwang, Introduction to Random Signals
+#: and Applied Kalman Filtering, table 9.2): white frequency h0, random-walk
+#: frequency h-2.
+TCXO_H0 = 2e-21
+TCXO_H_MINUS2 = 2e-20
+
+
 @dataclass(frozen=True)
 class ClockConfig:
-    """A clock: local = true + offset_s + drift * true + N(0, noise_s^2)."""
+    """A clock: local = true + offset_s + drift * true + oscillator phase + N(0, noise_s^2).
+
+    ``oscillator = "tcxo"`` adds the two-state (phase, frequency) random
+    process with Allan parameters h0 and h_minus2 (TCXO values unless given).
+    """
 
     offset_s: float = 0.0
     #: fractional frequency offset (1e-6 is 1 ppm; b then moves 300 m/s)
     drift: float = 0.0
     noise_s: float = 0.0
+    oscillator: Literal["ideal", "tcxo"] = "ideal"
+    h0: float | None = None
+    h_minus2: float | None = None
 
     def __post_init__(self) -> None:
         if not self.noise_s >= 0.0:
             raise ConfigError("", "noise_s", f"expected >= 0, got {self.noise_s}")
         if not abs(self.drift) < 1e-3:
             raise ConfigError("", "drift", f"expected |drift| < 1e-3, got {self.drift}")
+        for name in ("h0", "h_minus2"):
+            v = getattr(self, name)
+            if v is not None and not v >= 0.0:
+                raise ConfigError("", name, f"expected >= 0, got {v}")
+
+    @property
+    def allan(self) -> tuple[float, float]:
+        """(h0, h-2) in force: zero for an ideal oscillator."""
+        if self.oscillator == "ideal":
+            return (self.h0 or 0.0, self.h_minus2 or 0.0)
+        h0 = TCXO_H0 if self.h0 is None else self.h0
+        hm2 = TCXO_H_MINUS2 if self.h_minus2 is None else self.h_minus2
+        return (h0, hm2)
+
+
+@dataclass(frozen=True)
+class RadioConfig:
+    """The ranging radio's link budget (used where a jammer is active)."""
+
+    frequency_mhz: float = 2400.0
+    tx_power_dbm: float = 40.0
+    bandwidth_mhz: float = 10.0
+    noise_figure_db: float = 5.0
+    #: coherent integration of the ranging preamble (the processing gain B * T)
+    integration_us: float = 100.0
+    bit_rate_kbps: float = 1000.0
+    packet_bits: int = 1200
+    #: timing-noise floor of the receiver (1-sigma), ps: 33 ps is 1 cm
+    timing_floor_ps: float = 33.0
+
+    def __post_init__(self) -> None:
+        for name in ("frequency_mhz", "bandwidth_mhz", "integration_us", "bit_rate_kbps"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError("", name, f"expected > 0, got {getattr(self, name)}")
+        if self.packet_bits < 1:
+            raise ConfigError("", "packet_bits", f"expected >= 1, got {self.packet_bits}")
+        if not self.timing_floor_ps >= 0.0:
+            raise ConfigError("", "timing_floor_ps", f"expected >= 0, got {self.timing_floor_ps}")
+
+
+FaultKind = Literal[
+    "jammer",
+    "loss",
+    "burst_loss",
+    "range_noise",
+    "off",
+    "clock_step",
+    "clock_ppm",
+    "clock_ramp",
+    "member_clock",
+]
+
+_REQUIRED: dict[str, tuple[str, ...]] = {
+    "jammer": ("power_dbm",),
+    "loss": ("probability",),
+    "burst_loss": (),
+    "range_noise": ("sigma_m",),
+    "off": (),
+    "clock_step": ("step_s",),
+    "clock_ppm": ("ppm",),
+    "clock_ramp": ("ppm_per_s",),
+    "member_clock": ("ppm",),
+}
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """One `[[faults]]` entry: a kind, a window of sim time and its parameters.
+
+    ``sysids`` names the members whose links (or clocks) it touches; empty
+    means every member. Clock faults other than ``member_clock`` act on the
+    leader's clock.
+    """
+
+    kind: FaultKind
+    start_s: float = 0.0
+    end_s: float = 1.0e9
+    sysids: tuple[int, ...] = ()
+    # jammer: a fixed position or a carrier UAV, its EIRP and bandwidth
+    position_ecef_km: tuple[float, float, float] | None = None
+    carrier_sysid: int | None = None
+    power_dbm: float | None = None
+    bandwidth_mhz: float = 20.0
+    # loss: independent per beacon
+    probability: float | None = None
+    # burst_loss: Gilbert-Elliott two-state channel, stepped once a frame
+    p_good_bad: float = 0.05
+    p_bad_good: float = 0.3
+    loss_good: float = 0.0
+    loss_bad: float = 0.9
+    # range_noise: added to each range, 1 sigma
+    sigma_m: float | None = None
+    # clocks
+    step_s: float | None = None
+    ppm: float | None = None
+    ppm_per_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.end_s > self.start_s:
+            raise ConfigError(
+                "", "end_s", f"expected end_s > start_s ({self.start_s}), got {self.end_s}"
+            )
+        for name in _REQUIRED[self.kind]:
+            if getattr(self, name) is None:
+                raise ConfigError("", name, f"missing key (a {self.kind} fault needs it)")
+        for name in ("probability", "p_good_bad", "p_bad_good", "loss_good", "loss_bad"):
+            v = getattr(self, name)
+            if v is not None and not 0.0 <= v <= 1.0:
+                raise ConfigError("", name, f"expected a probability in [0, 1], got {v}")
+        if self.sigma_m is not None and not self.sigma_m >= 0.0:
+            raise ConfigError("", "sigma_m", f"expected >= 0, got {self.sigma_m}")
+        if not self.bandwidth_mhz > 0.0:
+            raise ConfigError("", "bandwidth_mhz", f"expected > 0, got {self.bandwidth_mhz}")
+        if self.kind == "jammer" and (self.position_ecef_km is None) == (
+            self.carrier_sysid is None
+        ):
+            raise ConfigError(
+                "",
+                "position_ecef_km",
+                "a jammer needs exactly one of position_ecef_km, carrier_sysid",
+            )
+        if self.kind == "member_clock" and not self.sysids:
+            raise ConfigError("", "sysids", "a member_clock fault names its members")
+
+    def active(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.end_s
+
+    def touches(self, sysid: int) -> bool:
+        return not self.sysids or sysid in self.sysids
 
 
 @dataclass(frozen=True)
@@ -172,6 +317,8 @@ class Scenario:
     leader_clock: ClockConfig = field(default_factory=ClockConfig)
     navigation: NavigationConfig = field(default_factory=NavigationConfig)
     fix: FixConfig = field(default_factory=FixConfig)
+    radio: RadioConfig = field(default_factory=RadioConfig)
+    faults: tuple[FaultConfig, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:
@@ -191,6 +338,12 @@ class Scenario:
                 f"{slots} slots of {self.tdma.slot_ms} ms do not fit in a "
                 f"{self.tdma.frame_ms} ms frame",
             )
+        for i, fault in enumerate(self.faults):
+            for s in (*fault.sysids, *((fault.carrier_sysid,) if fault.carrier_sysid else ())):
+                if s not in sysids:
+                    raise ConfigError(
+                        "", f"faults[{i}].sysids", f"sysid {s} is not in the scenario {sysids}"
+                    )
         lead = self.leader.start_ecef_m
         for i, m in enumerate(self.members):
             d = float(np.linalg.norm(m.start_ecef_m - lead))

@@ -51,11 +51,11 @@ class ShellStats:
 class _Endpoint(asyncio.DatagramProtocol):
     """Feeds each datagram to the node as it arrives (aioquic's pattern)."""
 
-    def __init__(self, on_datagram: Callable[[bytes], None]) -> None:
+    def __init__(self, on_datagram: Callable[[bytes, Address], None]) -> None:
         self.on_datagram = on_datagram
 
     def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
-        self.on_datagram(data)
+        self.on_datagram(data, (str(addr[0]), int(addr[1])))
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable from a peer not up yet: it is UDP
@@ -82,10 +82,16 @@ async def serve(
     resolved: dict[str, Address] = {}
     timer: list[asyncio.TimerHandle | None] = [None]
     transport_box: list[asyncio.DatagramTransport] = []
+    source: list[Address | None] = [None]  # of the datagram being handled: "sender"
 
     def flush() -> None:
         transport = transport_box[0]
         for dest, data in node.datagrams_to_send():
+            if dest == "sender":
+                if source[0] is not None:
+                    transport.sendto(data, source[0])
+                    stats.sent += 1
+                continue
             addr = addresses.get(dest)
             if addr is None:
                 stats.unknown_destinations += 1
@@ -120,14 +126,17 @@ async def serve(
 
     def on_timer() -> None:
         timer[0] = None
+        source[0] = None
         stats.timer_calls += 1
         node.handle_timer(timebase.sim(time.time()))
         after_call()
 
-    def on_datagram(data: bytes) -> None:
+    def on_datagram(data: bytes, addr: Address) -> None:
         stats.received += 1
+        source[0] = addr
         node.receive_datagram(data, timebase.sim(time.time()))
         after_call()
+        source[0] = None
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)

@@ -30,9 +30,33 @@ def digest(rows: list[FixRow]) -> str:
     return h.hexdigest()
 
 
+def _window(rows: list[FixRow], frame_s: float, start_s: float, end_s: float) -> dict[str, Any]:
+    """Availability and error over the frames whose epoch lies in [start, end)."""
+    first, last = int(np.ceil(start_s / frame_s - 1e-9)), int(np.ceil(end_s / frame_s - 1e-9))
+    inside = [r for r in rows if first <= r.frame < last]
+    ok = np.array([r.err_m for r in inside if r.available])
+    bias = np.array([r.bias_err_m for r in inside if r.available])
+    return {
+        "frames": len(inside),
+        "availability": (len(ok) / len(inside)) if inside else None,
+        "error_mean_m": float(ok.mean()) if ok.size else None,
+        "error_rms_m": float(np.sqrt(np.mean(ok**2))) if ok.size else None,
+        "error_p95_m": float(np.quantile(ok, 0.95)) if ok.size else None,
+        "bias_error_rms_m": float(np.sqrt(np.mean(bias**2))) if bias.size else None,
+    }
+
+
 def summarise(
-    rows: list[FixRow], *, expected_frames: int, members: int, seed: int, method: str
+    rows: list[FixRow],
+    *,
+    expected_frames: int,
+    members: int,
+    seed: int,
+    method: str,
+    windows: list[dict[str, Any]] | None = None,
+    frame_s: float = 0.1,
 ) -> dict[str, Any]:
+    """The run's summary; ``windows`` (kind, start_s, end_s) add per-fault-window figures."""
     seen = len(rows)
     ok = [r for r in rows if r.available]
     err = np.array([r.err_m for r in ok])
@@ -58,6 +82,10 @@ def summarise(
         "seed": seed,
         "method": method,
         "digest": digest(rows),
+        "fault_windows": [
+            {**w, **_window(rows, frame_s, float(w["start_s"]), float(w["end_s"]))}
+            for w in (windows or [])
+        ],
     }
 
 

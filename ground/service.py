@@ -20,7 +20,7 @@ from ground.report import plot_run, summarise, write_summary
 from ground.store import FixStore
 from protocol.timebase import Timebase
 
-__all__ = ["GroundConfig", "GroundNode", "run_ground"]
+__all__ = ["GroundConfig", "GroundNode", "finish", "run_ground"]
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +39,8 @@ class GroundConfig:
     progress: bool = True
     frame_s: float = 0.1
     frame_end_offset_s: float = 0.1  # end of the last slot within a frame
+    #: the scenario's fault windows: dicts with index, kind, start_s, end_s
+    windows: tuple[dict[str, Any], ...] = ()
 
 
 class GroundNode:
@@ -138,22 +140,31 @@ async def run_ground(
         if config.progress:
             live.update(_table(node, started))
             live.stop()
-        rows = node.store.all()
-        node.store.close()
-        summary = summarise(
-            rows,
-            expected_frames=config.expected_frames,
-            members=config.members,
-            seed=config.seed,
-            method=config.method,
-        )
-        summary["malformed_datagrams"] = node.monitor.decoder.stats.malformed
-        if node.latency_s:
-            lat = np.array(node.latency_s) * 1e3
-            summary["fix_latency_median_ms"] = float(np.median(lat))
-            summary["fix_latency_p99_ms"] = float(np.percentile(lat, 99))
-        summary["wall_s"] = time.time() - started
-        summary["ground_cpu_s"] = time.process_time()
-        write_summary(summary, config.run_dir / "summary.json")
-        plot_run(rows, config.run_dir)
+        summary = finish(node, started)
+    return summary
+
+
+def finish(node: GroundNode, started: float) -> dict[str, Any]:
+    """Close the store; write summary.json and the plots; return the summary."""
+    config = node.config
+    rows = node.store.all()
+    node.store.close()
+    summary = summarise(
+        rows,
+        expected_frames=config.expected_frames,
+        members=config.members,
+        seed=config.seed,
+        method=config.method,
+        windows=list(config.windows),
+        frame_s=config.frame_s,
+    )
+    summary["malformed_datagrams"] = node.monitor.decoder.stats.malformed
+    if node.latency_s:
+        lat = np.array(node.latency_s) * 1e3
+        summary["fix_latency_median_ms"] = float(np.median(lat))
+        summary["fix_latency_p99_ms"] = float(np.percentile(lat, 99))
+    summary["wall_s"] = time.time() - started
+    summary["ground_cpu_s"] = time.process_time()
+    write_summary(summary, config.run_dir / "summary.json")
+    plot_run(rows, config.run_dir)
     return summary

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
+from emulator import simnet as memnet
 from emulator.node import NodeConfig, UavNode
 from emulator.scenario import ClockConfig
 from ground.service import GroundConfig, GroundNode
 from protocol.codec import Heartbeat, Link
 from protocol.timebase import Timebase
-from tests import memnet
 
 
 def fly(

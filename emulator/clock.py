@@ -1,0 +1,145 @@
+"""Clocks: a deterministic part, a two-state oscillator, injected faults.
+
+local - true = offset + drift t + x(t) + faults(t) + noise, where x(t) is the
+phase of a two-state (phase, frequency) oscillator driven by white frequency
+noise and random-walk frequency noise with Allan parameters h0 and h-2:
+q1 = h0 / 2, q2 = 2 pi^2 h-2, and over a step dt the process noise
+covariance [[q1 dt + q2 dt^3 / 3, q2 dt^2 / 2], [q2 dt^2 / 2, q2 dt]]
+(Brown & Hwang, Introduction to Random Signals and Applied Kalman
+Filtering, sec. 9.3). The process is drawn once a frame from the seed and
+interpolated linearly in between.
+
+Faults add: offset steps, frequency offsets in ppm over a window, frequency
+ramps (ppm/s), and frequency changes made at runtime (SIM_CLK_PPM,
+SIM_CLK_STEP).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.scenario import ClockConfig, FaultConfig
+from protocol.timebase import Instant
+
+__all__ = ["C_MPS", "ClockModel"]
+
+F64 = NDArray[np.float64]
+
+#: Speed of light in vacuum, m/s.
+C_MPS = 299_792_458.0
+
+_STEP_S = 0.1  # oscillator table step
+
+
+@dataclass
+class ClockModel:
+    """One UAV's clock. ``faults`` are the scenario's faults acting on it."""
+
+    config: ClockConfig
+    seed: int = 0
+    faults: tuple[FaultConfig, ...] = ()
+    span_s: tuple[float, float] = (0.0, 0.0)
+    _runtime: list[tuple[float, float, float]] = field(default_factory=list)  # (t, ppm, step_s)
+    _rng: np.random.Generator = field(init=False, repr=False)
+    _phase: F64 = field(init=False, repr=False)
+    _freq: F64 = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._rng = np.random.default_rng([self.seed, 0xC10C])
+        h0, hm2 = self.config.allan
+        t0, t1 = self.span_s
+        n = max(2, math.ceil((t1 - t0) / _STEP_S) + 2)
+        self._phase = np.zeros(n)
+        self._freq = np.zeros(n)
+        if h0 > 0.0 or hm2 > 0.0:
+            q1, q2, dt = h0 / 2.0, 2.0 * math.pi**2 * hm2, _STEP_S
+            cov = np.array(
+                [[q1 * dt + q2 * dt**3 / 3.0, q2 * dt**2 / 2.0], [q2 * dt**2 / 2.0, q2 * dt]]
+            )
+            chol = np.linalg.cholesky(cov + 1e-60 * np.eye(2))
+            w = np.random.default_rng([self.seed, 0x05C1]).standard_normal((n - 1, 2)) @ chol.T
+            for k in range(1, n):
+                self._freq[k] = self._freq[k - 1] + w[k - 1, 1]
+                self._phase[k] = self._phase[k - 1] + self._freq[k - 1] * dt + w[k - 1, 0]
+
+    def _oscillator(self, t_s: float) -> float:
+        u = (t_s - self.span_s[0]) / _STEP_S
+        k = min(max(math.floor(u), 0), len(self._phase) - 2)
+        a = u - k
+        return float((1.0 - a) * self._phase[k] + a * self._phase[k + 1])
+
+    def _faults(self, t_s: float) -> float:
+        x = 0.0
+        for f in self.faults:
+            if t_s < f.start_s:
+                continue
+            held = min(t_s, f.end_s) - f.start_s
+            if f.kind == "clock_step" and f.step_s is not None:
+                x += f.step_s
+            elif f.kind in ("clock_ppm", "member_clock") and f.ppm is not None:
+                x += f.ppm * 1e-6 * held
+                if f.kind == "member_clock" and f.step_s is not None:
+                    x += f.step_s
+            elif f.kind == "clock_ramp" and f.ppm_per_s is not None:
+                x += 0.5 * f.ppm_per_s * 1e-6 * held**2
+        for i, (t_c, ppm, step) in enumerate(self._runtime):
+            if t_s < t_c:
+                continue
+            t_next = self._runtime[i + 1][0] if i + 1 < len(self._runtime) else math.inf
+            x += ppm * 1e-6 * (min(t_s, t_next) - t_c) + step
+        return x
+
+    def offset_s(self, true_s: float) -> float:
+        """local - true at true time ``true_s`` (no reading noise), s."""
+        c = self.config
+        return c.offset_s + c.drift * true_s + self._oscillator(true_s) + self._faults(true_s)
+
+    def read(self, true: Instant) -> Instant:
+        """The clock's reading at the true instant ``true``."""
+        noise = (
+            self.config.noise_s * float(self._rng.standard_normal()) if self.config.noise_s else 0.0
+        )
+        return true.plus(self.offset_s(true.seconds) + noise)
+
+    def true_of(self, local: Instant) -> Instant:
+        """The true instant at which the clock reads ``local`` (noise-free)."""
+        t = local.seconds - self.offset_s(local.seconds)
+        t = local.seconds - self.offset_s(t)
+        return local.plus(-self.offset_s(t))
+
+    def bias_m(self, true_s: float) -> float:
+        return C_MPS * self.offset_s(true_s)
+
+    @property
+    def ideal(self) -> bool:
+        c = self.config
+        return (
+            c.offset_s == 0.0
+            and c.drift == 0.0
+            and c.noise_s == 0.0
+            and c.allan == (0.0, 0.0)
+            and not self.faults
+            and not self._runtime
+        )
+
+    # -- runtime (SIM_CLK_PPM, SIM_CLK_STEP) --------------------------------------
+
+    @property
+    def runtime_ppm(self) -> float:
+        return self._runtime[-1][1] if self._runtime else 0.0
+
+    @property
+    def runtime_step_s(self) -> float:
+        return sum(step for _, _, step in self._runtime)
+
+    def set_ppm(self, t_s: float, ppm: float) -> None:
+        """From sim time ``t_s`` on, the clock runs ``ppm`` fast (runtime fault)."""
+        self._runtime.append((t_s, ppm, 0.0))
+
+    def step(self, t_s: float, step_s: float) -> None:
+        """At sim time ``t_s`` the clock jumps by ``step_s`` (runtime fault)."""
+        self._runtime.append((t_s, self.runtime_ppm, step_s))

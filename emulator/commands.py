@@ -1,0 +1,197 @@
+"""Runtime faults over MAVLink: MAV_CMD_INJECT_FAILURE and SIM_* parameters.
+
+Sans-I/O: :class:`CommandHandler` takes a UAV's incoming COMMAND_LONG and
+PARAM_* messages and returns the replies (COMMAND_ACK, PARAM_VALUE); it
+changes the node's :class:`RuntimeLink`, clock and navigation error.
+
+MAV_CMD_INJECT_FAILURE (420), param1 = FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL
+(105) jams that UAV's link; param2, the failure type:
+
+- OK (0) clears it; OFF (1) silences the link;
+- GARBAGE (3) corrupts every datagram (counted as malformed and dropped);
+- DELAYED (6) delays the signal by 10 ns (a 3 m range bias on that link);
+- INTERMITTENT (7) loses half the beacons.
+
+Other units or types are answered MAV_RESULT_DENIED.
+
+Parameters (MAV_PARAM_TYPE_REAL32), see README:
+
+| name | meaning | range |
+|---|---|---|
+| SIM_CLK_PPM | this UAV's clock runs that many ppm fast from now | -100..100 |
+| SIM_CLK_STEP | write X: the clock jumps X microseconds now (reads the sum) | -1e6..1e6 |
+| SIM_JAM_LOSS | loss probability of this UAV's link | 0..1 |
+| SIM_JAM_NOISE | added range noise on this UAV's link, 1 sigma, m | 0..1000 |
+| SIM_NAV_K | navigation error constant k of a member, m | 0..1000 |
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from emulator.clock import C_MPS, ClockModel
+from protocol.dialect import load
+
+__all__ = ["PARAMS", "CommandHandler", "RuntimeLink"]
+
+log = logging.getLogger(__name__)
+
+MAV_CMD_INJECT_FAILURE = 420
+FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL = 105
+FAILURE_TYPE_OK = 0
+FAILURE_TYPE_OFF = 1
+FAILURE_TYPE_GARBAGE = 3
+FAILURE_TYPE_DELAYED = 6
+FAILURE_TYPE_INTERMITTENT = 7
+_SUPPORTED_TYPES = {
+    FAILURE_TYPE_OK,
+    FAILURE_TYPE_OFF,
+    FAILURE_TYPE_GARBAGE,
+    FAILURE_TYPE_DELAYED,
+    FAILURE_TYPE_INTERMITTENT,
+}
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_PARAM_TYPE_REAL32 = 9
+DELAY_S = 10e-9
+
+#: name -> (low, high)
+PARAMS: dict[str, tuple[float, float]] = {
+    "SIM_CLK_PPM": (-100.0, 100.0),
+    "SIM_CLK_STEP": (-1e6, 1e6),
+    "SIM_JAM_LOSS": (0.0, 1.0),
+    "SIM_JAM_NOISE": (0.0, 1000.0),
+    "SIM_NAV_K": (0.0, 1000.0),
+}
+
+
+@dataclass
+class RuntimeLink:
+    """A UAV's link faults set at runtime."""
+
+    failure: int = FAILURE_TYPE_OK
+    loss: float = 0.0
+    noise_m: float = 0.0
+
+    def effect(self, frame: int, sysid: int, seed: int) -> tuple[bool, bool, float]:
+        """(lost, garbage, delay_s) for ``sysid``'s beacon of ``frame``."""
+        if self.failure == FAILURE_TYPE_OFF:
+            return True, False, 0.0
+        rng = np.random.default_rng([seed, frame, sysid, 0x5117])
+        lost = float(rng.random()) < self.loss
+        if self.failure == FAILURE_TYPE_INTERMITTENT:
+            lost |= float(rng.random()) < 0.5
+        delay = DELAY_S if self.failure == FAILURE_TYPE_DELAYED else 0.0
+        if self.noise_m > 0.0:
+            delay += self.noise_m / C_MPS * float(rng.standard_normal())
+        return lost, self.failure == FAILURE_TYPE_GARBAGE, delay
+
+    @property
+    def idle(self) -> bool:
+        return self.failure == FAILURE_TYPE_OK and self.loss == 0.0 and self.noise_m == 0.0
+
+
+class CommandHandler:
+    """Answers one UAV's fault commands and parameter traffic."""
+
+    def __init__(
+        self, sysid: int, link: RuntimeLink, clock: ClockModel, nav_k: list[float] | None
+    ) -> None:
+        self.sysid = sysid
+        self.link = link
+        self.clock = clock
+        self.nav_k = nav_k  # a one-element list the member reads, None on the leader
+        self._m = load()
+
+    def names(self) -> list[str]:
+        return [n for n in PARAMS if n != "SIM_NAV_K" or self.nav_k is not None]
+
+    def value(self, name: str) -> float:
+        if name == "SIM_CLK_PPM":
+            return self.clock.runtime_ppm
+        if name == "SIM_CLK_STEP":
+            return self.clock.runtime_step_s * 1e6
+        if name == "SIM_JAM_LOSS":
+            return self.link.loss
+        if name == "SIM_JAM_NOISE":
+            return self.link.noise_m
+        assert self.nav_k is not None
+        return self.nav_k[0]
+
+    def _param_value(self, name: str) -> Any:
+        names = self.names()
+        return self._m.MAVLink_param_value_message(
+            name.encode(),
+            float(self.value(name)),
+            MAV_PARAM_TYPE_REAL32,
+            len(names),
+            names.index(name),
+        )
+
+    def _ack(self, command: int, result: int) -> Any:
+        return self._m.MAVLink_command_ack_message(command, result)
+
+    def handle(self, msg: Any, now_s: float) -> list[Any]:
+        """Replies to one message addressed to this UAV (others: [])."""
+        kind = msg.get_type()
+        target = getattr(msg, "target_system", None)
+        if target not in (0, self.sysid):
+            return []
+        if kind == "COMMAND_LONG":
+            return [self._ack(msg.command, self._command(msg))]
+        if kind == "PARAM_REQUEST_LIST":
+            return [self._param_value(n) for n in self.names()]
+        if kind == "PARAM_REQUEST_READ":
+            name = _param_name(msg.param_id)
+            if name in self.names():
+                return [self._param_value(name)]
+            if 0 <= msg.param_index < len(self.names()):
+                return [self._param_value(self.names()[msg.param_index])]
+            return []
+        if kind == "PARAM_SET":
+            return self._set(_param_name(msg.param_id), float(msg.param_value), now_s)
+        return []
+
+    def _command(self, msg: Any) -> int:
+        if msg.command != MAV_CMD_INJECT_FAILURE:
+            log.info("uav %d: command %d not supported", self.sysid, msg.command)
+            return MAV_RESULT_DENIED
+        unit, ftype = round(msg.param1), round(msg.param2)
+        if unit != FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL or ftype not in _SUPPORTED_TYPES:
+            log.info("uav %d: failure unit %d type %d denied", self.sysid, unit, ftype)
+            return MAV_RESULT_DENIED
+        self.link.failure = ftype
+        log.info("uav %d: link failure type %d", self.sysid, ftype)
+        return MAV_RESULT_ACCEPTED
+
+    def _set(self, name: str, value: float, now_s: float) -> list[Any]:
+        if name not in self.names():
+            log.info("uav %d: unknown parameter %r", self.sysid, name)
+            return []
+        low, high = PARAMS[name]
+        if not (math.isfinite(value) and low <= value <= high):
+            log.info("uav %d: %s = %g out of [%g, %g], kept", self.sysid, name, value, low, high)
+            return [self._param_value(name)]  # the unchanged value tells the sender
+        if name == "SIM_CLK_PPM":
+            self.clock.set_ppm(now_s, value)
+        elif name == "SIM_CLK_STEP":
+            self.clock.step(now_s, value * 1e-6)
+        elif name == "SIM_JAM_LOSS":
+            self.link.loss = value
+        elif name == "SIM_JAM_NOISE":
+            self.link.noise_m = value
+        else:
+            assert self.nav_k is not None
+            self.nav_k[0] = value
+        return [self._param_value(name)]
+
+
+def _param_name(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode(errors="replace")
+    return str(raw).split("\x00", 1)[0]

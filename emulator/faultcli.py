@@ -1,0 +1,94 @@
+"""`tsitl fault`: runtime faults from the command line, over MAVLink.
+
+Sends COMMAND_LONG MAV_CMD_INJECT_FAILURE or PARAM_SET / PARAM_REQUEST_LIST to
+one UAV, directly to its port or through the ground (which routes by
+target_system), and prints the COMMAND_ACK or PARAM_VALUE answers. A client
+of the protocol like any GCS: it uses the project's codec, not mavutil.
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import time
+from typing import Any
+
+from emulator.commands import (
+    FAILURE_TYPE_DELAYED,
+    FAILURE_TYPE_GARBAGE,
+    FAILURE_TYPE_INTERMITTENT,
+    FAILURE_TYPE_OFF,
+    FAILURE_TYPE_OK,
+    FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+    MAV_CMD_INJECT_FAILURE,
+    MAV_PARAM_TYPE_REAL32,
+    PARAMS,
+)
+from protocol.codec import Decoder, Link, Other
+from protocol.dialect import load
+
+__all__ = ["run_fault"]
+
+GCS_SYSID = 255
+TYPES = {
+    "ok": FAILURE_TYPE_OK,
+    "off": FAILURE_TYPE_OFF,
+    "intermittent": FAILURE_TYPE_INTERMITTENT,
+    "garbage": FAILURE_TYPE_GARBAGE,
+    "delayed": FAILURE_TYPE_DELAYED,
+}
+RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
+
+
+def _messages(args: argparse.Namespace) -> tuple[list[Any], str]:
+    m = load()
+    if args.action == "link":
+        cmd = m.MAVLink_command_long_message(
+            args.sysid, 1, MAV_CMD_INJECT_FAILURE, 0,
+            FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, TYPES[args.type], 0, 0, 0, 0, 0,
+        )  # fmt: skip
+        return [cmd], "COMMAND_ACK"
+    if args.action == "set":
+        if args.name not in PARAMS:
+            raise ValueError(f"unknown parameter {args.name!r}; known: {', '.join(PARAMS)}")
+        msg = m.MAVLink_param_set_message(
+            args.sysid, 1, args.name.encode(), args.value, MAV_PARAM_TYPE_REAL32
+        )
+        return [msg], "PARAM_VALUE"
+    return [m.MAVLink_param_request_list_message(args.sysid, 1)], "PARAM_VALUE"
+
+
+def run_fault(args: argparse.Namespace) -> int:
+    port = args.base_port + (100 if args.via == "ground" else 10 * args.sysid)
+    msgs, answer = _messages(args)
+    link, dec = Link(GCS_SYSID), Decoder()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("0.0.0.0", 0))
+        sock.sendto(link.encode([Other(GCS_SYSID, msg) for msg in msgs]), (args.host, port))
+        deadline = time.time() + args.timeout
+        got = 0
+        while time.time() < deadline:
+            sock.settimeout(max(0.01, deadline - time.time()))
+            try:
+                data = sock.recv(65535)
+            except TimeoutError:
+                break
+            for ev in dec.decode(data):
+                if not isinstance(ev, Other) or ev.sysid != args.sysid:
+                    continue
+                msg = ev.msg
+                if msg.get_type() != answer:
+                    continue
+                got += 1
+                if answer == "COMMAND_ACK":
+                    result = RESULTS.get(msg.result, msg.result)
+                    print(f"uav {args.sysid}: command {msg.command} {result}")
+                    return 0 if msg.result == 0 else 1
+                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+                print(f"uav {args.sysid}: {name.rstrip(chr(0))} = {msg.param_value:g}")
+                if args.action == "set" or got >= msg.param_count:
+                    return 0
+    if got:
+        return 0
+    print(f"tsitl fault: no {answer} from uav {args.sysid} within {args.timeout} s")
+    return 1
