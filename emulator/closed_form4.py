@@ -191,18 +191,21 @@ def _chunk(
     rmin = np.minimum(np.minimum(r[0], r[1]), np.minimum(r[2], r[3]))
     phys1 = f1 & (rmin - y1[3] >= negative_range_m)
     phys2 = f2 & (rmin - y2[3] >= negative_range_m)
+    # "the formation flies level": the root nearest the anchors' local
+    # horizontal, with the ellipsoid normal (x/a^2, y/a^2, z/b^2) as up
+    ux, uy, uz = centre[0] * _INV_A2, centre[1] * _INV_A2, centre[2] * _INV_B2
+    inv = 1.0 / np.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux * inv, uy * inv, uz * inv
+    k1 = np.abs(y1[0] * ux + y1[1] * uy + y1[2] * uz)
+    k2 = np.abs(y2[0] * ux + y2[1] * uy + y2[2] * uz)
     if prior is not None:
         px, py, pz = prior[0] - centre[0], prior[1] - centre[1], prior[2] - centre[2]
-        k1 = np.sqrt((y1[0] - px) ** 2 + (y1[1] - py) ** 2 + (y1[2] - pz) ** 2)
-        k2 = np.sqrt((y2[0] - px) ** 2 + (y2[1] - py) ** 2 + (y2[2] - pz) ** 2)
-    else:
-        # "the formation flies level": the root nearest the anchors' local
-        # horizontal, with the ellipsoid normal (x/a^2, y/a^2, z/b^2) as up
-        ux, uy, uz = centre[0] * _INV_A2, centre[1] * _INV_A2, centre[2] * _INV_B2
-        inv = 1.0 / np.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux * inv, uy * inv, uz * inv
-        k1 = np.abs(y1[0] * ux + y1[1] * uy + y1[2] * uz)
-        k2 = np.abs(y2[0] * ux + y2[1] * uy + y2[2] * uz)
+        d1 = np.sqrt((y1[0] - px) ** 2 + (y1[1] - py) ** 2 + (y1[2] - pz) ** 2)
+        d2 = np.sqrt((y2[0] - px) ** 2 + (y2[1] - py) ** 2 + (y2[2] - pz) ** 2)
+        # the prior decides where it is decisive; where not, the level rule does
+        # (a prior that sat on the mirror root would otherwise keep it there)
+        decisive = np.abs(d1 - d2) >= ambiguity_m
+        k1, k2 = np.where(decisive, d1, k1), np.where(decisive, d2, k2)
     ambiguous = phys1 & phys2 & (np.abs(k1 - k2) < ambiguity_m)
     k1 = np.where(phys1, k1, np.inf)
     k2 = np.where(phys2, k2, np.inf)

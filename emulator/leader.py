@@ -115,15 +115,40 @@ class LeaderRadio:
         t_s = np.array([t.seconds for t in t_true])
         p_tx = np.array([tr.position for _, tr in pairs])
         tau = self.arrival_delays(t_s, p_tx)
+        impaired = (self.channel is not None and not self.channel.idle) or (
+            self.runtime is not None and not self.runtime.idle
+        )
+        p_rx = self.leader_position(t_s + tau) if impaired else None
         out = []
-        for (beacon, _), t0, dt in zip(pairs, t_true, tau, strict=True):
-            t_rx_local = self.clock.read(t0.plus(float(dt)))
+        for k, ((beacon, _), t0, dt) in enumerate(zip(pairs, t_true, tau, strict=True)):
+            delay = 0.0
+            if p_rx is not None:
+                lost, delay = self._impair(beacon, float(t_s[k]), p_tx[k], p_rx[k])
+                if lost:
+                    self.lost += 1
+                    continue
+            t_rx_local = self.clock.read(t0.plus(float(dt) + delay))
             out.append(
                 RangeMeasurement(
                     beacon.sysid, beacon.frame, beacon.t_tx_ps, t_rx_local, beacon.position
                 )
             )
         return out
+
+    def _impair(self, beacon: Beacon, t_s: float, p_tx: F64, p_rx: F64) -> tuple[bool, float]:
+        """Lost?, and the extra delay (s): the channel's faults, then the runtime ones."""
+        lost, delay = False, 0.0
+        if self.channel is not None and not self.channel.idle:
+            jam = self.jammers(t_s) if self.jammers is not None else {}
+            eff = self.channel.effect(beacon.frame, t_s, beacon.sysid, p_tx, p_rx, jam)
+            lost, delay = eff.lost, eff.delay_s
+            if eff.sinr_db is not None:
+                self.last_sinr_db[beacon.sysid] = eff.sinr_db
+        if self.runtime is not None and not self.runtime.idle:
+            r_lost, garbage, r_delay = self.runtime.effect(beacon.frame, beacon.sysid, self.seed)
+            lost |= r_lost or garbage
+            delay += r_delay
+        return lost, delay
 
 
 class InertialSensor:
@@ -190,6 +215,27 @@ class FlightSoftware:
         denom = float(tc @ tc)
         return float(tc @ (b - b.mean()) / denom) if denom > 0 else 0.0
 
+    def _remember(self, epoch: Instant, position: F64, bias: float) -> None:
+        """Keep the fix for the bias rate; restart the line when the clock jumps.
+
+        A bias further from the line's prediction than five times the line's
+        own scatter (plus 1 m) is a clock step or a frequency change: the
+        history restarts from the last fix, so the rate is relearnt in two
+        frames instead of fifty.
+        """
+        h = self._history
+        if len(h) >= 3:
+            t_ref = h[-1][0]
+            t = np.array([x[0].minus(t_ref) for x in h])
+            b = np.array([x[2] for x in h])
+            slope = self._bias_rate()
+            resid = b - (b.mean() + slope * (t - t.mean()))
+            predicted = b.mean() + slope * (epoch.minus(t_ref) - t.mean())
+            if abs(bias - predicted) > 5.0 * float(np.sqrt(np.mean(resid**2))) + 1.0:
+                del h[:-1]
+        h.append((epoch, position, bias))
+        del h[: -self.HISTORY]
+
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
         heard = len(ranges)
         if heard == 0:
@@ -214,6 +260,5 @@ class FlightSoftware:
             prior = self._history[-1][1] - moved[heard]
         fix = solve_fix(anchors, rho, prior=prior, method=self.method)
         if fix.ok:
-            self._history.append((epoch, fix.position.copy(), float(fix.bias)))
-            del self._history[: -self.HISTORY]
+            self._remember(epoch, fix.position.copy(), float(fix.bias))
         return FixOutput(frame, epoch, fix, heard)

@@ -1,5 +1,10 @@
 """The thin asyncio shell: moves datagrams between a UDP socket and a node.
 
+Destinations are the node's names, mapped by ``addresses``, and three of
+the shell's own: "sender" (the source of the datagram being handled),
+"register-sender" (keep that source as a GCS client) and "clients" (every
+client kept).
+
 After aioquic's adapter: the datagram callback hands each datagram to the
 node with the sim time read from the shared timebase, one timer handle is
 re-armed for the node's next timer after every call, and whatever the node
@@ -83,14 +88,21 @@ async def serve(
     timer: list[asyncio.TimerHandle | None] = [None]
     transport_box: list[asyncio.DatagramTransport] = []
     source: list[Address | None] = [None]  # of the datagram being handled: "sender"
+    clients: set[Address] = set()  # what the node asked to keep as GCS clients
 
     def flush() -> None:
         transport = transport_box[0]
         for dest, data in node.datagrams_to_send():
-            if dest == "sender":
-                if source[0] is not None:
-                    transport.sendto(data, source[0])
-                    stats.sent += 1
+            if dest == "register-sender":  # the node: this sender is a GCS client
+                if source[0] is not None and source[0] != addresses.get("gcs"):
+                    clients.add(source[0])
+                continue
+            if dest in ("sender", "clients"):
+                targets = [source[0]] if dest == "sender" else sorted(clients)
+                for addr in targets:
+                    if addr is not None:
+                        transport.sendto(data, addr)
+                        stats.sent += 1
                 continue
             addr = addresses.get(dest)
             if addr is None:

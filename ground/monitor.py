@@ -118,7 +118,9 @@ class GroundMonitor:
                 self._join(ev.frame)
             forward.append(raw)
         if forward:
-            self._out.append(("gcs", b"".join(forward)))
+            data = b"".join(forward)
+            self._out.append(("gcs", data))
+            self._out.append(("clients", data))  # GCS clients that spoke to us
 
     def _route_from_gcs(self, ev: object, raw: bytes) -> None:
         target = (
@@ -129,6 +131,7 @@ class GroundMonitor:
         if target is None:
             return
         targets = self.sysids if target == 0 else ((target,) if target in self.sysids else ())
+        self._out.append(("register-sender", b""))
         for sysid in targets:
             self._out.append((f"uav{sysid}", raw))
             self.gcs_routed += 1

@@ -115,12 +115,16 @@ def test_translation_and_common_offset_invariance(
         return
     rho = pseudoranges(anchors, leader, bias)
     prior = leader + 0.5
-    base = solve_fix(anchors, rho, prior=prior, method=method)  # type: ignore[arg-type]
-    # The paper's root test (the norm nearest 6372.797 km) depends on where
-    # the Earth's centre is, so its method is not translation invariant.
-    d = np.zeros(3) if method == "paper" else np.asarray(shift)
-    moved = solve_fix(anchors + d, rho + offset, prior=prior + d, method=method)  # type: ignore[arg-type]
-    tol = 1e-6 if method != "paper" else 5e-3  # the paper's uncentred squares lose digits
+    # The paper's root test (the norm nearest 6372.797 km) depends on where the
+    # Earth's centre is, so its method is not translation invariant; and its
+    # uncentred squares (~4e13 m^2) move its answer by up to centimetres under a
+    # common range offset, so it is tested centred.
+    paper = method == "paper"
+    kw = {"method": method, "centre": True} if paper else {"method": method}
+    base = solve_fix(anchors, rho, prior=prior, **kw)  # type: ignore[arg-type]
+    d = np.zeros(3) if paper else np.asarray(shift)
+    moved = solve_fix(anchors + d, rho + offset, prior=prior + d, **kw)  # type: ignore[arg-type]
+    tol = 1e-6
     assert np.allclose(moved.position, base.position + d, rtol=0.0, atol=tol)
     assert np.allclose(moved.bias, base.bias + offset, rtol=0.0, atol=tol)
 

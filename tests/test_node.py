@@ -149,10 +149,11 @@ def test_ground_routes_gcs_traffic_to_the_target_sysid() -> None:
     cmd = m.MAVLink_command_long_message(3, 1, 420, 0, 1, 0, 0, 0, 0, 0, 0)
     mon.receive_datagram(Link(255).encode([Other(255, cmd)]), 0.0)
     out = mon.datagrams_to_send()
-    assert [dest for dest, _ in out] == ["uav3"]
+    assert [dest for dest, _ in out] == ["register-sender", "uav3"]
     everyone = m.MAVLink_command_long_message(0, 0, 420, 0, 1, 0, 0, 0, 0, 0, 0)
     mon.receive_datagram(Link(255).encode([Other(255, everyone)]), 0.0)
-    assert sorted(dest for dest, _ in mon.datagrams_to_send()) == [f"uav{i}" for i in range(1, 6)]
+    dests = [dest for dest, _ in mon.datagrams_to_send()]
+    assert sorted(d for d in dests if d.startswith("uav")) == [f"uav{i}" for i in range(1, 6)]
     # UAV traffic goes to the GCS, less the simulation-only truth
     from protocol.codec import Truth
 
@@ -160,7 +161,7 @@ def test_ground_routes_gcs_traffic_to_the_target_sysid() -> None:
         Link(2).encode([Heartbeat(2), Truth(2, 0, 0, 0.0, (0, 0, 0), (0, 0, 0), 0.0)]), 0.0
     )
     out = mon.datagrams_to_send()
-    assert [dest for dest, _ in out] == ["gcs"]
+    assert [dest for dest, _ in out] == ["gcs", "clients"]
     from protocol.codec import Decoder
 
     assert Decoder().decode(out[0][1]) == [Heartbeat(2)]

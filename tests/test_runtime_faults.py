@@ -1,0 +1,99 @@
+"""Runtime faults over MAVLink with a real mavutil client, through the ground's GCS link."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from emulator.cli import main
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def wait_for(conn: Any, kind: str, sysid: int, timeout: float = 10.0, **match: Any) -> Any:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        msg = conn.recv_match(type=kind, blocking=True, timeout=0.5)
+        if msg is None or msg.get_srcSystem() != sysid:
+            continue
+        if all(getattr(msg, k) == v for k, v in match.items()):
+            return msg
+    raise AssertionError(f"no {kind} {match} from sysid {sysid} within {timeout} s")
+
+
+def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from pymavlink import mavutil
+
+    base, gcs = 19000, 19150
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255)
+    result: list[int] = []
+    run_dir = tmp_path / "rt"
+
+    def run() -> None:
+        argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
+        argv += ["--gcs", f"127.0.0.1:{gcs}", "--duration", "60", "--speedup", "3"]
+        result.append(main(argv))
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    try:
+        wait_for(conn, "HEARTBEAT", 3, timeout=60.0)  # the run is live and the ground forwards
+        mav = conn.mav
+        mav.param_request_list_send(3, 1)
+        names = set()
+        deadline = time.time() + 10.0
+        while len(names) < 5 and time.time() < deadline:
+            msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if msg is not None and msg.get_srcSystem() == 3:
+                names.add(msg.param_id)
+        assert names == {
+            "SIM_CLK_PPM",
+            "SIM_CLK_STEP",
+            "SIM_JAM_LOSS",
+            "SIM_JAM_NOISE",
+            "SIM_NAV_K",
+        }
+        # jam member 3's link completely: its beacons stop reaching the leader
+        mav.param_set_send(3, 1, b"SIM_JAM_LOSS", 1.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        assert wait_for(conn, "PARAM_VALUE", 3, param_id="SIM_JAM_LOSS").param_value == 1.0
+        # a negative probability is refused: the old value comes back
+        mav.param_set_send(3, 1, b"SIM_JAM_LOSS", -0.5, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        assert wait_for(conn, "PARAM_VALUE", 3, param_id="SIM_JAM_LOSS").param_value == 1.0
+        # an unknown failure unit, and an unsupported failure type: denied
+        mav.command_long_send(3, 1, 420, 0, 999, 1, 0, 0, 0, 0, 0)
+        assert wait_for(conn, "COMMAND_ACK", 3).result == mavutil.mavlink.MAV_RESULT_DENIED
+        mav.command_long_send(3, 1, 420, 0, 105, 2, 0, 0, 0, 0, 0)  # STUCK
+        assert wait_for(conn, "COMMAND_ACK", 3).result == mavutil.mavlink.MAV_RESULT_DENIED
+        time.sleep(1.5)
+        mav.param_set_send(3, 1, b"SIM_JAM_LOSS", 0.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        assert wait_for(conn, "PARAM_VALUE", 3, param_id="SIM_JAM_LOSS").param_value == 0.0
+        # FAILURE_TYPE_OFF on member 4, accepted, then OK clears it
+        mav.command_long_send(4, 1, 420, 0, 105, 1, 0, 0, 0, 0, 0)
+        assert wait_for(conn, "COMMAND_ACK", 4).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        time.sleep(1.0)
+        mav.command_long_send(4, 1, 420, 0, 105, 0, 0, 0, 0, 0, 0)
+        assert wait_for(conn, "COMMAND_ACK", 4).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        # `tsitl fault`, directly to the leader's port
+        assert (
+            main(["fault", "--sysid", "1", "--via", "direct", "--base-port", str(base), "params"])
+            == 0
+        )
+        assert "SIM_CLK_PPM = 0" in capsys.readouterr().out
+        assert (
+            main(["fault", "--sysid", "2", "--base-port", str(base), "link", "intermittent"]) == 0
+        )
+        assert "ACCEPTED" in capsys.readouterr().out
+        assert main(["fault", "--sysid", "2", "--base-port", str(base), "link", "ok"]) == 0
+    finally:
+        thread.join(timeout=120.0)
+        conn.close()
+    assert result == [0]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    # the jammed and silenced seconds lost frames; the rest flew clean
+    assert summary["lost_slots"] > 0
+    assert 0.5 < summary["availability"] < 1.0
