@@ -131,6 +131,8 @@ class UavNode:
         self.done = False
         self.leader_name = f"uav{sc.leader.sysid}"
         self._commands: CommandHandler | None = None
+        self._joined = False
+        self.skipped = 0  # frames that had passed when the process started
         span = (
             self.frames.start * self.tdma.frame_s - 1.0,
             self.frames.stop * self.tdma.frame_s + 1.0,
@@ -204,6 +206,18 @@ class UavNode:
 
     def handle_timer(self, now_s: float) -> None:
         now_ps = round(now_s * PS_PER_S)
+        if not self._joined:
+            # a process (re)started into a running flight cannot use slots already
+            # past: it joins at the current frame (the start handshake of `up`
+            # makes this a no-op there)
+            self._joined = True
+            while (
+                self._next_frame < self.frames.stop
+                and self.tdma.send_time_ps(self._next_frame, self.config.sysid)
+                < now_ps - self.tdma.frame_ps
+            ):
+                self._next_frame += 1
+                self.skipped += 1
         while (
             self._next_frame < self.frames.stop
             and self.tdma.send_time_ps(self._next_frame, self.config.sysid) <= now_ps

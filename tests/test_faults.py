@@ -202,3 +202,32 @@ def test_command_handler_answers_and_denies() -> None:
     assert v[0].param_value == pytest.approx(0.25) and link.loss == 0.25  # refused, echoed
     h.handle(m.MAVLink_param_set_message(3, 1, b"SIM_CLK_PPM", 2.0, 9), 10.0)
     assert clock.offset_s(11.0) == pytest.approx(2e-6, rel=1e-9)
+
+
+def test_leader_clock_step_and_ramp(tmp_path: Path) -> None:
+    faults = (
+        '[[faults]]\nkind = "clock_step"\nstart_s = 10.0\nstep_s = 1e-6\n'
+        '[[faults]]\nkind = "clock_ramp"\nstart_s = 30.0\nend_s = 40.0\nppm_per_s = 0.01\n'
+    )
+    _, rows = fly(tmp_path, faults, duration=40.0)
+
+    def bias(t0: float, t1: float) -> np.ndarray:
+        return np.array([(r.t_s, r.bias_m) for r in window(rows, t0, t1) if r.available])
+
+    jump = bias(20, 30)[:, 1].mean() - bias(0, 10)[:, 1].mean()
+    assert jump == pytest.approx(C * 1e-6, abs=0.01)  # 299.79 m
+    ramp = bias(33, 40)
+    curvature = 2.0 * np.polyfit(ramp[:, 0], ramp[:, 1], 2)[0]
+    assert curvature == pytest.approx(C * 0.01e-6, rel=0.05)  # b'' = 3.0 m/s^2
+
+
+def test_a_jammer_carried_by_a_member(tmp_path: Path) -> None:
+    faults = '[[faults]]\nkind = "jammer"\nstart_s = 5.0\nend_s = 10.0\ncarrier_sysid = 5\n'
+    faults += "power_dbm = 40.0\n"
+    summary, rows = fly(tmp_path, faults, duration=15.0)
+    w = summary["fault_windows"][0]
+    # 853 m from the leader, the 10 W jammer leaves every link 3-9 dB of SINR:
+    # the packets get through, the ranges are tens of centimetres noisy
+    assert w["availability"] == 1.0
+    assert w["error_mean_m"] > 1.0
+    assert np.mean([r.err_m for r in window(rows, 0, 5)]) < 0.01

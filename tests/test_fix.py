@@ -124,7 +124,9 @@ def test_translation_and_common_offset_invariance(
     base = solve_fix(anchors, rho, prior=prior, **kw)  # type: ignore[arg-type]
     d = np.zeros(3) if paper else np.asarray(shift)
     moved = solve_fix(anchors + d, rho + offset, prior=prior + d, **kw)  # type: ignore[arg-type]
-    tol = 1e-6
+    # the paper's textbook quadratic formula and Cramer's rule on the raw
+    # differences keep ~1e-5 m even centred (measured 1.2e-5 m at worst)
+    tol = 1e-4 if paper else 1e-6
     assert np.allclose(moved.position, base.position + d, rtol=0.0, atol=tol)
     assert np.allclose(moved.bias, base.bias + offset, rtol=0.0, atol=tol)
 

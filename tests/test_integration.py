@@ -190,3 +190,55 @@ def test_up_stops_cleanly_on_ctrl_c_and_still_writes_the_summary(tmp_path: Path)
     assert summary["frames"] == 11250  # the whole flight was planned
     assert 0 < summary["frames_reported"] < 11250
     assert summary["fixes"] > 0
+
+
+def test_a_killed_member_comes_back(tmp_path: Path) -> None:
+    """Processes by hand: member 3 is killed and restarted; the others fly on."""
+    import subprocess
+    import sys
+
+    from emulator.sync import release, reset
+
+    base = 19400
+    sync = tmp_path / "sync"
+    reset(sync)
+    common = ["--duration", "30", "--speedup", "5", "--base-port", str(base)]
+    common += ["--gcs", f"127.0.0.1:{base + 99}"]
+    exe = [sys.executable, "-m", "emulator.cli"]
+
+    def start(*args: str) -> subprocess.Popen[bytes]:
+        return subprocess.Popen([*exe, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+    procs = {
+        n: start("uav", "--sysid", str(n), "--sync-dir", str(sync), *common) for n in range(1, 6)
+    }
+    ground = start(
+        "ground",
+        "--run-dir",
+        str(tmp_path / "run"),
+        "--no-progress",
+        "--sync-dir",
+        str(sync),
+        *common,
+    )
+    epoch = release(sync, 6, timeout_s=120.0)
+    try:
+        time.sleep(1.5)  # the epoch is 0.5 s after the release: 5 s of flight
+        procs[3].kill()
+        procs[3].wait(timeout=10)
+        time.sleep(1.0)  # and it takes a second or two to start again
+        procs[3] = start("uav", "--sysid", "3", "--epoch", repr(epoch), *common)
+        assert ground.wait(timeout=120) == 0
+        for n, p in procs.items():
+            assert p.wait(timeout=30) in (0, -9), n
+    finally:
+        for p in [*procs.values(), ground]:
+            if p.poll() is None:
+                p.kill()
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    db = sqlite3.connect(tmp_path / "run" / "metrics.sqlite")
+    rows = db.execute("SELECT t_s, available FROM fixes ORDER BY frame").fetchall()
+    assert summary["frames"] == 300
+    assert 0.5 < summary["availability"] < 0.95  # the seconds without member 3
+    assert all(a for t, a in rows if t < 4.0)  # before the kill
+    assert all(a for t, a in rows if t > 25.0)  # it came back, restarted, at the current frame
