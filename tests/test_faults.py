@@ -56,6 +56,8 @@ def test_loss_on_one_member_lowers_availability_by_the_rate(tmp_path: Path) -> N
     assert w["availability"] == pytest.approx(0.7, abs=0.08)
     before, after = window(rows, 0, 10), window(rows, 40, 60)
     assert all(r.available for r in before + after)  # cleared: restored at once
+    # and only that: the frames that have all four ranges are as exact as without it
+    assert w["error_mean_m"] < 0.01
     assert summary["lost_slots"] == round((1 - w["availability"]) * 300)
 
 
@@ -231,3 +233,36 @@ def test_a_jammer_carried_by_a_member(tmp_path: Path) -> None:
     assert w["availability"] == 1.0
     assert w["error_mean_m"] > 1.0
     assert np.mean([r.err_m for r in window(rows, 0, 5)]) < 0.01
+
+
+@pytest.mark.parametrize("failure", [3, 6], ids=["garbage", "delayed"])
+def test_runtime_link_failures_act_on_that_link_only(tmp_path: Path, failure: int) -> None:
+    from emulator import simnet
+    from emulator.node import NodeConfig, UavNode
+    from emulator.scenario import load_scenario
+    from emulator.trajectory import FormationFlight
+    from ground.service import GroundConfig, GroundNode
+    from protocol.timebase import Timebase
+
+    scenario = load_scenario(scenario_with(tmp_path, ""))
+    flight = FormationFlight(scenario)
+    nodes: dict[str, object] = {
+        f"uav{s}": UavNode(NodeConfig(scenario, s, start_s=0.0, duration_s=10.0), flight)
+        for s in scenario.sysids
+    }
+    nodes["uav3"].runtime.failure = failure  # type: ignore[attr-defined]
+    gconf = GroundConfig(
+        tmp_path / "g", 1, scenario.sysids, 4, 100, 11.0, 0, "closed_form", 0.0, False
+    )
+    ground = GroundNode(gconf, Timebase(0.0, 1.0))
+    nodes["ground"] = ground
+    simnet.run(nodes)  # type: ignore[arg-type]
+    rows = ground.store.all()
+    leader = nodes["uav1"]
+    if failure == 3:  # every datagram of member 3 is corrupt: counted, dropped, frames unavailable
+        assert leader.decoder.stats.malformed == 100  # type: ignore[attr-defined]
+        assert not any(r.available for r in rows)
+        assert all(r.members_heard == 3 for r in rows)
+    else:  # 10 ns late on one link: a 3 m range bias there, metres of fix error
+        assert all(r.available for r in rows)
+        assert np.mean([r.err_m for r in rows]) > 0.5
