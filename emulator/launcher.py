@@ -22,7 +22,7 @@ from typing import Any
 
 from emulator.node import NodeConfig, UavNode, schedule_of
 from emulator.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
-from emulator.shell import Address, serve
+from emulator.shell import Address, bind_udp, serve
 from emulator.sync import release, reset
 from emulator.trajectory import FormationFlight
 from ground.service import GroundConfig
@@ -121,10 +121,12 @@ def _install_signals(stop: asyncio.Event) -> None:
 async def _uav_main(opts: RunOptions, sysid: int) -> int:
     scenario = opts.scenario()
     node = UavNode(opts.node_config(scenario, sysid))
+    port = opts.base_port + 10 * sysid
+    # bound before it says it is ready: nothing sent to it after the start is lost
+    sock = bind_udp((opts.bind, port))
     opts = await opts.synchronise(f"uav{sysid}")
     stop = asyncio.Event()
     _install_signals(stop)
-    port = opts.base_port + 10 * sysid
     role = "leader" if node.is_leader else "member"
     log.info("uav %d (%s) on %s:%d, frames %s", sysid, role, opts.bind, port, node.frames)
     stats = await serve(
@@ -133,6 +135,7 @@ async def _uav_main(opts: RunOptions, sysid: int) -> int:
         addresses=addresses(opts, scenario),
         timebase=opts.timebase(),
         shutdown=stop,
+        sock=sock,
     )
     extra = f", fixes {node.fixes}, late beacons {node.late}" if node.is_leader else ""
     log.info("uav %d done: sent %d, received %d%s", sysid, stats.sent, stats.received, extra)
@@ -177,15 +180,18 @@ async def _ground_main(opts: RunOptions) -> dict[str, Any]:
     scenario = opts.scenario()
     gconf = ground_config(opts, scenario, FormationFlight(scenario))
     Decoder()  # load the dialect before the clock starts
+    bind = (opts.bind, opts.base_port + 100)
+    sock = bind_udp(bind)
     opts = await opts.synchronise("ground")
     stop = asyncio.Event()
     _install_signals(stop)
     return await run_ground(
         gconf,
-        bind=(opts.bind, opts.base_port + 100),
+        bind=bind,
         addresses=addresses(opts, scenario),
         timebase=opts.timebase(),
         shutdown=stop,
+        sock=sock,
     )
 
 

@@ -25,7 +25,7 @@ from typing import Protocol
 
 from protocol.timebase import Timebase
 
-__all__ = ["Node", "ShellStats", "serve"]
+__all__ = ["Node", "ShellStats", "bind_udp", "serve"]
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +67,14 @@ class _Endpoint(asyncio.DatagramProtocol):
         log.debug("udp error: %s", exc)
 
 
+def bind_udp(bind: Address) -> socket.socket:
+    """A UDP socket bound to ``bind`` with a 4 MiB receive buffer."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    sock.bind(bind)
+    return sock
+
+
 async def serve(
     node: Node,
     *,
@@ -75,8 +83,12 @@ async def serve(
     timebase: Timebase,
     shutdown: asyncio.Event | None = None,
     on_idle: Callable[[], None] | None = None,
+    sock: socket.socket | None = None,
 ) -> ShellStats:
     """Run ``node`` on a UDP socket bound to ``bind`` until it is done or shut down.
+
+    ``sock``, when given, is that socket already bound (see :func:`bind_udp`):
+    what arrives before the run starts waits in the kernel's buffer.
 
     Datagrams go to the node as they arrive, timers are re-armed after every
     call, and whatever the node wants sent is sent at once.
@@ -150,9 +162,8 @@ async def serve(
         after_call()
         source[0] = None
 
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-    sock.bind(bind)
+    if sock is None:
+        sock = bind_udp(bind)
     transport, _ = await loop.create_datagram_endpoint(lambda: _Endpoint(on_datagram), sock=sock)
     transport_box.append(transport)
     stop = shutdown or asyncio.Event()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,6 +117,7 @@ async def run_ground(
     addresses: dict[str, Address],
     timebase: Timebase,
     shutdown: asyncio.Event | None = None,
+    sock: socket.socket | None = None,
 ) -> dict[str, Any]:
     """Serve until every frame is in (or the grace ends); write summary and plots."""
     node = GroundNode(config, timebase)
@@ -134,7 +136,13 @@ async def run_ground(
         if config.progress:
             live.start()
         await serve(
-            node, bind=bind, addresses=addresses, timebase=timebase, shutdown=shutdown, on_idle=tick
+            node,
+            bind=bind,
+            addresses=addresses,
+            timebase=timebase,
+            shutdown=shutdown,
+            on_idle=tick,
+            sock=sock,
         )
     finally:
         if config.progress:
