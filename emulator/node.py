@@ -207,14 +207,14 @@ class UavNode:
     def handle_timer(self, now_s: float) -> None:
         now_ps = round(now_s * PS_PER_S)
         if not self._joined:
-            # a process (re)started into a running flight cannot use slots already
-            # past: it joins at the current frame (the start handshake of `up`
-            # makes this a no-op there)
+            # a process (re)started into a running flight skips the slots whose
+            # beacons would come too late for the leader anyway (its fix deadline);
+            # a start that is merely slow still sends them
             self._joined = True
+            too_old = now_ps - round(self.config.fix_deadline_s * PS_PER_S)
             while (
                 self._next_frame < self.frames.stop
-                and self.tdma.send_time_ps(self._next_frame, self.config.sysid)
-                < now_ps - self.tdma.frame_ps
+                and self.tdma.send_time_ps(self._next_frame, self.config.sysid) < too_old
             ):
                 self._next_frame += 1
                 self.skipped += 1
