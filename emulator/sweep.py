@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.fix import Method, solve_fix
-from emulator.trajectory import FlightTruth
+from emulator.trajectory import FlightTruth, enu_basis
 
 __all__ = ["ErrorModel", "SweepRow", "SweepTrace", "run_sweep", "simulate"]
 
@@ -90,16 +90,7 @@ def _enu_rows(truth: FlightTruth) -> F64:
     """East, north, up unit vectors (T, 3, 3) at the leader's true position."""
     lat = np.radians(truth.geodetic[:, 0, 0])
     lon = np.radians(truth.geodetic[:, 0, 1])
-    sp, cp, sl, cl = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
-    z = np.zeros_like(sp)
-    return np.stack(
-        [
-            np.stack([-sl, cl, z], -1),
-            np.stack([-sp * cl, -sp * sl, cp], -1),
-            np.stack([cp * cl, cp * sl, sp], -1),
-        ],
-        axis=-2,
-    )
+    return np.stack(enu_basis(lat, lon), axis=-2)
 
 
 def simulate(

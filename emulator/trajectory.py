@@ -41,7 +41,7 @@ from scipy.optimize import root
 
 from emulator.scenario import Scenario
 
-__all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "paper_turn_height_swing"]
+__all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "enu_basis", "paper_turn_height_swing"]
 
 log = logging.getLogger(__name__)
 
@@ -127,8 +127,8 @@ def _integrate(
     return np.asarray(sol.y[:, -1], dtype=float), sol.sol
 
 
-def _enu_basis(phi: F64, lam: F64) -> tuple[F64, F64, F64]:
-    """East, north and up unit vectors in ECEF, each (..., 3)."""
+def enu_basis(phi: F64, lam: F64) -> tuple[F64, F64, F64]:
+    """East, north and up unit vectors in ECEF, each (..., 3), at geodetic phi, lam (rad)."""
     sp, cp, sl, cl = np.sin(phi), np.cos(phi), np.sin(lam), np.cos(lam)
     east = np.stack([-sl, cl, np.zeros_like(sl)], axis=-1)
     north = np.stack([-sp * cl, -sp * sl, cp], axis=-1)
@@ -178,11 +178,11 @@ class FormationFlight:
             chord = p1 - p0
             length = float(np.linalg.norm(chord))
             self._chord = (p0, chord / length)
-            east, north, _ = _enu_basis(phi1, lam1)
+            east, north, _ = enu_basis(phi1, lam1)
             alpha_end = math.atan2(float(chord @ east), float(chord @ north))
             y_end = np.array([float(phi1), float(lam1), alpha_end])
             self._pieces = [_Piece(0.0, length, 0, None)]
-            e0, n0, _ = _enu_basis(phi0, lam0)
+            e0, n0, _ = enu_basis(phi0, lam0)
             heading0 = math.atan2(float(chord @ e0), float(chord @ n0))
         self.straight_length_m = length
         self._build_turns(y_end, length)
@@ -244,7 +244,7 @@ class FormationFlight:
     def _formation_offsets(self, phi0: float, lam0: float, heading0: float) -> F64:
         """Along-track and right-track offsets (n, 2) m of every UAV from the leader."""
         p0 = self.scenario.leader.start_ecef_m
-        east, north, _ = _enu_basis(np.asarray(phi0), np.asarray(lam0))
+        east, north, _ = enu_basis(np.asarray(phi0), np.asarray(lam0))
         fwd = math.sin(heading0) * east + math.cos(heading0) * north
         right = math.cos(heading0) * east - math.sin(heading0) * north
         out = np.zeros((len(self.sysids), 2))
@@ -271,7 +271,7 @@ class FormationFlight:
                 p0, u = self._chord
                 pos = p0 + s[sel, None] * u
                 phi[sel], lam[sel], height[sel] = _ecef2geodetic(pos)
-                east, north, _ = _enu_basis(phi[sel], lam[sel])
+                east, north, _ = enu_basis(phi[sel], lam[sel])
                 alpha[sel] = np.arctan2(east @ u, north @ u)
             else:
                 y = piece.sol(s[sel])
@@ -286,7 +286,7 @@ class FormationFlight:
         """
         phi, lam, alpha, h, seg = self._leader_geodetic(s)
         pos = _geodetic2ecef(phi, lam, h)
-        east, north, _ = _enu_basis(phi, lam)
+        east, north, _ = enu_basis(phi, lam)
         tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
         if self._chord is not None:
             on_chord = seg == 0
@@ -299,7 +299,7 @@ class FormationFlight:
         """ECEF positions (T, n, 3) m and segment (T,) at times t (no range check)."""
         s = np.asarray(t, dtype=float) * self.speed
         leader, _, (phi, lam, alpha, h), seg = self._leader_ecef(s)
-        east, north, _ = _enu_basis(phi, lam)
+        east, north, _ = enu_basis(phi, lam)
         # the formation's frame is horizontal: heading from the azimuth
         fwd = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
         right = np.cos(alpha)[:, None] * east - np.sin(alpha)[:, None] * north
