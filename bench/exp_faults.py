@@ -45,7 +45,7 @@ def jammer(tmp: Path) -> list[tuple[float, float, dict[str, object]]]:
     flight = FormationFlight(sc)
     mid = flight.states([15.0])
     lat, lon, h = mid.geodetic[0, 0]
-    link = LinkModel((), sc.radio, 0, ())
+    link = LinkModel((), sc.radio, 0, sc.tdma.frame_ms / 1000.0)
     out = []
     for d_km in (0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
         x, y, z = pymap3d.enu2ecef(0.0, d_km * 1e3, 0.0, lat, lon, h)  # north of the leader at 15 s

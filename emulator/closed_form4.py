@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["closed_form4", "fix4", "newton4", "polish4", "solve4"]
+__all__ = ["closed_form4", "fix4", "newton4", "solve4"]
 
 F64 = NDArray[np.float64]
 Vec = tuple[F64, F64, F64]
@@ -282,23 +282,3 @@ def closed_form4(anchors: F64, rho: F64) -> tuple[F64, NDArray[np.bool_], NDArra
         finite[:, lo:hi] = [rt.f1, rt.f2]
         complex_roots[lo:hi] = rt.complex_roots
     return np.moveaxis(y, -1, 0), finite.T, complex_roots
-
-
-def polish4(anchors: F64, rho: F64, y: F64) -> F64:
-    """One Newton step from y (N, 4) for anchors (N, 4, 3) and rho (N, 4)."""
-    num = anchors.shape[0]
-    a_t = np.moveaxis(anchors, 0, -1)  # (4, 3, N)
-    out = np.empty((4, num))
-    for lo in range(0, num, CHUNK):
-        hi = min(lo + CHUNK, num)
-        a = a_t[..., lo:hi]
-        c = [0.25 * (a[0, k] + a[1, k] + a[2, k] + a[3, k]) for k in range(3)]
-        rm = 0.25 * (rho[lo:hi, 0] + rho[lo:hi, 1] + rho[lo:hi, 2] + rho[lo:hi, 3])
-        ax = [a[i, 0] - c[0] for i in range(4)]
-        ay = [a[i, 1] - c[1] for i in range(4)]
-        az = [a[i, 2] - c[2] for i in range(4)]
-        r = [rho[lo:hi, i] - rm for i in range(4)]
-        yc = [y[lo:hi, 0] - c[0], y[lo:hi, 1] - c[1], y[lo:hi, 2] - c[2], y[lo:hi, 3] - rm]
-        yn = newton4(ax, ay, az, r, yc)
-        out[:, lo:hi] = [yn[0] + c[0], yn[1] + c[1], yn[2] + c[2], yn[3] + rm]
-    return out.T

@@ -251,7 +251,11 @@ def _choose(
     prior: F64 | None,
     rule: Literal["closed_form", "paper"],
 ) -> tuple[F64, F64, NDArray[np.int64]]:
-    """Pick one of the two roots y (..., 2, 4); returns chosen, other, status."""
+    """Pick one of the two roots y (..., 2, 4); returns chosen, other, status.
+
+    For "paper" (n = 4): the Earth-radius test. For "closed_form" this serves
+    n > 4 only; n = 4 chooses inside :func:`emulator.closed_form4.fix4`.
+    """
     p, b = y[..., :3], y[..., 3]
     ranges = rho[..., None, :] - b[..., None]  # (..., 2, n)
     physical = finite & (np.min(ranges, axis=-1) >= NEGATIVE_RANGE_M)
@@ -262,7 +266,8 @@ def _choose(
         # eq. (33): the root whose norm is nearest the Earth's radius
         key = np.abs(np.linalg.norm(p, axis=-1) - EARTH_RADIUS_PAPER_M)
         key = np.where(finite, key, np.inf)
-    elif n > 4:
+    else:
+        assert n > 4, "n = 4 closed-form roots are chosen in fix4"
         # over-determined: the smaller residual decides; a prior breaks ties
         dist = _distances(p, anchors[..., None, :, :])
         resid = np.sqrt(np.mean((ranges - dist) ** 2, axis=-1))
@@ -273,15 +278,6 @@ def _choose(
             key = np.where(tie[..., None] & physical, near, key)
         else:
             ambiguous = tie
-    elif prior is not None:
-        key = np.linalg.norm(p - prior[..., None, :], axis=-1)
-        key = np.where(physical, key, np.inf)
-    else:
-        # nothing tells two exact roots apart; prefer the one nearer the anchors
-        centre = anchors.mean(axis=-2)
-        key = np.linalg.norm(p - centre[..., None, :], axis=-1)
-        key = np.where(physical, key, np.inf)
-        ambiguous = both
     pick = np.argmin(key, axis=-1)
     chosen = np.take_along_axis(y, pick[..., None, None], axis=-2)[..., 0, :]
     other = np.take_along_axis(y, (1 - pick)[..., None, None], axis=-2)[..., 0, :]

@@ -89,12 +89,12 @@ class LinkModel:
         faults: tuple[FaultConfig, ...],
         radio: RadioConfig,
         seed: int,
-        members: tuple[int, ...],
+        frame_s: float,
     ) -> None:
         self.faults = faults
         self.radio = radio
         self.seed = seed
-        self.members = members
+        self.frame_s = frame_s
         self.noise_dbm = thermal_noise_dbm(radio.bandwidth_mhz * 1e6, radio.noise_figure_db)
         self._ge_state: dict[
             tuple[int, int], tuple[int, bool]
@@ -112,7 +112,7 @@ class LinkModel:
 
     def _gilbert_elliott_bad(self, index: int, fault: FaultConfig, frame: int, sysid: int) -> bool:
         """The burst channel's state in ``frame``, stepped once a frame from its start."""
-        first = math.ceil(fault.start_s * 10.0)
+        first = math.ceil(fault.start_s / self.frame_s - 1e-9)
         key = (index, sysid)
         at, bad = self._ge_state.get(key, (first - 1, False))
         if frame < at:  # frames come in order; a replay restarts the chain

@@ -146,9 +146,7 @@ class UavNode:
             self.clock = ClockModel(sc.leader_clock, config.seed, leader_faults, span)
             # its own truth, tabulated once for the run (the radio asks ~10 times a frame)
             self.track = HermiteTrack.leader(self.flight, *span)
-            channel = LinkModel(
-                sc.faults, sc.radio, config.seed, tuple(m.sysid for m in sc.members)
-            )
+            channel = LinkModel(sc.faults, sc.radio, config.seed, self.tdma.frame_s)
             self.radio = LeaderRadio(
                 self.track.position,
                 self.clock,

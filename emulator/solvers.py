@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.closed_form4 import closed_form4, polish4
+from emulator.closed_form4 import closed_form4
 
 __all__ = [
     "EARTH_RADIUS_PAPER_M",
@@ -120,14 +120,11 @@ def closed_form_roots(anchors: F64, rho: F64) -> tuple[F64, NDArray[np.bool_], N
 def polish(anchors: F64, rho: F64, y: F64) -> F64:
     """Newton/Gauss-Newton refinement of a closed-form root y (..., 4).
 
-    One Newton step on the square system for n = 4; two unweighted
-    Gauss-Newton steps for n > 4. With exact data this brings the algebraic
-    root to float64 precision; it moves a noisy root toward least squares.
+    Two unweighted Gauss-Newton steps. With exact data this brings the
+    algebraic root to float64 precision; it moves a noisy root toward least
+    squares. (The n = 4 fast path polishes inside
+    :func:`emulator.closed_form4.fix4`.)
     """
-    batch, n = anchors.shape[:-2], anchors.shape[-2]
-    if n == 4:
-        out = polish4(anchors.reshape(-1, 4, 3), rho.reshape(-1, 4), y.reshape(-1, 4))
-        return out.reshape(*batch, 4)
     y2, _, _ = gauss_newton(anchors, rho, y, np.ones_like(rho), max_iter=2)
     return y2
 
