@@ -13,9 +13,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import pymap3d
 
-from ground.monitor import FixRow
+from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
+from ground.monitor import FixRow, lost_slots
 
 __all__ = ["digest", "plot_run", "summarise", "write_summary"]
 
@@ -61,7 +61,7 @@ def summarise(
     ok = [r for r in rows if r.available]
     err = np.array([r.err_m for r in ok])
     bias = np.array([r.bias_err_m for r in ok])
-    lost = sum(members - min(r.members_heard, members) for r in rows)
+    lost = sum(lost_slots(members, r.members_heard) for r in rows)
     lost += members * max(0, expected_frames - seen)
 
     def stat(fn: Any, a: np.ndarray) -> float | None:
@@ -121,10 +121,10 @@ def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
     if ok:
         truth = np.array([(r.true_x_m, r.true_y_m, r.true_z_m) for r in ok])
         fix = np.array([(r.x_m, r.y_m, r.z_m) for r in ok])
-        lat0, lon0, h0 = pymap3d.ecef2geodetic(*truth[0])
+        origin = ecef2geodetic(truth[0])
         for arr, lab, style in ((truth, "truth", "-"), (fix, "fix", ".")):
-            e, n, _ = pymap3d.ecef2enu(arr[:, 0], arr[:, 1], arr[:, 2], lat0, lon0, h0)
-            ax.plot(np.asarray(e) / 1e3, np.asarray(n) / 1e3, style, ms=2, lw=1, label=lab)
+            en = ecef2local_en(arr, *origin) / 1e3
+            ax.plot(en[:, 0], en[:, 1], style, ms=2, lw=1, label=lab)
     ax.set_xlabel("east, km")
     ax.set_ylabel("north, km")
     ax.set_title("Leader: truth and telemetric fix")

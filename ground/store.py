@@ -1,10 +1,14 @@
-"""The run's SQLite store: one row per frame's fix (RUN_DIR/metrics.sqlite)."""
+"""The run's SQLite store: one row per frame's fix (RUN_DIR/metrics.sqlite).
+
+Append-only; commits in batches whose size the caller passes in (a number
+of rows or a span of sim time, whichever comes first), so the store reads
+no clock. WAL mode: a reader can open the file while the run goes on.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import sqlite3
-import time
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -18,37 +22,50 @@ _TYPES = {"bool": "INTEGER", "int": "INTEGER", "float": "REAL"}
 
 
 class FixStore:
-    """Append-only store of :class:`FixRow`; commits in batches."""
+    """Append-only store of :class:`FixRow`; commits every ``batch_rows`` rows or ``batch_s``."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, batch_rows: int = 500, batch_s: float = 10.0) -> None:
+        if batch_rows < 1 or not batch_s > 0.0:
+            raise ValueError(f"batches must be positive, got {batch_rows} rows, {batch_s} s")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.batch_rows = batch_rows
+        self.batch_s = batch_s
         self.db = sqlite3.connect(self.path)
         # a run's own scratch database: no fsync per row; WAL lets readers in
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=OFF")
         self._uncommitted = 0
-        self._last_commit = time.monotonic()
+        self._last_commit_s: float | None = None
         hints = {f.name: str(f.type) for f in dataclasses.fields(FixRow)}
         cols = ", ".join(f"{c} {_TYPES.get(hints[c], 'REAL')}" for c in _COLUMNS)
         self.db.execute(f"CREATE TABLE IF NOT EXISTS fixes ({cols}, PRIMARY KEY (frame))")
         self.db.commit()
 
-    def add(self, rows: Iterable[FixRow]) -> int:
-        """Insert rows; commits every 500 rows or second (and on close)."""
+    def add(self, rows: Iterable[FixRow], now_s: float) -> int:
+        """Insert rows at sim time ``now_s``; commits when a batch is full. Returns the count."""
         values = [dataclasses.astuple(r) for r in rows]
+        if self._last_commit_s is None:
+            self._last_commit_s = now_s
         if values:
             marks = ", ".join("?" for _ in _COLUMNS)
             self.db.executemany(f"INSERT OR REPLACE INTO fixes VALUES ({marks})", values)
             self._uncommitted += len(values)
-            if self._uncommitted >= 500 or time.monotonic() - self._last_commit > 1.0:
-                self.commit()
+        if self._uncommitted >= self.batch_rows or (
+            self._uncommitted and now_s - self._last_commit_s >= self.batch_s
+        ):
+            self.commit(now_s)
         return len(values)
 
-    def commit(self) -> None:
+    def commit(self, now_s: float | None = None) -> None:
         self.db.commit()
         self._uncommitted = 0
-        self._last_commit = time.monotonic()
+        if now_s is not None:
+            self._last_commit_s = now_s
+
+    @property
+    def uncommitted(self) -> int:
+        return self._uncommitted
 
     def all(self) -> list[FixRow]:
         self.commit()

@@ -1,10 +1,11 @@
 """Datagram codec: typed events <-> one UDP datagram of MAVLink 2 frames.
 
-One :class:`Link` per sender: it owns the pymavlink MAVLink object (and so
-its sequence numbers). One :class:`Decoder` per receiver: it parses each
+One :class:`Encoder` per sender: it owns the pymavlink MAVLink object (and
+so its sequence numbers). One :class:`Decoder` per receiver: it parses each
 datagram on its own (a malformed datagram cannot poison the next), turns
 frames into events, counts what it drops and the sequence gaps per sender.
-Malformed or foreign datagrams never raise.
+Malformed or foreign datagrams never raise. Both take the dialect module
+from :func:`protocol.dialect.load_dialect`, loaded once by the process.
 """
 
 from __future__ import annotations
@@ -14,16 +15,17 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from protocol.dialect import load
+from protocol.dialect import Dialect
+from protocol.status import FixStatus
 
 __all__ = [
     "Beacon",
     "Decoder",
+    "Encoder",
     "Event",
     "FixReport",
     "GlobalPosition",
     "Heartbeat",
-    "Link",
     "Other",
     "Truth",
 ]
@@ -80,6 +82,28 @@ class FixReport:
     members_used: int
     members_heard: int
 
+    @classmethod
+    def unavailable(
+        cls, sysid: int, frame: int, t_epoch_ps: int, members_heard: int
+    ) -> FixReport:
+        """The report of a frame without a fix: NaN position and figures, UNAVAILABLE."""
+        nan = float("nan")
+        return cls(
+            sysid=sysid,
+            frame=frame,
+            t_epoch_ps=t_epoch_ps,
+            position=(nan, nan, nan),
+            bias_m=nan,
+            gdop=nan,
+            hdop=nan,
+            vdop=nan,
+            tdop=nan,
+            residual_m=nan,
+            status=int(FixStatus.UNAVAILABLE),
+            members_used=0,
+            members_heard=members_heard,
+        )
+
 
 @dataclass(frozen=True)
 class Heartbeat:
@@ -116,12 +140,12 @@ def _f32(v: float) -> float:
     return float(v) if abs(v) < 3.0e38 else float("inf")
 
 
-class Link:
+class Encoder:
     """Encodes events from one sender (sysid, compid) into datagrams."""
 
-    def __init__(self, sysid: int, compid: int = 1) -> None:
+    def __init__(self, dialect: Dialect, sysid: int, compid: int = 1) -> None:
         self.sysid = sysid
-        self._m = load()
+        self._m = dialect
         self._mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self._seq = 0  # ours: pymavlink only advances it in send()
 
@@ -240,8 +264,8 @@ class DecoderStats:
 class Decoder:
     """Parses datagrams into events; counts malformed ones and sequence gaps."""
 
-    def __init__(self) -> None:
-        self._m = load()
+    def __init__(self, dialect: Dialect) -> None:
+        self._m = dialect
         self.stats = DecoderStats()
 
     def decode(self, datagram: bytes) -> list[Event]:

@@ -1,4 +1,4 @@
-"""The telemetric MAVLink dialect, generated with pymavlink's mavgen on first use.
+"""The telemetric MAVLink dialect, generated with pymavlink's mavgen when first loaded.
 
 ``protocol/telemetric.xml`` includes common.xml. Its Python module is
 generated into a cache directory keyed by a hash of the XML files and the
@@ -6,7 +6,9 @@ pymavlink version, so it is rebuilt whenever either changes and never edited
 by hand. Concurrent processes (five UAVs starting at once) serialise the
 generation with a lock file and publish it with an atomic rename.
 
-The cache is ``$TSITL_CACHE_DIR`` or ``$XDG_CACHE_HOME/telemetric-sitl``
+Nothing generates it as a side effect: a process calls :func:`load_dialect`
+once, explicitly, and hands the module to its codec (``Encoder``,
+``Decoder``). The cache is ``$TSITL_CACHE_DIR`` or ``$XDG_CACHE_HOME/telemetric-sitl``
 (default ``~/.cache/telemetric-sitl``).
 """
 
@@ -21,14 +23,13 @@ import os
 import shutil
 import sys
 import tempfile
-from functools import cache
 from pathlib import Path
 from types import ModuleType
 
 import pymavlink
 from pymavlink.generator import mavgen
 
-__all__ = ["DIALECT_XML", "cache_dir", "generate", "load"]
+__all__ = ["DIALECT_XML", "Dialect", "cache_dir", "generate", "load_dialect"]
 
 log = logging.getLogger(__name__)
 
@@ -93,10 +94,20 @@ def _module_path() -> Path:
     return path
 
 
-@cache
-def load() -> ModuleType:
-    """The generated dialect module (pymavlink's MAVLink class and messages)."""
+#: The generated module: pymavlink's ``MAVLink`` class and its message classes.
+Dialect = ModuleType
+
+
+def load_dialect() -> Dialect:
+    """Generate the dialect if its cache is stale, import it, return the module.
+
+    Call once per process and pass the module on; loading again returns the
+    module already imported.
+    """
     path = _module_path()
+    loaded = sys.modules.get(_MODULE)
+    if loaded is not None and getattr(loaded, "__file__", None) == str(path):
+        return loaded
     spec = importlib.util.spec_from_file_location(_MODULE, path)
     if spec is None or spec.loader is None:  # pragma: no cover - file just checked
         raise ImportError(f"cannot load the generated dialect at {path}")

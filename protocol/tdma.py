@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from protocol.timebase import PS_PER_S
+from protocol.units import PS_PER_S
 
 __all__ = ["TdmaSchedule"]
 
@@ -31,8 +31,8 @@ class TdmaSchedule:
             raise ValueError(f"guard ({self.guard_ps} ps) must be shorter than a slot")
         if len(self.owners) * self.slot_ps > self.frame_ps:
             raise ValueError(
-                f"{len(self.owners)} slots of {self.slot_ps / 1e9:g} ms do not fit in a "
-                f"{self.frame_ps / 1e9:g} ms frame"
+                f"{len(self.owners)} slots of {self.slot_ps * 1000 / PS_PER_S:g} ms do not fit "
+                f"in a {self.frame_ps * 1000 / PS_PER_S:g} ms frame"
             )
         if len(set(self.owners)) != len(self.owners):
             raise ValueError(f"a sysid owns two slots: {self.owners}")

@@ -16,9 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["PS_PER_S", "Instant", "Timebase"]
+from protocol.units import PS_PER_S
 
-PS_PER_S = 10**12
+__all__ = ["Instant", "Timebase"]
 
 
 @dataclass(frozen=True, order=True)

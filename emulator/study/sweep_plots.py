@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from emulator.sweep import SweepRow, SweepTrace
+from emulator.study.sweep import SweepRow, SweepTrace
 
 __all__ = ["plot_against_k", "plot_trace"]
 

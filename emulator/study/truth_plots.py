@@ -1,8 +1,7 @@
-"""Truth tracks out: CSV and a plot like the paper's Figure 3."""
+"""Truth plots: the formation's tracks, like the paper's Figure 3."""
 
 from __future__ import annotations
 
-import csv
 import logging
 from pathlib import Path
 
@@ -11,53 +10,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import pymap3d
 
-from emulator.trajectory import FlightTruth
+from emulator.truth.tracks import local_en
+from emulator.truth.trajectory import FlightTruth
 
-__all__ = ["CSV_HEADER", "local_en", "plot_tracks", "write_csv"]
+__all__ = ["plot_tracks"]
 
 log = logging.getLogger(__name__)
-
-CSV_HEADER = ("t_s", "uav", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "segment")
-
-
-def write_csv(truth: FlightTruth, path: str | Path) -> int:
-    """Write one row per time and UAV; returns the number of rows."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    rows = 0
-    with p.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(CSV_HEADER)
-        for k, t in enumerate(truth.t_s):
-            for i, sysid in enumerate(truth.sysids):
-                x, y, z = truth.position[k, i]
-                lat, lon, alt = truth.geodetic[k, i]
-                w.writerow(
-                    [
-                        f"{t:.3f}",
-                        sysid,
-                        f"{x:.4f}",
-                        f"{y:.4f}",
-                        f"{z:.4f}",
-                        f"{lat:.9f}",
-                        f"{lon:.9f}",
-                        f"{alt:.4f}",
-                        int(truth.segment[k]),
-                    ]
-                )
-                rows += 1
-    log.info("wrote %d rows to %s", rows, p)
-    return rows
-
-
-def local_en(truth: FlightTruth) -> np.ndarray:
-    """East and north (T, n, 2) km from the leader's start point."""
-    lat0, lon0, h0 = truth.geodetic[0, 0]
-    p = truth.position
-    e, n, _ = pymap3d.ecef2enu(p[..., 0], p[..., 1], p[..., 2], lat0, lon0, h0)
-    return np.stack([e, n], axis=-1) / 1e3
 
 
 def plot_tracks(truth: FlightTruth, names: list[str], path: str | Path) -> None:

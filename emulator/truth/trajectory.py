@@ -33,33 +33,28 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pymap3d
 import pymap3d.vincenty
 from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
-from emulator.scenario import Scenario
+from emulator.truth.geodesy import (
+    WGS84_A_M,
+    ecef2geodetic_rad,
+    enu_basis,
+    geodetic2ecef_rad,
+    radii_of_curvature,
+)
+from emulator.truth.scenario import Scenario
 
-__all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "enu_basis", "paper_turn_height_swing"]
+__all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "paper_turn_height_swing"]
 
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
-_A = 6378137.0  # WGS-84 semi-major axis, m
-_F = 1.0 / 298.257223563
-_E2 = _F * (2.0 - _F)
 _RTOL = 1e-13
 _ATOL = 1e-15
-
-
-def _radii(phi: F64 | float) -> tuple[F64, F64]:
-    """Meridian (M) and prime-vertical (N) radii of curvature of WGS-84, m."""
-    w2 = 1.0 - _E2 * np.sin(phi) ** 2
-    n = _A / np.sqrt(w2)
-    m = _A * (1.0 - _E2) / (w2 * np.sqrt(w2))
-    return np.asarray(m), np.asarray(n)
 
 
 @dataclass(frozen=True)
@@ -99,7 +94,7 @@ def _make_rhs(h: float, kappa0: float, dkappa: float, s0: float):  # type: ignor
 
     def rhs(s: float, y: F64) -> list[float]:
         phi, _lam, alpha = y
-        m, n = _radii(phi)
+        m, n = radii_of_curvature(phi)
         kappa = kappa0 + dkappa * (s - s0)
         return [
             math.cos(alpha) / (float(m) + h),
@@ -127,27 +122,6 @@ def _integrate(
     return np.asarray(sol.y[:, -1], dtype=float), sol.sol
 
 
-def enu_basis(phi: F64, lam: F64) -> tuple[F64, F64, F64]:
-    """East, north and up unit vectors in ECEF, each (..., 3), at geodetic phi, lam (rad)."""
-    sp, cp, sl, cl = np.sin(phi), np.cos(phi), np.sin(lam), np.cos(lam)
-    east = np.stack([-sl, cl, np.zeros_like(sl)], axis=-1)
-    north = np.stack([-sp * cl, -sp * sl, cp], axis=-1)
-    up = np.stack([cp * cl, cp * sl, sp], axis=-1)
-    return east, north, up
-
-
-def _geodetic2ecef(phi: F64, lam: F64, h: F64 | float) -> F64:
-    phi, lam, h = np.broadcast_arrays(np.asarray(phi), np.asarray(lam), np.asarray(h))
-    x, y, z = pymap3d.geodetic2ecef(phi, lam, h, deg=False)
-    return np.stack([np.reshape(c, phi.shape) for c in (x, y, z)], axis=-1)
-
-
-def _ecef2geodetic(p: F64) -> tuple[F64, F64, F64]:
-    lat, lon, alt = pymap3d.ecef2geodetic(p[..., 0], p[..., 1], p[..., 2], deg=False)
-    shape = p.shape[:-1]
-    return tuple(np.reshape(np.asarray(c, dtype=float), shape) for c in (lat, lon, alt))  # type: ignore[return-value]
-
-
 class FormationFlight:
     """The formation's truth model for one scenario (the paper's section 2.1).
 
@@ -165,8 +139,8 @@ class FormationFlight:
         if scenario.leader.end_ecef_km is None:
             raise ValueError(f"scenario {scenario.name!r}: leader.end_ecef_km is required")
         p1 = np.asarray(scenario.leader.end_ecef_km, dtype=float) * 1e3
-        phi0, lam0, _ = _ecef2geodetic(p0)
-        phi1, lam1, _ = _ecef2geodetic(p1)
+        phi0, lam0, _ = ecef2geodetic_rad(p0)
+        phi1, lam1, _ = ecef2geodetic_rad(p1)
         self._chord: tuple[F64, F64] | None = None
         if fl.straight == "geodesic":
             alpha0, length = self._shoot(float(phi0), float(lam0), float(phi1), float(lam1))
@@ -198,7 +172,7 @@ class FormationFlight:
         dist, az = pymap3d.vincenty.vdist(
             math.degrees(phi0), math.degrees(lam0), math.degrees(phi1), math.degrees(lam1)
         )
-        m1, n1 = _radii(phi1)
+        m1, n1 = radii_of_curvature(phi1)
 
         def miss(x: F64) -> F64:
             y_end, _ = _integrate(self.height, np.array([phi0, lam0, x[0]]), 0.0, x[1], 0, 0, False)
@@ -209,7 +183,7 @@ class FormationFlight:
                 ]
             )
 
-        guess = np.array([math.radians(float(az)), float(dist) * (1.0 + self.height / _A)])
+        guess = np.array([math.radians(float(az)), float(dist) * (1.0 + self.height / WGS84_A_M)])
         res = root(miss, guess, method="hybr", options={"xtol": 1e-14})
         err = float(np.max(np.abs(miss(res.x))))
         if err > 1e-6:
@@ -270,7 +244,7 @@ class FormationFlight:
                 assert self._chord is not None
                 p0, u = self._chord
                 pos = p0 + s[sel, None] * u
-                phi[sel], lam[sel], height[sel] = _ecef2geodetic(pos)
+                phi[sel], lam[sel], height[sel] = ecef2geodetic_rad(pos)
                 east, north, _ = enu_basis(phi[sel], lam[sel])
                 alpha[sel] = np.arctan2(east @ u, north @ u)
             else:
@@ -285,7 +259,7 @@ class FormationFlight:
         chord the position and tangent are the chord's own.
         """
         phi, lam, alpha, h, seg = self._leader_geodetic(s)
-        pos = _geodetic2ecef(phi, lam, h)
+        pos = geodetic2ecef_rad(phi, lam, h)
         east, north, _ = enu_basis(phi, lam)
         tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
         if self._chord is not None:
@@ -311,10 +285,10 @@ class FormationFlight:
             + r[None, :, None] * right[:, None, :]
         )
         # back onto the leader's height: the tangent plane rises d^2 / 2R above it
-        mlat, mlon, _ = _ecef2geodetic(flat[:, 1:])
+        mlat, mlon, _ = ecef2geodetic_rad(flat[:, 1:])
         pos = np.empty_like(flat)
         pos[:, 0] = leader
-        pos[:, 1:] = _geodetic2ecef(mlat, mlon, h[:, None])
+        pos[:, 1:] = geodetic2ecef_rad(mlat, mlon, h[:, None])
         return pos, seg
 
     def states(self, t_s: F64 | list[float] | float) -> FlightTruth:
@@ -337,7 +311,7 @@ class FormationFlight:
         # the leader's velocity is known exactly: speed along the path's tangent
         _, tangent, _, _ = self._leader_ecef(t * self.speed)
         vel[:, 0] = self.speed * tangent
-        lat, lon, alt = _ecef2geodetic(pos)
+        lat, lon, alt = ecef2geodetic_rad(pos)
         geod = np.stack([np.degrees(lat), np.degrees(lon), alt], axis=-1)
         return FlightTruth(t, self.sysids, pos, vel, geod, seg)
 
@@ -428,5 +402,5 @@ def paper_turn_height_swing(
         ],
         axis=-1,
     )
-    _, _, h = _ecef2geodetic(p)
+    _, _, h = ecef2geodetic_rad(p)
     return float(h.min()), float(h.max())

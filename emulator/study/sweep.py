@@ -22,20 +22,22 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.devices.navigation import ErrorModel, draw_errors
+from emulator.devices.streams import study_rng
 from emulator.fix import Method, solve_fix
-from emulator.trajectory import FlightTruth, enu_basis
+from emulator.truth.geodesy import enu_basis
+from emulator.truth.trajectory import FlightTruth
+from protocol.status import FixStatus
 
-__all__ = ["ErrorModel", "SweepRow", "SweepTrace", "run_sweep", "simulate"]
+__all__ = ["SweepRow", "SweepTrace", "fly_draw", "run_sweep"]
 
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
-ErrorModel = Literal["fixed", "white"]
 
 #: The leader's clock bias in the study, m (any constant: the fix estimates it).
 STUDY_BIAS_M = 1000.0
@@ -78,14 +80,6 @@ class SweepTrace:
     error_ecef_m: F64  # (T, 3)
 
 
-def _navigation_error(
-    rng: np.random.Generator, k: float, model: ErrorModel, epochs: int, members: int
-) -> F64:
-    if model == "fixed":
-        return k * np.broadcast_to(rng.standard_normal((1, members, 3)), (epochs, members, 3))
-    return k * rng.standard_normal((epochs, members, 3))
-
-
 def _enu_rows(truth: FlightTruth) -> F64:
     """East, north, up unit vectors (T, 3, 3) at the leader's true position."""
     lat = np.radians(truth.geodetic[:, 0, 0])
@@ -93,7 +87,7 @@ def _enu_rows(truth: FlightTruth) -> F64:
     return np.stack(enu_basis(lat, lon), axis=-2)
 
 
-def simulate(
+def fly_draw(
     truth: FlightTruth,
     k: float,
     method: Method,
@@ -106,12 +100,44 @@ def simulate(
     leader = truth.position[:, 0]
     members = truth.position[:, 1:]
     epochs, n = members.shape[:2]
-    reported = members + _navigation_error(rng, k, model, epochs, n)
+    reported = members + draw_errors(rng, k, model, epochs, n)
     true_dist = np.linalg.norm(members - leader[:, None], axis=-1)
     reported_dist = np.linalg.norm(reported - leader[:, None], axis=-1)  # eq. (42)
     range_error = true_dist - reported_dist  # eq. (43)
     fix = solve_fix(reported, true_dist + STUDY_BIAS_M, method=method)
     return fix.position - leader, range_error, fix.position, fix.status
+
+
+def _flag_fraction(status: NDArray[np.int64], flag: FixStatus) -> float:
+    return float(np.mean((status & int(flag)) != 0))
+
+
+def _row(
+    k: float, method: Method, model: ErrorModel, draws: list[tuple[F64, F64, NDArray[np.int64]]]
+) -> SweepRow:
+    """One k and method over all its draws of (error, range error, status)."""
+    e = np.concatenate([d[0] for d in draws])
+    st_all = np.concatenate([d[2] for d in draws])
+    absr = [np.abs(d[1]) for d in draws]
+    norm = np.linalg.norm(e, axis=-1)
+    return SweepRow(
+        k=float(k),
+        method=method,
+        model=model,
+        draws=len(draws),
+        epochs=len(draws[0][0]),
+        error_mean_m=float(norm.mean()),
+        error_var_m2=float(norm.var()),
+        error_rms_m=float(np.sqrt(np.mean(norm**2))),
+        error_p95_m=float(np.quantile(norm, 0.95)),
+        error_median_m=float(np.median(norm)),
+        range_error_min_m=float(np.mean([float(a.min()) for a in absr])),
+        range_error_max_m=float(np.mean([float(a.max()) for a in absr])),
+        mean_x_m=float(e[:, 0].mean()),
+        var_x_m2=float(e[:, 0].var()),
+        ambiguous_fraction=_flag_fraction(st_all, FixStatus.AMBIGUOUS),
+        complex_fraction=_flag_fraction(st_all, FixStatus.COMPLEX_ROOTS),
+    )
 
 
 def run_sweep(
@@ -138,53 +164,18 @@ def run_sweep(
     rows: list[SweepRow] = []
     traces: list[SweepTrace] = []
     enu = _enu_rows(truth)
-    epochs = len(truth.t_s)
     for ik, k in enumerate(ks):
         for method in methods:
-            errs, rmin, rmax, status = [], [], [], []
+            done = []
             for d in range(draws):
-                rng = np.random.default_rng([seed, ik, d])
-                err, range_error, _, st = simulate(truth, k, method, model=model, rng=rng)
-                errs.append(err)
-                status.append(st)
-                absr = np.abs(range_error)
-                rmin.append(float(absr.min()))
-                rmax.append(float(absr.max()))
+                rng = study_rng(seed, ik, d)
+                err, range_error, _, st = fly_draw(truth, k, method, model=model, rng=rng)
+                done.append((err, range_error, st))
                 if d == 0:
-                    traces.append(
-                        SweepTrace(
-                            k=k,
-                            method=method,
-                            t_s=truth.t_s,
-                            range_error_m=range_error,
-                            error_enu_m=np.einsum("tij,tj->ti", enu, err),
-                            error_ecef_m=err,
-                        )
-                    )
+                    error_enu = np.einsum("tij,tj->ti", enu, err)
+                    traces.append(SweepTrace(k, method, truth.t_s, range_error, error_enu, err))
                 if progress is not None:
                     progress(1)
-            e = np.concatenate(errs)
-            st_all = np.concatenate(status)
-            norm = np.linalg.norm(e, axis=-1)
-            rows.append(
-                SweepRow(
-                    k=float(k),
-                    method=method,
-                    model=model,
-                    draws=draws,
-                    epochs=epochs,
-                    error_mean_m=float(norm.mean()),
-                    error_var_m2=float(norm.var()),
-                    error_rms_m=float(np.sqrt(np.mean(norm**2))),
-                    error_p95_m=float(np.quantile(norm, 0.95)),
-                    error_median_m=float(np.median(norm)),
-                    range_error_min_m=float(np.mean(rmin)),
-                    range_error_max_m=float(np.mean(rmax)),
-                    mean_x_m=float(e[:, 0].mean()),
-                    var_x_m2=float(e[:, 0].var()),
-                    ambiguous_fraction=float(np.mean((st_all & 1) != 0)),
-                    complex_fraction=float(np.mean((st_all & 2) != 0)),
-                )
-            )
+            rows.append(_row(k, method, model, done))
             log.info("k=%g %s: mean error %.3g m", k, method, rows[-1].error_mean_m)
     return rows, traces

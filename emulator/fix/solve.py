@@ -1,7 +1,7 @@
 """The telemetric fix: the leader's position and clock bias, with diagnostics.
 
 :func:`solve_fix` is the public entry point. It validates its input, runs a
-kernel from :mod:`emulator.solvers`, chooses one of the two roots, and
+kernel from :mod:`emulator.fix.solvers`, chooses one of the two roots, and
 returns a :class:`Fix` with the dilution of precision (DOP) and the
 Cramér-Rao covariance available per epoch.
 
@@ -10,7 +10,6 @@ Units: metres; positions ECEF.
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -18,21 +17,21 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.closed_form4 import fix4
-from emulator.solvers import (
+from emulator.fix.closed_form4 import fix4
+from emulator.fix.dop import Dop, crb, dop
+from emulator.fix.solvers import (
     EARTH_RADIUS_PAPER_M,
     closed_form_roots,
     gauss_newton,
-    line_of_sight_matrix,
     paper_roots,
     polish,
 )
+from emulator.truth.scenario import DEFAULT_METHOD, METHODS, Method
+from protocol.status import MIN_RANGES, FixStatus, usable
 
-__all__ = ["METHODS", "Dop", "Fix", "FixStatus", "Method", "dop", "solve_fix"]
+__all__ = ["Fix", "solve_fix"]
 
 F64 = NDArray[np.float64]
-Method = Literal["paper", "closed_form", "wls"]
-METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
 
 #: Two anchors closer than this are the same point: no fix can use both.
 COINCIDENT_M = 1e-3
@@ -41,38 +40,6 @@ NEGATIVE_RANGE_M = -1e-6
 #: Two physical roots whose distances to the deciding reference (the prior,
 #: or the anchors' local horizontal) differ by less than this are ambiguous.
 AMBIGUITY_M = 1.0
-
-
-class FixStatus(enum.IntFlag):
-    """Per-epoch flags of a fix; 0 is a clean fix."""
-
-    OK = 0
-    #: Both roots are physical and the deciding reference (the prior, or
-    #: for n = 4 without one the anchors' local horizontal) does not tell them
-    #: apart by AMBIGUITY_M: the fix may be the other root.
-    AMBIGUOUS = 1
-    #: The quadratic had a negative discriminant (noisy data): the double
-    #: root, the closest real answer, was taken.
-    COMPLEX_ROOTS = 2
-    #: No root gave positive ranges or the geometry is singular.
-    DEGENERATE = 4
-    #: Gauss-Newton did not converge within its iterations.
-    NOT_CONVERGED = 8
-    #: The frame had fewer than four usable ranges: no fix (set by the leader).
-    UNAVAILABLE = 16
-
-
-@dataclass(frozen=True)
-class Dop:
-    """Dilution of precision in the local east/north/up frame at the fix, each (...)."""
-
-    gdop: F64
-    pdop: F64
-    hdop: F64
-    vdop: F64
-    tdop: F64
-    edop: F64
-    ndop: F64
 
 
 @dataclass(frozen=True)
@@ -112,8 +79,7 @@ class Fix:
     @property
     def ok(self) -> NDArray[np.bool_]:
         """Epochs with a usable fix (ambiguity and clamped roots are warnings)."""
-        bad = FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED | FixStatus.UNAVAILABLE
-        return np.asarray((self.status & bad) == 0)
+        return usable(self.status)
 
     @cached_property
     def dop(self) -> Dop:
@@ -121,26 +87,8 @@ class Fix:
 
     @cached_property
     def covariance(self) -> F64:
-        """Cramér-Rao covariance (..., 4, 4) of (x, y, z, b) in ECEF m^2.
-
-        sigma^2 (H^T W H)^-1 with W = diag(1 / sigma_i^2): the bound for
-        unbiased estimators under independent Gaussian range noise.
-        """
-        h = line_of_sight_matrix(self.position, self.anchors)
-        w = 1.0 / self.sigma_m**2
-        info = np.einsum("...ki,...k,...kj->...ij", h, w, h)
-        return _safe_inv(info)
-
-
-def _safe_inv(m: F64) -> F64:
-    """Inverse of a stack of square matrices; singular ones give inf, not an error."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        det = np.linalg.det(m)
-    bad = ~np.isfinite(det) | (np.abs(det) < 1e-300)
-    eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
-    inv = np.asarray(np.linalg.inv(np.where(bad[..., None, None], eye, m)))
-    inv[bad] = np.inf
-    return inv
+        """Cramér-Rao covariance (..., 4, 4) of (x, y, z, b) in ECEF m^2 (:func:`crb`)."""
+        return crb(self.anchors, self.position, self.sigma_m)
 
 
 def _distances(p: F64, a: F64) -> F64:
@@ -151,58 +99,6 @@ def _distances(p: F64, a: F64) -> F64:
     return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz))
 
 
-_INV_A2 = 1.0 / 6378137.0**2  # WGS-84 semi-axes
-_INV_B2 = 1.0 / 6356752.314245179**2
-
-
-def _enu_rotation(position: F64) -> F64:
-    """Rows east, north, up (..., 3, 3) at ``position``.
-
-    Up is the normal of the ellipsoid through the point, (x/a^2, y/a^2, z/b^2)
-    normalised: exact on the ellipsoid, within 1e-7 rad at aircraft heights,
-    and far cheaper than a geodetic conversion for a rotation.
-    """
-    x, y, z = position[..., 0], position[..., 1], position[..., 2]
-    up = np.stack([x * _INV_A2, y * _INV_A2, z * _INV_B2], axis=-1)
-    up /= np.linalg.norm(up, axis=-1, keepdims=True)
-    east = np.stack([-y, x, np.zeros_like(x)], axis=-1)
-    east /= np.linalg.norm(east, axis=-1, keepdims=True)
-    north = np.cross(up, east)
-    return np.stack([east, north, up], axis=-2)
-
-
-def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
-    """DOP of pseudo-ranging from ``anchors (..., n, 3)`` at ``position (..., 3)``.
-
-    Q = (H^T H)^-1 with H the unit line-of-sight rows and a 1 for the bias;
-    the position block is rotated into local east/north/up at the position
-    (Misra & Enge, Global Positioning System, sec. 6.1).
-    """
-    a = np.asarray(anchors, dtype=float)
-    p = np.asarray(position, dtype=float)
-    h = line_of_sight_matrix(p, a)
-    q = _safe_inv(np.einsum("...ki,...kj->...ij", h, h))
-    rot = _enu_rotation(p)
-    q_enu = np.einsum("...ij,...jk,...lk->...il", rot, q[..., :3, :3], rot)
-    e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
-    t = q[..., 3, 3]
-    # a numerically singular geometry can round a variance below zero: NaN there
-    with np.errstate(invalid="ignore"):
-        return _dop(e, n, u, t)
-
-
-def _dop(e: F64, n: F64, u: F64, t: F64) -> Dop:
-    return Dop(
-        gdop=np.sqrt(e + n + u + t),
-        pdop=np.sqrt(e + n + u),
-        hdop=np.sqrt(e + n),
-        vdop=np.sqrt(u),
-        tdop=np.sqrt(t),
-        edop=np.sqrt(e),
-        ndop=np.sqrt(n),
-    )
-
-
 def _validate(
     anchors: ArrayLike, pseudoranges: ArrayLike, prior: ArrayLike | None, sigma_m: ArrayLike
 ) -> tuple[F64, F64, F64 | None, F64]:
@@ -211,8 +107,10 @@ def _validate(
     if a.ndim < 2 or a.shape[-1] != 3:
         raise ValueError(f"anchors must have shape (..., n, 3), got {a.shape}")
     n = a.shape[-2]
-    if n < 4:
-        raise ValueError(f"a fix needs at least 4 anchors (position and bias), got {n}")
+    if n < MIN_RANGES:
+        raise ValueError(
+            f"a fix needs at least {MIN_RANGES} anchors (position and bias), got {n}"
+        )
     if r.shape != a.shape[:-1]:
         raise ValueError(
             f"pseudoranges must have shape {a.shape[:-1]} to match anchors {a.shape}, got {r.shape}"
@@ -254,7 +152,7 @@ def _choose(
     """Pick one of the two roots y (..., 2, 4); returns chosen, other, status.
 
     For "paper" (n = 4): the Earth-radius test. For "closed_form" this serves
-    n > 4 only; n = 4 chooses inside :func:`emulator.closed_form4.fix4`.
+    n > 4 only; n = 4 chooses inside :func:`emulator.fix.closed_form4.fix4`.
     """
     p, b = y[..., :3], y[..., 3]
     ranges = rho[..., None, :] - b[..., None]  # (..., 2, n)
@@ -293,7 +191,7 @@ def solve_fix(
     pseudoranges: ArrayLike,
     *,
     prior: ArrayLike | None = None,
-    method: Method = "closed_form",
+    method: Method = DEFAULT_METHOD,
     sigma_m: ArrayLike = 1.0,
     centre: bool = False,
 ) -> Fix:
@@ -311,7 +209,7 @@ def solve_fix(
     method : "paper", "closed_form" or "wls"
         "paper" is the paper's section 2.3 (only the first four anchors, the
         Earth-radius root test; the prior is not used); "closed_form" the exact
-        algebraic solution of :func:`emulator.solvers.closed_form_roots`;
+        algebraic solution of :func:`emulator.fix.solvers.closed_form_roots`;
         "wls" Gauss-Newton weighted least squares started from it.
     sigma_m : scalar or (..., n) m
         Range noise standard deviation: the weights of "wls", the chi-square

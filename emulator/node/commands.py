@@ -2,7 +2,8 @@
 
 Sans-I/O: :class:`CommandHandler` takes a UAV's incoming COMMAND_LONG and
 PARAM_* messages and returns the replies (COMMAND_ACK, PARAM_VALUE); it
-changes the node's :class:`RuntimeLink`, clock and navigation error.
+changes the node's :class:`~emulator.devices.faults.RuntimeFaults`, clock
+and navigation error.
 
 MAV_CMD_INJECT_FAILURE (420), param1 = FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL
 (105) jams that UAV's link; param2, the failure type:
@@ -32,33 +33,20 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
+from emulator.devices.clock import ClockModel
+from emulator.devices.faults import SUPPORTED_FAILURE_TYPES, RuntimeFaults
+from emulator.devices.navigation import MemberNavigation
+from protocol.dialect import Dialect
 
-from emulator.clock import C_MPS, ClockModel
-from protocol.dialect import load
-
-__all__ = ["PARAMS", "CommandHandler", "RuntimeLink"]
+__all__ = ["PARAMS", "CommandHandler"]
 
 log = logging.getLogger(__name__)
 
 MAV_CMD_INJECT_FAILURE = 420
 FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL = 105
-FAILURE_TYPE_OK = 0
-FAILURE_TYPE_OFF = 1
-FAILURE_TYPE_GARBAGE = 3
-FAILURE_TYPE_DELAYED = 6
-FAILURE_TYPE_INTERMITTENT = 7
-_SUPPORTED_TYPES = {
-    FAILURE_TYPE_OK,
-    FAILURE_TYPE_OFF,
-    FAILURE_TYPE_GARBAGE,
-    FAILURE_TYPE_DELAYED,
-    FAILURE_TYPE_INTERMITTENT,
-}
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_DENIED = 2
 MAV_PARAM_TYPE_REAL32 = 9
-DELAY_S = 10e-9
 
 #: name -> (low, high)
 PARAMS: dict[str, tuple[float, float]] = {
@@ -70,46 +58,25 @@ PARAMS: dict[str, tuple[float, float]] = {
 }
 
 
-@dataclass
-class RuntimeLink:
-    """A UAV's link faults set at runtime."""
-
-    failure: int = FAILURE_TYPE_OK
-    loss: float = 0.0
-    noise_m: float = 0.0
-
-    def effect(self, frame: int, sysid: int, seed: int) -> tuple[bool, bool, float]:
-        """(lost, garbage, delay_s) for ``sysid``'s beacon of ``frame``."""
-        if self.failure == FAILURE_TYPE_OFF:
-            return True, False, 0.0
-        rng = np.random.default_rng([seed, frame, sysid, 0x5117])
-        lost = float(rng.random()) < self.loss
-        if self.failure == FAILURE_TYPE_INTERMITTENT:
-            lost |= float(rng.random()) < 0.5
-        delay = DELAY_S if self.failure == FAILURE_TYPE_DELAYED else 0.0
-        if self.noise_m > 0.0:
-            delay += self.noise_m / C_MPS * float(rng.standard_normal())
-        return lost, self.failure == FAILURE_TYPE_GARBAGE, delay
-
-    @property
-    def idle(self) -> bool:
-        return self.failure == FAILURE_TYPE_OK and self.loss == 0.0 and self.noise_m == 0.0
-
-
 class CommandHandler:
     """Answers one UAV's fault commands and parameter traffic."""
 
     def __init__(
-        self, sysid: int, link: RuntimeLink, clock: ClockModel, nav_k: list[float] | None
+        self,
+        dialect: Dialect,
+        sysid: int,
+        faults: RuntimeFaults,
+        clock: ClockModel,
+        navigation: MemberNavigation | None,
     ) -> None:
         self.sysid = sysid
-        self.link = link
+        self.faults = faults
         self.clock = clock
-        self.nav_k = nav_k  # a one-element list the member reads, None on the leader
-        self._m = load()
+        self.navigation = navigation  # a member's; None on the leader
+        self._m = dialect
 
     def names(self) -> list[str]:
-        return [n for n in PARAMS if n != "SIM_NAV_K" or self.nav_k is not None]
+        return [n for n in PARAMS if n != "SIM_NAV_K" or self.navigation is not None]
 
     def value(self, name: str) -> float:
         if name == "SIM_CLK_PPM":
@@ -117,11 +84,11 @@ class CommandHandler:
         if name == "SIM_CLK_STEP":
             return self.clock.runtime_step_s * 1e6
         if name == "SIM_JAM_LOSS":
-            return self.link.loss
+            return self.faults.loss
         if name == "SIM_JAM_NOISE":
-            return self.link.noise_m
-        assert self.nav_k is not None
-        return self.nav_k[0]
+            return self.faults.noise_m
+        assert self.navigation is not None
+        return self.navigation.k
 
     def _param_value(self, name: str) -> Any:
         names = self.names()
@@ -162,10 +129,10 @@ class CommandHandler:
             log.info("uav %d: command %d not supported", self.sysid, msg.command)
             return MAV_RESULT_DENIED
         unit, ftype = round(msg.param1), round(msg.param2)
-        if unit != FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL or ftype not in _SUPPORTED_TYPES:
+        if unit != FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL or ftype not in SUPPORTED_FAILURE_TYPES:
             log.info("uav %d: failure unit %d type %d denied", self.sysid, unit, ftype)
             return MAV_RESULT_DENIED
-        self.link.failure = ftype
+        self.faults.failure = ftype
         log.info("uav %d: link failure type %d", self.sysid, ftype)
         return MAV_RESULT_ACCEPTED
 
@@ -182,12 +149,12 @@ class CommandHandler:
         elif name == "SIM_CLK_STEP":
             self.clock.step(now_s, value * 1e-6)
         elif name == "SIM_JAM_LOSS":
-            self.link.loss = value
+            self.faults.loss = value
         elif name == "SIM_JAM_NOISE":
-            self.link.noise_m = value
+            self.faults.noise_m = value
         else:
-            assert self.nav_k is not None
-            self.nav_k[0] = value
+            assert self.navigation is not None
+            self.navigation.k = value
         return [self._param_value(name)]
 
 

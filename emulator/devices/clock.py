@@ -22,15 +22,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.scenario import ClockConfig, FaultConfig
+from emulator.devices.streams import Salt, clock_rng
+from emulator.truth.scenario import ClockConfig, FaultConfig
 from protocol.timebase import Instant
+from protocol.units import C_MPS
 
-__all__ = ["C_MPS", "ClockModel"]
+__all__ = ["ClockModel"]
 
 F64 = NDArray[np.float64]
-
-#: Speed of light in vacuum, m/s.
-C_MPS = 299_792_458.0
 
 _STEP_S = 0.1  # oscillator table step
 
@@ -49,7 +48,7 @@ class ClockModel:
     _freq: F64 = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._rng = np.random.default_rng([self.seed, 0xC10C])
+        self._rng = clock_rng(self.seed, Salt.CLOCK_READING)
         h0, hm2 = self.config.allan
         t0, t1 = self.span_s
         n = max(2, math.ceil((t1 - t0) / _STEP_S) + 2)
@@ -61,7 +60,7 @@ class ClockModel:
                 [[q1 * dt + q2 * dt**3 / 3.0, q2 * dt**2 / 2.0], [q2 * dt**2 / 2.0, q2 * dt]]
             )
             chol = np.linalg.cholesky(cov + 1e-60 * np.eye(2))
-            w = np.random.default_rng([self.seed, 0x05C1]).standard_normal((n - 1, 2)) @ chol.T
+            w = clock_rng(self.seed, Salt.CLOCK_OSCILLATOR).standard_normal((n - 1, 2)) @ chol.T
             for k in range(1, n):
                 self._freq[k] = self._freq[k - 1] + w[k - 1, 1]
                 self._phase[k] = self._phase[k - 1] + self._freq[k - 1] * dt + w[k - 1, 0]

@@ -1,4 +1,4 @@
-"""The scenario: formation, flight plan and (later) radio, clocks and faults.
+"""The scenario: formation, flight plan, TDMA, clocks, radio, navigation, fix, faults.
 
 A scenario is one TOML file loaded into frozen dataclasses; see README,
 "Scenario format". ``scenarios/paper.toml`` is the seed paper's flight
@@ -16,16 +16,18 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import pymap3d
 
-from emulator.config import ConfigError, load_toml
+from emulator.truth.config import ConfigError, load_toml
 
 __all__ = [
+    "DEFAULT_METHOD",
     "DEFAULT_SCENARIO",
+    "METHODS",
     "ClockConfig",
     "FaultConfig",
     "FixConfig",
     "FlightConfig",
+    "Method",
     "NavigationConfig",
     "RadioConfig",
     "Scenario",
@@ -36,7 +38,7 @@ __all__ = [
 ]
 
 #: The seed paper's flight, shipped with the package.
-DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"
 
 MIN_MEMBER_DISTANCE_M = 300.0
 MAX_MEMBER_DISTANCE_M = 1000.0
@@ -294,11 +296,20 @@ class NavigationConfig:
             raise ConfigError("", "k", f"expected k >= 0, got {self.k}")
 
 
+#: The fix methods (see :func:`emulator.fix.solve_fix`): one list for the
+#: scenario file, the command line and the solvers.
+Method = Literal["paper", "closed_form", "wls"]
+METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
+#: The default everywhere: on this geometry least squares slides along the
+#: valley of the merged roots (README, "Why closed_form and not wls").
+DEFAULT_METHOD: Method = "closed_form"
+
+
 @dataclass(frozen=True)
 class FixConfig:
     """The leader's flight software."""
 
-    method: Literal["paper", "closed_form", "wls"] = "wls"
+    method: Method = DEFAULT_METHOD
     #: bring the frame's ranges to one epoch with the leader's own motion
     align: bool = True
     #: correct the ranges for the bias rate estimated from the last fixes
@@ -369,9 +380,3 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load a scenario TOML file (default: the paper's flight)."""
     return load_toml(Scenario, DEFAULT_SCENARIO if path is None else path)
 
-
-def start_geodetic(uav: UavConfig) -> tuple[float, float, float]:
-    """Geodetic latitude, longitude (deg) and height (m) of a UAV's start point."""
-    x, y, z = uav.start_ecef_m
-    lat, lon, h = pymap3d.ecef2geodetic(x, y, z)
-    return float(lat), float(lon), float(h)

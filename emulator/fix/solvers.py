@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.closed_form4 import closed_form4
+from emulator.fix.closed_form4 import closed_form4
 
 __all__ = [
     "EARTH_RADIUS_PAPER_M",

@@ -6,7 +6,7 @@ example ``members[2].start_ecef_km``) and what was expected, so a user can fix
 the file without reading this code.
 
 Supported field types: ``bool``, ``int``, ``float`` (an int is accepted),
-``str``, ``Literal[...]`` of strings, ``tuple[float, ...]`` / ``tuple[float,
+``str``, ``Path`` (a string), ``Literal[...]`` of strings, ``tuple[float, ...]`` / ``tuple[float,
 float, float]``, nested dataclasses, ``tuple[Dataclass, ...]`` (a TOML array of
 tables) and ``X | None`` for optional fields with a default.
 """
@@ -22,7 +22,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "from_mapping", "load_toml"]
+__all__ = ["ConfigError", "build", "load_toml", "read_toml"]
 
 
 class ConfigError(ValueError):
@@ -99,10 +99,10 @@ def _convert(tp: Any, value: object, source: str, path: str) -> object:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(source, path, f"expected a number, got {_describe(value)}")
         return float(value)
-    if tp is str:
+    if tp is str or tp is Path:
         if not isinstance(value, str):
             raise ConfigError(source, path, f"expected a string, got {_describe(value)}")
-        return value
+        return Path(value) if tp is Path else value
     raise TypeError(f"unsupported config field type {tp!r}")
 
 
@@ -145,19 +145,23 @@ def _type_name(tp: Any) -> str:
     )
 
 
-def from_mapping(cls: type[T], table: dict[str, object], *, source: str = "<config>") -> T:
-    """Build the dataclass ``cls`` from an already-parsed mapping."""
+def build(cls: type[T], table: dict[str, object], *, source: str) -> T:
+    """Build the dataclass ``cls`` from a parsed table; errors name ``source``."""
     return _build(cls, table, source, "")
 
 
-def load_toml(cls: type[T], path: str | Path) -> T:
-    """Parse the TOML file at ``path`` into the frozen dataclass ``cls``."""
+def read_toml(path: str | Path) -> dict[str, object]:
+    """Parse a TOML file; a missing or invalid file is a :class:`ConfigError`."""
     p = Path(path)
     try:
         with p.open("rb") as fh:
-            table = tomllib.load(fh)
+            return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(str(p), "", "file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(p), "", f"not valid TOML: {exc}") from None
-    return _build(cls, table, str(p), "")
+
+
+def load_toml(cls: type[T], path: str | Path) -> T:
+    """Parse the TOML file at ``path`` into the frozen dataclass ``cls``."""
+    return _build(cls, read_toml(path), str(path), "")

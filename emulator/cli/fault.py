@@ -13,19 +13,22 @@ import socket
 import time
 from typing import Any
 
-from emulator.commands import (
+from emulator.devices.faults import (
     FAILURE_TYPE_DELAYED,
     FAILURE_TYPE_GARBAGE,
     FAILURE_TYPE_INTERMITTENT,
     FAILURE_TYPE_OFF,
     FAILURE_TYPE_OK,
+)
+from emulator.node.commands import (
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
     MAV_CMD_INJECT_FAILURE,
     MAV_PARAM_TYPE_REAL32,
     PARAMS,
 )
-from protocol.codec import Decoder, Link, Other
-from protocol.dialect import load
+from protocol.codec import Decoder, Encoder, Other
+from protocol.dialect import Dialect, load_dialect
+from protocol.ports import ground_port, uav_port
 
 __all__ = ["run_fault"]
 
@@ -40,8 +43,7 @@ TYPES = {
 RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 
 
-def _messages(args: argparse.Namespace) -> tuple[list[Any], str]:
-    m = load()
+def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
     if args.action == "link":
         cmd = m.MAVLink_command_long_message(
             args.sysid, 1, MAV_CMD_INJECT_FAILURE, 0,
@@ -59,12 +61,13 @@ def _messages(args: argparse.Namespace) -> tuple[list[Any], str]:
 
 
 def run_fault(args: argparse.Namespace) -> int:
-    port = args.base_port + (100 if args.via == "ground" else 10 * args.sysid)
-    msgs, answer = _messages(args)
-    link, dec = Link(GCS_SYSID), Decoder()
+    port = ground_port(args.base_port) if args.via == "ground" else uav_port(args.base_port, args.sysid)
+    dialect = load_dialect()
+    msgs, answer = _messages(dialect, args)
+    encoder, dec = Encoder(dialect, GCS_SYSID), Decoder(dialect)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("0.0.0.0", 0))
-        sock.sendto(link.encode([Other(GCS_SYSID, msg) for msg in msgs]), (args.host, port))
+        sock.sendto(encoder.encode([Other(GCS_SYSID, msg) for msg in msgs]), (args.host, port))
         deadline = time.time() + args.timeout
         got = 0
         while time.time() < deadline:

@@ -29,11 +29,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erfc
 
-from emulator.scenario import FaultConfig, RadioConfig
+from emulator.devices.streams import Salt, channel_rng
+from emulator.truth.scenario import FaultConfig, RadioConfig
+from protocol.units import C_MPS
 
 __all__ = [
-    "LinkEffect",
-    "LinkModel",
+    "ChannelEffect",
+    "RadioChannel",
     "fspl_db",
     "packet_error_rate",
     "thermal_noise_dbm",
@@ -41,7 +43,9 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
-C_MPS = 299_792_458.0
+
+#: The fault kinds that act on the channel (the others act on clocks or members).
+CHANNEL_FAULTS = ("jammer", "loss", "burst_loss", "range_noise")
 
 
 def fspl_db(distance_m: F64 | float, frequency_hz: float) -> F64:
@@ -73,7 +77,7 @@ def packet_error_rate(sinr: F64 | float, radio: RadioConfig) -> F64:
 
 
 @dataclass(frozen=True)
-class LinkEffect:
+class ChannelEffect:
     """What the channel does to one beacon: lost, or received with a timing error."""
 
     lost: bool
@@ -81,7 +85,7 @@ class LinkEffect:
     sinr_db: float | None = None
 
 
-class LinkModel:
+class RadioChannel:
     """The channel from every member to the leader, frame by frame."""
 
     def __init__(
@@ -103,12 +107,10 @@ class LinkModel:
     @property
     def idle(self) -> bool:
         """No channel fault at all: every beacon arrives exactly."""
-        return not any(
-            f.kind in ("jammer", "loss", "burst_loss", "range_noise") for f in self.faults
-        )
+        return not any(f.kind in CHANNEL_FAULTS for f in self.faults)
 
     def _rng(self, frame: int, sysid: int, salt: int) -> np.random.Generator:
-        return np.random.default_rng([self.seed, frame, sysid, salt])
+        return channel_rng(self.seed, frame, sysid, salt)
 
     def _gilbert_elliott_bad(self, index: int, fault: FaultConfig, frame: int, sysid: int) -> bool:
         """The burst channel's state in ``frame``, stepped once a frame from its start."""
@@ -119,7 +121,7 @@ class LinkModel:
             at, bad = first - 1, False
         while at < frame:
             at += 1
-            u = float(self._rng(at, sysid, 100 + index).random())
+            u = float(self._rng(at, sysid, Salt.CHANNEL_BURST + index).random())
             bad = u >= fault.p_bad_good if bad else u < fault.p_good_bad
         self._ge_state[key] = (at, bad)
         return bad
@@ -143,7 +145,7 @@ class LinkModel:
         p_member: F64,
         p_leader: F64,
         jammer_position: dict[int, F64],
-    ) -> LinkEffect:
+    ) -> ChannelEffect:
         """The channel's effect on ``sysid``'s beacon of ``frame`` at sim time ``t_s``.
 
         ``jammer_position`` maps the index of each active jammer fault to its
@@ -173,5 +175,5 @@ class LinkModel:
                 var += float(timing_sigma_s(lin, self.radio)) ** 2
         delay = 0.0
         if var > 0.0:
-            delay = math.sqrt(var) * float(self._rng(frame, sysid, 999).standard_normal())
-        return LinkEffect(lost, delay, sinr_out)
+            delay = math.sqrt(var) * float(self._rng(frame, sysid, Salt.CHANNEL_TIMING).standard_normal())
+        return ChannelEffect(lost, delay, sinr_out)

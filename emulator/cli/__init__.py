@@ -1,0 +1,229 @@
+"""The ``tsitl`` command line: ``main(argv) -> exit code``, testable without a process."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from emulator.runtime.options import (
+    GroundOptions,
+    RunOptions,
+    UavOptions,
+    UpOptions,
+    add_flags,
+    from_args,
+)
+from emulator.truth.config import ConfigError
+from emulator.truth.scenario import METHODS
+from protocol.ports import DEFAULT_BASE_PORT
+
+__all__ = ["main"]
+
+SUMMARY_KEYS = ("frames", "fixes", "lost_slots", "availability", "error_mean_m", "error_rms_m")
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _methods(text: str) -> list[str]:
+    out = [m.strip() for m in text.split(",") if m.strip()]
+    for m in out:
+        if m not in METHODS:
+            raise argparse.ArgumentTypeError(
+                f"unknown method {m!r}; expected one of {', '.join(METHODS)}"
+            )
+    return out
+
+
+def _add_scenario(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        type=Path,
+        default=None,
+        help="scenario TOML file (default: scenarios/paper.toml, the paper's flight)",
+    )
+    p.add_argument(
+        "--straight",
+        choices=("geodesic", "ecef_chord"),
+        default=None,
+        help="override the scenario's straight-leg model (ecef_chord: the paper's eq. (1)-(2))",
+    )
+
+
+def _cmd_trajectory(args: argparse.Namespace) -> int:
+    from emulator.cli.study import scenario_with, trajectory
+
+    scenario = scenario_with(args.scenario, args.straight)
+    return trajectory(scenario, rate_hz=args.rate, csv=args.csv, plot=args.plot)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from emulator.cli.study import scenario_with, sweep
+
+    return sweep(
+        scenario_with(args.scenario, args.straight),
+        ks=args.k,
+        methods=args.method,
+        draws=args.draws,
+        model=args.model,
+        seed=args.seed,
+        rate_hz=args.rate,
+        json_path=args.json,
+        plots=args.plots,
+        command="tsitl sweep " + " ".join(args.argv),
+    )
+
+
+def _print_summary(summary: dict[str, Any], run_dir: Path) -> None:
+    print("summary: " + ", ".join(f"{k} {summary[k]}" for k in SUMMARY_KEYS))
+    for w in summary["fault_windows"]:
+        print(
+            f"  fault {w['index']} {w['kind']} {w['start_s']:g}-{w['end_s']:g} s: "
+            f"availability {w['availability']}, error mean {w['error_mean_m']}"
+        )
+    print(f"digest {summary['digest']}")
+    print(f"-> {run_dir}/summary.json, metrics.sqlite, error.png, tracks.png")
+
+
+def _cmd_uav(args: argparse.Namespace) -> int:
+    from emulator.runtime.launcher import run_uav
+
+    return run_uav(from_args(UavOptions, args))
+
+
+def _cmd_ground(args: argparse.Namespace) -> int:
+    from emulator.runtime.launcher import run_ground
+
+    opts = from_args(GroundOptions, args)
+    _print_summary(run_ground(opts), opts.run_dir)
+    return 0
+
+
+def _cmd_up(args: argparse.Namespace) -> int:
+    from emulator.runtime.launcher import up
+
+    return up(from_args(UpOptions, args), verbose=args.verbose)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from emulator.runtime.simulate import simulate
+
+    opts = from_args(GroundOptions, args)
+    _print_summary(simulate(opts), opts.run_dir)
+    return 0
+
+
+def _cmd_fault(args: argparse.Namespace) -> int:
+    from emulator.cli.fault import run_fault
+
+    return run_fault(args)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from emulator.cli.study import demo
+
+    return demo(args.scenario, args.run_dir, speedup=args.speedup, base_port=args.base_port)
+
+
+def _sub(
+    sub: Any, name: str, help: str, func: Callable[[argparse.Namespace], int]
+) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(name, help=help)
+    p.set_defaults(func=func)
+    return p
+
+
+def _study_parsers(sub: Any) -> None:
+    p = _sub(sub, "trajectory", "write the truth tracks of the scenario's flight", _cmd_trajectory)
+    _add_scenario(p)
+    p.add_argument("--rate", type=float, default=10.0, help="samples per second (default 10)")
+    p.add_argument("--csv", type=Path, required=True, help="output CSV path")
+    p.add_argument("--plot", type=Path, default=None, help="output PNG path (like Figure 3)")
+
+    p = _sub(sub, "sweep", "the paper's error study: Monte Carlo over k (Figures 9-19)", _cmd_sweep)
+    _add_scenario(p)
+    p.add_argument("--k", type=_floats, required=True, help="comma-separated k values")
+    p.add_argument("--draws", type=int, default=20, help="Monte Carlo draws per k (default 20)")
+    p.add_argument("--model", choices=("fixed", "white"), default="fixed")
+    p.add_argument("--method", type=_methods, default=list(METHODS), help="comma-separated")
+    p.add_argument("--seed", type=int, default=None, help="default: the scenario's seed")
+    p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
+    p.add_argument("--json", type=Path, required=True)
+    p.add_argument("--plots", type=Path, default=None, help="directory for the PNG plots")
+
+    p = _sub(sub, "demo", "the main job: run the paper's flight end to end", _cmd_demo)
+    p.add_argument("--scenario", type=Path, default=None, help="scenario TOML (default: paper)")
+    p.add_argument("--run-dir", type=Path, default=Path("runs/demo"))
+    p.add_argument("--speedup", type=float, default=25.0, help="default 25: about a minute")
+    p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="moves every port")
+
+
+def _run_parsers(sub: Any) -> None:
+    roles: tuple[tuple[str, str, type[RunOptions], Callable[[argparse.Namespace], int]], ...] = (
+        ("uav", "one UAV process (member or leader by its sysid)", UavOptions, _cmd_uav),
+        ("ground", "the ground monitor process", GroundOptions, _cmd_ground),
+        ("up", "start every UAV process and the ground on this host", UpOptions, _cmd_up),
+        ("simulate", "the same run as `up`, in one process without sockets", GroundOptions,
+         _cmd_simulate),
+    )  # fmt: skip
+    for name, help, cls, func in roles:
+        add_flags(_sub(sub, name, help, func), cls)
+
+    p = _sub(sub, "fault", "inject or clear a fault, or set SIM_* parameters, at runtime", _cmd_fault)
+    p.add_argument("--sysid", type=int, required=True, help="the UAV to address")
+    p.add_argument("--via", choices=("ground", "direct"), default="ground")
+    p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT)
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the answer")
+    fsub = p.add_subparsers(dest="action", required=True)
+    q = fsub.add_parser("link", help="MAV_CMD_INJECT_FAILURE on the UAV's MAVLink signal")
+    q.add_argument("type", choices=("ok", "off", "intermittent", "garbage", "delayed"))
+    q = fsub.add_parser("set", help="PARAM_SET a SIM_* parameter")
+    q.add_argument("name")
+    q.add_argument("value", type=float)
+    fsub.add_parser("params", help="PARAM_REQUEST_LIST: list the SIM_* parameters")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tsitl",
+        description="telemetric-sitl: a UAV formation positioning its leader without satellites",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _study_parsers(sub)
+    _run_parsers(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``tsitl``; returns the process exit code."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)[1:]
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        code: int = args.func(args)
+    except ConfigError as exc:
+        print(f"tsitl: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"tsitl: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a port taken, a host that does not resolve, a full disk
+        print(f"tsitl: error: {exc}", file=sys.stderr)
+        return 1
+    return code

@@ -1,0 +1,161 @@
+"""`tsitl trajectory`, `tsitl sweep` and `tsitl demo`: functions with typed parameters.
+
+The argparse handlers in :mod:`emulator.cli` only map flags to these; the
+demo calls them directly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from emulator.devices.navigation import ErrorModel
+from emulator.truth.scenario import METHODS, Method, Scenario, load_scenario
+from emulator.truth.trajectory import FormationFlight
+
+__all__ = ["DEMO_KS", "demo", "scenario_with", "sweep", "trajectory"]
+
+#: The k values of the demo's short study (the paper's 0.5 and 3, and exact data).
+DEMO_KS = (0.0, 0.5, 3.0)
+DEMO_DRAWS = 10
+#: The sweep's table is at least this wide, so that no column wraps.
+TABLE_WIDTH = 120
+
+
+def scenario_with(path: Path | None, straight: str | None = None) -> Scenario:
+    """The scenario file with the command-line overrides applied."""
+    scenario = load_scenario(path)
+    if straight is not None:
+        flight = dataclasses.replace(scenario.flight, straight=straight)
+        scenario = dataclasses.replace(scenario, flight=flight)
+    return scenario
+
+
+def trajectory(scenario: Scenario, *, rate_hz: float, csv: Path, plot: Path | None) -> int:
+    """Write the truth tracks (CSV, and a plot like Figure 3)."""
+    from emulator.study.truth_plots import plot_tracks
+    from emulator.truth.tracks import write_csv
+
+    flight = FormationFlight(scenario)
+    truth = flight.states(flight.times(rate_hz))
+    rows = write_csv(truth, csv)
+    print(
+        f"{scenario.name}: {flight.duration_s:.1f} s of flight, {len(truth.t_s)} epochs at "
+        f"{rate_hz:g} Hz, {rows} rows -> {csv}"
+    )
+    if plot is not None:
+        plot_tracks(truth, [u.name for u in scenario.uavs], plot)
+        print(f"plot -> {plot}")
+    return 0
+
+
+def sweep(
+    scenario: Scenario,
+    *,
+    ks: Sequence[float],
+    methods: Sequence[Method],
+    draws: int,
+    model: ErrorModel,
+    seed: int | None,
+    rate_hz: float,
+    json_path: Path,
+    plots: Path | None,
+    command: str,
+) -> int:
+    """The paper's error study: Monte Carlo over k, a JSON of rows, a table, plots."""
+    from emulator.study.sweep import run_sweep
+    from emulator.study.sweep_plots import plot_against_k, plot_trace
+
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; expected one of {', '.join(METHODS)}")
+    flight = FormationFlight(scenario)
+    truth = flight.states(flight.times(rate_hz))
+    seed = scenario.seed if seed is None else seed
+    with Progress(
+        TextColumn("sweep"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} draws"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("sweep", total=len(ks) * len(methods) * draws)
+        rows, traces = run_sweep(
+            truth,
+            ks,
+            methods,
+            draws=draws,
+            model=model,
+            seed=seed,
+            progress=lambda n: bar.advance(task, n),
+        )
+    doc = {
+        "scenario": scenario.name,
+        "straight": scenario.flight.straight,
+        "seed": seed,
+        "rate_hz": rate_hz,
+        "command": command,
+        "rows": [r.to_dict() for r in rows],
+    }
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(doc, indent=2) + "\n")
+    table = Table(title=f"k sweep, model {model}, {draws} draws x {len(truth.t_s)} epochs")
+    for col in ("k", "method", "mean m", "var m²", "rms m", "p95 m", "|Δd| min-max m"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(
+            f"{r.k:g}",
+            r.method,
+            f"{r.error_mean_m:.4g}",
+            f"{r.error_var_m2:.4g}",
+            f"{r.error_rms_m:.4g}",
+            f"{r.error_p95_m:.4g}",
+            f"{r.range_error_min_m:.3g}-{r.range_error_max_m:.3g}",
+        )
+    Console(width=max(TABLE_WIDTH, Console().width)).print(table)
+    print(f"json -> {json_path}")
+    if plots is not None:
+        names = [m.name for m in scenario.members]
+        for k in ks:
+            plot_trace([t for t in traces if t.k == k], names, plots)
+        plot_against_k(rows, plots)
+        print(f"plots -> {plots}/")
+    return 0
+
+
+def demo(scenario_path: Path | None, run_dir: Path, *, speedup: float, base_port: int) -> int:
+    """The main job: the paper's flight as UAV processes and the ground, then the k study."""
+    from emulator.runtime.launcher import up
+    from emulator.runtime.options import UpOptions
+
+    scenario = scenario_with(scenario_path)
+    code = trajectory(scenario, rate_hz=10.0, csv=run_dir / "truth.csv", plot=run_dir / "tracks.png")
+    if code != 0:
+        return code
+    flight_opts = UpOptions(
+        speedup=speedup, base_port=base_port, run_dir=run_dir / "flight"
+    )
+    if scenario_path is not None:
+        flight_opts = dataclasses.replace(flight_opts, scenario=scenario_path)
+    code = up(flight_opts)
+    if code != 0:
+        return code
+    return sweep(
+        scenario,
+        ks=DEMO_KS,
+        methods=METHODS,
+        draws=DEMO_DRAWS,
+        model="fixed",
+        seed=None,
+        rate_hz=1.0,
+        json_path=run_dir / "sweep.json",
+        plots=run_dir / "sweep",
+        command=f"tsitl sweep --k {','.join(f'{k:g}' for k in DEMO_KS)} --draws {DEMO_DRAWS}",
+    )

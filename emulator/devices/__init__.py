@@ -1,0 +1,1 @@
+"""Devices: clocks, the radio channel, sensors and runtime fault state."""

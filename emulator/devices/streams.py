@@ -1,0 +1,77 @@
+"""The random streams of a run: one table, so that no two models share draws.
+
+Every random draw of the emulator comes from a NumPy generator seeded by the
+run's seed and a key naming its stream (NumPy's SeedSequence hashes the whole
+key, so keys of different lengths or salts are independent streams). A
+result depends on the seed only, never on the order in which frames or
+processes happen to run.
+
+| stream | key | draws |
+|---|---|---|
+| member navigation error, fixed | (seed, sysid) | one 3-vector per run |
+| member navigation error, white | (seed, sysid, frame) | one 3-vector per frame |
+| clock reading noise | (seed, 0xC10C) | sequential, one per reading |
+| clock oscillator | (seed, 0x05C1) | the whole phase/frequency table |
+| channel fault i | (seed, frame, sysid, i) | loss or jammer packet error |
+| channel burst state of fault i | (seed, frame, sysid, 100 + i) | Gilbert-Elliott step |
+| channel timing noise | (seed, frame, sysid, 999) | one normal per beacon |
+| runtime link fault | (seed, frame, sysid, 0x5117) | loss, intermittent, noise |
+| k study, draw d of the i-th k | (seed, i, d) | every member's error of one flight |
+
+Fault indices stay below 100 (the scenario loader allows at most
+:data:`MAX_FAULTS`), so the salts never collide.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+__all__ = [
+    "MAX_FAULTS",
+    "Salt",
+    "channel_rng",
+    "clock_rng",
+    "navigation_rng",
+    "runtime_link_rng",
+    "study_rng",
+]
+
+MAX_FAULTS = 99
+
+
+class Salt(enum.IntEnum):
+    """The last element of a stream's key."""
+
+    CLOCK_READING = 0xC10C
+    CLOCK_OSCILLATOR = 0x05C1
+    CHANNEL_BURST = 100  # + the fault's index
+    CHANNEL_TIMING = 999
+    RUNTIME_LINK = 0x5117
+
+
+def navigation_rng(seed: int, sysid: int, frame: int | None = None) -> np.random.Generator:
+    """A member's navigation error: per run (frame None) or per frame."""
+    key = [seed, sysid] if frame is None else [seed, sysid, frame]
+    return np.random.default_rng(key)
+
+
+def clock_rng(seed: int, salt: Salt) -> np.random.Generator:
+    """A clock's reading noise or its oscillator table."""
+    return np.random.default_rng([seed, int(salt)])
+
+
+def channel_rng(seed: int, frame: int, sysid: int, salt: int) -> np.random.Generator:
+    """The channel's draw for one beacon: ``salt`` is a fault index or a :class:`Salt`."""
+    return np.random.default_rng([seed, frame, sysid, int(salt)])
+
+
+def runtime_link_rng(seed: int, frame: int, sysid: int) -> np.random.Generator:
+    """The runtime link fault's draws for one beacon."""
+    return np.random.default_rng([seed, frame, sysid, int(Salt.RUNTIME_LINK)])
+
+
+def study_rng(seed: int, k_index: int, draw: int) -> np.random.Generator:
+    """One draw of the k study (:func:`emulator.study.sweep.run_sweep`)."""
+    return np.random.default_rng([seed, k_index, draw])

@@ -1,0 +1,90 @@
+"""Geometry of a fix: dilution of precision and the Cramér-Rao bound.
+
+Both from the line-of-sight matrix H (unit vectors to the anchors and a 1 for
+the clock bias), vectorised over leading epoch axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from emulator.fix.solvers import line_of_sight_matrix
+from emulator.truth.geodesy import enu_rotation
+
+__all__ = ["Dop", "crb", "dop", "safe_inv"]
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Dop:
+    """Dilution of precision in the local east/north/up frame at the fix, each (...)."""
+
+    gdop: F64
+    pdop: F64
+    hdop: F64
+    vdop: F64
+    tdop: F64
+    edop: F64
+    ndop: F64
+
+
+def safe_inv(m: F64) -> F64:
+    """Inverse of a stack of square matrices; singular ones give inf, not an error."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        det = np.linalg.det(m)
+    bad = ~np.isfinite(det) | (np.abs(det) < 1e-300)
+    eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
+    inv = np.asarray(np.linalg.inv(np.where(bad[..., None, None], eye, m)))
+    inv[bad] = np.inf
+    return inv
+
+
+def crb(anchors: ArrayLike, position: ArrayLike, sigma_m: ArrayLike) -> F64:
+    """Cramér-Rao covariance (..., 4, 4) of (x, y, z, b), ECEF m^2.
+
+    sigma^2 (H^T W H)^-1 with W = diag(1 / sigma_i^2): the bound for unbiased
+    estimators under independent Gaussian range noise (Kay, Fundamentals of
+    Statistical Signal Processing I, sec. 3.7). ``anchors (..., n, 3)``,
+    ``position (..., 3)``, ``sigma_m`` scalar or (..., n) m.
+    """
+    a = np.asarray(anchors, dtype=float)
+    h = line_of_sight_matrix(np.asarray(position, dtype=float), a)
+    w = np.broadcast_to(1.0 / np.asarray(sigma_m, dtype=float) ** 2, a.shape[:-1])
+    info = np.einsum("...ki,...k,...kj->...ij", h, w, h)
+    return safe_inv(info)
+
+
+def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
+    """DOP of pseudo-ranging from ``anchors (..., n, 3)`` at ``position (..., 3)``.
+
+    Q = (H^T H)^-1 with H the unit line-of-sight rows and a 1 for the bias;
+    the position block is rotated into local east/north/up at the position
+    (Misra & Enge, Global Positioning System, sec. 6.1).
+    """
+    a = np.asarray(anchors, dtype=float)
+    p = np.asarray(position, dtype=float)
+    h = line_of_sight_matrix(p, a)
+    q = safe_inv(np.einsum("...ki,...kj->...ij", h, h))
+    rot = enu_rotation(p)
+    q_enu = np.einsum("...ij,...jk,...lk->...il", rot, q[..., :3, :3], rot)
+    e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
+    t = q[..., 3, 3]
+    # a numerically singular geometry can round a variance below zero: NaN there
+    with np.errstate(invalid="ignore"):
+        return _dop(e, n, u, t)
+
+
+def _dop(e: F64, n: F64, u: F64, t: F64) -> Dop:
+    return Dop(
+        gdop=np.sqrt(e + n + u + t),
+        pdop=np.sqrt(e + n + u),
+        hdop=np.sqrt(e + n),
+        vdop=np.sqrt(u),
+        tdop=np.sqrt(t),
+        edop=np.sqrt(e),
+        ndop=np.sqrt(n),
+    )

@@ -1,0 +1,149 @@
+"""What every UAV node shares: its TDMA slot, its codec, command handling, its outbox.
+
+After aioquic: the shell calls ``receive_datagram(data, addr, now_s)`` and
+``handle_timer(now_s)``, asks ``next_timer()`` and sends what
+``datagrams_to_send()`` returns, ``(address, datagram)`` pairs. Time is passed
+in (sim seconds); a node never touches a socket or a clock. A command's
+answer goes back to the address it came from.
+"""
+
+from __future__ import annotations
+
+import logging
+from abc import ABC, abstractmethod
+
+from emulator.devices.clock import ClockModel
+from emulator.devices.faults import RuntimeFaults
+from emulator.devices.navigation import MemberNavigation
+from emulator.node.commands import CommandHandler
+from emulator.node.config import NodeConfig, schedule_of
+from emulator.truth.trajectory import FormationFlight
+from protocol.codec import Decoder, Encoder, Event, Other
+from protocol.dialect import Dialect
+from protocol.ports import Address, Peers
+from protocol.units import PS_PER_S
+
+__all__ = ["TdmaNode"]
+
+log = logging.getLogger(__name__)
+
+
+class TdmaNode(ABC):
+    """A UAV in its TDMA slot: transmits once a frame, answers commands."""
+
+    clock: ClockModel
+
+    def __init__(
+        self,
+        config: NodeConfig,
+        flight: FormationFlight,
+        dialect: Dialect,
+        peers: Peers,
+    ) -> None:
+        self.config = config
+        self.flight = flight
+        self.peers = peers
+        sc = config.scenario
+        self.tdma = schedule_of(sc)
+        self.index = sc.sysids.index(config.sysid)
+        self.frames = config.frames(flight)
+        self.encoder = Encoder(dialect, config.sysid)
+        self.decoder = Decoder(dialect)
+        self.faults = RuntimeFaults()
+        self.done = False
+        #: frames that had passed when the process started
+        self.skipped = 0
+        self._dialect = dialect
+        self._commands: CommandHandler | None = None
+        self._out: list[tuple[Address, bytes]] = []
+        self._next_frame = self.frames.start  # next frame to transmit in
+        self._joined = False
+        #: sim span the device models tabulate: the run with a second either side
+        self.span_s = (
+            self.frames.start * self.tdma.frame_s - 1.0,
+            self.frames.stop * self.tdma.frame_s + 1.0,
+        )
+
+    @property
+    def navigation(self) -> MemberNavigation | None:
+        """A member's navigation error model (None on the leader)."""
+        return None
+
+    @property
+    def commands(self) -> CommandHandler:
+        if self._commands is None:
+            self._commands = CommandHandler(
+                self._dialect, self.config.sysid, self.faults, self.clock, self.navigation
+            )
+        return self._commands
+
+    # -- the sans-I/O interface -------------------------------------------------
+
+    def datagrams_to_send(self) -> list[tuple[Address, bytes]]:
+        out, self._out = self._out, []
+        return out
+
+    def next_timer(self) -> float | None:
+        """Sim time (s) of the next timer, or None when nothing is left."""
+        if self._next_frame < self.frames.stop:
+            return self._send_time_ps(self._next_frame) / PS_PER_S
+        return None
+
+    def handle_timer(self, now_s: float) -> None:
+        now_ps = round(now_s * PS_PER_S)
+        if not self._joined:
+            self._join(now_ps)
+        while self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) <= now_ps:
+            self._transmit(self._next_frame)
+            self._next_frame += 1
+        self._on_timer(now_s)
+        self.done = not self._busy()
+
+    def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
+        events = self.decoder.decode(data)
+        replies = []
+        for ev in events:
+            if isinstance(ev, Other):
+                replies += self.commands.handle(ev.msg, now_s)
+        if replies:
+            # to whoever sent the command: the ground (from a GCS) or a client
+            self._send(addr, [Other(self.config.sysid, r) for r in replies])
+        self._on_events(events)
+        self.done = not self._busy()
+
+    # -- for the roles ------------------------------------------------------------
+
+    def _send(self, addr: Address, events: list[Event]) -> None:
+        self._out.append((addr, self.encoder.encode(events)))
+
+    def _send_time_ps(self, frame: int) -> int:
+        return self.tdma.send_time_ps(frame, self.config.sysid)
+
+    def _join(self, now_ps: int) -> None:
+        """Skip the slots too old to matter when (re)started into a running flight.
+
+        Only slots whose beacons would reach the leader after its fix deadline
+        are skipped: a start that is merely slow still sends them.
+        """
+        self._joined = True
+        too_old = now_ps - round(self.config.fix_deadline_s * PS_PER_S)
+        while self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) < too_old:
+            self._next_frame += 1
+            self.skipped += 1
+
+    def _heartbeat_due(self, frame: int) -> bool:
+        """HEARTBEAT in the first frame of every second."""
+        return frame % round(1.0 / self.tdma.frame_s) == 0
+
+    def _busy(self) -> bool:
+        return self._next_frame < self.frames.stop
+
+    @abstractmethod
+    def _transmit(self, frame: int) -> None:
+        """Queue this UAV's datagrams of ``frame`` (its slot has come)."""
+
+    def _on_timer(self, now_s: float) -> None:  # noqa: B027 - a hook, empty by default
+        """After the slots due at ``now_s`` were sent."""
+
+    def _on_events(self, events: list[Event]) -> None:  # noqa: B027 - a hook
+        """Events of one received datagram (commands already answered)."""

@@ -1,0 +1,130 @@
+"""The leader's flight software: pseudo-ranges, one epoch, the fix (no truth).
+
+Data flow of one frame (DESIGN.md), after the radio
+(:mod:`emulator.node.radio`) has made its measurements:
+:class:`FlightSoftware` turns the frame's measurements into pseudo-ranges
+``rho_i = c (t_rx_i - t_tx_i)``, brings them to one epoch and solves the fix.
+It never sees truth: its only other input is its own inertial displacement
+(:class:`~emulator.devices.inertial.InertialSensor`, an emulated sensor).
+
+Epoch alignment (the model): the ranges of one frame are received at
+different instants t_i (20 ms apart; the leader moves 1.7 m per slot). The
+fix epoch t_e is their mean. The leader's inertial navigation gives its own
+displacement D_i = p(t_i) - p(t_e) over those few tens of milliseconds (dead
+reckoning; the emulated sensor is exact by default), so each range is a range
+from p(t_e) to the shifted anchor a_i - D_i. A velocity-and-acceleration
+(second-order) model instead leaves the jerk term, ~1e-6 m in a turn, which
+this geometry turns into centimetres. The bias moves too: b(t_i) = b(t_e) +
+bdot (t_i - t_e), with bdot the slope of a straight-line fit to the last 50
+fixes' biases, so rho_i + bdot (t_e - t_i) is referred to t_e.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.devices.inertial import InertialSensor
+from emulator.fix import DEFAULT_METHOD, Fix, Method, solve_fix
+from emulator.node.radio import RangeMeasurement
+from protocol.status import MIN_RANGES
+from protocol.timebase import Instant
+from protocol.units import C_MPS
+
+__all__ = ["FixOutput", "FlightSoftware"]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FixOutput:
+    """The flight software's result for one frame."""
+
+    frame: int
+    epoch: Instant  # leader's clock
+    fix: Fix | None  # None when fewer than four ranges
+    members_heard: int
+
+
+class FlightSoftware:
+    """The leader's telemetric fix, frame by frame (sans-I/O, no truth)."""
+
+    def __init__(
+        self,
+        ins: InertialSensor,
+        *,
+        method: Method = DEFAULT_METHOD,
+        align: bool = True,
+        bias_rate: bool = True,
+    ) -> None:
+        self.ins = ins
+        self.method = method
+        self.align = align
+        self.bias_rate = bias_rate
+        self._history: list[tuple[Instant, F64, float]] = []  # epoch, position, bias
+
+    HISTORY = 50
+
+    def _bias_rate(self) -> float:
+        """Slope of a straight line through the last fixes' biases, m/s."""
+        if not self.bias_rate or len(self._history) < 2:
+            return 0.0
+        t_ref = self._history[-1][0]
+        t = np.array([h[0].minus(t_ref) for h in self._history])
+        b = np.array([h[2] for h in self._history])
+        tc = t - t.mean()
+        denom = float(tc @ tc)
+        return float(tc @ (b - b.mean()) / denom) if denom > 0 else 0.0
+
+    def _remember(self, epoch: Instant, position: F64, bias: float) -> None:
+        """Keep the fix for the bias rate; restart the line when the clock jumps.
+
+        A bias further from the line's prediction than five times the line's
+        own scatter (plus 1 m) is a clock step or a frequency change: the
+        history restarts from the last fix, so the rate is relearnt in two
+        frames instead of fifty.
+        """
+        h = self._history
+        if len(h) >= 3:
+            t_ref = h[-1][0]
+            t = np.array([x[0].minus(t_ref) for x in h])
+            b = np.array([x[2] for x in h])
+            slope = self._bias_rate()
+            resid = b - (b.mean() + slope * (t - t.mean()))
+            predicted = b.mean() + slope * (epoch.minus(t_ref) - t.mean())
+            if abs(bias - predicted) > 5.0 * float(np.sqrt(np.mean(resid**2))) + 1.0:
+                del h[:-1]
+        h.append((epoch, position, bias))
+        del h[: -self.HISTORY]
+
+    def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
+        heard = len(ranges)
+        if heard == 0:
+            return FixOutput(frame, Instant(0), None, 0)
+        base = ranges[0].t_rx
+        offsets = np.array([m.t_rx.minus(base) for m in ranges])
+        epoch = base.plus(float(offsets.mean()))
+        if heard < MIN_RANGES:
+            return FixOutput(frame, epoch, None, heard)
+        rho = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in ranges])
+        anchors = np.array([m.position for m in ranges], dtype=float)
+        d = np.array([epoch.minus(m.t_rx) for m in ranges])  # t_e - t_i
+        # one inertial call: the displacement to every reception and to the last fix
+        at = [m.t_rx for m in ranges] + ([self._history[-1][0]] if self._history else [])
+        moved = self.ins.displacement(epoch, at)
+        if self.align:
+            anchors = anchors - moved[:heard]
+            rho = rho + self._bias_rate() * d
+        prior = None
+        if self._history:
+            # the previous fix carried forward by dead reckoning
+            prior = self._history[-1][1] - moved[heard]
+        fix = solve_fix(anchors, rho, prior=prior, method=self.method)
+        if fix.ok:
+            self._remember(epoch, fix.position.copy(), float(fix.bias))
+        return FixOutput(frame, epoch, fix, heard)

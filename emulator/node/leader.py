@@ -1,0 +1,211 @@
+"""The leader: collects a frame's beacons, runs its radio and flight software, reports.
+
+In its own slot it sends HEARTBEAT and GLOBAL_POSITION_INT (from its latest
+fix) to the ground. Once a frame is complete (every member's beacon and
+truth sidecar in) or its deadline has passed, the radio turns the pairs into
+measurements, the flight software solves the fix, and the leader sends the
+ground TELEMETRIC_FIX with its own SIM_TRUTH for the error.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.devices.channel import RadioChannel
+from emulator.devices.clock import ClockModel
+from emulator.devices.inertial import InertialSensor
+from emulator.node.base import TdmaNode
+from emulator.node.config import NodeConfig
+from emulator.node.flight_software import FixOutput, FlightSoftware
+from emulator.node.radio import LeaderRadio
+from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
+from emulator.truth.trajectory import FormationFlight, HermiteTrack
+from protocol.codec import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
+from protocol.dialect import Dialect
+from protocol.ports import Peers
+from protocol.timebase import Instant
+from protocol.units import PS_PER_S
+
+__all__ = ["LeaderNode"]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+#: The scenario's fault kinds that act on the leader's clock.
+LEADER_CLOCK_FAULTS = ("clock_step", "clock_ppm", "clock_ramp")
+
+
+@dataclass
+class _Pending:
+    """One frame's beacons and truth sidecars by member sysid."""
+
+    pairs: dict[int, tuple[Beacon | None, Truth | None]] = field(default_factory=dict)
+
+    def complete(self, members: int) -> bool:
+        return sum(1 for b, t in self.pairs.values() if b and t) >= members
+
+    def measured(self) -> list[tuple[Beacon, Truth]]:
+        """The members with both halves, by sysid."""
+        pairs = [(b, t) for b, t in self.pairs.values() if b is not None and t is not None]
+        return sorted(pairs, key=lambda bt: bt[0].sysid)
+
+
+def _vec3(v: F64) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+class LeaderNode(TdmaNode):
+    """The formation's leader: its radio and its flight software."""
+
+    def __init__(
+        self, config: NodeConfig, flight: FormationFlight, dialect: Dialect, peers: Peers
+    ) -> None:
+        if not config.is_leader:
+            raise ValueError(f"sysid {config.sysid} is a member, not the scenario's leader")
+        super().__init__(config, flight, dialect, peers)
+        sc = config.scenario
+        clock_faults = tuple(f for f in sc.faults if f.kind in LEADER_CLOCK_FAULTS)
+        self.clock = ClockModel(sc.leader_clock, config.seed, clock_faults, self.span_s)
+        # its own truth, tabulated once for the run (the radio asks ~10 times a frame)
+        self.track = HermiteTrack.leader(flight, *self.span_s)
+        self.radio = LeaderRadio(
+            self.track.position,
+            self.clock,
+            channel=RadioChannel(sc.faults, sc.radio, config.seed, self.tdma.frame_s),
+            runtime=self.faults,
+            jammers=self._jammers,
+            seed=config.seed,
+        )
+        self.fsw = FlightSoftware(
+            InertialSensor(self.track.position, self.clock),
+            method=config.method,
+            align=config.align,
+            bias_rate=config.bias_rate,
+        )
+        self.members = len(sc.members)
+        self.last_fix: FixOutput | None = None
+        #: beacons that came after their frame was solved
+        self.late = 0
+        self.fixes = 0
+        self._pending: dict[int, _Pending] = {}
+        self._to_solve = self.frames.start
+        self._last_velocity = np.zeros(3)
+
+    # -- TdmaNode hooks -----------------------------------------------------------
+
+    def next_timer(self) -> float | None:
+        times = [t] if (t := super().next_timer()) is not None else []
+        if self._to_solve < self.frames.stop:
+            times.append(self._deadline_s(self._to_solve))
+        return min(times) if times else None
+
+    def _busy(self) -> bool:
+        return super()._busy() or self._to_solve < self.frames.stop
+
+    def _on_timer(self, now_s: float) -> None:
+        self._solve_ready(now_s)
+
+    def _on_events(self, events: list[Event]) -> None:
+        for ev in events:
+            self._collect(ev)
+        # only complete frames here: a frame expires in handle_timer, which the
+        # shell calls once the queue is empty, so a busy leader loses nothing
+        self._solve_ready(None)
+
+    def _transmit(self, frame: int) -> None:
+        sysid = self.config.sysid
+        events: list[Event] = [Heartbeat(sysid)] if self._heartbeat_due(frame) else []
+        fix = self.last_fix
+        if fix is not None and fix.fix is not None:
+            lat, lon, alt = ecef2geodetic(fix.fix.position)
+            boot_ms = round(self._send_time_ps(frame) / PS_PER_S * 1000.0)
+            ned = ecef2nedv(self._last_velocity, lat, lon)
+            events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
+        if events:
+            self._send(self.peers.ground, events)
+
+    # -- the frame's fix ----------------------------------------------------------
+
+    def _deadline_s(self, frame: int) -> float:
+        return self.tdma.frame_end_ps(frame) / PS_PER_S + self.config.fix_deadline_s
+
+    def _jammers(self, t_s: float) -> dict[int, F64]:
+        """True positions of the jammers active at sim time ``t_s``, by fault index."""
+        out: dict[int, F64] = {}
+        sc = self.config.scenario
+        for i, f in enumerate(sc.faults):
+            if f.kind != "jammer" or not f.active(t_s):
+                continue
+            if f.position_ecef_km is not None:
+                out[i] = np.asarray(f.position_ecef_km) * 1e3
+            else:
+                k = sc.sysids.index(int(f.carrier_sysid or 0))
+                out[i] = self.flight.states([min(t_s, self.flight.duration_s)]).position[0, k]
+        return out
+
+    def _collect(self, ev: Event) -> None:
+        if not isinstance(ev, Beacon | Truth) or ev.sysid == self.config.sysid:
+            return
+        if ev.frame < self._to_solve or ev.frame >= self.frames.stop:
+            self.late += isinstance(ev, Beacon) and ev.frame < self._to_solve
+            return
+        pend = self._pending.setdefault(ev.frame, _Pending())
+        beacon, truth = pend.pairs.get(ev.sysid, (None, None))
+        if isinstance(ev, Beacon):
+            beacon = ev
+        else:
+            truth = ev
+        pend.pairs[ev.sysid] = (beacon, truth)
+
+    def _solve_ready(self, now_s: float | None) -> None:
+        """Solve frames in order: complete ones, and (given now_s) expired ones."""
+        while self._to_solve < self.frames.stop:
+            frame = self._to_solve
+            pend = self._pending.get(frame, _Pending())
+            expired = now_s is not None and now_s >= self._deadline_s(frame)
+            if not (pend.complete(self.members) or expired):
+                return
+            self._pending.pop(frame, None)
+            out = self.fsw.solve(frame, self.radio.receive(pend.measured()))
+            self._report(out)
+            self._to_solve += 1
+
+    def _report(self, out: FixOutput) -> None:
+        sysid = self.config.sysid
+        if out.fix is not None:
+            self.last_fix = out
+        epoch = out.epoch if out.fix is not None else Instant(self.tdma.frame_end_ps(out.frame))
+        true_t = self.clock.true_of(epoch)
+        t = np.array([true_t.seconds])
+        p_true, v_true = self.track.position(t)[0], self.track.velocity(t)[0]
+        self._last_velocity = v_true  # the inertial velocity, exact by default
+        if out.fix is None:
+            report = FixReport.unavailable(sysid, out.frame, epoch.ps, out.members_heard)
+        else:
+            fix, d = out.fix, out.fix.dop
+            report = FixReport(
+                sysid=sysid,
+                frame=out.frame,
+                t_epoch_ps=epoch.ps,
+                position=_vec3(fix.position),
+                bias_m=float(fix.bias),
+                gdop=float(d.gdop),
+                hdop=float(d.hdop),
+                vdop=float(d.vdop),
+                tdop=float(d.tdop),
+                residual_m=float(fix.residual_rms_m),
+                status=int(fix.status),
+                members_used=len(fix.anchors),
+                members_heard=out.members_heard,
+            )
+            self.fixes += 1
+        bias_m = self.clock.bias_m(true_t.seconds)
+        truth = Truth(
+            sysid, out.frame, true_t.ps, true_t.frac, _vec3(p_true), _vec3(v_true), bias_m
+        )
+        self._send(self.peers.ground, [report, truth])

@@ -1,0 +1,99 @@
+"""A member: in its slot it reports its position and its send time.
+
+Every frame, one datagram to the leader and the ground: HEARTBEAT (first
+frame of each second), GLOBAL_POSITION_INT (for any GCS), RANGING_BEACON
+(the send timestamp on the member's clock and the full-precision reported
+position) and SIM_TRUTH (the true send instant and state, which only the
+leader's emulated radio may read).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.devices.clock import ClockModel
+from emulator.devices.navigation import MemberNavigation
+from emulator.node.base import TdmaNode
+from emulator.node.config import NodeConfig
+from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
+from emulator.truth.scenario import ClockConfig
+from emulator.truth.trajectory import FormationFlight
+from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth
+from protocol.dialect import Dialect
+from protocol.ports import Peers
+from protocol.timebase import Instant
+from protocol.units import PS_PER_S
+
+__all__ = ["MemberNode", "garble"]
+
+F64 = NDArray[np.float64]
+
+
+def garble(data: bytes) -> bytes:
+    """FAILURE_TYPE_GARBAGE: every seventh byte from the fourth flipped (no CRC survives)."""
+    return bytes(b ^ 0x5A if i % 7 == 3 else b for i, b in enumerate(data))
+
+
+def _vec3(v: F64) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+class MemberNode(TdmaNode):
+    """One member of the formation."""
+
+    def __init__(
+        self, config: NodeConfig, flight: FormationFlight, dialect: Dialect, peers: Peers
+    ) -> None:
+        if config.is_leader:
+            raise ValueError(f"sysid {config.sysid} is the scenario's leader, not a member")
+        super().__init__(config, flight, dialect, peers)
+        sc, sysid = config.scenario, config.sysid
+        own = tuple(f for f in sc.faults if f.kind == "member_clock" and f.touches(sysid))
+        self.clock = ClockModel(ClockConfig(), config.seed, own, self.span_s)
+        self._off = [f for f in sc.faults if f.kind == "off" and f.touches(sysid)]
+        self._navigation = MemberNavigation(config.k, config.model, config.seed, sysid)
+        # the member's truth at every send time of the run, in one vectorised call
+        t_send = np.array([self._send_time_ps(f) for f in self.frames]) / PS_PER_S
+        states = flight.states(t_send)
+        self._truth_p = states.position[:, self.index]
+        self._truth_v = states.velocity[:, self.index]
+
+    @property
+    def navigation(self) -> MemberNavigation:
+        return self._navigation
+
+    def _true_send(self, frame: int, t_ps: int) -> tuple[Instant, F64, F64]:
+        """When the member's clock reads the slot time, truly, and its state then."""
+        if self.clock.ideal:
+            k = frame - self.frames.start
+            return Instant(t_ps), self._truth_p[k], self._truth_v[k]
+        t_true = self.clock.true_of(Instant(t_ps))
+        st = self.flight.states([min(max(t_true.seconds, 0.0), self.flight.duration_s)])
+        return t_true, st.position[0, self.index], st.velocity[0, self.index]
+
+    def _transmit(self, frame: int) -> None:
+        sysid = self.config.sysid
+        t_ps = self._send_time_ps(frame)
+        t_s = t_ps / PS_PER_S
+        if any(f.active(t_s) for f in self._off):
+            return  # silent: the fault "off", as if killed
+        lost, garbage, delay_s = self.faults.effect(frame, sysid, self.config.seed)
+        if lost:
+            return
+        t_true, p_true, v_true = self._true_send(frame, t_ps)
+        t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
+        reported = p_true + self._navigation.error(frame)
+        lat, lon, alt = ecef2geodetic(reported)
+        boot_ms = round(t_s * 1000.0)
+        events: list[Event] = [Heartbeat(sysid)] if self._heartbeat_due(frame) else []
+        events += [
+            GlobalPosition(sysid, boot_ms, lat, lon, alt, ecef2nedv(v_true, lat, lon)),
+            Beacon(sysid, frame, self.tdma.slot_of(sysid), t_ps, _vec3(reported), self.config.k),
+            Truth(sysid, frame, t_signal.ps, t_signal.frac, _vec3(p_true), _vec3(v_true), 0.0),
+        ]
+        data = self.encoder.encode(events)
+        if garbage:
+            data = garble(data)
+        leader = self.peers.uav(self.config.scenario.leader.sysid)
+        self._out += [(leader, data), (self.peers.ground, data)]

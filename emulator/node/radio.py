@@ -1,0 +1,121 @@
+"""The leader's emulated radio: truth in, measurements out.
+
+It takes each member's beacon with its truth sidecar, solves the true
+arrival time from truth (light time, the leader moving while the signal
+flies), applies the channel and the runtime link faults, reads the arrival
+on the leader's clock, strips the truth and hands the flight software a
+:class:`RangeMeasurement`. The flight software never sees truth.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.devices.channel import RadioChannel
+from emulator.devices.clock import ClockModel
+from emulator.devices.faults import RuntimeFaults
+from emulator.devices.inertial import LeaderTruth
+from protocol.codec import Beacon, Truth
+from protocol.timebase import Instant
+from protocol.units import C_MPS
+
+__all__ = ["LeaderRadio", "RangeMeasurement"]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RangeMeasurement:
+    """What the flight software gets for one member in one frame (no truth)."""
+
+    sysid: int
+    frame: int
+    t_tx_ps: int
+    t_rx: Instant  # leader's clock
+    position: tuple[float, float, float]  # the member's reported position
+
+
+class LeaderRadio:
+    """The leader's emulated receiver: truth in, measurements out.
+
+    ``channel`` (the scenario's channel faults) and ``runtime`` (link faults set
+    over MAVLink) decide per beacon whether it is lost and how late it arrives;
+    ``jammers(t)`` gives the true positions of the jammers active at sim time t.
+    """
+
+    def __init__(
+        self,
+        leader_position: LeaderTruth,
+        clock: ClockModel,
+        *,
+        channel: RadioChannel | None = None,
+        runtime: RuntimeFaults | None = None,
+        jammers: Callable[[float], dict[int, F64]] | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.leader_position = leader_position
+        self.clock = clock
+        self.channel = channel
+        self.runtime = runtime
+        self.jammers = jammers
+        self.seed = seed
+        self.lost = 0
+
+    def arrival_delays(self, t_tx_s: F64, p_tx: F64, iterations: int = 1) -> F64:
+        """Light time tau (n,) s: |p_leader(t_tx + tau) - p_tx| = c tau, by iteration.
+
+        Each iteration shrinks the error by v/c ~ 3e-7: from the leader's 0.24 mm
+        of motion while the signal flies, one leaves 7e-11 m.
+        """
+        tau = np.linalg.norm(self.leader_position(t_tx_s) - p_tx, axis=-1) / C_MPS
+        for _ in range(iterations):
+            tau = np.linalg.norm(self.leader_position(t_tx_s + tau) - p_tx, axis=-1) / C_MPS
+        return np.asarray(tau)
+
+    def receive(self, pairs: list[tuple[Beacon, Truth]]) -> list[RangeMeasurement]:
+        """Measurements of one batch of member beacons (each with its truth)."""
+        if not pairs:
+            return []
+        t_true = [Instant(tr.t_ps, tr.t_frac_ps) for _, tr in pairs]
+        t_s = np.array([t.seconds for t in t_true])
+        p_tx = np.array([tr.position for _, tr in pairs])
+        tau = self.arrival_delays(t_s, p_tx)
+        impaired = (self.channel is not None and not self.channel.idle) or (
+            self.runtime is not None and not self.runtime.idle
+        )
+        p_rx = self.leader_position(t_s + tau) if impaired else None
+        out = []
+        for k, ((beacon, _), t0, dt) in enumerate(zip(pairs, t_true, tau, strict=True)):
+            delay = 0.0
+            if p_rx is not None:
+                lost, delay = self._impair(beacon, float(t_s[k]), p_tx[k], p_rx[k])
+                if lost:
+                    self.lost += 1
+                    continue
+            t_rx_local = self.clock.read(t0.plus(float(dt) + delay))
+            out.append(
+                RangeMeasurement(
+                    beacon.sysid, beacon.frame, beacon.t_tx_ps, t_rx_local, beacon.position
+                )
+            )
+        return out
+
+    def _impair(self, beacon: Beacon, t_s: float, p_tx: F64, p_rx: F64) -> tuple[bool, float]:
+        """Lost?, and the extra delay (s): the channel's faults, then the runtime ones."""
+        lost, delay = False, 0.0
+        if self.channel is not None and not self.channel.idle:
+            jam = self.jammers(t_s) if self.jammers is not None else {}
+            eff = self.channel.effect(beacon.frame, t_s, beacon.sysid, p_tx, p_rx, jam)
+            lost, delay = eff.lost, eff.delay_s
+        if self.runtime is not None and not self.runtime.idle:
+            r_lost, garbage, r_delay = self.runtime.effect(beacon.frame, beacon.sysid, self.seed)
+            lost |= r_lost or garbage
+            delay += r_delay
+        return lost, delay

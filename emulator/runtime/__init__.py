@@ -1,0 +1,1 @@
+"""Runtime: the UDP shell, the in-memory network, the start handshake, options, processes."""

@@ -1,0 +1,238 @@
+"""Processes: `tsitl uav`, `tsitl ground`, and `tsitl up`, which starts them all.
+
+Ports (all moved by one ``--base-port B``, default 14600): UAV sysid N
+listens on UDP B + 10 N (14610..14650), the ground on B + 100 (14700); see
+:mod:`protocol.ports`. The ground forwards the UAVs' MAVLink to a GCS at
+``--gcs`` (default 127.0.0.1:14550).
+
+`tsitl up` writes the run's options once, to RUN_DIR/run.toml, and starts
+every child with ``--config RUN_DIR/run.toml``: one declaration of each
+option, no flags rebuilt from values.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from emulator.node import make_node
+from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
+from emulator.runtime.shell import bind_udp, serve
+from emulator.runtime.sync import release, reset, synchronise
+from emulator.truth.trajectory import FormationFlight
+from ground.node import GroundNode
+from ground.service import GroundService
+from protocol.dialect import load_dialect
+from protocol.ports import Address, Peers, ground_port, uav_port
+
+__all__ = ["resolve", "run_ground", "run_uav", "up"]
+
+log = logging.getLogger(__name__)
+
+#: Wall seconds the children get to stop after SIGINT before they are killed.
+STOP_TIMEOUT_S = 10.0
+POLL_S = 0.1
+
+
+def resolve(peers: Peers) -> Peers:
+    """The same peers with every host name looked up once, before the run."""
+
+    def one(addr: Address) -> Address:
+        return socket.gethostbyname(addr[0]), addr[1]
+
+    return Peers({s: one(a) for s, a in peers.uavs.items()}, one(peers.ground), one(peers.gcs))
+
+
+def _install_signals(stop: asyncio.Event) -> None:
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+
+
+async def _epoch(opts: RunOptions, name: str) -> float | None:
+    """The run's epoch: from the start handshake when there is one."""
+    if opts.sync_dir is None:
+        return opts.epoch
+    return await synchronise(opts.sync_dir, name)
+
+
+async def _uav_main(opts: UavOptions) -> int:
+    scenario = opts.load_scenario()
+    dialect = load_dialect()
+    config = opts.node_config(scenario, opts.sysid)
+    flight = FormationFlight(scenario)
+    port = uav_port(opts.base_port, opts.sysid)
+    # bound before it says it is ready: nothing sent to it after the start is lost
+    sock = bind_udp((opts.bind, port))
+    node = make_node(config, flight, dialect, opts.peers(scenario))
+    epoch = await _epoch(opts, f"uav{opts.sysid}")
+    node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
+    stop = asyncio.Event()
+    _install_signals(stop)
+    role = "leader" if config.is_leader else "member"
+    log.info("uav %d (%s) on %s:%d, frames %s", opts.sysid, role, opts.bind, port, node.frames)
+    stats = await serve(node, sock=sock, timebase=opts.timebase(epoch), shutdown=stop)
+    extra = ""
+    if config.is_leader:
+        extra = f", fixes {node.fixes}, late beacons {node.late}"  # type: ignore[union-attr]
+    log.info("uav %d done: sent %d, received %d%s", opts.sysid, stats.sent, stats.received, extra)
+    print(
+        f"uav {opts.sysid} ({role}): sent {stats.sent}, received {stats.received}, "
+        f"malformed {node.decoder.stats.malformed}{extra}, timer calls {stats.timer_calls}, "
+        f"cpu {time.process_time():.2f} s",
+        file=sys.stderr,
+    )
+    return 0
+
+
+def run_uav(opts: UavOptions) -> int:
+    """One UAV process until its last frame (or a signal)."""
+    return asyncio.run(_uav_main(opts))
+
+
+async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
+    scenario = opts.load_scenario()
+    dialect = load_dialect()  # before the clock starts
+    gconf = opts.ground_config(scenario, FormationFlight(scenario))
+    sock = bind_udp((opts.bind, ground_port(opts.base_port)))
+    node = GroundNode(gconf, dialect, opts.peers(scenario))
+    epoch = await _epoch(opts, "ground")
+    node.peers = resolve(node.peers)
+    timebase = opts.timebase(epoch)
+    stop = asyncio.Event()
+    _install_signals(stop)
+    service = GroundService(node, opts.run_dir, progress=opts.progress)
+    with service:
+        try:
+            await serve(
+                node,
+                sock=sock,
+                timebase=timebase,
+                shutdown=stop,
+                on_idle=lambda: service.pump(timebase.sim(time.time())),
+            )
+        finally:
+            summary = service.finish()
+    return summary
+
+
+def run_ground(opts: GroundOptions) -> dict[str, Any]:
+    """The ground process until the run ends (or a signal); returns the summary."""
+    return asyncio.run(_ground_main(opts))
+
+
+def _tail(path: Path, lines: int = 10) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return "(no log)"
+
+
+Procs = dict[str, tuple[subprocess.Popen[bytes], Path]]
+
+
+def up(opts: UpOptions, *, verbose: bool = False) -> int:
+    """Start the UAV processes and the ground, wait for them, report; returns the exit code."""
+    scenario = opts.load_scenario()
+    run_dir = opts.run_dir
+    logs = run_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    sync = run_dir / "sync"
+    reset(sync)
+    shared = dataclasses.replace(opts, sync_dir=sync, epoch=None)
+    config = write_options(shared, run_dir / "run.toml")
+    exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
+    procs: Procs = {}
+    flight = FormationFlight(scenario)
+    frames = opts.node_config(scenario, scenario.leader.sysid).frames(flight)
+    sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
+    print(
+        f"tsitl up: {scenario.name}, {len(frames)} frames ({sim_s:.1f} s of flight) at "
+        f"speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up), "
+        f"run dir {run_dir}",
+        flush=True,
+    )
+    try:
+        for sysid in scenario.sysids:
+            log_path = logs / f"uav{sysid}.log"
+            with log_path.open("wb") as fh:
+                p = subprocess.Popen(
+                    [*exe, "uav", "--config", str(config), "--sysid", str(sysid)],
+                    stdout=fh,
+                    stderr=subprocess.STDOUT,
+                )
+            procs[f"uav{sysid}"] = (p, log_path)
+        ground_cmd = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
+        ground_cmd.append("--progress" if opts.progress else "--no-progress")
+        g = subprocess.Popen(ground_cmd, stdout=subprocess.PIPE, stderr=None)
+        procs["ground"] = (g, logs / "ground.log")
+        if not _release(procs, sync):
+            return 1
+        return _wait(procs, g)
+    except KeyboardInterrupt:
+        print("tsitl up: interrupted, stopping the processes", file=sys.stderr)
+        _stop(procs)
+        return 130
+
+
+def _release(procs: Procs, sync: Path) -> bool:
+    """Wait until every child is ready, then give them all one epoch."""
+
+    def failed() -> str | None:
+        for name, (p, log_path) in procs.items():
+            if p.poll() is not None:
+                return f"{name} exited with code {p.returncode} while starting:\n{_tail(log_path)}"
+        return None
+
+    started = time.time()
+    try:
+        release(sync, len(procs), failed=failed)
+    except (RuntimeError, TimeoutError) as exc:
+        print(f"tsitl up: {exc}", file=sys.stderr)
+        _stop(procs)
+        return False
+    print(
+        f"tsitl up: all {len(procs)} processes ready after {time.time() - started:.1f} s",
+        flush=True,
+    )
+    return True
+
+
+def _stop(procs: Procs) -> None:
+    for p, _ in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.time() + STOP_TIMEOUT_S
+    for p, _ in procs.values():
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(timeout=max(0.1, deadline - time.time()))
+        if p.poll() is None:
+            p.kill()
+
+
+def _wait(procs: Procs, ground: subprocess.Popen[bytes]) -> int:
+    while True:
+        for name, (p, log_path) in procs.items():
+            code = p.poll()
+            if code not in (None, 0):
+                print(f"tsitl up: {name} exited with code {code}; last log lines:", file=sys.stderr)
+                print(_tail(log_path), file=sys.stderr)
+                _stop(procs)
+                return 1
+        if all(p.poll() is not None for p, _ in procs.values()):
+            break
+        time.sleep(POLL_S)
+    out = ground.stdout.read().decode() if ground.stdout else ""
+    if out:
+        print(out, end="")
+    return 0

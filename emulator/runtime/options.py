@@ -1,0 +1,262 @@
+"""One typed options object per role (`tsitl uav`, `tsitl ground`, `tsitl up`).
+
+After hypercorn: options come from a TOML file (``--config FILE``, keys as
+the field names) and flags override only what they name. Each option is
+declared once, as a dataclass field with its flag and help in the field's
+metadata: the command line, the TOML keys and the file `tsitl up` writes for
+its children (RUN_DIR/run.toml) all come from that declaration. Options
+left unset (None) fall back to the scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import time
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin
+
+import tomli_w
+
+from emulator.devices.navigation import ErrorModel
+from emulator.node.config import NodeConfig, schedule_of
+from emulator.truth.config import build, read_toml
+from emulator.truth.scenario import DEFAULT_SCENARIO, Method, Scenario, load_scenario
+from emulator.truth.trajectory import FormationFlight
+from ground.node import GroundConfig
+from protocol.ports import DEFAULT_BASE_PORT, Address, Peers, validate_base_port
+from protocol.timebase import Timebase
+from protocol.units import PS_PER_S
+
+__all__ = [
+    "GroundOptions",
+    "RunOptions",
+    "UavOptions",
+    "UpOptions",
+    "add_flags",
+    "from_args",
+    "parse_address",
+    "write_options",
+]
+
+O = TypeVar("O", bound="RunOptions")
+
+#: Wall seconds of lag a beacon may have before the leader gives up on its frame.
+WALL_LAG_S = 1.0
+#: ... and never less than this many frames.
+DEADLINE_FRAMES = 3
+#: Wall seconds the ground waits after the last fix is due.
+GROUND_GRACE_S = 1.0
+
+
+def opt(default: Any, help: str, *, flag: str | None = None) -> Any:
+    """A field that is also a command-line flag (``--name`` from the field name)."""
+    return field(default=default, metadata={"help": help, "flag": flag})
+
+
+def parse_address(text: str) -> Address:
+    """``HOST:PORT`` into an address; ValueError naming the text otherwise."""
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"expected HOST:PORT with a port in 1..65535, got {text!r}")
+    return host, int(port)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What every process of one run shares."""
+
+    scenario: Path = opt(DEFAULT_SCENARIO, "scenario TOML (default: the paper's flight)")
+    speedup: float = opt(1.0, "sim seconds per wall second")
+    seed: int | None = opt(None, "random seed (default: the scenario's)")
+    k: float | None = opt(None, "members' navigation error k, m (default: the scenario's)")
+    model: ErrorModel | None = opt(None, "navigation error model (default: the scenario's)")
+    duration_s: float | None = opt(None, "sim seconds to fly (default: all)", flag="--duration")
+    start_s: float = opt(0.0, "sim time of the first frame, s", flag="--start")
+    base_port: int = opt(DEFAULT_BASE_PORT, "UAV N listens on B+10N, the ground on B+100")
+    method: Method | None = opt(None, "the leader's fix method (default: the scenario's)")
+    align: bool | None = opt(None, "bring a frame's ranges to one epoch (default: scenario)")
+    gcs: str = opt("127.0.0.1:14550", "where the ground forwards MAVLink, HOST:PORT")
+    bind: str = opt("127.0.0.1", "address the processes bind")
+    uav_host: str = opt("127.0.0.1", "UAV address; may hold {sysid} (compose)")
+    ground_host: str = opt("127.0.0.1", "the ground's address")
+    epoch: float | None = opt(None, "wall time (Unix s) of sim time --start")
+    sync_dir: Path | None = opt(None, "start handshake directory (written by `tsitl up`)")
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.speedup) and self.speedup > 0.0):
+            raise ValueError(f"--speedup {self.speedup}: expected a finite number > 0")
+        if self.duration_s is not None and not (
+            math.isfinite(self.duration_s) and self.duration_s > 0.0
+        ):
+            raise ValueError(f"--duration {self.duration_s}: expected a finite number > 0")
+        if not (math.isfinite(self.start_s) and self.start_s >= 0.0):
+            raise ValueError(f"--start {self.start_s}: expected a finite number >= 0")
+        if self.seed is not None and self.seed < 0:
+            raise ValueError(f"--seed {self.seed}: expected an integer >= 0")
+        try:
+            parse_address(self.gcs)
+        except ValueError as exc:
+            raise ValueError(f"--gcs: {exc}") from None
+
+    # -- derived --------------------------------------------------------------------
+
+    def load_scenario(self) -> Scenario:
+        scenario = load_scenario(self.scenario)
+        validate_base_port(self.base_port, scenario.sysids)
+        return scenario
+
+    def node_config(self, scenario: Scenario, sysid: int) -> NodeConfig:
+        fix, nav = scenario.fix, scenario.navigation
+        return NodeConfig(
+            scenario=scenario,
+            sysid=sysid,
+            start_s=self.start_s,
+            duration_s=self.duration_s,
+            seed=scenario.seed if self.seed is None else self.seed,
+            k=nav.k if self.k is None else self.k,
+            model=nav.model if self.model is None else self.model,
+            method=fix.method if self.method is None else self.method,
+            align=fix.align if self.align is None else self.align,
+            bias_rate=fix.bias_rate == "estimate",
+            fix_deadline_s=max(
+                DEADLINE_FRAMES * scenario.tdma.frame_ms / 1000.0, WALL_LAG_S * self.speedup
+            ),
+        )
+
+    def ground_config(self, scenario: Scenario, flight: FormationFlight) -> GroundConfig:
+        """What the ground needs to know of the run."""
+        cfg = self.node_config(scenario, scenario.leader.sysid)
+        frames = cfg.frames(flight)
+        tdma = schedule_of(scenario)
+        return GroundConfig(
+            leader_sysid=scenario.leader.sysid,
+            sysids=scenario.sysids,
+            members=len(scenario.members),
+            expected_frames=len(frames),
+            end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + cfg.fix_deadline_s,
+            seed=cfg.seed,
+            method=cfg.method,
+            grace_s=GROUND_GRACE_S * self.speedup,
+            speedup=self.speedup,
+            frame_s=tdma.frame_s,
+            frame_end_offset_s=tdma.frame_end_ps(0) / PS_PER_S,
+            windows=fault_windows(scenario, flight.duration_s),
+        )
+
+    def peers(self, scenario: Scenario) -> Peers:
+        """The run's addresses by the port plan (host names not yet resolved)."""
+        return Peers.plan(
+            scenario.sysids,
+            self.base_port,
+            uav_host=self.uav_host,
+            ground_host=self.ground_host,
+            gcs=parse_address(self.gcs),
+        )
+
+    def timebase(self, epoch_wall_s: float | None = None) -> Timebase:
+        """Sim time of this run: ``epoch`` (or now) is sim time ``start_s``."""
+        epoch = epoch_wall_s if epoch_wall_s is not None else self.epoch
+        if epoch is None:
+            epoch = time.time()
+        return Timebase(epoch - self.start_s / self.speedup, self.speedup)
+
+
+@dataclass(frozen=True)
+class UavOptions(RunOptions):
+    """`tsitl uav`: one UAV process."""
+
+    sysid: int = opt(0, "the UAV's MAVLink system id (leader or member by the scenario)")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 1 <= self.sysid <= 255:
+            raise ValueError(f"--sysid {self.sysid}: expected 1..255")
+
+
+@dataclass(frozen=True)
+class GroundOptions(RunOptions):
+    """`tsitl ground`: the ground monitor process."""
+
+    run_dir: Path = opt(Path("runs/latest"), "where the store, summary and plots go")
+    progress: bool = opt(True, "show the live table")
+
+
+@dataclass(frozen=True)
+class UpOptions(GroundOptions):
+    """`tsitl up`: every UAV process and the ground on this host."""
+
+
+def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any], ...]:
+    """The scenario's fault windows, clipped to the flight, for the summary."""
+    return tuple(
+        {
+            "index": i,
+            "kind": f.kind,
+            "start_s": f.start_s,
+            "end_s": min(f.end_s, duration_s),
+            "sysids": list(f.sysids),
+        }
+        for i, f in enumerate(scenario.faults)
+    )
+
+
+# -- flags and files, from the declarations above -----------------------------------
+
+
+def _flag(f: dataclasses.Field[Any]) -> str:
+    return str(f.metadata.get("flag") or "--" + f.name.replace("_", "-"))
+
+
+def _base_type(tp: Any) -> Any:
+    """``X | None`` -> X."""
+    if get_origin(tp) in (typing.Union, types.UnionType):
+        args = [a for a in get_args(tp) if a is not type(None)]
+        return args[0]
+    return tp
+
+
+def add_flags(parser: argparse.ArgumentParser, cls: type[RunOptions]) -> None:
+    """One flag per option of ``cls``, and ``--config FILE``; every default is None."""
+    parser.add_argument("--config", type=Path, default=None, help="options TOML file")
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp = _base_type(hints[f.name])
+        kw: dict[str, Any] = {"dest": f.name, "default": None, "help": f.metadata.get("help")}
+        if tp is bool:
+            kw["action"] = argparse.BooleanOptionalAction
+        elif get_origin(tp) is Literal:
+            kw["choices"] = get_args(tp)
+        else:
+            kw["type"] = tp
+        parser.add_argument(_flag(f), **kw)
+
+
+def from_args(cls: type[O], args: argparse.Namespace) -> O:
+    """The options of ``cls``: the ``--config`` file, then the flags given."""
+    table: dict[str, object] = {}
+    source = "command line"
+    config = getattr(args, "config", None)
+    if config is not None:
+        table = read_toml(config)
+        source = str(config)
+    opts = build(cls, table, source=source)
+    names = {f.name for f in dataclasses.fields(cls)}
+    given = {n: v for n, v in vars(args).items() if n in names and v is not None}
+    return dataclasses.replace(opts, **given)
+
+
+def write_options(opts: RunOptions, path: Path, cls: type[RunOptions] = RunOptions) -> Path:
+    """Write the fields of ``cls`` from ``opts`` as TOML (None left out): a child's --config."""
+    table: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        v = getattr(opts, f.name)
+        if v is not None:
+            table[f.name] = str(v) if isinstance(v, Path) else v
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(tomli_w.dumps(table).encode())
+    return path

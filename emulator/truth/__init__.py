@@ -1,0 +1,1 @@
+"""Truth: the scenario and its loader, geodesy, the formation's flight, tracks."""

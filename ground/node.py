@@ -1,0 +1,124 @@
+"""The ground node, sans-I/O: what its shell feeds datagrams and timers.
+
+It joins fixes with truth (:class:`~ground.monitor.GroundMonitor`),
+forwards every UAV's MAVLink (less the simulation-only SIM_TRUTH) to the GCS
+and to every client that spoke to it, and routes what a GCS or client sends
+to the UAV named by ``target_system`` (0: all). Answers come back from the
+UAV to the ground and go out like any UAV traffic. It ends at the run's end
+in sim time, or when every expected frame has its row. No I/O: rows wait in
+:meth:`GroundNode.take_rows` for the shell's store.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from ground.monitor import FixRow, GroundMonitor
+from protocol.codec import Decoder, Event, FixReport, Other, Truth
+from protocol.dialect import Dialect
+from protocol.ports import Address, Peers
+
+__all__ = ["GroundConfig", "GroundNode"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class GroundConfig:
+    """What the ground knows of the run."""
+
+    leader_sysid: int
+    sysids: tuple[int, ...]
+    members: int
+    expected_frames: int
+    #: sim time by which every fix is due: the last frame's end plus the fix deadline
+    end_s: float
+    seed: int
+    method: str
+    #: sim seconds to wait after ``end_s`` for late fixes
+    grace_s: float = 1.0
+    #: sim seconds per wall second (for the latency in wall time)
+    speedup: float = 1.0
+    frame_s: float = 0.1
+    frame_end_offset_s: float = 0.1  # end of the last slot within a frame
+    #: the scenario's fault windows: dicts with index, kind, start_s, end_s
+    windows: tuple[dict[str, Any], ...] = ()
+
+
+class GroundNode:
+    """The monitor with GCS routing and an end-of-run timer."""
+
+    def __init__(self, config: GroundConfig, dialect: Dialect, peers: Peers) -> None:
+        self.config = config
+        self.peers = peers
+        self.decoder = Decoder(dialect)
+        self.monitor = GroundMonitor(config.members)
+        self.done = False
+        #: addresses (other than the GCS) that sent us MAVLink: they get the stream too
+        self.clients: set[Address] = set()
+        #: sim seconds from the end of a frame's last slot to its row here
+        self.latency_s: list[float] = []
+        self.rows_made = 0
+        self._rows: list[FixRow] = []
+        self._out: list[tuple[Address, bytes]] = []
+
+    # -- the sans-I/O interface -------------------------------------------------
+
+    def datagrams_to_send(self) -> list[tuple[Address, bytes]]:
+        out, self._out = self._out, []
+        return out
+
+    def next_timer(self) -> float | None:
+        return self.config.end_s + self.config.grace_s
+
+    def handle_timer(self, now_s: float) -> None:
+        if now_s >= self.config.end_s + self.config.grace_s:
+            self.done = True
+
+    def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
+        forward = []
+        for ev, raw in self.decoder.decode_raw(data):
+            if ev.sysid not in self.config.sysids:
+                self._route_from_client(ev, raw, addr)
+                continue
+            if isinstance(ev, Truth):
+                if ev.sysid == self.config.leader_sysid:
+                    self._keep(self.monitor.add_truth(ev), now_s)
+                continue  # simulation only: never forwarded
+            if isinstance(ev, FixReport):
+                self._keep(self.monitor.add_fix(ev), now_s)
+            forward.append(raw)
+        if forward:
+            stream = b"".join(forward)
+            for dest in (self.peers.gcs, *sorted(self.clients)):
+                self._out.append((dest, stream))
+        if self.rows_made >= self.config.expected_frames:
+            self.done = True
+
+    def take_rows(self) -> list[FixRow]:
+        """Rows made since the last call, for the store."""
+        out, self._rows = self._rows, []
+        return out
+
+    # -- inside -------------------------------------------------------------------
+
+    def _keep(self, row: FixRow | None, now_s: float) -> None:
+        if row is None:
+            return
+        c = self.config
+        self.latency_s.append(now_s - (row.frame * c.frame_s + c.frame_end_offset_s))
+        self._rows.append(row)
+        self.rows_made += 1
+
+    def _route_from_client(self, ev: Event, raw: bytes, addr: Address) -> None:
+        target = getattr(ev.msg, "target_system", None) if isinstance(ev, Other) else None
+        if target is None:
+            return
+        if addr != self.peers.gcs:
+            self.clients.add(addr)
+        sysids = self.config.sysids
+        targets = sysids if target == 0 else ((target,) if target in sysids else ())
+        for sysid in targets:
+            self._out.append((self.peers.uav(sysid), raw))
