@@ -83,9 +83,7 @@ class FixReport:
     members_heard: int
 
     @classmethod
-    def unavailable(
-        cls, sysid: int, frame: int, t_epoch_ps: int, members_heard: int
-    ) -> FixReport:
+    def unavailable(cls, sysid: int, frame: int, t_epoch_ps: int, members_heard: int) -> FixReport:
         """The report of a frame without a fix: NaN position and figures, UNAVAILABLE."""
         nan = float("nan")
         return cls(
@@ -133,11 +131,15 @@ class Other:
 Event = Beacon | Truth | FixReport | Heartbeat | GlobalPosition | Other
 
 _MAV_TYPE_FIXED_WING = 1
+#: float32's largest finite magnitude, rounded down: beyond it a figure is sent as inf
+_F32_MAX = 3.0e38
+#: sequence numbers are mod 256: a jump back of less than half is a reordering, not a gap
+_SEQ_HALF = 128
 _MAV_AUTOPILOT_GENERIC = 0
 
 
 def _f32(v: float) -> float:
-    return float(v) if abs(v) < 3.0e38 else float("inf")
+    return float(v) if abs(v) < _F32_MAX else float("inf")
 
 
 class Encoder:
@@ -301,6 +303,6 @@ class Decoder:
         last = self.stats.last_seq.get(sysid)
         if last is not None:
             gap = (seq - last - 1) % 256
-            if gap < 128:
+            if gap < _SEQ_HALF:
                 self.stats.seq_gaps += gap
         self.stats.last_seq[sysid] = seq

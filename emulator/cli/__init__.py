@@ -179,7 +179,9 @@ def _run_parsers(sub: Any) -> None:
     for name, help, cls, func in roles:
         add_flags(_sub(sub, name, help, func), cls)
 
-    p = _sub(sub, "fault", "inject or clear a fault, or set SIM_* parameters, at runtime", _cmd_fault)
+    p = _sub(
+        sub, "fault", "inject or clear a fault, or set SIM_* parameters, at runtime", _cmd_fault
+    )
     p.add_argument("--sysid", type=int, required=True, help="the UAV to address")
     p.add_argument("--via", choices=("ground", "direct"), default="ground")
     p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT)

@@ -61,7 +61,8 @@ def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
 
 
 def run_fault(args: argparse.Namespace) -> int:
-    port = ground_port(args.base_port) if args.via == "ground" else uav_port(args.base_port, args.sysid)
+    direct = uav_port(args.base_port, args.sysid)
+    port = ground_port(args.base_port) if args.via == "ground" else direct
     dialect = load_dialect()
     msgs, answer = _messages(dialect, args)
     encoder, dec = Encoder(dialect, GCS_SYSID), Decoder(dialect)

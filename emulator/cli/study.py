@@ -10,6 +10,7 @@ import dataclasses
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -28,7 +29,9 @@ DEMO_DRAWS = 10
 TABLE_WIDTH = 120
 
 
-def scenario_with(path: Path | None, straight: str | None = None) -> Scenario:
+def scenario_with(
+    path: Path | None, straight: Literal["geodesic", "ecef_chord"] | None = None
+) -> Scenario:
     """The scenario file with the command-line overrides applied."""
     scenario = load_scenario(path)
     if straight is not None:
@@ -136,12 +139,12 @@ def demo(scenario_path: Path | None, run_dir: Path, *, speedup: float, base_port
     from emulator.runtime.options import UpOptions
 
     scenario = scenario_with(scenario_path)
-    code = trajectory(scenario, rate_hz=10.0, csv=run_dir / "truth.csv", plot=run_dir / "tracks.png")
+    code = trajectory(
+        scenario, rate_hz=10.0, csv=run_dir / "truth.csv", plot=run_dir / "tracks.png"
+    )
     if code != 0:
         return code
-    flight_opts = UpOptions(
-        speedup=speedup, base_port=base_port, run_dir=run_dir / "flight"
-    )
+    flight_opts = UpOptions(speedup=speedup, base_port=base_port, run_dir=run_dir / "flight")
     if scenario_path is not None:
         flight_opts = dataclasses.replace(flight_opts, scenario=scenario_path)
     code = up(flight_opts)

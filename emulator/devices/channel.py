@@ -175,5 +175,7 @@ class RadioChannel:
                 var += float(timing_sigma_s(lin, self.radio)) ** 2
         delay = 0.0
         if var > 0.0:
-            delay = math.sqrt(var) * float(self._rng(frame, sysid, Salt.CHANNEL_TIMING).standard_normal())
+            delay = math.sqrt(var) * float(
+                self._rng(frame, sysid, Salt.CHANNEL_TIMING).standard_normal()
+            )
         return ChannelEffect(lost, delay, sinr_out)

@@ -14,4 +14,14 @@ from emulator.fix.solve import Fix, solve_fix
 from emulator.truth.scenario import DEFAULT_METHOD, METHODS, Method
 from protocol.status import FixStatus
 
-__all__ = ["DEFAULT_METHOD", "METHODS", "Dop", "Fix", "FixStatus", "Method", "crb", "dop", "solve_fix"]
+__all__ = [
+    "DEFAULT_METHOD",
+    "METHODS",
+    "Dop",
+    "Fix",
+    "FixStatus",
+    "Method",
+    "crb",
+    "dop",
+    "solve_fix",
+]

@@ -18,6 +18,9 @@ __all__ = ["Dop", "crb", "dop", "safe_inv"]
 
 F64 = NDArray[np.float64]
 
+#: A determinant below this is a singular matrix (doubles underflow near 1e-308).
+SINGULAR_DET = 1e-300
+
 
 @dataclass(frozen=True)
 class Dop:
@@ -36,7 +39,7 @@ def safe_inv(m: F64) -> F64:
     """Inverse of a stack of square matrices; singular ones give inf, not an error."""
     with np.errstate(invalid="ignore", over="ignore"):
         det = np.linalg.det(m)
-    bad = ~np.isfinite(det) | (np.abs(det) < 1e-300)
+    bad = ~np.isfinite(det) | (np.abs(det) < SINGULAR_DET)
     eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
     inv = np.asarray(np.linalg.inv(np.where(bad[..., None, None], eye, m)))
     inv[bad] = np.inf

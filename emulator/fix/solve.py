@@ -33,6 +33,10 @@ __all__ = ["Fix", "solve_fix"]
 
 F64 = NDArray[np.float64]
 
+#: anchors are (..., n, 3): at least two axes, the last of length 3
+_ANCHOR_NDIM = 2
+_XYZ = 3
+
 #: Two anchors closer than this are the same point: no fix can use both.
 COINCIDENT_M = 1e-3
 #: A root whose ranges minus bias go below this is not a physical solution.
@@ -104,13 +108,11 @@ def _validate(
 ) -> tuple[F64, F64, F64 | None, F64]:
     a = np.asarray(anchors, dtype=float)
     r = np.asarray(pseudoranges, dtype=float)
-    if a.ndim < 2 or a.shape[-1] != 3:
+    if a.ndim < _ANCHOR_NDIM or a.shape[-1] != _XYZ:
         raise ValueError(f"anchors must have shape (..., n, 3), got {a.shape}")
     n = a.shape[-2]
     if n < MIN_RANGES:
-        raise ValueError(
-            f"a fix needs at least {MIN_RANGES} anchors (position and bias), got {n}"
-        )
+        raise ValueError(f"a fix needs at least {MIN_RANGES} anchors (position and bias), got {n}")
     if r.shape != a.shape[:-1]:
         raise ValueError(
             f"pseudoranges must have shape {a.shape[:-1]} to match anchors {a.shape}, got {r.shape}"
@@ -165,7 +167,7 @@ def _choose(
         key = np.abs(np.linalg.norm(p, axis=-1) - EARTH_RADIUS_PAPER_M)
         key = np.where(finite, key, np.inf)
     else:
-        assert n > 4, "n = 4 closed-form roots are chosen in fix4"
+        assert n > MIN_RANGES, "n = 4 closed-form roots are chosen in fix4"
         # over-determined: the smaller residual decides; a prior breaks ties
         dist = _distances(p, anchors[..., None, :, :])
         resid = np.sqrt(np.mean((ranges - dist) ** 2, axis=-1))
@@ -230,7 +232,7 @@ def solve_fix(
     if method == "paper":
         y, finite, complex_roots = paper_roots(a, r, centre=centre)
         chosen, other, status = _choose(y, finite, a[..., :4, :], r[..., :4], None, "paper")
-    elif a.shape[-2] == 4:
+    elif a.shape[-2] == MIN_RANGES:
         batch = a.shape[:-2]
         chosen, other, ambiguous, physical, complex_roots = fix4(
             a.reshape(-1, 4, 3),

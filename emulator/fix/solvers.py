@@ -32,6 +32,9 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
+#: Four ranges: the differenced system has rank 3 and a null direction (closed_form4).
+_MINIMAL = 4
+
 #: The paper's Earth radius for its root test, eq. (33): Re = 6372.797 km.
 EARTH_RADIUS_PAPER_M = 6372797.0
 
@@ -86,7 +89,7 @@ def closed_form_roots(anchors: F64, rho: F64) -> tuple[F64, NDArray[np.bool_], N
     complex_roots : (...) bool, True where the discriminant was negative
     """
     batch, n = anchors.shape[:-2], anchors.shape[-2]
-    if n == 4:
+    if n == _MINIMAL:
         y4, f4, c4 = closed_form4(anchors.reshape(-1, 4, 3), rho.reshape(-1, 4))
         return y4.reshape(*batch, 2, 4), f4.reshape(*batch, 2), c4.reshape(batch)
     centre = anchors.mean(axis=-2, keepdims=True)

@@ -93,7 +93,9 @@ class TdmaNode(ABC):
         now_ps = round(now_s * PS_PER_S)
         if not self._joined:
             self._join(now_ps)
-        while self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) <= now_ps:
+        while (
+            self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) <= now_ps
+        ):
             self._transmit(self._next_frame)
             self._next_frame += 1
         self._on_timer(now_s)
@@ -127,7 +129,9 @@ class TdmaNode(ABC):
         """
         self._joined = True
         too_old = now_ps - round(self.config.fix_deadline_s * PS_PER_S)
-        while self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) < too_old:
+        while (
+            self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) < too_old
+        ):
             self._next_frame += 1
             self.skipped += 1
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 from emulator.devices.clock import ClockModel
@@ -105,23 +105,25 @@ class CommandHandler:
 
     def handle(self, msg: Any, now_s: float) -> list[Any]:
         """Replies to one message addressed to this UAV (others: [])."""
-        kind = msg.get_type()
-        target = getattr(msg, "target_system", None)
-        if target not in (0, self.sysid):
+        if getattr(msg, "target_system", None) not in (0, self.sysid):
             return []
-        if kind == "COMMAND_LONG":
-            return [self._ack(msg.command, self._command(msg))]
-        if kind == "PARAM_REQUEST_LIST":
-            return [self._param_value(n) for n in self.names()]
-        if kind == "PARAM_REQUEST_READ":
-            name = _param_name(msg.param_id)
-            if name in self.names():
-                return [self._param_value(name)]
-            if 0 <= msg.param_index < len(self.names()):
-                return [self._param_value(self.names()[msg.param_index])]
-            return []
-        if kind == "PARAM_SET":
-            return self._set(_param_name(msg.param_id), float(msg.param_value), now_s)
+        handlers: dict[str, Callable[[Any, float], list[Any]]] = {
+            "COMMAND_LONG": lambda m, _: [self._ack(m.command, self._command(m))],
+            "PARAM_REQUEST_LIST": lambda _m, _t: [self._param_value(n) for n in self.names()],
+            "PARAM_REQUEST_READ": lambda m, _: self._read(m),
+            "PARAM_SET": lambda m, t: self._set(_param_name(m.param_id), float(m.param_value), t),
+        }
+        handler = handlers.get(msg.get_type())
+        return [] if handler is None else handler(msg, now_s)
+
+    def _read(self, msg: Any) -> list[Any]:
+        """PARAM_REQUEST_READ by name, else by index; nothing for neither."""
+        names = self.names()
+        name = _param_name(msg.param_id)
+        if name in names:
+            return [self._param_value(name)]
+        if 0 <= msg.param_index < len(names):
+            return [self._param_value(names[msg.param_index])]
         return []
 
     def _command(self, msg: Any) -> int:

@@ -68,11 +68,14 @@ class FlightSoftware:
         self.bias_rate = bias_rate
         self._history: list[tuple[Instant, F64, float]] = []  # epoch, position, bias
 
+    #: fixes in the bias-rate line; a line needs two, its scatter three
     HISTORY = 50
+    MIN_LINE = 2
+    MIN_SCATTER = 3
 
     def _bias_rate(self) -> float:
         """Slope of a straight line through the last fixes' biases, m/s."""
-        if not self.bias_rate or len(self._history) < 2:
+        if not self.bias_rate or len(self._history) < self.MIN_LINE:
             return 0.0
         t_ref = self._history[-1][0]
         t = np.array([h[0].minus(t_ref) for h in self._history])
@@ -90,7 +93,7 @@ class FlightSoftware:
         frames instead of fifty.
         """
         h = self._history
-        if len(h) >= 3:
+        if len(h) >= self.MIN_SCATTER:
             t_ref = h[-1][0]
             t = np.array([x[0].minus(t_ref) for x in h])
             b = np.array([x[2] for x in h])

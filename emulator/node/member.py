@@ -30,9 +30,15 @@ __all__ = ["MemberNode", "garble"]
 F64 = NDArray[np.float64]
 
 
+#: FAILURE_TYPE_GARBAGE flips every seventh byte from the fourth (no CRC survives).
+_GARBLE_EVERY, _GARBLE_FROM, _GARBLE_MASK = 7, 3, 0x5A
+
+
 def garble(data: bytes) -> bytes:
-    """FAILURE_TYPE_GARBAGE: every seventh byte from the fourth flipped (no CRC survives)."""
-    return bytes(b ^ 0x5A if i % 7 == 3 else b for i, b in enumerate(data))
+    """FAILURE_TYPE_GARBAGE: the datagram with every seventh byte flipped."""
+    return bytes(
+        b ^ _GARBLE_MASK if i % _GARBLE_EVERY == _GARBLE_FROM else b for i, b in enumerate(data)
+    )
 
 
 def _vec3(v: F64) -> tuple[float, float, float]:

@@ -43,7 +43,9 @@ __all__ = [
     "write_options",
 ]
 
-O = TypeVar("O", bound="RunOptions")
+OptionsT = TypeVar("OptionsT", bound="RunOptions")
+MAX_SYSID = 255
+MAX_PORT = 65535
 
 #: Wall seconds of lag a beacon may have before the leader gives up on its frame.
 WALL_LAG_S = 1.0
@@ -61,7 +63,7 @@ def opt(default: Any, help: str, *, flag: str | None = None) -> Any:
 def parse_address(text: str) -> Address:
     """``HOST:PORT`` into an address; ValueError naming the text otherwise."""
     host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+    if not host or not port.isdigit() or not 0 < int(port) <= MAX_PORT:
         raise ValueError(f"expected HOST:PORT with a port in 1..65535, got {text!r}")
     return host, int(port)
 
@@ -174,7 +176,7 @@ class UavOptions(RunOptions):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not 1 <= self.sysid <= 255:
+        if not 1 <= self.sysid <= MAX_SYSID:
             raise ValueError(f"--sysid {self.sysid}: expected 1..255")
 
 
@@ -236,7 +238,7 @@ def add_flags(parser: argparse.ArgumentParser, cls: type[RunOptions]) -> None:
         parser.add_argument(_flag(f), **kw)
 
 
-def from_args(cls: type[O], args: argparse.Namespace) -> O:
+def from_args(cls: type[OptionsT], args: argparse.Namespace) -> OptionsT:
     """The options of ``cls``: the ``--config`` file, then the flags given."""
     table: dict[str, object] = {}
     source = "command line"

@@ -35,9 +35,7 @@ def build_network(
         node = make_node(opts.node_config(scenario, sysid), flight, dialect, peers)
         net.add(peers.uav(sysid), node)
     # in memory nothing is late: the ground ends when the last fix is due
-    gconf = dataclasses.replace(
-        opts.ground_config(scenario, flight), grace_s=0.0, speedup=1.0
-    )
+    gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0, speedup=1.0)
     ground = GroundNode(gconf, dialect, peers)
     net.add(peers.ground, ground)
     return net, ground

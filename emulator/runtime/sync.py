@@ -78,7 +78,7 @@ def release(
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2 or not args[1].isdigit():
+    if len(args) != len(("SYNC_DIR", "COUNT")) or not args[1].isdigit():
         print("usage: python -m emulator.runtime.sync SYNC_DIR COUNT", file=sys.stderr)
         return 2
     sync = Path(args[0])

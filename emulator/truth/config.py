@@ -17,6 +17,7 @@ import dataclasses
 import tomllib
 import types
 import typing
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
@@ -54,15 +55,44 @@ def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
 
+def _scalar(tp: Any, value: object) -> tuple[bool, object, str]:
+    """(accepted, converted, expectation) of a scalar field type."""
+    plain_number = isinstance(value, int | float) and not isinstance(value, bool)
+    table: dict[Any, tuple[bool, Callable[[Any], object], str]] = {
+        bool: (isinstance(value, bool), bool, "a boolean"),
+        int: (isinstance(value, int) and not isinstance(value, bool), int, "an integer"),
+        float: (plain_number, float, "a number"),
+        str: (isinstance(value, str), str, "a string"),
+        Path: (isinstance(value, str), Path, "a string"),
+    }
+    if tp not in table:
+        raise TypeError(f"unsupported config field type {tp!r}")
+    ok, convert, expected = table[tp]
+    return ok, convert(value) if ok else None, expected
+
+
+def _convert_tuple(args: tuple[Any, ...], value: object, source: str, path: str) -> object:
+    if not isinstance(value, list):
+        raise ConfigError(source, path, f"expected an array, got {_describe(value)}")
+    if args[-1] is Ellipsis:  # tuple[X, ...]
+        return tuple(_convert(args[0], v, source, f"{path}[{i}]") for i, v in enumerate(value))
+    if len(value) != len(args):
+        raise ConfigError(
+            source, path, f"expected an array of {len(args)} values, got {len(value)}"
+        )
+    return tuple(
+        _convert(a, v, source, f"{path}[{i}]")
+        for i, (a, v) in enumerate(zip(args, value, strict=True))
+    )
+
+
 def _convert(tp: Any, value: object, source: str, path: str) -> object:
     origin = get_origin(tp)
     if origin is typing.Union or origin is types.UnionType:
         members = [a for a in get_args(tp) if a is not type(None)]
-        if value is None:
-            return None
         if len(members) != 1:
             raise TypeError(f"unsupported union {tp!r}")
-        return _convert(members[0], value, source, path)
+        return None if value is None else _convert(members[0], value, source, path)
     if origin is Literal:
         choices = get_args(tp)
         if value not in choices:
@@ -70,40 +100,15 @@ def _convert(tp: Any, value: object, source: str, path: str) -> object:
             raise ConfigError(source, path, f"expected one of {allowed}, got {_describe(value)}")
         return value
     if origin is tuple:
-        args = get_args(tp)
-        if not isinstance(value, list):
-            raise ConfigError(source, path, f"expected an array, got {_describe(value)}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], v, source, f"{path}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(
-                source, path, f"expected an array of {len(args)} values, got {len(value)}"
-            )
-        return tuple(
-            _convert(a, v, source, f"{path}[{i}]")
-            for i, (a, v) in enumerate(zip(args, value, strict=True))
-        )
+        return _convert_tuple(get_args(tp), value, source, path)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, dict):
             raise ConfigError(source, path, f"expected a table, got {_describe(value)}")
         return _build(tp, value, source, path)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(source, path, f"expected a boolean, got {_describe(value)}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(source, path, f"expected an integer, got {_describe(value)}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(source, path, f"expected a number, got {_describe(value)}")
-        return float(value)
-    if tp is str or tp is Path:
-        if not isinstance(value, str):
-            raise ConfigError(source, path, f"expected a string, got {_describe(value)}")
-        return Path(value) if tp is Path else value
-    raise TypeError(f"unsupported config field type {tp!r}")
+    ok, converted, expected = _scalar(tp, value)
+    if not ok:
+        raise ConfigError(source, path, f"expected {expected}, got {_describe(value)}")
+    return converted
 
 
 def _build(cls: type[T], table: dict[str, object], source: str, path: str) -> T:

@@ -41,6 +41,13 @@ __all__ = [
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"
 
 MIN_MEMBER_DISTANCE_M = 300.0
+#: Heights a scenario may fly at, m (below the Dead Sea to above any UAV's ceiling).
+HEIGHT_RANGE_M = (-500.0, 30_000.0)
+#: A start point's distance from the Earth's centre, km: near the surface.
+SURFACE_RADIUS_KM = (6300.0, 6450.0)
+#: Fractional frequency offsets beyond this are not a clock (1e-3 = 1000 ppm).
+MAX_DRIFT = 1e-3
+MAX_SYSID = 255
 MAX_MEMBER_DISTANCE_M = 1000.0
 MIN_MEMBERS = 4
 
@@ -58,10 +65,10 @@ class UavConfig:
     end_latlon_deg: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
-        if not 1 <= self.sysid <= 255:
+        if not 1 <= self.sysid <= MAX_SYSID:
             raise ConfigError("", "sysid", f"expected 1..255, got {self.sysid}")
         r = math.dist(self.start_ecef_km, (0.0, 0.0, 0.0))
-        if not 6300.0 < r < 6450.0:
+        if not SURFACE_RADIUS_KM[0] < r < SURFACE_RADIUS_KM[1]:
             raise ConfigError(
                 "", "start_ecef_km", f"expected a point near the Earth's surface, |r| = {r:.1f} km"
             )
@@ -103,7 +110,7 @@ class FlightConfig:
     def __post_init__(self) -> None:
         if not self.speed_mps > 0.0:
             raise ConfigError("", "speed_mps", f"expected a positive speed, got {self.speed_mps}")
-        if not -500.0 < self.height_m < 30_000.0:
+        if not HEIGHT_RANGE_M[0] < self.height_m < HEIGHT_RANGE_M[1]:
             raise ConfigError("", "height_m", f"expected -500..30000 m, got {self.height_m}")
 
 
@@ -151,7 +158,7 @@ class ClockConfig:
     def __post_init__(self) -> None:
         if not self.noise_s >= 0.0:
             raise ConfigError("", "noise_s", f"expected >= 0, got {self.noise_s}")
-        if not abs(self.drift) < 1e-3:
+        if not abs(self.drift) < MAX_DRIFT:
             raise ConfigError("", "drift", f"expected |drift| < 1e-3, got {self.drift}")
         for name in ("h0", "h_minus2"):
             v = getattr(self, name)
@@ -379,4 +386,3 @@ class Scenario:
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load a scenario TOML file (default: the paper's flight)."""
     return load_toml(Scenario, DEFAULT_SCENARIO if path is None else path)
-

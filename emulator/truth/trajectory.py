@@ -54,6 +54,8 @@ log = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 
 _RTOL = 1e-13
+#: The shot to the straight leg's end point must land within this, m.
+_SHOT_TOL_M = 1e-6
 _ATOL = 1e-15
 
 
@@ -186,7 +188,7 @@ class FormationFlight:
         guess = np.array([math.radians(float(az)), float(dist) * (1.0 + self.height / WGS84_A_M)])
         res = root(miss, guess, method="hybr", options={"xtol": 1e-14})
         err = float(np.max(np.abs(miss(res.x))))
-        if err > 1e-6:
+        if err > _SHOT_TOL_M:
             raise RuntimeError(f"could not reach the straight leg's end point: miss {err:.3g} m")
         return float(res.x[0]), float(res.x[1])
 
