@@ -39,7 +39,7 @@ services:
   sync:
     <<: *tsitl
     # releases the start once all six are ready (what `tsitl up` does on one host)
-    entrypoint: ["python", "-m", "emulator.sync", "/sync", "6"]
+    entrypoint: ["python", "-m", "emulator.runtime.sync", "/sync", "6"]
 
 networks:
   formation: {}

@@ -21,10 +21,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pymap3d
 
-from emulator.launcher import RunOptions
-from emulator.link import LinkModel
-from emulator.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.simnet import simulate
+from emulator.devices.channel import RadioChannel
+from emulator.runtime.options import GroundOptions
+from emulator.runtime.simulate import simulate
+from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.trajectory import FormationFlight
 
 IDEAL = ("offset_s = 2.5e-6", "offset_s = 0.0"), ("drift = 1.0e-11", "drift = 0.0")
@@ -37,7 +37,7 @@ def run(tmp: Path, name: str, faults: str, *, bias_rate: str = "estimate") -> di
     text = text.replace('bias_rate = "estimate"', f'bias_rate = "{bias_rate}"')
     path = tmp / f"{name}.toml"
     path.write_text(text + "\n" + faults)
-    return simulate(RunOptions(scenario_path=path, duration=30.0, run_dir=tmp / name))
+    return simulate(GroundOptions(scenario=path, duration_s=30.0, run_dir=tmp / name))
 
 
 def jammer(tmp: Path) -> list[tuple[float, float, dict[str, object]]]:
@@ -45,7 +45,7 @@ def jammer(tmp: Path) -> list[tuple[float, float, dict[str, object]]]:
     flight = FormationFlight(sc)
     mid = flight.states([15.0])
     lat, lon, h = mid.geodetic[0, 0]
-    link = LinkModel((), sc.radio, 0, sc.tdma.frame_ms / 1000.0)
+    link = RadioChannel((), sc.radio, 0, sc.tdma.frame_ms / 1000.0)
     out = []
     for d_km in (0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
         x, y, z = pymap3d.enu2ecef(0.0, d_km * 1e3, 0.0, lat, lon, h)  # north of the leader at 15 s

@@ -1,9 +1,17 @@
 from __future__ import annotations
 
+import socket
+from contextlib import ExitStack
+
 import pytest
 
-from emulator.scenario import Scenario, load_scenario
-from emulator.trajectory import FormationFlight
+from emulator.truth.scenario import Scenario, load_scenario
+from emulator.truth.trajectory import FormationFlight
+from protocol.dialect import Dialect, load_dialect
+from protocol.ports import ground_port, uav_port
+
+#: UAV sysids of the paper's scenario (the port plan needs their ports and the ground's)
+PAPER_SYSIDS = (1, 2, 3, 4, 5)
 
 
 @pytest.fixture(scope="session")
@@ -14,3 +22,47 @@ def paper() -> Scenario:
 @pytest.fixture(scope="session")
 def flight(paper: Scenario) -> FormationFlight:
     return FormationFlight(paper)
+
+
+@pytest.fixture(scope="session")
+def dialect() -> Dialect:
+    return load_dialect()
+
+
+def free_udp_port() -> int:
+    """A UDP port the OS says is free on loopback now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_base_port(sysids: tuple[int, ...] = PAPER_SYSIDS, tries: int = 50) -> int:
+    """A base port whose whole plan (UAVs, ground, and B+99 for a GCS) is free now.
+
+    Asks the OS for a free port and checks that every port of the plan
+    binds; two checkouts testing at once get different bases.
+    """
+    for _ in range(tries):
+        base = free_udp_port() - ground_port(0)
+        if base < 1024 or ground_port(base) + 1 > 65535:
+            continue
+        ports = [uav_port(base, s) for s in sysids] + [ground_port(base), gcs_port(base)]
+        with ExitStack() as stack:
+            try:
+                for p in ports:
+                    s = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+                    s.bind(("127.0.0.1", p))
+            except OSError:
+                continue
+        return base
+    raise RuntimeError("no free block of UDP ports on loopback")
+
+
+def gcs_port(base: int) -> int:
+    """Where a test's GCS listens: inside the block checked by free_base_port."""
+    return ground_port(base) - 1
+
+
+@pytest.fixture
+def base_port() -> int:
+    return free_base_port()

@@ -1,167 +1,151 @@
-"""The UAV node and the ground monitor, sans-I/O, on an in-memory network."""
+"""The UAV nodes, sans-I/O, on the in-memory network: members, leader, their base."""
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
-from emulator import simnet as memnet
-from emulator.node import NodeConfig, UavNode
-from emulator.scenario import ClockConfig
-from ground.service import GroundConfig, GroundNode
-from protocol.codec import Heartbeat, Link
-from protocol.timebase import Timebase
-
-
-def fly(
-    scenario: Scenario,
-    flight: FormationFlight,
-    tmp_path: Path,
-    *,
-    start: float,
-    duration: float,
-    **node_kw: object,
-) -> tuple[list, dict[str, UavNode]]:  # type: ignore[type-arg]
-    nodes: dict[str, object] = {}
-    uavs = {}
-    for s in scenario.sysids:
-        cfg = NodeConfig(scenario, s, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
-        uavs[f"uav{s}"] = UavNode(cfg, flight)
-    nodes.update(uavs)
-    leader = uavs[f"uav{scenario.leader.sysid}"]
-    frames = leader.frames
-    gconf = GroundConfig(
-        run_dir=tmp_path,
-        leader_sysid=scenario.leader.sysid,
-        sysids=scenario.sysids,
-        members=4,
-        expected_frames=len(frames),
-        end_s=start + duration + 1.0,
-        seed=0,
-        method="closed_form",
-        grace_s=0.0,
-        progress=False,
-    )
-    ground = GroundNode(gconf, Timebase(0.0, 1.0))
-    nodes["ground"] = ground
-    memnet.run(nodes)  # type: ignore[arg-type]
-    rows = ground.store.all()
-    ground.store.close()
-    return rows, uavs
+from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
+from emulator.truth.scenario import ClockConfig
+from protocol.codec import Beacon, GlobalPosition, Heartbeat, Truth
+from protocol.dialect import Dialect
+from protocol.ports import Peers
+from protocol.status import FixStatus
+from protocol.units import C_MPS
+from tests.helpers import fly
 
 
 def ideal(scenario: Scenario) -> Scenario:
     return dataclasses.replace(scenario, leader_clock=ClockConfig())
 
 
+def test_one_class_per_role(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> None:
+    peers = Peers.plan(paper.sysids)
+    leader = make_node(NodeConfig(paper, 1, duration_s=1.0), flight, dialect, peers)
+    member = make_node(NodeConfig(paper, 3, duration_s=1.0), flight, dialect, peers)
+    assert isinstance(leader, LeaderNode) and isinstance(member, MemberNode)
+    with pytest.raises(ValueError, match="is the scenario's leader"):
+        MemberNode(NodeConfig(paper, 1, duration_s=1.0), flight, dialect, peers)
+    with pytest.raises(ValueError, match="is a member"):
+        LeaderNode(NodeConfig(paper, 2, duration_s=1.0), flight, dialect, peers)
+
+
+def test_member_sends_its_slot_to_the_leader_and_the_ground_by_address(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    from protocol.codec import Decoder
+
+    peers = Peers.plan(paper.sysids, 20000)
+    member = make_node(NodeConfig(paper, 3, start_s=0.0, duration_s=1.0), flight, dialect, peers)
+    t_first = member.next_timer()
+    assert t_first == pytest.approx(2 * 0.020 + 0.001)  # slot 2 of frame 0, after the guard
+    member.handle_timer(t_first or 0.0)
+    out = member.datagrams_to_send()
+    assert [addr for addr, _ in out] == [("127.0.0.1", 20010), ("127.0.0.1", 20100)]
+    events = Decoder(dialect).decode(out[0][1])
+    kinds = [type(e) for e in events]
+    assert kinds == [Heartbeat, GlobalPosition, Beacon, Truth]  # frame 0: a heartbeat too
+    beacon = events[2]
+    assert isinstance(beacon, Beacon) and beacon.t_tx_ps == 41_000_000_000
+
+
 def test_k0_ideal_clock_through_a_turn_is_exact(
-    paper: Scenario, flight: FormationFlight, tmp_path: Path
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
     # 948-1020 s: the end of the straight leg, the roll-in and most of turn 1
-    rows, _ = fly(ideal(paper), flight, tmp_path, start=948.0, duration=72.0)
-    assert len(rows) == 720 and all(r.available for r in rows)
-    err = np.array([r.err_m for r in rows])
+    run = fly(ideal(paper), flight, dialect, start=948.0, duration=72.0)
+    assert len(run.rows) == 720 and all(r.available for r in run.rows)
+    err = np.array([r.err_m for r in run.rows])
     assert err.mean() <= 0.01
     assert np.percentile(err, 99) <= 0.01
 
 
 def test_without_epoch_alignment_the_error_is_metres(
-    paper: Scenario, flight: FormationFlight, tmp_path: Path
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    rows, _ = fly(ideal(paper), flight, tmp_path, start=948.0, duration=20.0, align=False)
-    err = np.array([r.err_m for r in rows if r.available])
+    run = fly(ideal(paper), flight, dialect, start=948.0, duration=20.0, align=False)
+    err = np.array([r.err_m for r in run.rows if r.available])
     assert err.mean() > 1.0
 
 
 def test_default_clock_bias_within_a_centimetre(
-    paper: Scenario, flight: FormationFlight, tmp_path: Path
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
     clock = paper.leader_clock
-    assert clock.offset_s > 0 and 0 < clock.drift * 299792458.0 * 0.1 < 1e-3  # < 1 mm per frame
-    rows, _ = fly(paper, flight, tmp_path, start=0.0, duration=30.0)
-    bias_err = np.array([r.bias_err_m for r in rows])
+    assert clock.offset_s > 0 and 0 < clock.drift * C_MPS * 0.1 < 1e-3  # < 1 mm per frame
+    run = fly(paper, flight, dialect, start=0.0, duration=30.0)
+    bias_err = np.array([r.bias_err_m for r in run.rows])
     assert np.abs(bias_err).max() <= 0.01
-    true_bias = np.array([r.true_bias_m for r in rows])
-    assert true_bias[0] == pytest.approx(299792458.0 * 2.5e-6, abs=0.01)
+    assert run.rows[0].true_bias_m == pytest.approx(C_MPS * 2.5e-6, abs=0.01)
 
 
 def test_same_seed_same_errors_and_k_changes_them(
-    paper: Scenario, flight: FormationFlight, tmp_path: Path
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    a, _ = fly(paper, flight, tmp_path / "a", start=100.0, duration=5.0, k=0.5, seed=3)
-    b, _ = fly(paper, flight, tmp_path / "b", start=100.0, duration=5.0, k=0.5, seed=3)
-    c, _ = fly(paper, flight, tmp_path / "c", start=100.0, duration=5.0, k=0.5, seed=4)
-    assert [r.err_m for r in a] == [r.err_m for r in b]
-    assert [r.err_m for r in a] != [r.err_m for r in c]
-    assert np.mean([r.err_m for r in a]) > 1.0  # k = 0.5 in this geometry: metres (REPRODUCTION.md)
+    def errors(seed: int) -> list[float]:
+        run = fly(paper, flight, dialect, start=100.0, duration=5.0, k=0.5, seed=seed)
+        return [r.err_m for r in run.rows]
+
+    a, b, c = errors(3), errors(3), errors(4)
+    assert a == b
+    assert a != c
+    assert np.mean(a) > 1.0  # k = 0.5 in this geometry: metres (REPRODUCTION.md)
 
 
 def test_lost_member_makes_frames_unavailable(
-    paper: Scenario, flight: FormationFlight, tmp_path: Path
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    scenario = ideal(paper)
-    nodes: dict[str, object] = {}
-    for s in scenario.sysids:
-        if s == 4:
-            continue  # this member never flies
-        nodes[f"uav{s}"] = UavNode(
-            NodeConfig(scenario, s, start_s=10.0, duration_s=2.0, fix_deadline_s=0.3), flight
-        )
-    gconf = GroundConfig(tmp_path, 1, scenario.sysids, 4, 20, 13.0, 0, "closed_form", 0.0, False)
-    ground = GroundNode(gconf, Timebase(0.0, 1.0))
-    nodes["ground"] = ground
-    memnet.run(nodes)  # type: ignore[arg-type]
-    rows = ground.store.all()
-    assert len(rows) == 20
-    assert not any(r.available for r in rows)
-    assert all(r.members_heard == 3 and r.status & 16 for r in rows)
-    assert ground.monitor.agg.lost_slots == 20
+    run = fly(
+        ideal(paper), flight, dialect, start=10.0, duration=2.0, fix_deadline_s=0.3, skip=(4,)
+    )
+    assert len(run.rows) == 20
+    assert not any(r.available for r in run.rows)
+    assert all(r.members_heard == 3 and r.status & FixStatus.UNAVAILABLE for r in run.rows)
+    assert run.ground.monitor.agg.lost_slots == 20
+    # nobody sent to the missing member; the stream to the (absent) GCS is UDP's loss
+    assert set(run.net.undelivered) == {run.peers.gcs}
 
 
-def test_leader_ignores_garbage_and_foreign_traffic(
+def test_leader_counts_garbage_and_ignores_foreign_beacons(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    from protocol.codec import Encoder
+
+    peers = Peers.plan(paper.sysids)
+    leader = make_node(NodeConfig(paper, 1, start_s=0.0, duration_s=1.0), flight, dialect, peers)
+    assert isinstance(leader, LeaderNode)
+    src = ("127.0.0.1", 9)
+    leader.receive_datagram(b"\x00garbage", src, 0.0)
+    beacon = Beacon(1, 0, 0, 1_000, (0.0, 0.0, 0.0), 0.0)  # "from" the leader itself
+    leader.receive_datagram(Encoder(dialect, 1).encode([beacon]), src, 0.0)
+    assert leader.decoder.stats.malformed == 1
+    # frame 0 expires with nothing usable: one UNAVAILABLE report, no fix
+    leader.handle_timer(10.0)
+    assert leader.fixes == 0
+    assert [addr for addr, _ in leader.datagrams_to_send()] == [peers.ground] * 10
+
+
+def test_node_rejects_unknown_sysid_and_empty_runs(
     paper: Scenario, flight: FormationFlight
 ) -> None:
-    leader = UavNode(NodeConfig(paper, 1, start_s=0.0, duration_s=1.0), flight)
-    leader.receive_datagram(b"\x00garbage", 0.0)
-    leader.receive_datagram(Link(77).encode([Heartbeat(77)]), 0.0)
-    assert leader.decoder.stats.malformed == 1
-    assert leader.fixes == 0
-
-
-def test_node_rejects_unknown_sysid(paper: Scenario, flight: FormationFlight) -> None:
     with pytest.raises(ValueError, match="sysid 9 is not in the scenario"):
-        UavNode(NodeConfig(paper, 9), flight)
+        NodeConfig(paper, 9)
     with pytest.raises(ValueError, match="no whole TDMA frame"):
-        UavNode(NodeConfig(paper, 1, start_s=2000.0, duration_s=1.0), flight)
+        NodeConfig(paper, 1, start_s=2000.0, duration_s=1.0).frames(flight)
+    with pytest.raises(ValueError, match="method must be one of"):
+        NodeConfig(paper, 1, method="lsq")  # type: ignore[arg-type]
 
 
-def test_ground_routes_gcs_traffic_to_the_target_sysid() -> None:
-    from ground.monitor import GroundMonitor
-    from protocol.codec import Other
-    from protocol.dialect import load
-
-    mon = GroundMonitor(1, (1, 2, 3, 4, 5), 4)
-    m = load()
-    cmd = m.MAVLink_command_long_message(3, 1, 420, 0, 1, 0, 0, 0, 0, 0, 0)
-    mon.receive_datagram(Link(255).encode([Other(255, cmd)]), 0.0)
-    out = mon.datagrams_to_send()
-    assert [dest for dest, _ in out] == ["register-sender", "uav3"]
-    everyone = m.MAVLink_command_long_message(0, 0, 420, 0, 1, 0, 0, 0, 0, 0, 0)
-    mon.receive_datagram(Link(255).encode([Other(255, everyone)]), 0.0)
-    dests = [dest for dest, _ in mon.datagrams_to_send()]
-    assert sorted(d for d in dests if d.startswith("uav")) == [f"uav{i}" for i in range(1, 6)]
-    # UAV traffic goes to the GCS, less the simulation-only truth
-    from protocol.codec import Truth
-
-    mon.receive_datagram(
-        Link(2).encode([Heartbeat(2), Truth(2, 0, 0, 0.0, (0, 0, 0), (0, 0, 0), 0.0)]), 0.0
-    )
-    out = mon.datagrams_to_send()
-    assert [dest for dest, _ in out] == ["gcs", "clients"]
-    from protocol.codec import Decoder
-
-    assert Decoder().decode(out[0][1]) == [Heartbeat(2)]
+def test_a_restarted_member_skips_only_slots_past_the_deadline(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    peers = Peers.plan(paper.sysids)
+    cfg = NodeConfig(paper, 2, start_s=0.0, duration_s=10.0, fix_deadline_s=0.5)
+    late = make_node(cfg, flight, dialect, peers)
+    late.handle_timer(3.0)  # first call 3 s into the run: frames before 2.5 s are dropped
+    sent = len(late.datagrams_to_send()) // 2
+    # member 2 sends at f * 0.1 + 0.021 s: frames 0..24 are older than 2.5 s, 25..29 are due
+    assert late.skipped == 25 and sent == 5

@@ -11,6 +11,7 @@ are as deterministic as over UDP without loss, and as fast as the CPU.
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from collections.abc import Mapping
 
 from emulator.runtime.shell import Node
@@ -29,8 +30,8 @@ class InMemoryNetwork:
 
     def __init__(self, nodes: Mapping[Address, Node] | None = None) -> None:
         self.nodes: dict[Address, Node] = dict(nodes or {})
-        #: datagrams sent to an address where no node listens
-        self.undelivered = 0
+        #: datagrams sent to an address where no node listens, by that address
+        self.undelivered: Counter[Address] = Counter()
         self.delivered = 0
         self.now_s = _BEFORE_ANY_S
 
@@ -48,7 +49,7 @@ class InMemoryNetwork:
                 for dest, data in node.datagrams_to_send():
                     target = self.nodes.get(dest)
                     if target is None:
-                        self.undelivered += 1
+                        self.undelivered[dest] += 1
                         continue
                     target.receive_datagram(data, src, self.now_s)
                     self.delivered += 1
@@ -58,7 +59,7 @@ class InMemoryNetwork:
         """Inject one datagram from ``src`` (a client without a node) and deliver."""
         target = self.nodes.get(dest)
         if target is None:
-            self.undelivered += 1
+            self.undelivered[dest] += 1
             return
         target.receive_datagram(data, src, self.now_s)
         self.delivered += 1

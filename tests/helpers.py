@@ -1,0 +1,88 @@
+"""Shared helpers: a whole run of given nodes on the in-memory network."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node, schedule_of
+from emulator.runtime.memnet import InMemoryNetwork
+from emulator.truth.scenario import Scenario
+from emulator.truth.trajectory import FormationFlight
+from ground.monitor import FixRow
+from ground.node import GroundConfig, GroundNode
+from protocol.dialect import Dialect
+from protocol.ports import Peers
+from protocol.units import PS_PER_S
+
+
+@dataclass
+class MemoryRun:
+    net: InMemoryNetwork
+    peers: Peers
+    uavs: dict[int, LeaderNode | MemberNode]
+    ground: GroundNode
+    rows: list[FixRow]
+
+    @property
+    def leader(self) -> LeaderNode:
+        node = self.uavs[min(self.uavs)]
+        assert isinstance(node, LeaderNode)
+        return node
+
+
+def build(
+    scenario: Scenario,
+    flight: FormationFlight,
+    dialect: Dialect,
+    *,
+    start: float,
+    duration: float,
+    skip: Iterable[int] = (),
+    **node_kw: object,
+) -> MemoryRun:
+    """Every UAV of ``scenario`` (but ``skip``) and the ground at the port plan's addresses."""
+    peers = Peers.plan(scenario.sysids)
+    net = InMemoryNetwork()
+    uavs: dict[int, LeaderNode | MemberNode] = {}
+    for s in scenario.sysids:
+        if s in skip:
+            continue
+        cfg = NodeConfig(scenario, s, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
+        uavs[s] = make_node(cfg, flight, dialect, peers)
+        net.add(peers.uav(s), uavs[s])
+    lead = NodeConfig(scenario, scenario.leader.sysid, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
+    frames = lead.frames(flight)
+    tdma = schedule_of(scenario)
+    gconf = GroundConfig(
+        leader_sysid=scenario.leader.sysid,
+        sysids=scenario.sysids,
+        members=len(scenario.members),
+        expected_frames=len(frames),
+        end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + lead.fix_deadline_s,
+        seed=lead.seed,
+        method=lead.method,
+        grace_s=0.0,
+    )
+    ground = GroundNode(gconf, dialect, peers)
+    net.add(peers.ground, ground)
+    return MemoryRun(net, peers, uavs, ground, [])
+
+
+def fly(
+    scenario: Scenario,
+    flight: FormationFlight,
+    dialect: Dialect,
+    *,
+    start: float,
+    duration: float,
+    before: Callable[[MemoryRun], None] | None = None,
+    **kw: object,
+) -> MemoryRun:
+    """Build, run to the end, and collect the ground's rows in frame order."""
+    run = build(scenario, flight, dialect, start=start, duration=duration, **kw)  # type: ignore[arg-type]
+    if before is not None:
+        before(run)
+    run.net.run()
+    run.rows = sorted(run.ground.take_rows(), key=lambda r: r.frame)
+    return run
