@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest bench clean
+.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,8 +22,22 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy --strict
 
-pytest: $(STAMP)
-	$(BIN)/python -m pytest -q -ra
+# what the tests need from the system: Debian's docker-compose validates the compose file
+tools:
+	@command -v docker-compose >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update -q >/dev/null && apt-get install -y -q docker-compose >/dev/null; \
+	  else echo "note: docker-compose missing; its test will be skipped"; fi; }
+
+# the fast suite: everything in memory (target: under 60 s on 2 cores)
+test-fast: $(STAMP) tools
+	$(BIN)/python -m pytest -q -ra -m "not slow"
+
+# real processes and sockets
+test-slow: $(STAMP) tools
+	$(BIN)/python -m pytest -q -ra -m slow
+
+pytest: test-fast test-slow
 
 test: lint typecheck pytest
 

@@ -12,29 +12,16 @@ from pathlib import Path
 
 import pytest
 
-from emulator.sync import release, reset
+from emulator.runtime.sync import release, reset
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _docker_compose() -> str | None:
-    exe = shutil.which("docker-compose")
-    if exe is None and os.geteuid() == 0 and shutil.which("apt-get"):
-        # the test's own tool: install it from the distribution when missing
-        # (a new machine may need its package lists first)
-        for step in (
-            ["apt-get", "update", "-q"],
-            ["apt-get", "install", "-y", "-q", "docker-compose"],
-        ):
-            subprocess.run(step, capture_output=True, timeout=300, check=False)
-        exe = shutil.which("docker-compose")
-    return exe
-
-
 def test_compose_file_is_valid() -> None:
-    exe = _docker_compose()
+    # `make test` installs Debian's docker-compose where it can (the `tools` target)
+    exe = shutil.which("docker-compose")
     if exe is None:
-        pytest.skip("docker-compose cannot be installed here")
+        pytest.skip("docker-compose is not installed (make tools installs it as root)")
     out = subprocess.run(
         [exe, "config"], cwd=ROOT, capture_output=True, text=True, timeout=60, check=False
     )

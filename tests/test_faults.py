@@ -7,17 +7,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from emulator.clock import ClockModel
-from emulator.commands import CommandHandler, RuntimeLink
-from emulator.config import ConfigError
-from emulator.launcher import RunOptions
-from emulator.link import packet_error_rate, timing_sigma_s
-from emulator.scenario import DEFAULT_SCENARIO, ClockConfig, RadioConfig
-from emulator.simnet import simulate
+from emulator.devices.clock import ClockModel
+from emulator.devices.faults import RuntimeFaults
+from emulator.devices.navigation import MemberNavigation
+from emulator.node.commands import CommandHandler
+from emulator.truth.config import ConfigError
+from emulator.runtime.options import GroundOptions
+from emulator.runtime.simulate import simulate
+from emulator.devices.channel import packet_error_rate, timing_sigma_s
+from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, RadioConfig
 from ground.store import FixStore
-from protocol.dialect import load
+from protocol.dialect import Dialect
+from protocol.units import C_MPS
 
-C = 299_792_458.0
+C = C_MPS
 IDEAL_CLOCK = "[leader_clock]\noffset_s = 0.0\ndrift = 0.0\nnoise_s = 0.0\n"
 
 
@@ -36,7 +39,7 @@ def scenario_with(tmp_path: Path, faults: str, *, ideal_clock: bool = True) -> P
 def fly(tmp_path: Path, faults: str, duration: float = 60.0, **kw: object) -> tuple[dict, list]:  # type: ignore[type-arg]
     path = scenario_with(tmp_path, faults, **kw)  # type: ignore[arg-type]
     run_dir = tmp_path / "run"
-    summary = simulate(RunOptions(scenario_path=path, duration=duration, run_dir=run_dir))
+    summary = simulate(GroundOptions(scenario=path, duration_s=duration, run_dir=run_dir))
     rows = FixStore(run_dir / "metrics.sqlite").all()
     return summary, rows
 
@@ -156,7 +159,7 @@ def test_tcxo_oscillator_statistics() -> None:
 
 
 def test_fault_validation_names_the_problem(tmp_path: Path) -> None:
-    from emulator.scenario import load_scenario
+    from emulator.truth.scenario import load_scenario
 
     bad = [
         (
@@ -184,11 +187,11 @@ def test_fault_validation_names_the_problem(tmp_path: Path) -> None:
         assert info.value.key == key and message in info.value.message, (text, info.value)
 
 
-def test_command_handler_answers_and_denies() -> None:
-    m = load()
-    link = RuntimeLink()
+def test_command_handler_answers_and_denies(dialect: Dialect) -> None:
+    m = dialect
+    link = RuntimeFaults()
     clock = ClockModel(ClockConfig())
-    h = CommandHandler(3, link, clock, [0.0])
+    h = CommandHandler(dialect, 3, link, clock, MemberNavigation(0.0, "fixed", 0, 3))
     ack = h.handle(m.MAVLink_command_long_message(3, 1, 420, 0, 105, 1, 0, 0, 0, 0, 0), 1.0)
     assert ack[0].get_type() == "COMMAND_ACK" and ack[0].result == 0 and link.failure == 1
     denied = h.handle(m.MAVLink_command_long_message(3, 1, 420, 0, 999, 1, 0, 0, 0, 0, 0), 1.0)
@@ -236,31 +239,23 @@ def test_a_jammer_carried_by_a_member(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("failure", [3, 6], ids=["garbage", "delayed"])
-def test_runtime_link_failures_act_on_that_link_only(tmp_path: Path, failure: int) -> None:
-    from emulator import simnet
-    from emulator.node import NodeConfig, UavNode
-    from emulator.scenario import load_scenario
-    from emulator.trajectory import FormationFlight
-    from ground.service import GroundConfig, GroundNode
-    from protocol.timebase import Timebase
+def test_runtime_link_failures_act_on_that_link_only(
+    tmp_path: Path, dialect: Dialect, failure: int
+) -> None:
+    from emulator.truth.scenario import load_scenario
+    from emulator.truth.trajectory import FormationFlight
+    from tests.helpers import fly as fly_memory
 
     scenario = load_scenario(scenario_with(tmp_path, ""))
     flight = FormationFlight(scenario)
-    nodes: dict[str, object] = {
-        f"uav{s}": UavNode(NodeConfig(scenario, s, start_s=0.0, duration_s=10.0), flight)
-        for s in scenario.sysids
-    }
-    nodes["uav3"].runtime.failure = failure  # type: ignore[attr-defined]
-    gconf = GroundConfig(
-        tmp_path / "g", 1, scenario.sysids, 4, 100, 11.0, 0, "closed_form", 0.0, False
-    )
-    ground = GroundNode(gconf, Timebase(0.0, 1.0))
-    nodes["ground"] = ground
-    simnet.run(nodes)  # type: ignore[arg-type]
-    rows = ground.store.all()
-    leader = nodes["uav1"]
+
+    def inject(run: object) -> None:
+        run.uavs[3].faults.failure = failure  # type: ignore[attr-defined]
+
+    run = fly_memory(scenario, flight, dialect, start=0.0, duration=10.0, before=inject)
+    rows = run.rows
     if failure == 3:  # every datagram of member 3 is corrupt: counted, dropped, frames unavailable
-        assert leader.decoder.stats.malformed == 100  # type: ignore[attr-defined]
+        assert run.leader.decoder.stats.malformed == 100
         assert not any(r.available for r in rows)
         assert all(r.members_heard == 3 for r in rows)
     else:  # 10 ns late on one link: a 3 m range bias there, metres of fix error

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from emulator import FixStatus, FormationFlight, dop, solve_fix
-from emulator.closed_form4 import solve4
+from emulator.fix.closed_form4 import solve4
 
 CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])  # ZP_V, Table 1
 

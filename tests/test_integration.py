@@ -11,9 +11,11 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
-from emulator.scenario import DEFAULT_SCENARIO
+from emulator.truth.scenario import DEFAULT_SCENARIO
+from protocol.ports import uav_port
+from tests.conftest import free_base_port, gcs_port
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 
 def ideal_scenario(tmp_path: Path) -> Path:
@@ -27,10 +29,11 @@ def ideal_scenario(tmp_path: Path) -> Path:
     return path
 
 
-def up(tmp_path: Path, name: str, port: int, *args: str) -> dict:  # type: ignore[type-arg]
+def up(tmp_path: Path, name: str, *args: str) -> dict:  # type: ignore[type-arg]
     run_dir = tmp_path / name
+    port = free_base_port()
     argv = ["up", "--run-dir", str(run_dir), "--base-port", str(port), "--no-progress"]
-    argv += ["--gcs", f"127.0.0.1:{port + 99}", *args]
+    argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", *args]
     assert main(argv) == 0
     return json.loads((run_dir / "summary.json").read_text())  # type: ignore[no-any-return]
 
@@ -42,12 +45,12 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:  # type: 
     # 950-990 s: the end of the straight leg, the roll-in and the start of turn 1
     seg = ["--start", "950", "--duration", "40"]
     return {
-        "ideal": up(tmp, "ideal", 17600, "--scenario", ideal, *seg, "--speedup", "20"),
-        "ideal_slow": up(tmp, "ideal_slow", 17800, "--scenario", ideal, *seg, "--speedup", "8"),
+        "ideal": up(tmp, "ideal", "--scenario", ideal, *seg, "--speedup", "20"),
+        "ideal_slow": up(tmp, "ideal_slow", "--scenario", ideal, *seg, "--speedup", "8"),
         "no_align": up(
-            tmp, "no_align", 18000, "--scenario", ideal, *seg, "--speedup", "20", "--no-align"
+            tmp, "no_align", "--scenario", ideal, *seg, "--speedup", "20", "--no-align"
         ),
-        "default": up(tmp, "default", 18200, "--duration", "30", "--speedup", "20"),
+        "default": up(tmp, "default", "--duration", "30", "--speedup", "20"),
         "dir": {"path": str(tmp)},
     }
 
@@ -97,7 +100,8 @@ def test_plots_and_store_written(runs: dict) -> None:  # type: ignore[type-arg]
 def test_mavutil_client_sees_five_vehicles(tmp_path: Path) -> None:
     from pymavlink import mavutil
 
-    conn = mavutil.mavlink_connection("udpin:127.0.0.1:14550", source_system=255)
+    base = free_base_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port(base)}", source_system=255)
     seen_hb: set[int] = set()
     positions: dict[int, tuple[float, float, float]] = {}
     done = threading.Event()
@@ -111,7 +115,9 @@ def test_mavutil_client_sees_five_vehicles(tmp_path: Path) -> None:
                     "--run-dir",
                     str(tmp_path / "gcs"),
                     "--base-port",
-                    "18400",
+                    str(base),
+                    "--gcs",
+                    f"127.0.0.1:{gcs_port(base)}",
                     "--no-progress",
                     "--duration",
                     "8",
@@ -148,7 +154,8 @@ def test_mavutil_client_sees_five_vehicles(tmp_path: Path) -> None:
 def test_up_rejects_bad_values_before_starting(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    argv = ["up", "--run-dir", str(tmp_path / "bad"), "--base-port", "18600", "--k", "-1"]
+    base = str(free_base_port())
+    argv = ["up", "--run-dir", str(tmp_path / "bad"), "--base-port", base, "--k", "-1"]
     assert main(argv) == 2
     assert "k must be a finite number >= 0, got -1.0" in capsys.readouterr().err
 
@@ -157,11 +164,12 @@ def test_up_reports_a_dead_child(tmp_path: Path, capsys: pytest.CaptureFixture[s
     import socket
 
     # somebody else holds uav3's port: that child cannot bind and exits
+    base = free_base_port()
     squatter = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    squatter.bind(("127.0.0.1", 18630))
+    squatter.bind(("127.0.0.1", uav_port(base, 3)))
     try:
-        argv = ["up", "--run-dir", str(tmp_path / "dead"), "--base-port", "18600"]
-        argv += ["--no-progress", "--gcs", "127.0.0.1:18699", "--duration", "5"]
+        argv = ["up", "--run-dir", str(tmp_path / "dead"), "--base-port", str(base)]
+        argv += ["--no-progress", "--gcs", f"127.0.0.1:{gcs_port(base)}", "--duration", "5"]
         assert main(argv) == 1
     finally:
         squatter.close()
@@ -177,7 +185,9 @@ def test_up_stops_cleanly_on_ctrl_c_and_still_writes_the_summary(tmp_path: Path)
 
     run_dir = tmp_path / "int"
     cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
-    cmd += ["--base-port", "18800", "--gcs", "127.0.0.1:18899", "--no-progress", "--speedup", "2"]
+    base = free_base_port()
+    cmd += ["--base-port", str(base), "--gcs", f"127.0.0.1:{gcs_port(base)}"]
+    cmd += ["--no-progress", "--speedup", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 60.0
     while not (run_dir / "sync" / "epoch").exists() and time.time() < deadline:
@@ -197,13 +207,13 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    from emulator.sync import release, reset
+    from emulator.runtime.sync import release, reset
 
-    base = 19400
+    base = free_base_port()
     sync = tmp_path / "sync"
     reset(sync)
     common = ["--duration", "30", "--speedup", "5", "--base-port", str(base)]
-    common += ["--gcs", f"127.0.0.1:{base + 99}"]
+    common += ["--gcs", f"127.0.0.1:{gcs_port(base)}"]
     exe = [sys.executable, "-m", "emulator.cli"]
 
     def start(*args: str) -> subprocess.Popen[bytes]:

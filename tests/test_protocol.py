@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from protocol import dialect
-from protocol.codec import Beacon, Decoder, FixReport, GlobalPosition, Heartbeat, Link, Truth
+from protocol.codec import Beacon, Decoder, Encoder, FixReport, GlobalPosition, Heartbeat, Truth
 from protocol.tdma import TdmaSchedule
 from protocol.timebase import Instant, Timebase
 
@@ -27,11 +27,11 @@ def test_dialect_regenerates_from_xml(tmp_path: Path) -> None:
     # common.xml is included: the standard messages are there too
     assert mod.MAVLINK_MSG_ID_GLOBAL_POSITION_INT == 33
     # and it is the same code the cache holds
-    assert path.read_text() == Path(dialect.load().__file__).read_text()
+    assert path.read_text() == Path(dialect.load_dialect().__file__).read_text()
 
 
 def test_round_trip_every_event() -> None:
-    link, dec = Link(3), Decoder()
+    link, dec = Encoder(dialect.load_dialect(), 3), Decoder(dialect.load_dialect())
     events = [
         Heartbeat(3),
         GlobalPosition(3, 123456, 48.6287506, 19.6192240, 1850.0, (1.25, 86.0, -0.5)),
@@ -57,7 +57,7 @@ def test_round_trip_every_event() -> None:
 
 
 def test_sequence_numbers_per_link_and_gaps() -> None:
-    link, dec = Link(2), Decoder()
+    link, dec = Encoder(dialect.load_dialect(), 2), Decoder(dialect.load_dialect())
     for _ in range(3):
         dec.decode(link.encode([Heartbeat(2)]))
     link.encode([Heartbeat(2)])  # lost on the way
@@ -73,13 +73,13 @@ def test_sequence_numbers_per_link_and_gaps() -> None:
     ids=["empty", "text", "magic-only", "mavlink1-ish"],
 )
 def test_malformed_datagrams_are_counted_and_dropped(data: bytes) -> None:
-    dec = Decoder()
+    dec = Decoder(dialect.load_dialect())
     assert dec.decode(data) == []
     assert dec.stats.malformed == 1
 
 
 def test_truncated_and_corrupted_frames() -> None:
-    link, dec = Link(2), Decoder()
+    link, dec = Encoder(dialect.load_dialect(), 2), Decoder(dialect.load_dialect())
     good = link.encode([Heartbeat(2), Beacon(2, 1, 1, 5, (1.0, 2.0, 3.0), 0.0)])
     assert len(dec.decode(good[:-4])) == 1  # the complete first frame survives
     corrupt = bytearray(good)
@@ -91,7 +91,7 @@ def test_truncated_and_corrupted_frames() -> None:
 
 @given(st.binary(max_size=300))
 def test_decoder_never_raises(data: bytes) -> None:
-    Decoder().decode(data)
+    Decoder(dialect.load_dialect()).decode(data)
 
 
 def test_tdma_schedule() -> None:

@@ -11,8 +11,9 @@ from typing import Any
 import pytest
 
 from emulator.cli import main
+from tests.conftest import free_base_port, gcs_port
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 
 def wait_for(conn: Any, kind: str, sysid: int, timeout: float = 10.0, **match: Any) -> Any:
@@ -29,7 +30,8 @@ def wait_for(conn: Any, kind: str, sysid: int, timeout: float = 10.0, **match: A
 def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from pymavlink import mavutil
 
-    base, gcs = 19000, 19150
+    base = free_base_port()
+    gcs = gcs_port(base)
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs}", source_system=255)
     result: list[int] = []
     run_dir = tmp_path / "rt"

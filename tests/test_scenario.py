@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from emulator.config import ConfigError
-from emulator.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
+from emulator.truth.config import ConfigError
+from emulator.truth.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 
 PAPER_TEXT = DEFAULT_SCENARIO.read_text()
 

@@ -10,7 +10,7 @@ import pytest
 
 from emulator import FormationFlight
 from emulator.cli import main
-from emulator.sweep import run_sweep, simulate
+from emulator.study.sweep import fly_draw, run_sweep
 
 FIELDS = {
     "k",
@@ -39,8 +39,8 @@ def test_fixed_model_range_errors_scale_with_k(truth) -> None:  # type: ignore[n
     # the paper's 0.11-0.31 m and 0.67-1.88 m do. To second order
     # Delta d = k u.N - k^2 |N_perp|^2 / (2 D), so r3 - 6 r05 is bounded by
     # (9 - 6 * 0.25) |N|^2 / (2 D_min).
-    _, r05, _, _ = simulate(truth, 0.5, "wls", model="fixed", rng=np.random.default_rng(4))
-    _, r3, _, _ = simulate(truth, 3.0, "wls", model="fixed", rng=np.random.default_rng(4))
+    _, r05, _, _ = fly_draw(truth, 0.5, "wls", model="fixed", rng=np.random.default_rng(4))
+    _, r3, _, _ = fly_draw(truth, 3.0, "wls", model="fixed", rng=np.random.default_rng(4))
     unit = np.random.default_rng(4).standard_normal((4, 3))
     dist = np.linalg.norm(truth.position[:, 1:] - truth.position[:, :1], axis=-1)
     bound = 7.5 * np.sum(unit**2, axis=-1) / (2.0 * dist.min(axis=0))
@@ -55,7 +55,7 @@ def test_fixed_model_range_errors_scale_with_k(truth) -> None:  # type: ignore[n
 
 
 def test_white_model_draws_every_epoch(truth) -> None:  # type: ignore[no-untyped-def]
-    _, r, _, _ = simulate(truth, 0.5, "wls", model="white", rng=np.random.default_rng(4))
+    _, r, _, _ = fly_draw(truth, 0.5, "wls", model="white", rng=np.random.default_rng(4))
     # independent draws: neighbouring epochs are uncorrelated
     c = np.corrcoef(r[1:, 0], r[:-1, 0])[0, 1]
     assert abs(c) < 0.2

@@ -11,8 +11,8 @@ import pymap3d
 import pytest
 
 from emulator.cli import main
-from emulator.scenario import Scenario
-from emulator.trajectory import FormationFlight, paper_turn_height_swing
+from emulator.truth.scenario import Scenario
+from emulator.truth.trajectory import FormationFlight, paper_turn_height_swing
 
 SPEED = 86.1
 HEIGHT = 1850.0
@@ -173,7 +173,7 @@ def test_cli_reports_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 
 def test_hermite_track_matches_the_model(flight: FormationFlight) -> None:
-    from emulator.trajectory import HermiteTrack
+    from emulator.truth.trajectory import HermiteTrack
 
     track = HermiteTrack.leader(flight, 0.0, flight.duration_s)
     t = np.random.default_rng(0).uniform(0.0, flight.duration_s, 50_000)
