@@ -246,10 +246,9 @@ def from_args(cls: type[OptionsT], args: argparse.Namespace) -> OptionsT:
     if config is not None:
         table = read_toml(config)
         source = str(config)
-    opts = build(cls, table, source=source)
     names = {f.name for f in dataclasses.fields(cls)}
     given = {n: v for n, v in vars(args).items() if n in names and v is not None}
-    return dataclasses.replace(opts, **given)
+    return build(cls, table, source=source, overrides=given)
 
 
 def write_options(opts: RunOptions, path: Path, cls: type[RunOptions] = RunOptions) -> Path:

@@ -111,7 +111,13 @@ def _convert(tp: Any, value: object, source: str, path: str) -> object:
     return converted
 
 
-def _build(cls: type[T], table: dict[str, object], source: str, path: str) -> T:
+def _build(
+    cls: type[T],
+    table: dict[str, object],
+    source: str,
+    path: str,
+    overrides: dict[str, object] | None = None,
+) -> T:
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(table) - set(fields))
@@ -122,6 +128,8 @@ def _build(cls: type[T], table: dict[str, object], source: str, path: str) -> T:
     for name, field in fields.items():
         key = _join(path, name)
         if name not in table:
+            if overrides and name in overrides:
+                continue
             no_default = (
                 field.default is dataclasses.MISSING
                 and field.default_factory is dataclasses.MISSING
@@ -130,6 +138,7 @@ def _build(cls: type[T], table: dict[str, object], source: str, path: str) -> T:
                 raise ConfigError(source, key, f"missing key (expected {_type_name(hints[name])})")
             continue
         kwargs[name] = _convert(hints[name], table[name], source, key)
+    kwargs.update(overrides or {})
     try:
         return cls(**kwargs)
     except ConfigError as exc:
@@ -150,9 +159,19 @@ def _type_name(tp: Any) -> str:
     )
 
 
-def build(cls: type[T], table: dict[str, object], *, source: str) -> T:
-    """Build the dataclass ``cls`` from a parsed table; errors name ``source``."""
-    return _build(cls, table, source, "")
+def build(
+    cls: type[T],
+    table: dict[str, object],
+    *,
+    source: str,
+    overrides: dict[str, object] | None = None,
+) -> T:
+    """Build the dataclass ``cls`` from a parsed table; errors name ``source``.
+
+    ``overrides`` are values already of the fields' types (from command-line
+    flags): they win over the table, and ``cls`` is built once, with both.
+    """
+    return _build(cls, table, source, "", overrides)
 
 
 def read_toml(path: str | Path) -> dict[str, object]:

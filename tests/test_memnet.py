@@ -1,0 +1,161 @@
+"""The in-memory network routes what UDP does: GCS commands, their answers, parameters."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from emulator import FormationFlight, Scenario
+from emulator.devices.faults import FAILURE_TYPE_OFF, FAILURE_TYPE_OK
+from emulator.node.commands import FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, MAV_CMD_INJECT_FAILURE
+from emulator.runtime.memnet import InMemoryNetwork
+from protocol.codec import Decoder, Encoder, Event, Other
+from protocol.dialect import Dialect
+from protocol.ports import Address
+from tests.helpers import MemoryRun, build
+
+GCS_SYSID = 255
+
+
+class Gcs:
+    """A GCS on the in-memory network: sends what a test queues, keeps what it receives."""
+
+    def __init__(self, dialect: Dialect) -> None:
+        self.encoder = Encoder(dialect, GCS_SYSID)
+        self.decoder = Decoder(dialect)
+        self.done = True
+        self.got: list[tuple[Address, Event]] = []
+        self._out: list[tuple[Address, bytes]] = []
+
+    def send(self, addr: Address, *msgs: object) -> None:
+        self._out.append((addr, self.encoder.encode([Other(GCS_SYSID, m) for m in msgs])))
+
+    def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
+        self.got += [(addr, ev) for ev in self.decoder.decode(data)]
+
+    def datagrams_to_send(self) -> list[tuple[Address, bytes]]:
+        out, self._out = self._out, []
+        return out
+
+    def next_timer(self) -> float | None:
+        return None
+
+    def handle_timer(self, now_s: float) -> None:
+        return
+
+    def answers(self, kind: str, sysid: int) -> list[object]:
+        return [
+            ev.msg
+            for _, ev in self.got
+            if isinstance(ev, Other) and ev.sysid == sysid and ev.msg.get_type() == kind
+        ]
+
+
+def with_gcs(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect, duration: float = 3.0
+) -> tuple[MemoryRun, Gcs]:
+    run = build(paper, flight, dialect, start=0.0, duration=duration)
+    gcs = Gcs(dialect)
+    run.net.add(run.peers.gcs, gcs)
+    return run, gcs
+
+
+def test_gcs_sees_every_uav_and_no_truth(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    run, gcs = with_gcs(paper, flight, dialect)
+    run.net.run()
+    kinds = {(ev.sysid, type(ev).__name__) for _, ev in gcs.got}
+    assert {s for s, k in kinds if k == "Heartbeat"} == set(paper.sysids)
+    assert {s for s, k in kinds if k == "GlobalPosition"} == set(paper.sysids)
+    assert not any(k == "Truth" for _, k in kinds)  # simulation only: never forwarded
+    assert {addr for addr, _ in gcs.got} == {run.peers.ground}
+    assert not run.net.undelivered
+
+
+def test_fault_command_through_the_ground_and_its_answer(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    run, gcs = with_gcs(paper, flight, dialect, duration=6.0)
+    cmd = dialect.MAVLink_command_long_message(
+        3, 1, MAV_CMD_INJECT_FAILURE, 0, FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, FAILURE_TYPE_OFF,
+        0, 0, 0, 0, 0,
+    )  # fmt: skip
+    started = time.perf_counter()
+    run.net.run(until_s=2.0)
+    gcs.send(run.peers.ground, cmd)
+    run.net.deliver()
+    acks = gcs.answers("COMMAND_ACK", 3)
+    assert [a.result for a in acks] == [0]  # type: ignore[attr-defined]
+    assert run.uavs[3].faults.failure == FAILURE_TYPE_OFF
+    run.net.run(until_s=4.0)
+    ok = dialect.MAVLink_command_long_message(
+        3, 1, MAV_CMD_INJECT_FAILURE, 0, FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, FAILURE_TYPE_OK,
+        0, 0, 0, 0, 0,
+    )  # fmt: skip
+    gcs.send(run.peers.ground, ok)
+    run.net.run()
+    assert run.uavs[3].faults.failure == FAILURE_TYPE_OK
+    rows = sorted(run.ground.take_rows(), key=lambda r: r.frame)
+    heard = {r.frame: r.members_heard for r in rows}
+    assert all(heard[f] == 4 for f in range(0, 19))  # before the command
+    assert all(heard[f] == 3 for f in range(22, 39))  # member 3 off
+    assert all(heard[f] == 4 for f in range(42, 59))  # cleared
+    assert time.perf_counter() - started < 5.0  # in memory: no waiting on a clock
+
+
+def test_parameters_over_the_ground_by_target_and_broadcast(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    run, gcs = with_gcs(paper, flight, dialect)
+    run.net.run(until_s=1.0)
+    gcs.send(run.peers.ground, dialect.MAVLink_param_request_list_message(2, 1))
+    run.net.deliver()
+    names = {m.param_id for m in gcs.answers("PARAM_VALUE", 2)}  # type: ignore[attr-defined]
+    assert names == {"SIM_CLK_PPM", "SIM_CLK_STEP", "SIM_JAM_LOSS", "SIM_JAM_NOISE", "SIM_NAV_K"}
+    gcs.send(run.peers.ground, dialect.MAVLink_param_set_message(0, 1, b"SIM_JAM_LOSS", 0.5, 9))
+    run.net.deliver()
+    assert all(n.faults.loss == 0.5 for n in run.uavs.values())  # target 0: every UAV
+    echoed = {s for s in paper.sysids if gcs.answers("PARAM_VALUE", s)}
+    assert echoed == set(paper.sysids)
+
+
+def test_a_client_other_than_the_gcs_gets_answers_and_the_stream(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    run, gcs = with_gcs(paper, flight, dialect)
+    client = Gcs(dialect)
+    client_addr = ("127.0.0.1", 40000)
+    run.net.add(client_addr, client)
+    run.net.run(until_s=1.0)
+    client.send(run.peers.ground, dialect.MAVLink_param_request_read_message(4, 1, b"", 2))
+    run.net.deliver()
+    assert [m.param_id for m in client.answers("PARAM_VALUE", 4)] == ["SIM_JAM_LOSS"]  # type: ignore[attr-defined]
+    assert client_addr in run.ground.clients
+    run.net.run()
+    assert any(type(ev).__name__ == "Heartbeat" for _, ev in client.got)
+    # the ground forwards every UAV message, answers included, to the GCS and every client
+    assert len(gcs.answers("PARAM_VALUE", 4)) == 1
+
+
+def test_direct_command_answers_the_sender_address(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    run, gcs = with_gcs(paper, flight, dialect)
+    client = Gcs(dialect)
+    run.net.add(("127.0.0.1", 40001), client)
+    client.send(run.peers.uav(5), dialect.MAVLink_param_request_read_message(5, 1, b"SIM_NAV_K", -1))
+    run.net.deliver()
+    [(src, ev)] = client.got
+    assert src == run.peers.uav(5) and isinstance(ev, Other)
+
+
+def test_undeliverable_datagrams_are_counted_not_raised(dialect: Dialect) -> None:
+    net = InMemoryNetwork()
+    net.send(("127.0.0.1", 1), ("127.0.0.1", 2), b"x")
+    assert net.undelivered == {("127.0.0.1", 2): 1}
+    with pytest.raises(ValueError, match="already taken"):
+        gcs = Gcs(dialect)
+        net.add(("127.0.0.1", 3), gcs)
+        net.add(("127.0.0.1", 3), gcs)
