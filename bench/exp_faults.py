@@ -20,12 +20,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pymap3d
+from emulator.trajectory import FormationFlight
 
 from emulator.devices.channel import RadioChannel
 from emulator.runtime.options import GroundOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.trajectory import FormationFlight
 
 IDEAL = ("offset_s = 2.5e-6", "offset_s = 0.0"), ("drift = 1.0e-11", "drift = 0.0")
 

@@ -51,7 +51,9 @@ def build(
         cfg = NodeConfig(scenario, s, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
         uavs[s] = make_node(cfg, flight, dialect, peers)
         net.add(peers.uav(s), uavs[s])
-    lead = NodeConfig(scenario, scenario.leader.sysid, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
+    lead = NodeConfig(
+        scenario, scenario.leader.sysid, start_s=start, duration_s=duration, **node_kw
+    )  # type: ignore[arg-type]
     frames = lead.frames(flight)
     tdma = schedule_of(scenario)
     gconf = GroundConfig(

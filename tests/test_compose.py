@@ -49,7 +49,7 @@ def _ip(*args: str) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_six_processes_in_six_network_namespaces(tmp_path: Path) -> None:
+def test_six_processes_in_six_network_namespaces(tmp_path: Path) -> None:  # noqa: PLR0915 - one end-to-end run, step by step
     if os.geteuid() != 0 or shutil.which("ip") is None:
         pytest.skip("network namespaces need root and iproute2")
     tag = f"{os.getpid() % 10000}"

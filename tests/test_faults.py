@@ -7,14 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from emulator.devices.channel import packet_error_rate, timing_sigma_s
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import CommandHandler
-from emulator.truth.config import ConfigError
 from emulator.runtime.options import GroundOptions
 from emulator.runtime.simulate import simulate
-from emulator.devices.channel import packet_error_rate, timing_sigma_s
+from emulator.truth.config import ConfigError
 from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, RadioConfig
 from ground.store import FixStore
 from protocol.dialect import Dialect

@@ -47,9 +47,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:  # type: 
     return {
         "ideal": up(tmp, "ideal", "--scenario", ideal, *seg, "--speedup", "20"),
         "ideal_slow": up(tmp, "ideal_slow", "--scenario", ideal, *seg, "--speedup", "8"),
-        "no_align": up(
-            tmp, "no_align", "--scenario", ideal, *seg, "--speedup", "20", "--no-align"
-        ),
+        "no_align": up(tmp, "no_align", "--scenario", ideal, *seg, "--speedup", "20", "--no-align"),
         "default": up(tmp, "default", "--duration", "30", "--speedup", "20"),
         "dir": {"path": str(tmp)},
     }

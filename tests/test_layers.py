@@ -43,7 +43,9 @@ def module_name(path: Path) -> str:
 
 
 def layer(module: str) -> str:
-    best = max((name for name in LAYERS if module == name or module.startswith(name + ".")), key=len)
+    best = max(
+        (name for name in LAYERS if module == name or module.startswith(name + ".")), key=len
+    )
     return best
 
 

@@ -142,10 +142,12 @@ def test_a_client_other_than_the_gcs_gets_answers_and_the_stream(
 def test_direct_command_answers_the_sender_address(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    run, gcs = with_gcs(paper, flight, dialect)
+    run, _gcs = with_gcs(paper, flight, dialect)
     client = Gcs(dialect)
     run.net.add(("127.0.0.1", 40001), client)
-    client.send(run.peers.uav(5), dialect.MAVLink_param_request_read_message(5, 1, b"SIM_NAV_K", -1))
+    client.send(
+        run.peers.uav(5), dialect.MAVLink_param_request_read_message(5, 1, b"SIM_NAV_K", -1)
+    )
     run.net.deliver()
     [(src, ev)] = client.got
     assert src == run.peers.uav(5) and isinstance(ev, Other)

@@ -27,7 +27,7 @@ def wait_for(conn: Any, kind: str, sysid: int, timeout: float = 10.0, **match: A
     raise AssertionError(f"no {kind} {match} from sysid {sysid} within {timeout} s")
 
 
-def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # noqa: PLR0915 - one end-to-end run, step by step
     from pymavlink import mavutil
 
     base = free_base_port()

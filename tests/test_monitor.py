@@ -1,0 +1,128 @@
+"""The ground, sans-I/O: the join of fix and truth, and the ground node's routing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ground.monitor import GroundMonitor, lost_slots
+from ground.node import GroundConfig, GroundNode
+from protocol.codec import Decoder, Encoder, FixReport, Heartbeat, Other, Truth
+from protocol.dialect import Dialect
+from protocol.ports import Peers
+from protocol.status import FixStatus
+
+LEADER = (3979461.0, 1418527.0, 4764761.0)  # ZP_V, Table 1, m
+
+
+def fix(frame: int, offset_m: tuple[float, float, float], **kw: object) -> FixReport:
+    pos = tuple(p + d for p, d in zip(LEADER, offset_m, strict=True))
+    values: dict[str, object] = dict(
+        sysid=1, frame=frame, t_epoch_ps=0, position=pos, bias_m=750.5, gdop=1.0, hdop=1.0,
+        vdop=1.0, tdop=1.0, residual_m=0.0, status=0, members_used=4, members_heard=4,
+    )  # fmt: skip
+    values.update(kw)
+    return FixReport(**values)  # type: ignore[arg-type]
+
+
+def truth(frame: int) -> Truth:
+    return Truth(1, frame, frame * 10**11, 0.25, LEADER, (86.1, 0.0, 0.0), 750.0)
+
+
+def test_join_by_frame_in_either_order_and_errors_in_enu() -> None:
+    mon = GroundMonitor(members=4)
+    assert mon.add_fix(fix(7, (0.0, 0.0, 10.0))) is None
+    r = mon.add_truth(truth(7))
+    assert r is not None and r.frame == 7 and r.available
+    assert r.err_m == pytest.approx(10.0)
+    assert r.bias_err_m == pytest.approx(0.5)
+    # at 48.6 N, +10 m along ECEF z is mostly north and up: sin/cos of the latitude
+    lat = math.radians(48.6287506)
+    assert r.err_n_m == pytest.approx(10.0 * math.cos(lat), abs=0.05)
+    assert r.err_u_m == pytest.approx(10.0 * math.sin(lat), abs=0.05)
+    assert r.t_s == pytest.approx(0.7 + 0.25e-12)
+    assert mon.add_truth(truth(8)) is None
+    assert mon.add_fix(fix(8, (0.0, 0.0, 0.0))) is not None
+    assert mon.agg.frames == 2 and mon.agg.fixes == 2
+
+
+@pytest.mark.parametrize(
+    ("status", "used"),
+    [(int(FixStatus.DEGENERATE), 4), (int(FixStatus.NOT_CONVERGED), 5), (0, 3)],
+    ids=["degenerate", "not-converged", "three-ranges"],
+)
+def test_unusable_fixes_count_as_frames_not_fixes(status: int, used: int) -> None:
+    mon = GroundMonitor(members=4)
+    mon.add_fix(fix(1, (5.0, 0.0, 0.0), status=status, members_used=used, members_heard=3))
+    r = mon.add_truth(truth(1))
+    assert r is not None and not r.available and math.isnan(r.err_m)
+    assert mon.agg.frames == 1 and mon.agg.fixes == 0 and mon.agg.lost_slots == 1
+
+
+def test_warnings_keep_a_fix_usable() -> None:
+    mon = GroundMonitor(members=4)
+    warn = int(FixStatus.AMBIGUOUS | FixStatus.COMPLEX_ROOTS)
+    mon.add_fix(fix(1, (1.0, 0.0, 0.0), status=warn))
+    r = mon.add_truth(truth(1))
+    assert r is not None and r.available
+
+
+def test_lost_slots_never_negative() -> None:
+    assert lost_slots(4, 2) == 2
+    assert lost_slots(4, 6) == 0
+
+
+def test_fix_report_for_a_frame_without_fix() -> None:
+    r = FixReport.unavailable(sysid=1, frame=12, t_epoch_ps=5, members_heard=2)
+    assert r.status == FixStatus.UNAVAILABLE and r.members_used == 0 and r.members_heard == 2
+    assert all(math.isnan(v) for v in (*r.position, r.bias_m, r.gdop, r.residual_m))
+
+
+def ground(dialect: Dialect, expected: int = 2) -> tuple[GroundNode, Peers]:
+    peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=("127.0.0.1", 30099))
+    cfg = GroundConfig(1, (1, 2, 3, 4, 5), 4, expected, 10.0, 0, "closed_form", grace_s=0.5)
+    return GroundNode(cfg, dialect, peers), peers
+
+
+def test_ground_routes_gcs_commands_by_target_sysid(dialect: Dialect) -> None:
+    node, peers = ground(dialect)
+    gcs = Encoder(dialect, 255)
+    cmd = dialect.MAVLink_command_long_message(3, 1, 420, 0, 1, 0, 0, 0, 0, 0, 0)
+    node.receive_datagram(gcs.encode([Other(255, cmd)]), peers.gcs, 0.0)
+    assert [a for a, _ in node.datagrams_to_send()] == [peers.uav(3)]
+    assert node.clients == set()  # the GCS itself is not a client
+    everyone = dialect.MAVLink_command_long_message(0, 0, 420, 0, 1, 0, 0, 0, 0, 0, 0)
+    other = ("127.0.0.1", 41000)
+    node.receive_datagram(gcs.encode([Other(255, everyone)]), other, 0.0)
+    assert sorted(a for a, _ in node.datagrams_to_send()) == sorted(peers.uavs.values())
+    assert node.clients == {other}
+    nobody = dialect.MAVLink_command_long_message(9, 0, 420, 0, 1, 0, 0, 0, 0, 0, 0)
+    node.receive_datagram(gcs.encode([Other(255, nobody)]), other, 0.0)
+    assert node.datagrams_to_send() == []
+
+
+def test_ground_forwards_uav_traffic_less_truth_and_ends_on_sim_time(dialect: Dialect) -> None:
+    node, peers = ground(dialect)
+    data = Encoder(dialect, 2).encode([Heartbeat(2), truth(0)])
+    node.receive_datagram(data, peers.uav(2), 0.0)
+    out = node.datagrams_to_send()
+    assert [a for a, _ in out] == [peers.gcs]
+    assert Decoder(dialect).decode(out[0][1]) == [Heartbeat(2)]
+    assert node.next_timer() == pytest.approx(10.5)
+    node.handle_timer(10.4)
+    assert not node.done
+    node.handle_timer(10.5)
+    assert node.done
+
+
+def test_ground_is_done_when_every_frame_has_its_row(dialect: Dialect) -> None:
+    node, peers = ground(dialect, expected=2)
+    leader = Encoder(dialect, 1)
+    for f in (0, 1):
+        node.receive_datagram(leader.encode([fix(f, (0.0, 0.0, 0.0)), truth(f)]), peers.uav(1), 1.0)
+    rows = node.take_rows()
+    assert [r.frame for r in rows] == [0, 1] and node.done
+    assert node.latency_s == pytest.approx([0.9, 0.8])
+    assert np.isfinite([r.err_m for r in rows]).all()

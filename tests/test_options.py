@@ -1,0 +1,90 @@
+"""Options per role: from TOML, flags override, one declaration, files children read."""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+import pytest
+
+from emulator.runtime.options import (
+    GroundOptions,
+    UavOptions,
+    UpOptions,
+    add_flags,
+    from_args,
+    parse_address,
+    write_options,
+)
+from emulator.truth.config import ConfigError
+
+
+def parse(cls: type, argv: list[str]) -> object:
+    p = argparse.ArgumentParser()
+    add_flags(p, cls)
+    return from_args(cls, p.parse_args(argv))
+
+
+def test_flags_override_the_file_only_where_given(tmp_path: Path) -> None:
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('speedup = 8.0\nseed = 3\nmethod = "wls"\nduration_s = 40.0\n')
+    opts = parse(UpOptions, ["--config", str(cfg), "--seed", "5", "--no-align"])
+    assert isinstance(opts, UpOptions)
+    assert (opts.speedup, opts.seed, opts.method, opts.duration_s) == (8.0, 5, "wls", 40.0)
+    assert opts.align is False and opts.k is None  # unset: the scenario decides
+
+
+def test_a_child_reads_what_up_wrote(tmp_path: Path) -> None:
+    up = UpOptions(speedup=20.0, k=0.5, start_s=950.0, base_port=21000, run_dir=tmp_path)
+    path = write_options(up, tmp_path / "run.toml")
+    uav = parse(UavOptions, ["--config", str(path), "--sysid", "3"])
+    assert isinstance(uav, UavOptions) and uav.sysid == 3
+    assert (uav.speedup, uav.k, uav.start_s, uav.base_port) == (20.0, 0.5, 950.0, 21000)
+    assert uav.scenario == up.scenario
+    ground = parse(GroundOptions, ["--config", str(path), "--run-dir", str(tmp_path / "g")])
+    assert isinstance(ground, GroundOptions) and ground.run_dir == tmp_path / "g"
+
+
+def test_one_declaration_gives_every_flag() -> None:
+    p = argparse.ArgumentParser()
+    add_flags(p, UpOptions)
+    flags = {s for a in p._actions for s in a.option_strings}
+    for flag in ("--duration", "--start", "--base-port", "--no-align", "--no-progress", "--gcs"):
+        assert flag in flags
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--speedup", "0"], "--speedup 0.0: expected a finite number > 0"),
+        (["--speedup", "inf"], "--speedup inf: expected a finite number > 0"),
+        (["--seed", "-3"], "--seed -3: expected an integer >= 0"),
+        (["--gcs", "127.0.0.1:99999"], "--gcs: expected HOST:PORT"),
+        (["--duration", "-1"], "--duration -1.0: expected a finite number > 0"),
+    ],
+)
+def test_bad_values_name_the_flag(argv: list[str], message: str) -> None:
+    with pytest.raises(ValueError, match="^" + re.escape(message)):
+        parse(UpOptions, argv)
+
+
+def test_bad_file_keys_name_the_file(tmp_path: Path) -> None:
+    cfg = tmp_path / "run.toml"
+    cfg.write_text("speedup = 'fast'\n")
+    with pytest.raises(ConfigError, match=r"run\.toml: speedup: expected a number"):
+        parse(UpOptions, ["--config", str(cfg)])
+    cfg.write_text("sped = 2.0\n")
+    with pytest.raises(ConfigError, match="unknown key"):
+        parse(UpOptions, ["--config", str(cfg)])
+
+
+def test_base_port_plan_must_fit(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="--base-port 70000"):
+        UpOptions(base_port=70000).load_scenario()
+
+
+def test_parse_address() -> None:
+    assert parse_address("uav3:14630") == ("uav3", 14630)
+    with pytest.raises(ValueError, match="expected HOST:PORT"):
+        parse_address("14630")

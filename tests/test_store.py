@@ -1,0 +1,63 @@
+"""The SQLite store: batches by rows or sim time, NaN round trip, readers during a run."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+from ground.monitor import FixRow
+from ground.store import FixStore
+
+
+def row(frame: int, available: bool = True) -> FixRow:
+    nan = float("nan")
+    values = {f.name: 0.0 for f in dataclasses.fields(FixRow)}
+    values.update(frame=frame, t_s=frame * 0.1, available=available, status=0)
+    values.update(members_used=4, members_heard=4, err_m=0.001 * frame)
+    if not available:
+        values.update(x_m=nan, err_m=nan, err_e_m=nan)
+    return FixRow(**values)  # type: ignore[arg-type]
+
+
+def committed(path: Path) -> int:
+    with sqlite3.connect(path) as db:  # another connection: sees committed rows only
+        return int(db.execute("SELECT COUNT(*) FROM fixes").fetchone()[0])
+
+
+def test_commits_by_row_count(tmp_path: Path) -> None:
+    store = FixStore(tmp_path / "m.sqlite", batch_rows=3, batch_s=1e9)
+    store.add([row(0), row(1)], now_s=0.0)
+    assert committed(store.path) == 0 and store.uncommitted == 2
+    store.add([row(2)], now_s=0.1)
+    assert committed(store.path) == 3 and store.uncommitted == 0
+    store.close()
+
+
+def test_commits_by_sim_time_passed_in(tmp_path: Path) -> None:
+    store = FixStore(tmp_path / "m.sqlite", batch_rows=1000, batch_s=5.0)
+    store.add([row(0)], now_s=100.0)
+    store.add([row(1)], now_s=104.9)
+    assert committed(store.path) == 0
+    store.add([], now_s=105.0)  # no new row, but the batch's time is up
+    assert committed(store.path) == 2
+    store.close()
+
+
+def test_round_trip_with_nan(tmp_path: Path) -> None:
+    store = FixStore(tmp_path / "m.sqlite")
+    rows = [row(0), row(1, available=False), row(2)]
+    store.add(rows, now_s=0.0)
+    back = store.all()
+    store.close()
+    assert [r.frame for r in back] == [0, 1, 2]
+    assert back[1].available is False and math.isnan(back[1].x_m) and math.isnan(back[1].err_m)
+    assert back[2] == rows[2]
+
+
+def test_bad_batches_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="batches must be positive"):
+        FixStore(tmp_path / "m.sqlite", batch_rows=0)
