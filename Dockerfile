@@ -7,6 +7,6 @@ COPY ground ./ground
 COPY protocol ./protocol
 COPY scenarios ./scenarios
 RUN pip install --no-cache-dir -e . \
-    && python -c "from protocol.dialect import load; load()"
+    && python -c "from protocol.dialect import load_dialect; load_dialect()"
 ENV TSITL_CACHE_DIR=/root/.cache/telemetric-sitl
 ENTRYPOINT ["tsitl"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from emulator import FixStatus, FormationFlight, dop, solve_fix
@@ -111,8 +111,7 @@ def test_translation_and_common_offset_invariance(
 ) -> None:
     rng = np.random.default_rng(seed)
     anchors, leader, bias = random_geometry(rng, 40, n)
-    if len(leader) == 0:
-        return
+    assume(len(leader) > 0)  # a draw with no usable geometry is not a case
     rho = pseudoranges(anchors, leader, bias)
     prior = leader + 0.5
     base = solve_fix(anchors, rho, prior=prior, method=method)  # type: ignore[arg-type]

@@ -10,8 +10,9 @@ leading batch axes: ``anchors (..., n, 3)``, ``rho (..., n)``.
   accurate when the anchors are nearly coplanar, as the paper's formation is.
 - :func:`gauss_newton` is iterative (weighted) least squares.
 
-All of them return both roots of the quadratic; choosing one is
-:mod:`emulator.fix`'s job.
+The two direct kernels return both roots of the quadratic (choosing one is
+:mod:`emulator.fix.solve`'s job); :func:`gauss_newton` refines one start
+point and returns one solution.
 """
 
 from __future__ import annotations

@@ -160,7 +160,6 @@ class FormationFlight:
             self._pieces = [_Piece(0.0, length, 0, None)]
             e0, n0, _ = enu_basis(phi0, lam0)
             heading0 = math.atan2(float(chord @ e0), float(chord @ n0))
-        self.straight_length_m = length
         self._build_turns(y_end, length)
         self.duration_s = self._pieces[-1].s1 / self.speed
         self.segment_bounds_s = self._segment_bounds()
