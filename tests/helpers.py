@@ -5,15 +5,15 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node, schedule_of
+from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
 from emulator.runtime.memnet import InMemoryNetwork
+from emulator.runtime.options import ground_config
 from emulator.truth.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight
 from ground.monitor import FixRow
-from ground.node import GroundConfig, GroundNode
+from ground.node import GroundNode
 from protocol.dialect import Dialect
 from protocol.ports import Peers
-from protocol.units import PS_PER_S
 
 
 @dataclass
@@ -54,18 +54,7 @@ def build(
     lead = NodeConfig(
         scenario, scenario.leader.sysid, start_s=start, duration_s=duration, **node_kw
     )  # type: ignore[arg-type]
-    frames = lead.frames(flight)
-    tdma = schedule_of(scenario)
-    gconf = GroundConfig(
-        leader_sysid=scenario.leader.sysid,
-        sysids=scenario.sysids,
-        members=len(scenario.members),
-        expected_frames=len(frames),
-        end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + lead.fix_deadline_s,
-        seed=lead.seed,
-        method=lead.method,
-        grace_s=0.0,
-    )
+    gconf = ground_config(scenario, flight, lead, grace_s=0.0, speedup=1.0)
     ground = GroundNode(gconf, dialect, peers)
     net.add(peers.ground, ground)
     return MemoryRun(net, peers, uavs, ground, [])

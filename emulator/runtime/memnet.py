@@ -47,23 +47,22 @@ class InMemoryNetwork:
             pending = False
             for src, node in self.nodes.items():
                 for dest, data in node.datagrams_to_send():
-                    target = self.nodes.get(dest)
-                    if target is None:
-                        self.undelivered[dest] += 1
-                        continue
-                    target.receive_datagram(data, src, self.now_s)
-                    self.delivered += 1
-                    pending = True
+                    pending |= self._deliver_one(src, dest, data)
 
     def send(self, src: Address, dest: Address, data: bytes) -> None:
         """Inject one datagram from ``src`` (a client without a node) and deliver."""
+        if self._deliver_one(src, dest, data):
+            self.deliver()
+
+    def _deliver_one(self, src: Address, dest: Address, data: bytes) -> bool:
+        """Hand ``data`` to the node at ``dest``; False (and counted) if none listens."""
         target = self.nodes.get(dest)
         if target is None:
             self.undelivered[dest] += 1
-            return
+            return False
         target.receive_datagram(data, src, self.now_s)
         self.delivered += 1
-        self.deliver()
+        return True
 
     def step(self) -> bool:
         """Advance to the earliest timer, fire every timer due, deliver. False when done."""

@@ -39,6 +39,7 @@ __all__ = [
     "UpOptions",
     "add_flags",
     "from_args",
+    "ground_config",
     "parse_address",
     "write_options",
 ]
@@ -132,22 +133,9 @@ class RunOptions:
 
     def ground_config(self, scenario: Scenario, flight: FormationFlight) -> GroundConfig:
         """What the ground needs to know of the run."""
-        cfg = self.node_config(scenario, scenario.leader.sysid)
-        frames = cfg.frames(flight)
-        tdma = schedule_of(scenario)
-        return GroundConfig(
-            leader_sysid=scenario.leader.sysid,
-            sysids=scenario.sysids,
-            members=len(scenario.members),
-            expected_frames=len(frames),
-            end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + cfg.fix_deadline_s,
-            seed=cfg.seed,
-            method=cfg.method,
-            grace_s=GROUND_GRACE_S * self.speedup,
-            speedup=self.speedup,
-            frame_s=tdma.frame_s,
-            frame_end_offset_s=tdma.frame_end_ps(0) / PS_PER_S,
-            windows=fault_windows(scenario, flight.duration_s),
+        leader = self.node_config(scenario, scenario.leader.sysid)
+        return ground_config(
+            scenario, flight, leader, grace_s=GROUND_GRACE_S * self.speedup, speedup=self.speedup
         )
 
     def peers(self, scenario: Scenario) -> Peers:
@@ -191,6 +179,33 @@ class GroundOptions(RunOptions):
 @dataclass(frozen=True)
 class UpOptions(GroundOptions):
     """`tsitl up`: every UAV process and the ground on this host."""
+
+
+def ground_config(
+    scenario: Scenario,
+    flight: FormationFlight,
+    leader: NodeConfig,
+    *,
+    grace_s: float,
+    speedup: float,
+) -> GroundConfig:
+    """The ground's view of a run whose leader flies ``leader``; ``grace_s`` in sim s."""
+    frames = leader.frames(flight)
+    tdma = schedule_of(scenario)
+    return GroundConfig(
+        leader_sysid=scenario.leader.sysid,
+        sysids=scenario.sysids,
+        members=len(scenario.members),
+        expected_frames=len(frames),
+        end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + leader.fix_deadline_s,
+        seed=leader.seed,
+        method=leader.method,
+        grace_s=grace_s,
+        speedup=speedup,
+        frame_s=tdma.frame_s,
+        frame_end_offset_s=tdma.frame_end_ps(0) / PS_PER_S,
+        windows=fault_windows(scenario, flight.duration_s),
+    )
 
 
 def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any], ...]:
