@@ -26,6 +26,7 @@ from emulator.devices.channel import RadioChannel
 from emulator.runtime.options import GroundOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
+from protocol.units import C_MPS
 
 IDEAL = ("offset_s = 2.5e-6", "offset_s = 0.0"), ("drift = 1.0e-11", "drift = 0.0")
 
@@ -91,7 +92,7 @@ def main() -> int:
     print("\nleader clock frequency offset, whole segment; bias rate estimated or not (snapshot)")
     print(f"{'ppm':>8}{'bias rate':>10}{'spread m':>10}{'mean m':>12}{'bias rms m':>12}")
     for v, mode, s in drift:
-        spread = 299_792_458.0 * v * 1e-6 * 0.06
+        spread = C_MPS * v * 1e-6 * 0.06
         print(
             f"{v:>8g}{mode:>10}{spread:>10.3g}{_f(s['error_mean_m']):>12}{_f(s['bias_error_rms_m']):>12}"
         )

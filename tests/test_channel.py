@@ -7,6 +7,7 @@ import pytest
 
 from emulator.devices.channel import RadioChannel, fspl_db, thermal_noise_dbm
 from emulator.truth.scenario import FaultConfig, RadioConfig
+from protocol.units import C_MPS
 
 P = np.array([3979461.0, 1418527.0, 4764761.0])
 
@@ -37,4 +38,4 @@ def test_range_noise_is_seeded_and_scaled() -> None:
     b = RadioChannel(noise, RadioConfig(), 7, 0.1)
     delays = [a.effect(f, f * 0.1, 2, P, P, {}).delay_s for f in range(2000)]
     assert delays[:5] == [b.effect(f, f * 0.1, 2, P, P, {}).delay_s for f in range(5)]
-    assert np.std(delays) * 299_792_458.0 == pytest.approx(3.0, rel=0.05)
+    assert np.std(delays) * C_MPS == pytest.approx(3.0, rel=0.05)

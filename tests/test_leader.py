@@ -13,7 +13,7 @@ from emulator.node.radio import LeaderRadio, RangeMeasurement
 from emulator.truth.scenario import ClockConfig
 from protocol.codec import Beacon, Truth
 from protocol.timebase import Instant
-from protocol.units import C_MPS
+from protocol.units import C_MPS, PS_PER_S
 
 
 def test_light_time_solves_for_the_moving_leader() -> None:
@@ -33,7 +33,7 @@ def test_radio_hands_measurements_without_truth(paper: Scenario, flight: Formati
     clock = ClockModel(ClockConfig(offset_s=1e-6))
     radio = LeaderRadio(flight.leader_position, clock)
     t_ps = 10**11 + 21_000_000_000
-    p = flight.states([t_ps / 1e12]).position[0, 1]
+    p = flight.states([t_ps / PS_PER_S]).position[0, 1]
     pair = (
         Beacon(2, 1, 1, t_ps, (1.0, 2.0, 3.0), 0.0),
         Truth(2, 1, t_ps, 0.0, tuple(p), (0.0, 0.0, 0.0), 0.0),

@@ -31,7 +31,7 @@ from scipy.special import erfc
 
 from emulator.devices.streams import Salt, channel_rng
 from emulator.truth.scenario import FaultConfig, RadioConfig
-from protocol.units import C_MPS
+from protocol.units import C_MPS, PS_PER_S
 
 __all__ = [
     "ChannelEffect",
@@ -66,7 +66,7 @@ def timing_sigma_s(sinr: F64 | float, radio: RadioConfig) -> F64:
     gain = b * radio.integration_us * 1e-6
     s = np.maximum(np.asarray(sinr, dtype=float), 1e-30)
     crb = 1.0 / (2.0 * math.pi * beta * np.sqrt(2.0 * s * gain))
-    return np.asarray(np.sqrt(crb**2 + (radio.timing_floor_ps * 1e-12) ** 2))
+    return np.asarray(np.sqrt(crb**2 + (radio.timing_floor_ps / PS_PER_S) ** 2))
 
 
 def packet_error_rate(sinr: F64 | float, radio: RadioConfig) -> F64:

@@ -22,14 +22,16 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M
+
 __all__ = ["closed_form4", "fix4", "newton4", "solve4"]
 
 F64 = NDArray[np.float64]
 Vec = tuple[F64, F64, F64]
 
 CHUNK = 4096
-_INV_A2 = 1.0 / 6378137.0**2  # WGS-84 semi-axes
-_INV_B2 = 1.0 / 6356752.314245179**2
+_INV_A2 = 1.0 / WGS84_A_M**2
+_INV_B2 = 1.0 / WGS84_B_M**2
 
 
 def _det3(u: Vec, v: Vec, w: Vec) -> F64:
