@@ -1,10 +1,15 @@
 """The ground node, sans-I/O: what its shell feeds datagrams and timers.
 
 It joins fixes with truth (:class:`~ground.monitor.GroundMonitor`),
-forwards every UAV's MAVLink (less the simulation-only SIM_TRUTH) to the GCS
-and to every client that spoke to it, and routes what a GCS or client sends
-to the UAV named by ``target_system`` (0: all). Answers come back from the
-UAV to the ground and go out like any UAV traffic. It ends at the run's end
+forwards the UAVs' MAVLink to the GCS and to every client that spoke to it,
+and routes what a GCS or client sends to the UAV named by ``target_system``
+(0: all). Answers come back from the UAV to the ground and go out like any
+UAV traffic. The GCS stream carries what a GCS shows (HEARTBEAT,
+GLOBAL_POSITION_INT, TELEMETRIC_FIX, command and parameter answers), never
+the ranging link's own RANGING_BEACON (its times and positions would let a
+listener forge beacons live) nor the simulation-only SIM_TRUTH. Only the
+leader's fixes and truth for frames of this run are joined; anything else
+is counted in ``rejected``. It ends at the run's end
 in sim time, or when every expected frame has its row. No I/O: rows wait in
 :meth:`GroundNode.take_rows` for the shell's store.
 """
@@ -12,11 +17,12 @@ in sim time, or when every expected frame has its row. No I/O: rows wait in
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
 from ground.monitor import FixRow, GroundMonitor
-from protocol.codec import Decoder, Event, FixReport, Other, Truth
+from protocol.codec import Beacon, Decoder, Event, FixReport, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Address, Peers
 
@@ -33,6 +39,8 @@ class GroundConfig:
     sysids: tuple[int, ...]
     members: int
     expected_frames: int
+    #: the run's first frame: frames first_frame .. first_frame + expected_frames - 1
+    first_frame: int
     #: sim time by which every fix is due: the last frame's end plus the fix deadline
     end_s: float
     seed: int
@@ -61,6 +69,9 @@ class GroundNode:
         #: sim seconds from the end of a frame's last slot to its row here
         self.latency_s: list[float] = []
         self.rows_made = 0
+        #: frames from the UAVs that were not used, by reason
+        self.rejected: Counter[str] = Counter()
+        self._joined: set[int] = set()
         self._rows: list[FixRow] = []
         self._out: list[tuple[Address, bytes]] = []
 
@@ -83,12 +94,12 @@ class GroundNode:
             if ev.sysid not in self.config.sysids:
                 self._route_from_client(ev, raw, addr)
                 continue
-            if isinstance(ev, Truth):
-                if ev.sysid == self.config.leader_sysid:
-                    self._keep(self.monitor.add_truth(ev), now_s)
-                continue  # simulation only: never forwarded
-            if isinstance(ev, FixReport):
-                self._keep(self.monitor.add_fix(ev), now_s)
+            if isinstance(ev, Truth | FixReport):
+                self._join(ev, now_s)
+                if isinstance(ev, Truth):
+                    continue  # simulation only: never forwarded
+            if isinstance(ev, Beacon):
+                continue  # the ranging link's own traffic: not for the GCS
             forward.append(raw)
         if forward:
             stream = b"".join(forward)
@@ -104,9 +115,24 @@ class GroundNode:
 
     # -- inside -------------------------------------------------------------------
 
+    def _join(self, ev: Truth | FixReport, now_s: float) -> None:
+        c = self.config
+        if ev.sysid != c.leader_sysid:
+            self.rejected["fix or truth not from the leader"] += isinstance(ev, FixReport)
+            return
+        if not c.first_frame <= ev.frame < c.first_frame + c.expected_frames:
+            self.rejected["frame outside the run"] += 1
+            return
+        if ev.frame in self._joined:
+            self.rejected["frame already joined"] += 1
+            return
+        add = self.monitor.add_truth if isinstance(ev, Truth) else self.monitor.add_fix
+        self._keep(add(ev), now_s)  # type: ignore[arg-type]
+
     def _keep(self, row: FixRow | None, now_s: float) -> None:
         if row is None:
             return
+        self._joined.add(row.frame)
         c = self.config
         self.latency_s.append(now_s - (row.frame * c.frame_s + c.frame_end_offset_s))
         self._rows.append(row)

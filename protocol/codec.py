@@ -4,13 +4,19 @@ One :class:`Encoder` per sender: it owns the pymavlink MAVLink object (and
 so its sequence numbers). One :class:`Decoder` per receiver: it parses each
 datagram on its own (a malformed datagram cannot poison the next), turns
 frames into events, counts what it drops and the sequence gaps per sender.
-Malformed or foreign datagrams never raise. Both take the dialect module
+Malformed or foreign datagrams never raise: a frame is either decoded with a
+valid CRC into an event whose values are physically possible, or counted
+(``DecoderStats.malformed`` per datagram, ``DecoderStats.rejected`` per frame
+by reason). A message id the dialect does not know cannot have its CRC
+checked (its CRC_EXTRA is unknown), so it is rejected too. Both take the dialect module
 from :func:`protocol.dialect.load_dialect`, loaded once by the process.
 """
 
 from __future__ import annotations
 
 import logging
+import math
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -254,11 +260,41 @@ def _event(msg: Any) -> Event:
     return Other(sysid, msg)
 
 
+#: The largest timestamp a message may carry, ps (2^62 ps: 53 days of sim time).
+MAX_TIME_PS = 2**62
+#: The largest ECEF coordinate a position may have, m (well beyond any orbit we model).
+MAX_ECEF_M = 1.0e8
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def _invalid(ev: Event) -> str | None:
+    """Why an event's values are impossible, or None: checked before anyone sees them."""
+    if isinstance(ev, Beacon):
+        if not (_finite(*ev.position, ev.accuracy_m) and max(map(abs, ev.position)) < MAX_ECEF_M):
+            return "beacon position not finite or out of range"
+        if not 0 <= ev.t_tx_ps < MAX_TIME_PS or ev.frame < 0:
+            return "beacon time or frame out of range"
+    elif isinstance(ev, Truth):
+        if not (_finite(*ev.position, *ev.velocity, ev.bias_m) and 0.0 <= ev.t_frac_ps < 1.0):
+            return "truth not finite or fraction outside [0, 1)"
+        if not 0 <= ev.t_ps < MAX_TIME_PS or ev.frame < 0:
+            return "truth time or frame out of range"
+    elif isinstance(ev, FixReport) and ev.frame < 0:
+        return "fix frame out of range"
+    return None
+
+
 @dataclass
 class DecoderStats:
     datagrams: int = 0
     frames: int = 0
+    #: datagrams with anything wrong: bad framing or CRC, an unknown or rejected frame
     malformed: int = 0
+    #: frames dropped, by reason
+    rejected: Counter[str] = field(default_factory=Counter)
     seq_gaps: int = 0
     last_seq: dict[int, int] = field(default_factory=dict)
 
@@ -289,11 +325,22 @@ class Decoder:
         out: list[tuple[Event, bytes]] = []
         bad = False
         for msg in msgs:
-            if msg.get_type() == "BAD_DATA" or bytes(msg.get_msgbuf()[:1]) != b"\xfd":
+            kind = msg.get_type()
+            if kind == "BAD_DATA" or bytes(msg.get_msgbuf()[:1]) != b"\xfd":
+                bad = True
+                continue
+            if kind.startswith("UNKNOWN_"):  # no CRC_EXTRA: its CRC cannot be checked
+                self.stats.rejected["unknown message id"] += 1
+                bad = True
+                continue
+            ev = _event(msg)
+            why = _invalid(ev)
+            if why is not None:
+                self.stats.rejected[why] += 1
                 bad = True
                 continue
             self._count_seq(int(msg.get_srcSystem()), int(msg.get_seq()))
-            out.append((_event(msg), bytes(msg.get_msgbuf())))
+            out.append((ev, bytes(msg.get_msgbuf())))
         if bad or not out or mav.buf_len() > 0:  # bad frames, nothing, or a cut-off tail
             self.stats.malformed += 1
         self.stats.frames += len(out)

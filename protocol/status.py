@@ -36,10 +36,15 @@ class FixStatus(enum.IntFlag):
     NOT_CONVERGED = 8
     #: The frame had fewer than four usable ranges: no fix (set by the leader).
     UNAVAILABLE = 16
+    #: Two different beacons (or truth sidecars) claimed one member's slot in the
+    #: frame: that member was left out and the frame is not trusted (set by the leader).
+    SUSPECT = 32
 
 
 #: Any of these flags makes a fix unusable; the others are warnings.
-UNUSABLE = FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED | FixStatus.UNAVAILABLE
+UNUSABLE = (
+    FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED | FixStatus.UNAVAILABLE | FixStatus.SUSPECT
+)
 
 
 def usable(status: ArrayLike, members_used: ArrayLike = MIN_RANGES) -> NDArray[np.bool_]:

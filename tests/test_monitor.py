@@ -82,7 +82,7 @@ def test_fix_report_for_a_frame_without_fix() -> None:
 
 def ground(dialect: Dialect, expected: int = 2) -> tuple[GroundNode, Peers]:
     peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=("127.0.0.1", 30099))
-    cfg = GroundConfig(1, (1, 2, 3, 4, 5), 4, expected, 10.0, 0, "closed_form", grace_s=0.5)
+    cfg = GroundConfig(1, (1, 2, 3, 4, 5), 4, expected, 0, 10.0, 0, "closed_form", grace_s=0.5)
     return GroundNode(cfg, dialect, peers), peers
 
 

@@ -6,6 +6,8 @@ import re
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from emulator.truth.config import ConfigError
 from emulator.truth.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
@@ -125,3 +127,39 @@ def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
         load_scenario(tmp_path / "nope.toml")
     err = error_of(tmp_path, "name = ")
     assert "not valid TOML" in err.message
+
+
+_scalars = st.one_of(
+    st.booleans(), st.integers(-(10**6), 10**6), st.floats(allow_nan=True), st.text(max_size=8)
+)
+_values = st.recursive(
+    _scalars,
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    overrides=st.dictionaries(
+        st.sampled_from(
+            ["name", "seed", "tdma", "flight", "leader", "members", "turns", "faults", "fix"]
+        ),
+        _values,
+        max_size=3,
+    )
+)
+def test_loader_fuzz_only_config_errors(overrides: dict[str, object]) -> None:
+    """Whatever the tables hold, the loader answers with a ConfigError or a scenario."""
+    import tomllib
+
+    from emulator.truth.config import build
+
+    table = tomllib.loads(DEFAULT_SCENARIO.read_text())
+    table.update(overrides)
+    try:
+        build(Scenario, table, source="fuzz.toml")
+    except ConfigError as exc:
+        assert str(exc).startswith("fuzz.toml")

@@ -9,7 +9,9 @@ ground TELEMETRIC_FIX with its own SIM_TRUTH for the error.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +29,7 @@ from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Peers
+from protocol.status import FixStatus
 from protocol.timebase import Instant
 from protocol.units import PS_PER_S
 
@@ -45,9 +48,27 @@ class _Pending:
     """One frame's beacons and truth sidecars by member sysid."""
 
     pairs: dict[int, tuple[Beacon | None, Truth | None]] = field(default_factory=dict)
+    #: members for which two different beacons or sidecars came: left out
+    contested: set[int] = field(default_factory=set)
+
+    def add(self, ev: Beacon | Truth) -> str | None:
+        """Keep ``ev``; a reason when it is a repeat or contradicts what came before."""
+        if ev.sysid in self.contested:
+            return "contested slot"
+        beacon, truth = self.pairs.get(ev.sysid, (None, None))
+        old = beacon if isinstance(ev, Beacon) else truth
+        if old is not None:
+            if old == ev:
+                return "repeated"  # the same datagram twice: harmless
+            self.contested.add(ev.sysid)  # never first-come-wins
+            self.pairs.pop(ev.sysid, None)
+            return "contested slot"
+        self.pairs[ev.sysid] = (ev, truth) if isinstance(ev, Beacon) else (beacon, ev)
+        return None
 
     def complete(self, members: int) -> bool:
-        return sum(1 for b, t in self.pairs.values() if b and t) >= members
+        whole = sum(1 for b, t in self.pairs.values() if b and t)
+        return whole + len(self.contested) >= members
 
     def measured(self) -> list[tuple[Beacon, Truth]]:
         """The members with both halves, by sysid."""
@@ -88,9 +109,14 @@ class LeaderNode(TdmaNode):
             bias_rate=config.bias_rate,
         )
         self.members = len(sc.members)
+        self._member_sysids = frozenset(m.sysid for m in sc.members)
         self.last_fix: FixOutput | None = None
         #: beacons that came after their frame was solved
         self.late = 0
+        #: beacons and sidecars not used, by reason (foreign sysid, contested slot, ...)
+        self.rejected: Counter[str] = Counter()
+        #: frames in which a member's slot was contested
+        self.suspect_frames = 0
         self.fixes = 0
         self._pending: dict[int, _Pending] = {}
         self._to_solve = self.frames.start
@@ -149,18 +175,19 @@ class LeaderNode(TdmaNode):
         return out
 
     def _collect(self, ev: Event) -> None:
-        if not isinstance(ev, Beacon | Truth) or ev.sysid == self.config.sysid:
+        if not isinstance(ev, Beacon | Truth):
+            return
+        if ev.sysid not in self._member_sysids:
+            self.rejected["not a member of the scenario"] += ev.sysid != self.config.sysid
             return
         if ev.frame < self._to_solve or ev.frame >= self.frames.stop:
-            self.late += isinstance(ev, Beacon) and ev.frame < self._to_solve
+            late = ev.frame < self._to_solve
+            self.late += isinstance(ev, Beacon) and late
+            self.rejected["late" if late else "frame outside the run"] += 1
             return
-        pend = self._pending.setdefault(ev.frame, _Pending())
-        beacon, truth = pend.pairs.get(ev.sysid, (None, None))
-        if isinstance(ev, Beacon):
-            beacon = ev
-        else:
-            truth = ev
-        pend.pairs[ev.sysid] = (beacon, truth)
+        why = self._pending.setdefault(ev.frame, _Pending()).add(ev)
+        if why is not None:
+            self.rejected[why] += 1
 
     def _solve_ready(self, now_s: float | None) -> None:
         """Solve frames in order: complete ones, and (given now_s) expired ones."""
@@ -172,12 +199,13 @@ class LeaderNode(TdmaNode):
                 return
             self._pending.pop(frame, None)
             out = self.fsw.solve(frame, self.radio.receive(pend.measured()))
-            self._report(out)
+            self.suspect_frames += bool(pend.contested)
+            self._report(out, suspect=bool(pend.contested))
             self._to_solve += 1
 
-    def _report(self, out: FixOutput) -> None:
+    def _report(self, out: FixOutput, *, suspect: bool = False) -> None:
         sysid = self.config.sysid
-        if out.fix is not None:
+        if out.fix is not None and not suspect:
             self.last_fix = out
         epoch = out.epoch if out.fix is not None else Instant(self.tdma.frame_end_ps(out.frame))
         true_t = self.clock.true_of(epoch)
@@ -186,6 +214,8 @@ class LeaderNode(TdmaNode):
         self._last_velocity = v_true  # the inertial velocity, exact by default
         if out.fix is None:
             report = FixReport.unavailable(sysid, out.frame, epoch.ps, out.members_heard)
+            if suspect:
+                report = dataclasses.replace(report, status=report.status | int(FixStatus.SUSPECT))
         else:
             fix, d = out.fix, out.fix.dop
             report = FixReport(
@@ -199,7 +229,7 @@ class LeaderNode(TdmaNode):
                 vdop=float(d.vdop),
                 tdop=float(d.tdop),
                 residual_m=float(fix.residual_rms_m),
-                status=int(fix.status),
+                status=int(fix.status) | (int(FixStatus.SUSPECT) if suspect else 0),
                 members_used=len(fix.anchors),
                 members_heard=out.members_heard,
             )

@@ -197,6 +197,7 @@ def ground_config(
         sysids=scenario.sysids,
         members=len(scenario.members),
         expected_frames=len(frames),
+        first_frame=frames.start,
         end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + leader.fix_deadline_s,
         seed=leader.seed,
         method=leader.method,

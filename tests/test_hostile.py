@@ -1,0 +1,169 @@
+"""Hostile input on the in-memory network: it never crashes, hangs or silently moves a fix.
+
+Every datagram is decoded with a valid CRC or counted malformed; only the
+scenario's members are used; a contested slot makes its frame suspect;
+impossible values are rejected at decode; the ground joins only the leader's
+frames of this run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from emulator import FormationFlight, Scenario
+from ground.report import digest
+from protocol.codec import Beacon, Encoder, FixReport, Truth
+from protocol.dialect import Dialect
+from protocol.status import FixStatus
+from tests.helpers import MemoryRun, build
+
+ATTACKER = ("127.0.0.1", 45000)
+START, DURATION = 100.0, 6.0
+
+
+def clean_digest(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> str:
+    run = build(paper, flight, dialect, start=START, duration=DURATION)
+    run.net.run()
+    return digest(run.ground.take_rows())
+
+
+def run_with(
+    paper: Scenario,
+    flight: FormationFlight,
+    dialect: Dialect,
+    attack: Callable[[MemoryRun, int], None],
+) -> tuple[MemoryRun, int]:
+    """Step the run, calling ``attack(run, frame)`` once at the start of every frame."""
+    run = build(paper, flight, dialect, start=START, duration=DURATION)
+    frame, attacks = -1, 0
+    while run.net.step():
+        now_frame = int(run.net.now_s / 0.1)
+        if now_frame != frame:
+            frame = now_frame
+            attack(run, frame)
+            attacks += 1
+    run.rows = sorted(run.ground.take_rows(), key=lambda r: r.frame)
+    return run, attacks
+
+
+def test_random_truncated_and_bit_flipped_datagrams(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    rng = np.random.default_rng(5)
+    good = Encoder(dialect, 3).encode([Beacon(3, 1000, 2, 10**14, (3.98e6, 1.42e6, 4.76e6), 0.0)])
+    sent: dict[str, int] = {"leader": 0, "member": 0, "ground": 0}
+
+    def attack(run: MemoryRun, frame: int) -> None:
+        targets = {
+            "leader": run.peers.uav(1),
+            "member": run.peers.uav(4),
+            "ground": run.peers.ground,
+        }
+        for _ in range(30):
+            kind = rng.integers(3)
+            if kind == 0:
+                data = rng.bytes(int(rng.integers(1, 300)))
+            elif kind == 1:
+                data = good[: int(rng.integers(1, len(good)))]
+            else:
+                flipped = bytearray(good)
+                flipped[int(rng.integers(len(good)))] ^= 1 << int(rng.integers(8))
+                data = bytes(flipped)
+            name = ("leader", "member", "ground")[int(rng.integers(3))]
+            run.net.send(ATTACKER, targets[name], data)
+            sent[name] += 1
+
+    run, _attacks = run_with(paper, flight, dialect, attack)
+    assert digest(run.rows) == clean_digest(paper, flight, dialect)
+    # every hostile datagram is counted: none decodes (a CRC catches any single bit flip,
+    # a flipped message id is an unknown message, a cut frame is incomplete)
+    nodes = {"leader": run.uavs[1], "member": run.uavs[4], "ground": run.ground}
+    for name, node in nodes.items():
+        assert node.decoder.stats.malformed == sent[name] > 500, name
+    assert run.ground.decoder.stats.rejected["unknown message id"] > 0
+    # so nothing unknown or corrupt reached the GCS stream: only the UAVs' own frames
+    assert all(r.available for r in run.rows)
+
+
+def test_foreign_sysids_are_never_used(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    def attack(run: MemoryRun, frame: int) -> None:
+        for sysid in (6, 7, 8, 9):
+            enc = Encoder(dialect, sysid)
+            p = (3979461.0 + 500.0, 1418527.0, 4764761.0)
+            t_ps = (frame + 1) * 10**11 + 10**9
+            data = enc.encode(
+                [
+                    Beacon(sysid, frame + 1, 1, t_ps, p, 0.0),
+                    Truth(sysid, frame + 1, t_ps, 0.0, p, (0, 0, 0), 0.0),
+                ]
+            )
+            run.net.send(ATTACKER, run.peers.uav(1), data)
+
+    run, attacks = run_with(paper, flight, dialect, attack)
+    assert digest(run.rows) == clean_digest(paper, flight, dialect)
+    assert run.leader.rejected["not a member of the scenario"] == 4 * 2 * attacks
+    assert all(r.available for r in run.rows)
+
+
+def test_a_forged_beacon_in_a_members_slot_makes_the_frame_suspect(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    forged_frames = set(range(1005, 1015))
+
+    def attack(run: MemoryRun, frame: int) -> None:
+        if frame in forged_frames:
+            p = (3979211.0 + 500.0, 1417818.0, 4765177.0)
+            t_ps = frame * 10**11 + 2 * 20 * 10**9 + 10**9
+            data = Encoder(dialect, 3).encode(
+                [Beacon(3, frame, 2, t_ps, p, 0.0), Truth(3, frame, t_ps, 0.0, p, (0, 0, 0), 0.0)]
+            )
+            run.net.send(ATTACKER, run.peers.uav(1), data)
+
+    run, _attacks = run_with(paper, flight, dialect, attack)
+    suspect = {r.frame for r in run.rows if r.status & FixStatus.SUSPECT}
+    assert suspect == forged_frames
+    assert not any(r.available for r in run.rows if r.frame in forged_frames)
+    assert all(r.available for r in run.rows if r.frame not in forged_frames)
+    assert run.leader.suspect_frames == len(forged_frames)
+    moved = [r.err_m for r in run.rows if r.available]
+    assert max(moved) < 0.05  # no frame's fix used the forged anchor
+
+
+@pytest.mark.parametrize("bad", ["nan position", "nan fraction", "t_tx 2^64-1"])
+def test_impossible_values_are_rejected_at_decode(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect, bad: str
+) -> None:
+    nan = float("nan")
+
+    def attack(run: MemoryRun, frame: int) -> None:
+        t_ps = (frame + 1) * 10**11 + 41 * 10**9
+        p = (3979211.0, 1417818.0, 4765177.0)
+        ev = {
+            "nan position": Beacon(3, frame + 1, 2, t_ps, (nan, p[1], p[2]), 0.0),
+            "nan fraction": Truth(3, frame + 1, t_ps, nan, p, (0.0, 0.0, 0.0), 0.0),
+            "t_tx 2^64-1": Beacon(3, frame + 1, 2, 2**64 - 1, p, 0.0),
+        }[bad]
+        run.net.send(ATTACKER, run.peers.uav(1), Encoder(dialect, 3).encode([ev]))
+
+    run, attacks = run_with(paper, flight, dialect, attack)
+    assert len(run.rows) == 60 and all(r.available for r in run.rows)
+    assert sum(run.leader.decoder.stats.rejected.values()) == attacks
+    assert digest(run.rows) == clean_digest(paper, flight, dialect)
+
+
+def test_forged_fix_reports_outside_the_run_are_refused(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    def attack(run: MemoryRun, frame: int) -> None:
+        forged = FixReport.unavailable(1, 500_000 + frame, 0, 4)
+        run.net.send(ATTACKER, run.peers.ground, Encoder(dialect, 1).encode([forged]))
+
+    run, attacks = run_with(paper, flight, dialect, attack)
+    assert len(run.rows) == 60 and {r.frame for r in run.rows} == set(range(1000, 1060))
+    assert run.ground.rejected["frame outside the run"] == attacks
+    assert digest(run.rows) == clean_digest(paper, flight, dialect)
