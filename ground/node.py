@@ -17,6 +17,7 @@ in sim time, or when every expected frame has its row. No I/O: rows wait in
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -51,8 +52,18 @@ class GroundConfig:
     speedup: float = 1.0
     frame_s: float = 0.1
     frame_end_offset_s: float = 0.1  # end of the last slot within a frame
+    #: the last member's synthetic send time within a frame: fix latency counts from it
+    last_send_offset_s: float = 0.081
+    #: the leader's fix deadline after a frame's end, sim s
+    deadline_s: float = 1.0
     #: the scenario's fault windows: dicts with index, kind, start_s, end_s
     windows: tuple[dict[str, Any], ...] = ()
+
+    def frames_due(self, now_s: float) -> int:
+        """Frames of the run whose fix was due by sim time ``now_s`` (end plus deadline)."""
+        lag = self.frame_end_offset_s + self.deadline_s
+        due = math.floor((now_s - lag) / self.frame_s + 1e-9) + 1 - self.first_frame
+        return max(0, min(self.expected_frames, due))
 
 
 class GroundNode:
@@ -66,7 +77,7 @@ class GroundNode:
         self.done = False
         #: addresses (other than the GCS) that sent us MAVLink: they get the stream too
         self.clients: set[Address] = set()
-        #: sim seconds from the end of a frame's last slot to its row here
+        #: sim seconds from a frame's last synthetic send time to its row here (one clock)
         self.latency_s: list[float] = []
         self.rows_made = 0
         #: frames from the UAVs that were not used, by reason
@@ -134,7 +145,7 @@ class GroundNode:
             return
         self._joined.add(row.frame)
         c = self.config
-        self.latency_s.append(now_s - (row.frame * c.frame_s + c.frame_end_offset_s))
+        self.latency_s.append(now_s - (row.frame * c.frame_s + c.last_send_offset_s))
         self._rows.append(row)
         self.rows_made += 1
 

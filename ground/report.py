@@ -17,7 +17,7 @@ import numpy as np
 from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
 from ground.monitor import FixRow, lost_slots
 
-__all__ = ["digest", "plot_run", "summarise", "write_summary"]
+__all__ = ["SummaryError", "check_invariants", "digest", "plot_run", "summarise", "write_summary"]
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +46,28 @@ def _window(rows: list[FixRow], frame_s: float, start_s: float, end_s: float) ->
     }
 
 
+class SummaryError(RuntimeError):
+    """A summary that cannot be true (more fixes than frames, say): never written."""
+
+
+def check_invariants(summary: dict[str, Any]) -> None:
+    """Raise :class:`SummaryError` unless the counts of a summary are consistent."""
+    frames, fixes, reported = summary["frames"], summary["fixes"], summary["frames_reported"]
+    availability = summary["availability"]
+    problems = []
+    if not 0 <= fixes <= reported <= frames <= summary["frames_planned"]:
+        problems.append(
+            f"expected 0 <= fixes ({fixes}) <= frames_reported ({reported}) <= frames ({frames})"
+            f" <= frames_planned ({summary['frames_planned']})"
+        )
+    if not 0.0 <= availability <= 1.0:
+        problems.append(f"availability {availability} outside [0, 1]")
+    if summary["lost_slots"] < 0:
+        problems.append(f"lost_slots {summary['lost_slots']} < 0")
+    if problems:
+        raise SummaryError("; ".join(problems))
+
+
 def summarise(
     rows: list[FixRow],
     *,
@@ -55,24 +77,37 @@ def summarise(
     method: str,
     windows: list[dict[str, Any]] | None = None,
     frame_s: float = 0.1,
+    frames_flown: int | None = None,
+    first_frame: int = 0,
 ) -> dict[str, Any]:
-    """The run's summary; ``windows`` (kind, start_s, end_s) add per-fault-window figures."""
+    """The run's summary; ``windows`` (kind, start_s, end_s) add per-fault-window figures.
+
+    ``frames_flown``: how many of the ``expected_frames`` (from ``first_frame``)
+    were due when the run ended (all of them unless it was cut short); frames
+    with a row count as flown whenever their row came. Only flown frames count
+    in ``frames``, ``lost_slots`` and ``availability``.
+    """
+    due = expected_frames if frames_flown is None else frames_flown
+    rows = [r for r in rows if first_frame <= r.frame < first_frame + expected_frames]
     seen = len(rows)
+    flown = due + sum(1 for r in rows if r.frame >= first_frame + due)
     ok = [r for r in rows if r.available]
     err = np.array([r.err_m for r in ok])
     bias = np.array([r.bias_err_m for r in ok])
     lost = sum(lost_slots(members, r.members_heard) for r in rows)
-    lost += members * max(0, expected_frames - seen)
+    lost += members * max(0, flown - seen)
 
     def stat(fn: Any, a: np.ndarray) -> float | None:
         return float(fn(a)) if a.size else None
 
-    return {
-        "frames": expected_frames,
+    summary = {
+        "complete": flown == expected_frames,
+        "frames": flown,
+        "frames_planned": expected_frames,
         "frames_reported": seen,
         "fixes": len(ok),
         "lost_slots": int(lost),
-        "availability": len(ok) / expected_frames if expected_frames else 0.0,
+        "availability": len(ok) / flown if flown else 0.0,
         "error_mean_m": stat(np.mean, err),
         "error_var_m2": stat(np.var, err),
         "error_rms_m": stat(lambda a: np.sqrt(np.mean(a**2)), err),
@@ -87,6 +122,8 @@ def summarise(
             for w in (windows or [])
         ],
     }
+    check_invariants(summary)
+    return summary
 
 
 def write_summary(summary: dict[str, Any], path: Path) -> None:

@@ -9,6 +9,7 @@ lives: SQLite writes and the wall clock; the node itself does none.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -21,7 +22,7 @@ from rich.table import Table
 
 from ground.node import GroundNode
 from ground.report import plot_run, summarise, write_summary
-from ground.store import FixStore
+from ground.store import FixStore, RunRecord
 
 __all__ = ["GroundService"]
 
@@ -35,11 +36,21 @@ class GroundService:
     """Stores the node's rows, shows progress, writes summary.json and the plots."""
 
     def __init__(
-        self, node: GroundNode, run_dir: Path, *, progress: bool = False, batch_rows: int = 500
+        self,
+        node: GroundNode,
+        run_dir: Path,
+        record: RunRecord,
+        *,
+        progress: bool = False,
+        batch_rows: int = 500,
     ) -> None:
         self.node = node
         self.run_dir = run_dir
         self.store = FixStore(run_dir / "metrics.sqlite", batch_rows=batch_rows)
+        self.record = dataclasses.replace(
+            record, started_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        )
+        self.store.write_run(self.record)
         self.progress = progress
         self.started = time.time()
         self._last_refresh = 0.0
@@ -69,12 +80,18 @@ class GroundService:
             self._live.update(self._table())
             self._last_refresh = wall
 
-    def finish(self) -> dict[str, Any]:
-        """Close the store; write summary.json and the plots; return the summary."""
-        self.store.add(self.node.take_rows(), self._now_s)
+    def finish(self, now_s: float | None = None) -> dict[str, Any]:
+        """Close the store; write summary.json and the plots; return the summary.
+
+        ``now_s``: the sim time the run ended at (default: the last pump); a run
+        cut short counts only the frames whose fix was due by then, and says
+        ``"complete": false``.
+        """
+        now_s = self._now_s if now_s is None else now_s
+        self.store.add(self.node.take_rows(), now_s)
         config = self.node.config
         rows = self.store.all()
-        self.store.close()
+        flown = config.expected_frames if self.node.done else config.frames_due(now_s)
         summary = summarise(
             rows,
             expected_frames=config.expected_frames,
@@ -83,7 +100,10 @@ class GroundService:
             method=config.method,
             windows=list(config.windows),
             frame_s=config.frame_s,
+            frames_flown=flown,
+            first_frame=config.first_frame,
         )
+        summary["complete"] = bool(summary["complete"] and self.node.done)
         summary["malformed_datagrams"] = self.node.decoder.stats.malformed
         if self.node.latency_s:
             lat_ms = np.array(self.node.latency_s) / config.speedup * 1e3
@@ -91,6 +111,13 @@ class GroundService:
             summary["fix_latency_p99_ms"] = float(np.percentile(lat_ms, 99))
         summary["wall_s"] = time.time() - self.started
         summary["ground_cpu_s"] = time.process_time()
+        summary["rejected"] = dict(self.node.rejected + self.node.decoder.stats.rejected)
+        summary["run_dir"] = str(self.run_dir)
+        done = dataclasses.replace(
+            self.record, wall_s=summary["wall_s"], complete=summary["complete"]
+        )
+        self.store.write_run(done)
+        self.store.close()
         write_summary(summary, self.run_dir / "summary.json")
         plot_run(rows, self.run_dir)
         return summary

@@ -10,15 +10,37 @@ from __future__ import annotations
 import dataclasses
 import sqlite3
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ground.monitor import FixRow
 
-__all__ = ["FixStore"]
+__all__ = ["FixStore", "RunRecord"]
 
 _COLUMNS = [f.name for f in dataclasses.fields(FixRow)]
 _TYPES = {"bool": "INTEGER", "int": "INTEGER", "float": "REAL"}
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What made a run: the store's one-row ``run`` table says it."""
+
+    scenario_path: str
+    scenario_sha256: str
+    seed: int
+    method: str
+    speedup: float
+    start_s: float
+    duration_s: float | None
+    version: str
+    command: str
+    started_utc: str = ""
+    wall_s: float | None = None
+    complete: bool | None = None
+
+
+_RUN_COLUMNS = [f.name for f in dataclasses.fields(RunRecord)]
 
 
 class FixStore:
@@ -40,7 +62,24 @@ class FixStore:
         hints = {f.name: str(f.type) for f in dataclasses.fields(FixRow)}
         cols = ", ".join(f"{c} {_TYPES.get(hints[c], 'REAL')}" for c in _COLUMNS)
         self.db.execute(f"CREATE TABLE IF NOT EXISTS fixes ({cols}, PRIMARY KEY (frame))")
+        self.db.execute(f"CREATE TABLE IF NOT EXISTS run ({', '.join(_RUN_COLUMNS)})")
         self.db.commit()
+
+    def write_run(self, record: RunRecord) -> None:
+        """Record what made this run (one row, replaced when the run ends)."""
+        self.db.execute("DELETE FROM run")
+        marks = ", ".join("?" for _ in _RUN_COLUMNS)
+        self.db.execute(f"INSERT INTO run VALUES ({marks})", dataclasses.astuple(record))
+        self.db.commit()
+
+    def run(self) -> RunRecord | None:
+        """The run table's row, if written."""
+        row = self.db.execute(f"SELECT {', '.join(_RUN_COLUMNS)} FROM run").fetchone()
+        if row is None:
+            return None
+        values = dict(zip(_RUN_COLUMNS, row, strict=True))
+        values["complete"] = None if values["complete"] is None else bool(values["complete"])
+        return RunRecord(**values)
 
     def add(self, rows: Iterable[FixRow], now_s: float) -> int:
         """Insert rows at sim time ``now_s``; commits when a batch is full. Returns the count."""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -155,7 +157,7 @@ def test_up_rejects_bad_values_before_starting(
     base = str(free_base_port())
     argv = ["up", "--run-dir", str(tmp_path / "bad"), "--base-port", base, "--k", "-1"]
     assert main(argv) == 2
-    assert "k must be a finite number >= 0, got -1.0" in capsys.readouterr().err
+    assert "--k -1.0: expected a finite number >= 0" in capsys.readouterr().err
 
 
 def test_up_reports_a_dead_child(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -173,17 +175,13 @@ def test_up_reports_a_dead_child(tmp_path: Path, capsys: pytest.CaptureFixture[s
         squatter.close()
     err = capsys.readouterr().err
     assert "uav3 exited with code 1" in err
-    assert "Address already in use" in err
+    assert f"cannot bind UDP 127.0.0.1:{uav_port(base, 3)} for uav 3: Address already in use" in err
+    assert "--base-port moves every port of the run" in err
 
 
-def test_up_stops_cleanly_on_ctrl_c_and_still_writes_the_summary(tmp_path: Path) -> None:
-    import signal
-    import subprocess
-    import sys
-
-    run_dir = tmp_path / "int"
-    cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
+def _start_up(run_dir: Path) -> tuple[subprocess.Popen[bytes], int]:
     base = free_base_port()
+    cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
     cmd += ["--base-port", str(base), "--gcs", f"127.0.0.1:{gcs_port(base)}"]
     cmd += ["--no-progress", "--speedup", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -191,13 +189,60 @@ def test_up_stops_cleanly_on_ctrl_c_and_still_writes_the_summary(tmp_path: Path)
     while not (run_dir / "sync" / "epoch").exists() and time.time() < deadline:
         time.sleep(0.1)
     time.sleep(2.0)  # a few seconds of flight
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err.decode()
+    return proc, base
+
+
+def _children(run_dir: Path) -> list[int]:
+    """Pids of processes started with this run's options file."""
+    import os
+
+    mine = str(run_dir / "run.toml").encode()
+    pids = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                cmdline = Path(f"/proc/{entry}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if mine in cmdline:
+                pids.append(int(entry))
+    return pids
+
+
+@pytest.mark.parametrize(("signame", "code"), [("SIGINT", 130), ("SIGTERM", 143), ("SIGHUP", 129)])
+def test_up_stops_cleanly_on_a_signal_and_reports_what_was_flown(
+    tmp_path: Path, signame: str, code: int
+) -> None:
+    import signal
+
+    run_dir = tmp_path / "int"
+    proc, _ = _start_up(run_dir)
+    assert len(_children(run_dir)) == 6
+    proc.send_signal(getattr(signal, signame))
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err.decode()
+    assert _children(run_dir) == []  # nothing orphaned, every port freed
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["frames"] == 11250  # the whole flight was planned
-    assert 0 < summary["frames_reported"] < 11250
-    assert summary["fixes"] > 0
+    assert summary["complete"] is False and summary["frames_planned"] == 11250
+    assert 0 < summary["frames"] < 11250
+    # what was flown had its fixes: nothing lost, availability 1 (not 0.179)
+    assert summary["availability"] == 1.0 and summary["lost_slots"] == 0
+    assert b"incomplete:" in out and b"summary: frames" in out
+    assert summary["fix_latency_median_ms"] > 0
+
+
+def test_children_die_with_up_even_by_sigkill(tmp_path: Path) -> None:
+    import signal
+
+    run_dir = tmp_path / "kill"
+    proc, _ = _start_up(run_dir)
+    assert len(_children(run_dir)) == 6
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=10)
+    deadline = time.time() + 15.0
+    while _children(run_dir) and time.time() < deadline:
+        time.sleep(0.1)
+    assert _children(run_dir) == []
 
 
 def test_a_killed_member_comes_back(tmp_path: Path) -> None:

@@ -124,5 +124,6 @@ def test_ground_is_done_when_every_frame_has_its_row(dialect: Dialect) -> None:
         node.receive_datagram(leader.encode([fix(f, (0.0, 0.0, 0.0)), truth(f)]), peers.uav(1), 1.0)
     rows = node.take_rows()
     assert [r.frame for r in rows] == [0, 1] and node.done
-    assert node.latency_s == pytest.approx([0.9, 0.8])
+    # from the last member's send time (81 ms into the frame) to the row, sim s
+    assert node.latency_s == pytest.approx([0.919, 0.819])
     assert np.isfinite([r.err_m for r in rows]).all()

@@ -91,6 +91,11 @@ def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixtu
         )
         assert "ACCEPTED" in capsys.readouterr().out
         assert main(["fault", "--sysid", "2", "--base-port", str(base), "link", "ok"]) == 0
+        capsys.readouterr()
+        # an out-of-range value: the UAV keeps its own and `tsitl fault` says so, exit 1
+        bad = ["fault", "--sysid", "2", "--base-port", str(base), "set", "SIM_JAM_LOSS", "-0.5"]
+        assert main(bad) == 1
+        assert "refused SIM_JAM_LOSS = -0.5 (allowed 0..1)" in capsys.readouterr().out
     finally:
         thread.join(timeout=120.0)
         conn.close()

@@ -10,13 +10,15 @@ from pathlib import Path
 from typing import Any
 
 from emulator.runtime.options import (
+    FlightOptions,
     GroundOptions,
-    RunOptions,
+    SimulateOptions,
     UavOptions,
     UpOptions,
     add_flags,
     from_args,
 )
+from emulator.runtime.sync import HandshakeError
 from emulator.truth.config import ConfigError
 from emulator.truth.scenario import METHODS
 from protocol.ports import DEFAULT_BASE_PORT
@@ -84,7 +86,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
 
 
-def _print_summary(summary: dict[str, Any], run_dir: Path) -> None:
+def _print_summary(summary: dict[str, Any]) -> None:
     print("summary: " + ", ".join(f"{k} {summary[k]}" for k in SUMMARY_KEYS))
     for w in summary["fault_windows"]:
         print(
@@ -92,7 +94,9 @@ def _print_summary(summary: dict[str, Any], run_dir: Path) -> None:
             f"availability {w['availability']}, error mean {w['error_mean_m']}"
         )
     print(f"digest {summary['digest']}")
-    print(f"-> {run_dir}/summary.json, metrics.sqlite, error.png, tracks.png")
+    if not summary["complete"]:
+        print(f"  incomplete: {summary['frames']} of {summary['frames_planned']} frames flown")
+    print(f"-> {summary['run_dir']}/summary.json, metrics.sqlite, error.png, tracks.png")
 
 
 def _cmd_uav(args: argparse.Namespace) -> int:
@@ -104,8 +108,7 @@ def _cmd_uav(args: argparse.Namespace) -> int:
 def _cmd_ground(args: argparse.Namespace) -> int:
     from emulator.runtime.launcher import run_ground
 
-    opts = from_args(GroundOptions, args)
-    _print_summary(run_ground(opts), opts.run_dir)
+    _print_summary(run_ground(from_args(GroundOptions, args)))
     return 0
 
 
@@ -118,8 +121,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from emulator.runtime.simulate import simulate
 
-    opts = from_args(GroundOptions, args)
-    _print_summary(simulate(opts), opts.run_dir)
+    _print_summary(simulate(from_args(SimulateOptions, args)))
     return 0
 
 
@@ -169,11 +171,11 @@ def _study_parsers(sub: Any) -> None:
 
 
 def _run_parsers(sub: Any) -> None:
-    roles: tuple[tuple[str, str, type[RunOptions], Callable[[argparse.Namespace], int]], ...] = (
+    roles: tuple[tuple[str, str, type[FlightOptions], Callable[[argparse.Namespace], int]], ...] = (
         ("uav", "one UAV process (member or leader by its sysid)", UavOptions, _cmd_uav),
         ("ground", "the ground monitor process", GroundOptions, _cmd_ground),
         ("up", "start every UAV process and the ground on this host", UpOptions, _cmd_up),
-        ("simulate", "the same run as `up`, in one process without sockets", GroundOptions,
+        ("simulate", "the same run as `up`, in one process without sockets", SimulateOptions,
          _cmd_simulate),
     )  # fmt: skip
     for name, help, cls, func in roles:
@@ -220,6 +222,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code: int = args.func(args)
     except ConfigError as exc:
+        print(f"tsitl: error: {exc}", file=sys.stderr)
+        return 2
+    except HandshakeError as exc:
         print(f"tsitl: error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:

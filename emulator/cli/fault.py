@@ -60,6 +60,26 @@ def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
     return [m.MAVLink_param_request_list_message(args.sysid, 1)], "PARAM_VALUE"
 
 
+#: float32 on the wire: a value set comes back within this relative difference
+_F32_REL = 1e-6
+
+
+def _set_result(args: argparse.Namespace, name: str, echoed: float) -> int:
+    """0 when the UAV took the value; 1, with its refusal, when it kept another."""
+    low, high = PARAMS[args.name]
+    if name == "SIM_CLK_STEP":  # it reads back the sum of the steps: judge by the range
+        took = low <= args.value <= high
+    else:
+        took = abs(echoed - args.value) <= _F32_REL * max(1.0, abs(args.value))
+    if took:
+        return 0
+    print(
+        f"tsitl fault: uav {args.sysid} refused {name} = {args.value:g} "
+        f"(allowed {low:g}..{high:g}); it stays {echoed:g}"
+    )
+    return 1
+
+
 def run_fault(args: argparse.Namespace) -> int:
     direct = uav_port(args.base_port, args.sysid)
     port = ground_port(args.base_port) if args.via == "ground" else direct
@@ -89,8 +109,11 @@ def run_fault(args: argparse.Namespace) -> int:
                     print(f"uav {args.sysid}: command {msg.command} {result}")
                     return 0 if msg.result == 0 else 1
                 name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
-                print(f"uav {args.sysid}: {name.rstrip(chr(0))} = {msg.param_value:g}")
-                if args.action == "set" or got >= msg.param_count:
+                name = name.rstrip(chr(0))
+                print(f"uav {args.sysid}: {name} = {msg.param_value:g}")
+                if args.action == "set":
+                    return _set_result(args, name, float(msg.param_value))
+                if got >= msg.param_count:
                     return 0
     if got:
         return 0

@@ -16,6 +16,7 @@ import asyncio
 import contextlib
 import dataclasses
 import logging
+import os
 import signal
 import socket
 import subprocess
@@ -25,7 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from emulator.node import make_node
+from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
+from emulator.runtime.rundir import claim
 from emulator.runtime.shell import bind_udp, serve
 from emulator.runtime.sync import release, reset, synchronise
 from emulator.truth.trajectory import FormationFlight
@@ -52,9 +55,21 @@ def resolve(peers: Peers) -> Peers:
     return Peers({s: one(a) for s, a in peers.uavs.items()}, one(peers.ground), one(peers.gcs))
 
 
+def _bind(opts: RunOptions, port: int, who: str) -> socket.socket:
+    """The role's socket; a port in use is an error naming it and the flag that moves it."""
+    try:
+        return bind_udp((opts.bind, port))
+    except OSError as exc:
+        raise OSError(
+            exc.errno,
+            f"cannot bind UDP {opts.bind}:{port} for {who}: {exc.strerror}; "
+            f"--base-port moves every port of the run (now {opts.base_port})",
+        ) from None
+
+
 def _install_signals(stop: asyncio.Event) -> None:
     loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
 
@@ -63,7 +78,7 @@ async def _epoch(opts: RunOptions, name: str) -> float | None:
     """The run's epoch: from the start handshake when there is one."""
     if opts.sync_dir is None:
         return opts.epoch
-    return await synchronise(opts.sync_dir, name)
+    return await synchronise(opts.sync_dir, name, opts.fingerprint())
 
 
 async def _uav_main(opts: UavOptions) -> int:
@@ -73,7 +88,7 @@ async def _uav_main(opts: UavOptions) -> int:
     flight = FormationFlight(scenario)
     port = uav_port(opts.base_port, opts.sysid)
     # bound before it says it is ready: nothing sent to it after the start is lost
-    sock = bind_udp((opts.bind, port))
+    sock = _bind(opts, port, f"uav {opts.sysid}")
     node = make_node(config, flight, dialect, opts.peers(scenario))
     epoch = await _epoch(opts, f"uav{opts.sysid}")
     node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
@@ -97,6 +112,7 @@ async def _uav_main(opts: UavOptions) -> int:
 
 def run_uav(opts: UavOptions) -> int:
     """One UAV process until its last frame (or a signal)."""
+    die_with_parent()
     return asyncio.run(_uav_main(opts))
 
 
@@ -104,14 +120,15 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     scenario = opts.load_scenario()
     dialect = load_dialect()  # before the clock starts
     gconf = opts.ground_config(scenario, FormationFlight(scenario))
-    sock = bind_udp((opts.bind, ground_port(opts.base_port)))
+    run_dir = claim(opts.run_dir, overwrite=opts.overwrite, results_only=True)
+    sock = _bind(opts, ground_port(opts.base_port), "the ground")
     node = GroundNode(gconf, dialect, opts.peers(scenario))
     epoch = await _epoch(opts, "ground")
     node.peers = resolve(node.peers)
     timebase = opts.timebase(epoch)
     stop = asyncio.Event()
     _install_signals(stop)
-    service = GroundService(node, opts.run_dir, progress=opts.progress)
+    service = GroundService(node, run_dir, opts.record(scenario), progress=opts.progress)
     with service:
         try:
             await serve(
@@ -122,12 +139,13 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
                 on_idle=lambda: service.pump(timebase.sim(time.time())),
             )
         finally:
-            summary = service.finish()
+            summary = service.finish(timebase.sim(time.time()))
     return summary
 
 
 def run_ground(opts: GroundOptions) -> dict[str, Any]:
     """The ground process until the run ends (or a signal); returns the summary."""
+    die_with_parent()
     return asyncio.run(_ground_main(opts))
 
 
@@ -144,12 +162,13 @@ Procs = dict[str, tuple[subprocess.Popen[bytes], Path]]
 def up(opts: UpOptions, *, verbose: bool = False) -> int:
     """Start the UAV processes and the ground, wait for them, report; returns the exit code."""
     scenario = opts.load_scenario()
-    run_dir = opts.run_dir
+    run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     logs = run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     sync = run_dir / "sync"
     reset(sync)
-    shared = dataclasses.replace(opts, sync_dir=sync, epoch=None)
+    command = opts.command or " ".join(["tsitl", *sys.argv[1:]])
+    shared = dataclasses.replace(opts, sync_dir=sync, epoch=None, command=command)
     config = write_options(shared, run_dir / "run.toml")
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
     procs: Procs = {}
@@ -162,27 +181,33 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
         f"run dir {run_dir}",
         flush=True,
     )
-    try:
-        for sysid in scenario.sysids:
-            log_path = logs / f"uav{sysid}.log"
-            with log_path.open("wb") as fh:
-                p = subprocess.Popen(
-                    [*exe, "uav", "--config", str(config), "--sysid", str(sysid)],
-                    stdout=fh,
-                    stderr=subprocess.STDOUT,
-                )
-            procs[f"uav{sysid}"] = (p, log_path)
-        ground_cmd = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
-        ground_cmd.append("--progress" if opts.progress else "--no-progress")
-        g = subprocess.Popen(ground_cmd, stdout=subprocess.PIPE, stderr=None)
-        procs["ground"] = (g, logs / "ground.log")
-        if not _release(procs, sync):
-            return 1
-        return _wait(procs, g)
-    except KeyboardInterrupt:
-        print("tsitl up: interrupted, stopping the processes", file=sys.stderr)
-        _stop(procs)
-        return 130
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}  # children die with us
+    with signals_interrupt():
+        try:
+            for sysid in scenario.sysids:
+                log_path = logs / f"uav{sysid}.log"
+                with log_path.open("wb") as fh:
+                    p = subprocess.Popen(
+                        [*exe, "uav", "--config", str(config), "--sysid", str(sysid)],
+                        stdout=fh,
+                        stderr=subprocess.STDOUT,
+                        env=env,
+                    )
+                procs[f"uav{sysid}"] = (p, log_path)
+            ground_cmd = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
+            ground_cmd.append("--progress" if opts.progress else "--no-progress")
+            g = subprocess.Popen(ground_cmd, stdout=subprocess.PIPE, stderr=None, env=env)
+            procs["ground"] = (g, logs / "ground.log")
+            if not _release(procs, sync):
+                return 1
+            return _wait(procs)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+            name = signal.Signals(signum).name
+            print(f"tsitl up: {name}, stopping the processes", file=sys.stderr)
+            _stop(procs)
+            _print_ground_output(procs)
+            return 128 + signum
 
 
 def _release(procs: Procs, sync: Path) -> bool:
@@ -220,7 +245,7 @@ def _stop(procs: Procs) -> None:
             p.kill()
 
 
-def _wait(procs: Procs, ground: subprocess.Popen[bytes]) -> int:
+def _wait(procs: Procs) -> int:
     while True:
         for name, (p, log_path) in procs.items():
             code = p.poll()
@@ -232,7 +257,15 @@ def _wait(procs: Procs, ground: subprocess.Popen[bytes]) -> int:
         if all(p.poll() is not None for p, _ in procs.values()):
             break
         time.sleep(POLL_S)
-    out = ground.stdout.read().decode() if ground.stdout else ""
-    if out:
-        print(out, end="")
+    _print_ground_output(procs)
     return 0
+
+
+def _print_ground_output(procs: Procs) -> None:
+    """What the ground printed (its summary), once it has ended."""
+    ground = procs.get("ground")
+    if ground is None or ground[0].stdout is None or ground[0].poll() is None:
+        return
+    out = ground[0].stdout.read().decode(errors="replace")
+    if out:
+        print(out, end="", flush=True)

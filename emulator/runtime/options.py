@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
+import importlib.metadata
 import math
+import sys
 import time
 import types
 import typing
@@ -28,13 +31,16 @@ from emulator.truth.config import build, read_toml
 from emulator.truth.scenario import DEFAULT_SCENARIO, Method, Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
+from ground.store import RunRecord
 from protocol.ports import DEFAULT_BASE_PORT, Address, Peers, validate_base_port
 from protocol.timebase import Timebase
 from protocol.units import PS_PER_S
 
 __all__ = [
+    "FlightOptions",
     "GroundOptions",
     "RunOptions",
+    "SimulateOptions",
     "UavOptions",
     "UpOptions",
     "add_flags",
@@ -44,7 +50,7 @@ __all__ = [
     "write_options",
 ]
 
-OptionsT = TypeVar("OptionsT", bound="RunOptions")
+OptionsT = TypeVar("OptionsT", bound="FlightOptions")
 MAX_SYSID = 255
 MAX_PORT = 65535
 
@@ -70,29 +76,20 @@ def parse_address(text: str) -> Address:
 
 
 @dataclass(frozen=True)
-class RunOptions:
-    """What every process of one run shares."""
+class FlightOptions:
+    """What a flight is, in memory or over sockets: the scenario and what overrides it."""
 
     scenario: Path = opt(DEFAULT_SCENARIO, "scenario TOML (default: the paper's flight)")
-    speedup: float = opt(1.0, "sim seconds per wall second")
     seed: int | None = opt(None, "random seed (default: the scenario's)")
     k: float | None = opt(None, "members' navigation error k, m (default: the scenario's)")
     model: ErrorModel | None = opt(None, "navigation error model (default: the scenario's)")
     duration_s: float | None = opt(None, "sim seconds to fly (default: all)", flag="--duration")
     start_s: float = opt(0.0, "sim time of the first frame, s", flag="--start")
-    base_port: int = opt(DEFAULT_BASE_PORT, "UAV N listens on B+10N, the ground on B+100")
     method: Method | None = opt(None, "the leader's fix method (default: the scenario's)")
     align: bool | None = opt(None, "bring a frame's ranges to one epoch (default: scenario)")
-    gcs: str = opt("127.0.0.1:14550", "where the ground forwards MAVLink, HOST:PORT")
-    bind: str = opt("127.0.0.1", "address the processes bind")
-    uav_host: str = opt("127.0.0.1", "UAV address; may hold {sysid} (compose)")
-    ground_host: str = opt("127.0.0.1", "the ground's address")
-    epoch: float | None = opt(None, "wall time (Unix s) of sim time --start")
-    sync_dir: Path | None = opt(None, "start handshake directory (written by `tsitl up`)")
+    command: str | None = opt(None, "the command line recorded with the run (default: this one)")
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.speedup) and self.speedup > 0.0):
-            raise ValueError(f"--speedup {self.speedup}: expected a finite number > 0")
         if self.duration_s is not None and not (
             math.isfinite(self.duration_s) and self.duration_s > 0.0
         ):
@@ -101,17 +98,18 @@ class RunOptions:
             raise ValueError(f"--start {self.start_s}: expected a finite number >= 0")
         if self.seed is not None and self.seed < 0:
             raise ValueError(f"--seed {self.seed}: expected an integer >= 0")
-        try:
-            parse_address(self.gcs)
-        except ValueError as exc:
-            raise ValueError(f"--gcs: {exc}") from None
+        if self.k is not None and not (math.isfinite(self.k) and self.k >= 0.0):
+            raise ValueError(f"--k {self.k}: expected a finite number >= 0")
+
+    @property
+    def sim_per_wall(self) -> float:
+        """Sim seconds per wall second (in memory there is no wall clock: 1)."""
+        return 1.0
 
     # -- derived --------------------------------------------------------------------
 
     def load_scenario(self) -> Scenario:
-        scenario = load_scenario(self.scenario)
-        validate_base_port(self.base_port, scenario.sysids)
-        return scenario
+        return load_scenario(self.scenario)
 
     def node_config(self, scenario: Scenario, sysid: int) -> NodeConfig:
         fix, nav = scenario.fix, scenario.navigation
@@ -127,7 +125,7 @@ class RunOptions:
             align=fix.align if self.align is None else self.align,
             bias_rate=fix.bias_rate == "estimate",
             fix_deadline_s=max(
-                DEADLINE_FRAMES * scenario.tdma.frame_ms / 1000.0, WALL_LAG_S * self.speedup
+                DEADLINE_FRAMES * scenario.tdma.frame_ms / 1000.0, WALL_LAG_S * self.sim_per_wall
             ),
         )
 
@@ -135,8 +133,70 @@ class RunOptions:
         """What the ground needs to know of the run."""
         leader = self.node_config(scenario, scenario.leader.sysid)
         return ground_config(
-            scenario, flight, leader, grace_s=GROUND_GRACE_S * self.speedup, speedup=self.speedup
+            scenario,
+            flight,
+            leader,
+            grace_s=GROUND_GRACE_S * self.sim_per_wall,
+            speedup=self.sim_per_wall,
         )
+
+    def record(self, scenario: Scenario) -> RunRecord:
+        """What made this run, for the store's run table."""
+        config = self.node_config(scenario, scenario.leader.sysid)
+        path = Path(self.scenario)
+        return RunRecord(
+            scenario_path=str(path.resolve()),
+            scenario_sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+            seed=config.seed,
+            method=config.method,
+            speedup=self.sim_per_wall,
+            start_s=config.start_s,
+            duration_s=config.duration_s,
+            version=_version(),
+            command=self.command or " ".join(["tsitl", *sys.argv[1:]]),
+        )
+
+
+@dataclass(frozen=True)
+class SimulateOptions(FlightOptions):
+    """`tsitl simulate`: the whole run in one process, in memory (no sockets, no wall clock)."""
+
+    run_dir: Path | None = opt(None, "where the run goes (default: a fresh runs/<time>)")
+    overwrite: bool = opt(False, "replace the run already in --run-dir")
+
+
+@dataclass(frozen=True)
+class RunOptions(FlightOptions):
+    """What every process of one run over UDP shares."""
+
+    speedup: float = opt(1.0, "sim seconds per wall second")
+    base_port: int = opt(DEFAULT_BASE_PORT, "UAV N listens on B+10N, the ground on B+100")
+    gcs: str = opt("127.0.0.1:14550", "where the ground forwards MAVLink, HOST:PORT")
+    bind: str = opt("127.0.0.1", "address the processes bind")
+    uav_host: str = opt("127.0.0.1", "UAV address; may hold {sysid} (compose)")
+    ground_host: str = opt("127.0.0.1", "the ground's address")
+    epoch: float | None = opt(None, "wall time (Unix s) of sim time --start")
+    sync_dir: Path | None = opt(None, "start handshake directory (written by `tsitl up`)")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (math.isfinite(self.speedup) and self.speedup > 0.0):
+            raise ValueError(f"--speedup {self.speedup}: expected a finite number > 0")
+        if not 1 <= self.base_port <= MAX_PORT:
+            raise ValueError(f"--base-port {self.base_port}: expected 1..{MAX_PORT}")
+        try:
+            parse_address(self.gcs)
+        except ValueError as exc:
+            raise ValueError(f"--gcs: {exc}") from None
+
+    @property
+    def sim_per_wall(self) -> float:
+        return self.speedup
+
+    def load_scenario(self) -> Scenario:
+        scenario = load_scenario(self.scenario)
+        validate_base_port(self.base_port, scenario.sysids)
+        return scenario
 
     def peers(self, scenario: Scenario) -> Peers:
         """The run's addresses by the port plan (host names not yet resolved)."""
@@ -155,6 +215,21 @@ class RunOptions:
             epoch = time.time()
         return Timebase(epoch - self.start_s / self.speedup, self.speedup)
 
+    def fingerprint(self) -> dict[str, object]:
+        """What every process of one run must agree on (compared at the start handshake)."""
+        return {
+            "scenario_sha256": hashlib.sha256(Path(self.scenario).read_bytes()).hexdigest(),
+            "speedup": self.speedup,
+            "start_s": self.start_s,
+            "duration_s": self.duration_s,
+            "seed": self.seed,
+            "k": self.k,
+            "model": self.model,
+            "method": self.method,
+            "align": self.align,
+            "base_port": self.base_port,
+        }
+
 
 @dataclass(frozen=True)
 class UavOptions(RunOptions):
@@ -172,13 +247,21 @@ class UavOptions(RunOptions):
 class GroundOptions(RunOptions):
     """`tsitl ground`: the ground monitor process."""
 
-    run_dir: Path = opt(Path("runs/latest"), "where the store, summary and plots go")
+    run_dir: Path | None = opt(None, "where the run goes (default: a fresh runs/<time>)")
+    overwrite: bool = opt(False, "replace the run already in --run-dir")
     progress: bool = opt(True, "show the live table")
 
 
 @dataclass(frozen=True)
 class UpOptions(GroundOptions):
     """`tsitl up`: every UAV process and the ground on this host."""
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version("telemetric-sitl")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - run from a bare tree
+        return "unknown"
 
 
 def ground_config(
@@ -205,6 +288,8 @@ def ground_config(
         speedup=speedup,
         frame_s=tdma.frame_s,
         frame_end_offset_s=tdma.frame_end_ps(0) / PS_PER_S,
+        last_send_offset_s=tdma.send_time_ps(0, scenario.sysids[-1]) / PS_PER_S,
+        deadline_s=leader.fix_deadline_s,
         windows=fault_windows(scenario, flight.duration_s),
     )
 
@@ -238,7 +323,7 @@ def _base_type(tp: Any) -> Any:
     return tp
 
 
-def add_flags(parser: argparse.ArgumentParser, cls: type[RunOptions]) -> None:
+def add_flags(parser: argparse.ArgumentParser, cls: type[FlightOptions]) -> None:
     """One flag per option of ``cls``, and ``--config FILE``; every default is None."""
     parser.add_argument("--config", type=Path, default=None, help="options TOML file")
     hints = typing.get_type_hints(cls)
@@ -267,10 +352,10 @@ def from_args(cls: type[OptionsT], args: argparse.Namespace) -> OptionsT:
     return build(cls, table, source=source, overrides=given)
 
 
-def write_options(opts: RunOptions, path: Path, cls: type[RunOptions] = RunOptions) -> Path:
+def write_options(opts: FlightOptions, path: Path, cls: type[FlightOptions] | None = None) -> Path:
     """Write the fields of ``cls`` from ``opts`` as TOML (None left out): a child's --config."""
     table: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(cls or RunOptions):
         v = getattr(opts, f.name)
         if v is not None:
             table[f.name] = str(v) if isinstance(v, Path) else v

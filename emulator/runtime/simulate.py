@@ -13,38 +13,42 @@ from typing import Any
 
 from emulator.node import make_node
 from emulator.runtime.memnet import InMemoryNetwork
-from emulator.runtime.options import GroundOptions
+from emulator.runtime.options import SimulateOptions
+from emulator.runtime.rundir import claim
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundNode
 from ground.service import GroundService
 from protocol.dialect import load_dialect
+from protocol.ports import Peers
 
 __all__ = ["build_network", "simulate"]
 
 
 def build_network(
-    opts: GroundOptions, flight: FormationFlight | None = None
+    opts: SimulateOptions, flight: FormationFlight | None = None
 ) -> tuple[InMemoryNetwork, GroundNode]:
     """Every UAV node and the ground on an in-memory network, at their port-plan addresses."""
     scenario = opts.load_scenario()
     flight = flight if flight is not None else FormationFlight(scenario)
     dialect = load_dialect()
-    peers = opts.peers(scenario)
+    peers = Peers.plan(scenario.sysids)  # the default port plan's addresses, in memory
     net = InMemoryNetwork()
     for sysid in scenario.sysids:
         node = make_node(opts.node_config(scenario, sysid), flight, dialect, peers)
         net.add(peers.uav(sysid), node)
     # in memory nothing is late: the ground ends when the last fix is due
-    gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0, speedup=1.0)
+    gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0)
     ground = GroundNode(gconf, dialect, peers)
     net.add(peers.ground, ground)
     return net, ground
 
 
-def simulate(opts: GroundOptions, flight: FormationFlight | None = None) -> dict[str, Any]:
+def simulate(opts: SimulateOptions, flight: FormationFlight | None = None) -> dict[str, Any]:
     """One run of `tsitl up` in memory; writes RUN_DIR like the ground process does."""
     net, ground = build_network(opts, flight)
-    with GroundService(ground, opts.run_dir) as service:
+    run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
+    record = opts.record(opts.load_scenario())
+    with GroundService(ground, run_dir, record) as service:
         while net.step():
             service.pump(net.now_s)
         return service.finish()

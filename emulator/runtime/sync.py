@@ -1,51 +1,134 @@
 """The start handshake of a run: every process says it is ready, then one epoch for all.
 
-Each process touches ``SYNC/NAME.ready`` once it is set up (imports, truth
-model, dialect) and waits for ``SYNC/epoch``; the releaser waits for all of
-them and writes one epoch shortly in the future. `tsitl up` releases on one
-host; in docker compose the `sync` service runs ``python -m
-emulator.runtime.sync SYNC N``. No frame is lost to a slow start on a loaded
-machine.
+Each process writes ``SYNC/NAME.ready`` once it is set up (imports, truth
+model, dialect): the run parameters it will fly with (its fingerprint) and
+when it became ready. It refreshes the file every second while it waits,
+so a file nobody refreshes is a process that is gone. The releaser waits
+until ``count`` fresh ready files are there, in whatever order the
+processes and the releaser started, compares their fingerprints, and
+writes one epoch shortly in the future naming each ready file it
+released; a process takes only an epoch that names its own ready file, so
+an epoch left from an earlier run is never taken. If the fingerprints
+differ (a member started with another --speedup), the releaser writes an
+abort naming the difference instead, and every waiting process stops with
+it. `tsitl up` releases on one host; in docker compose the `sync` service
+runs ``python -m emulator.runtime.sync SYNC N``.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
+import os
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-__all__ = ["release", "reset", "synchronise"]
+__all__ = ["HandshakeError", "release", "reset", "synchronise"]
 
 #: The epoch is this far in the future when published (wall s).
 LEAD_S = 0.5
-#: An epoch file older than this is left from an earlier run (wall s).
-STALE_S = 5.0
+#: A waiting process refreshes its ready file this often (wall s) ...
+HEARTBEAT_S = 1.0
+#: ... and a ready file older than this is a process that is gone.
+FRESH_S = 5.0
 POLL_S = 0.02
+EPOCH, ABORT = "epoch", "abort"
 
 
-async def synchronise(sync_dir: Path, name: str, timeout_s: float = 120.0) -> float:
-    """Report ``name`` ready in ``sync_dir`` and wait for the run's epoch; returns it."""
-    (sync_dir / f"{name}.ready").touch()
-    epoch_file = sync_dir / "epoch"
+class HandshakeError(RuntimeError):
+    """The processes of a run disagree on its parameters, or one failed to start."""
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    tmp.write_text(json.dumps(doc, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+async def synchronise(
+    sync_dir: Path, name: str, fingerprint: dict[str, Any], timeout_s: float = 120.0
+) -> float:
+    """Report ``name`` ready with its run ``fingerprint``; wait for the epoch; return it.
+
+    Raises :class:`HandshakeError` when the releaser aborts the run, TimeoutError
+    when no epoch comes.
+    """
+    sync_dir.mkdir(parents=True, exist_ok=True)
+    ready = sync_dir / f"{name}.ready"
+    token = f"{os.getpid()}-{time.time_ns()}"
+    _write_json(ready, {"name": name, "token": token, "fingerprint": fingerprint})
     deadline = time.time() + timeout_s
-    while True:
-        if epoch_file.exists():
-            epoch = float(epoch_file.read_text())
-            if epoch > time.time() - STALE_S:  # not a stale one from an earlier run
-                return epoch
-        if time.time() > deadline:
-            raise TimeoutError(f"no epoch in {epoch_file} after {timeout_s} s")
-        await asyncio.sleep(POLL_S)
+    beat = time.time()
+    try:
+        while True:
+            for kind in (EPOCH, ABORT):
+                doc = _read_json(sync_dir / kind)
+                if doc is not None and doc.get("tokens", {}).get(name) == token:
+                    if kind == ABORT:
+                        raise HandshakeError(str(doc.get("message")))
+                    return float(doc["epoch"])
+            now = time.time()
+            if now > deadline:
+                raise TimeoutError(f"no epoch in {sync_dir / EPOCH} after {timeout_s} s")
+            if now - beat > HEARTBEAT_S:
+                os.utime(ready)
+                beat = now
+            await asyncio.sleep(POLL_S)
+    finally:
+        ready.unlink(missing_ok=True)
 
 
 def reset(sync: Path) -> None:
-    """Empty the handshake directory before a run."""
+    """Empty the handshake directory before a run (the launcher's own directory)."""
     sync.mkdir(parents=True, exist_ok=True)
     for old in sync.iterdir():
         if old.is_file():
             old.unlink()
+
+
+def _fresh(sync: Path) -> dict[str, dict[str, Any]]:
+    """The ready files refreshed lately, by name."""
+    out = {}
+    now = time.time()
+    for path in sync.glob("*.ready"):
+        try:
+            age = now - path.stat().st_mtime
+        except FileNotFoundError:
+            continue
+        doc = _read_json(path)
+        if doc is not None and age < FRESH_S:
+            out[str(doc.get("name"))] = doc
+    return out
+
+
+def _disagreement(ready: dict[str, dict[str, Any]]) -> str | None:
+    """None when every fingerprint is the same; else what differs, and where."""
+    prints = {n: json.dumps(d.get("fingerprint"), sort_keys=True) for n, d in ready.items()}
+    common, _ = Counter(prints.values()).most_common(1)[0]
+    odd = sorted(n for n, p in prints.items() if p != common)
+    if not odd:
+        return None
+    ref = json.loads(common)
+    parts = []
+    for n in odd:
+        mine = ready[n].get("fingerprint") or {}
+        diff = [
+            f"{k} {mine.get(k)!r} (others {ref.get(k)!r})" for k in ref if mine.get(k) != ref[k]
+        ]
+        parts.append(f"{n}: " + ", ".join(diff))
+    return "the processes disagree on the run: " + "; ".join(parts)
 
 
 def release(
@@ -55,24 +138,28 @@ def release(
     timeout_s: float = 120.0,
     failed: Callable[[], str | None] = lambda: None,
 ) -> float:
-    """Wait for ``count`` ready files, then publish the epoch; returns it.
+    """Wait for ``count`` fresh ready files, compare them, publish the epoch; returns it.
 
-    ``failed`` is polled while waiting; a message from it aborts with RuntimeError.
+    ``failed`` is polled while waiting; a message from it aborts with
+    :class:`HandshakeError`, as does a disagreement of the fingerprints
+    (the waiting processes get the same message).
     """
+    sync.mkdir(parents=True, exist_ok=True)
     started = time.time()
-    while len(list(sync.glob("*.ready"))) < count:
+    while len(ready := _fresh(sync)) < count:
         problem = failed()
         if problem is not None:
-            raise RuntimeError(problem)
+            raise HandshakeError(problem)
         if time.time() - started > timeout_s:
-            raise TimeoutError(
-                f"only {len(list(sync.glob('*.ready')))} of {count} ready after {timeout_s} s"
-            )
+            raise TimeoutError(f"only {len(ready)} of {count} ready after {timeout_s} s")
         time.sleep(POLL_S)
+    tokens = {n: d.get("token") for n, d in ready.items()}
+    problem = _disagreement(ready)
+    if problem is not None:
+        _write_json(sync / ABORT, {"message": problem, "tokens": tokens})
+        raise HandshakeError(problem)
     epoch = time.time() + LEAD_S
-    tmp = sync / "epoch.tmp"
-    tmp.write_text(repr(epoch))
-    tmp.rename(sync / "epoch")
+    _write_json(sync / EPOCH, {"epoch": epoch, "tokens": tokens})
     return epoch
 
 
@@ -81,9 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != len(("SYNC_DIR", "COUNT")) or not args[1].isdigit():
         print("usage: python -m emulator.runtime.sync SYNC_DIR COUNT", file=sys.stderr)
         return 2
-    sync = Path(args[0])
-    reset(sync)
-    epoch = release(sync, int(args[1]))
+    try:
+        epoch = release(Path(args[0]), int(args[1]))
+    except (HandshakeError, TimeoutError) as exc:
+        print(f"sync: {exc}", file=sys.stderr)
+        return 1
     print(f"released {args[1]} processes, epoch {epoch:.3f}")
     return 0
 

@@ -1,0 +1,68 @@
+"""Process lifetime: children of `tsitl up` never outlive it, and signals stop runs cleanly.
+
+`tsitl up` puts its pid in ``TSITL_PARENT_PID`` for its children; each child
+asks Linux to send it SIGTERM when that parent dies, however it dies (even
+by SIGKILL), with ``prctl(PR_SET_PDEATHSIG)`` through ctypes, and checks
+that the parent is still there after asking (it may have died in between).
+SIGTERM and SIGHUP reach `tsitl up` the way Ctrl-C does.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+
+__all__ = ["PARENT_ENV", "Interrupted", "die_with_parent", "signals_interrupt"]
+
+log = logging.getLogger(__name__)
+
+PARENT_ENV = "TSITL_PARENT_PID"
+_PR_SET_PDEATHSIG = 1
+#: The signals that stop a run as Ctrl-C does.
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+class Interrupted(Exception):  # noqa: N818 - it is what happened, like KeyboardInterrupt
+    """A stop signal arrived; ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def die_with_parent() -> None:
+    """If started by `tsitl up`, get SIGTERM when it dies; exit now if it is gone already."""
+    parent = os.environ.get(PARENT_ENV)
+    if parent is None or not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        log.warning("prctl(PR_SET_PDEATHSIG) failed: errno %d", ctypes.get_errno())
+        return
+    if os.getppid() != int(parent):  # the parent died before we asked
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+@contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """Inside, SIGTERM and SIGHUP raise :class:`Interrupted` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def raise_interrupted(signum: int, _frame: FrameType | None) -> None:
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, raise_interrupted) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
