@@ -5,8 +5,7 @@ COPY pyproject.toml README.md ./
 COPY emulator ./emulator
 COPY ground ./ground
 COPY protocol ./protocol
-COPY scenarios ./scenarios
-RUN pip install --no-cache-dir -e . \
+RUN pip install --no-cache-dir . \
     && python -c "from protocol.dialect import load_dialect; load_dialect()"
 ENV TSITL_CACHE_DIR=/root/.cache/telemetric-sitl
 ENTRYPOINT ["tsitl"]

@@ -21,6 +21,7 @@ PACKAGES = ("protocol", "emulator", "ground")
 LAYERS: dict[str, int] = {
     "protocol": 0,
     "emulator.truth": 1,
+    "emulator.scenarios": 1,  # data: the scenario files shipped with the package
     "emulator.devices": 2,
     "emulator.fix": 2,
     "emulator.node": 3,

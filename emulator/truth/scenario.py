@@ -10,6 +10,7 @@ the paper prints them (``*_ecef_km``).
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +39,8 @@ __all__ = [
 ]
 
 #: The seed paper's flight, shipped with the package.
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper.toml"
+# a wheel installs unpacked, so the resource is a file on disk
+DEFAULT_SCENARIO = Path(str(importlib.resources.files("emulator.scenarios") / "paper.toml"))
 
 MIN_MEMBER_DISTANCE_M = 300.0
 #: Heights a scenario may fly at, m (below the Dead Sea to above any UAV's ceiling).

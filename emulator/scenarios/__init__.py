@@ -1,0 +1,1 @@
+"""Scenarios shipped with the package (read with importlib.resources); paper.toml is the seed paper's flight."""
