@@ -26,6 +26,7 @@ from ground.monitor import FixRow, GroundMonitor
 from protocol.codec import Beacon, Decoder, Event, FixReport, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Address, Peers
+from protocol.signing import Signing
 
 __all__ = ["GroundConfig", "GroundNode"]
 
@@ -69,10 +70,16 @@ class GroundConfig:
 class GroundNode:
     """The monitor with GCS routing and an end-of-run timer."""
 
-    def __init__(self, config: GroundConfig, dialect: Dialect, peers: Peers) -> None:
+    def __init__(
+        self,
+        config: GroundConfig,
+        dialect: Dialect,
+        peers: Peers,
+        signing: Signing | None = None,
+    ) -> None:
         self.config = config
         self.peers = peers
-        self.decoder = Decoder(dialect)
+        self.decoder = Decoder(dialect, signing=signing)
         self.monitor = GroundMonitor(config.members)
         self.done = False
         #: addresses (other than the GCS) that sent us MAVLink: they get the stream too

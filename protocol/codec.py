@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.dialect import Dialect
+from protocol.signing import Signing
 from protocol.status import FixStatus
 
 __all__ = [
@@ -151,11 +152,18 @@ def _f32(v: float) -> float:
 class Encoder:
     """Encodes events from one sender (sysid, compid) into datagrams."""
 
-    def __init__(self, dialect: Dialect, sysid: int, compid: int = 1) -> None:
+    def __init__(
+        self, dialect: Dialect, sysid: int, compid: int = 1, *, signing: Signing | None = None
+    ) -> None:
         self.sysid = sysid
         self._m = dialect
         self._mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self._seq = 0  # ours: pymavlink only advances it in send()
+        if signing is not None:  # pymavlink signs in pack() and advances the timestamp
+            self._mav.signing.secret_key = signing.key
+            self._mav.signing.link_id = signing.link_id
+            self._mav.signing.timestamp = signing.timestamp_10us
+            self._mav.signing.sign_outgoing = True
 
     @property
     def seq(self) -> int:
@@ -299,12 +307,38 @@ class DecoderStats:
     last_seq: dict[int, int] = field(default_factory=dict)
 
 
+def _accepted_streams(before: dict[Any, int], msgs: list[Any]) -> dict[Any, int]:
+    """Stream timestamps advanced by the frames accepted only.
+
+    pymavlink's check_signature records a frame's timestamp before it checks
+    the signature, so one forged frame with a far-future timestamp would make
+    every genuine frame after it look like a replay; only signed frames that
+    passed may move a stream on.
+    """
+    out = dict(before)
+    for msg in msgs:
+        buf = msg.get_msgbuf()
+        if msg.get_type() == "BAD_DATA" or not msg.get_signed():
+            continue
+        key = (buf[-13], msg.get_srcSystem(), msg.get_srcComponent())
+        stamp = int.from_bytes(bytes(buf[-12:-6]), "little")
+        out[key] = max(out.get(key, 0), stamp)
+    return out
+
+
 class Decoder:
     """Parses datagrams into events; counts malformed ones and sequence gaps."""
 
-    def __init__(self, dialect: Dialect) -> None:
+    def __init__(self, dialect: Dialect, *, signing: Signing | None = None) -> None:
         self._m = dialect
         self.stats = DecoderStats()
+        #: one signing state for every datagram: it remembers each stream's last timestamp
+        self._signing: Any = None
+        if signing is not None:
+            self._signing = dialect.MAVLinkSigning()
+            self._signing.secret_key = signing.key
+            self._signing.timestamp = signing.timestamp_10us
+            self._signing.allow_unsigned_callback = lambda _mav, _msgid: False
 
     def decode(self, datagram: bytes) -> list[Event]:
         """Events of one datagram; [] (and a count) for anything malformed."""
@@ -316,12 +350,22 @@ class Decoder:
         # a fresh parser per datagram: a truncated frame cannot eat the next one
         mav = self._m.MAVLink(None)
         mav.robust_parsing = True
+        if self._signing is not None:
+            mav.signing = self._signing
+            bad_sig, unsigned = self._signing.badsig_count, self._signing.reject_count
+            streams = dict(self._signing.stream_timestamps)
         try:
             msgs = mav.parse_buffer(datagram) or []
         except (self._m.MAVError, ValueError, TypeError, IndexError, KeyError) as exc:
             log.debug("malformed datagram (%d bytes): %s", len(datagram), exc)
             self.stats.malformed += 1
             return []
+        if self._signing is not None:
+            forged = self._signing.badsig_count - bad_sig  # pymavlink counts these twice
+            self.stats.rejected["bad signature or replay"] += forged
+            self.stats.rejected["unsigned"] += self._signing.reject_count - unsigned - forged
+            if self._signing.badsig_count != bad_sig:
+                self._signing.stream_timestamps = _accepted_streams(streams, msgs)
         out: list[tuple[Event, bytes]] = []
         bad = False
         for msg in msgs:

@@ -29,6 +29,7 @@ from emulator.node.commands import (
 from protocol.codec import Decoder, Encoder, Other
 from protocol.dialect import Dialect, load_dialect
 from protocol.ports import ground_port, uav_port
+from protocol.signing import Signing, load_key, timestamp_10us
 
 __all__ = ["run_fault"]
 
@@ -85,7 +86,11 @@ def run_fault(args: argparse.Namespace) -> int:
     port = ground_port(args.base_port) if args.via == "ground" else direct
     dialect = load_dialect()
     msgs, answer = _messages(dialect, args)
-    encoder, dec = Encoder(dialect, GCS_SYSID), Decoder(dialect)
+    signing = None
+    if args.signing_key is not None:
+        signing = Signing(load_key(args.signing_key), timestamp_10us=timestamp_10us(time.time()))
+    encoder = Encoder(dialect, GCS_SYSID, signing=signing)
+    dec = Decoder(dialect, signing=signing)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("0.0.0.0", 0))
         sock.sendto(encoder.encode([Other(GCS_SYSID, msg) for msg in msgs]), (args.host, port))

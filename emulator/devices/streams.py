@@ -28,6 +28,8 @@ import enum
 
 import numpy as np
 
+from emulator.truth.scenario import MAX_FAULTS
+
 __all__ = [
     "MAX_FAULTS",
     "Salt",
@@ -37,8 +39,6 @@ __all__ = [
     "runtime_link_rng",
     "study_rng",
 ]
-
-MAX_FAULTS = 99
 
 
 class Salt(enum.IntEnum):

@@ -15,13 +15,18 @@ from emulator.node.member import MemberNode
 from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect
 from protocol.ports import Peers
+from protocol.signing import Signing
 
 __all__ = ["LeaderNode", "MemberNode", "NodeConfig", "make_node", "schedule_of"]
 
 
 def make_node(
-    config: NodeConfig, flight: FormationFlight, dialect: Dialect, peers: Peers
+    config: NodeConfig,
+    flight: FormationFlight,
+    dialect: Dialect,
+    peers: Peers,
+    signing: Signing | None = None,
 ) -> LeaderNode | MemberNode:
     """The node of ``config.sysid``: the leader, or a member."""
     role = LeaderNode if config.is_leader else MemberNode
-    return role(config, flight, dialect, peers)
+    return role(config, flight, dialect, peers, signing)

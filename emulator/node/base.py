@@ -21,6 +21,7 @@ from emulator.truth.trajectory import FormationFlight
 from protocol.codec import Decoder, Encoder, Event, Other
 from protocol.dialect import Dialect
 from protocol.ports import Address, Peers
+from protocol.signing import Signing
 from protocol.units import PS_PER_S
 
 __all__ = ["TdmaNode"]
@@ -39,6 +40,7 @@ class TdmaNode(ABC):
         flight: FormationFlight,
         dialect: Dialect,
         peers: Peers,
+        signing: Signing | None = None,
     ) -> None:
         self.config = config
         self.flight = flight
@@ -47,8 +49,8 @@ class TdmaNode(ABC):
         self.tdma = schedule_of(sc)
         self.index = sc.sysids.index(config.sysid)
         self.frames = config.frames(flight)
-        self.encoder = Encoder(dialect, config.sysid)
-        self.decoder = Decoder(dialect)
+        self.encoder = Encoder(dialect, config.sysid, signing=signing)
+        self.decoder = Decoder(dialect, signing=signing)
         self.faults = RuntimeFaults()
         self.done = False
         #: frames that had passed when the process started

@@ -29,6 +29,7 @@ from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Peers
+from protocol.signing import Signing
 from protocol.status import FixStatus
 from protocol.timebase import Instant
 from protocol.units import PS_PER_S
@@ -84,11 +85,16 @@ class LeaderNode(TdmaNode):
     """The formation's leader: its radio and its flight software."""
 
     def __init__(
-        self, config: NodeConfig, flight: FormationFlight, dialect: Dialect, peers: Peers
+        self,
+        config: NodeConfig,
+        flight: FormationFlight,
+        dialect: Dialect,
+        peers: Peers,
+        signing: Signing | None = None,
     ) -> None:
         if not config.is_leader:
             raise ValueError(f"sysid {config.sysid} is a member, not the scenario's leader")
-        super().__init__(config, flight, dialect, peers)
+        super().__init__(config, flight, dialect, peers, signing)
         sc = config.scenario
         clock_faults = tuple(f for f in sc.faults if f.kind in LEADER_CLOCK_FAULTS)
         self.clock = ClockModel(sc.leader_clock, config.seed, clock_faults, self.span_s)

@@ -22,6 +22,7 @@ from emulator.truth.trajectory import FormationFlight
 from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Peers
+from protocol.signing import Signing
 from protocol.timebase import Instant
 from protocol.units import PS_PER_S
 
@@ -49,11 +50,16 @@ class MemberNode(TdmaNode):
     """One member of the formation."""
 
     def __init__(
-        self, config: NodeConfig, flight: FormationFlight, dialect: Dialect, peers: Peers
+        self,
+        config: NodeConfig,
+        flight: FormationFlight,
+        dialect: Dialect,
+        peers: Peers,
+        signing: Signing | None = None,
     ) -> None:
         if config.is_leader:
             raise ValueError(f"sysid {config.sysid} is the scenario's leader, not a member")
-        super().__init__(config, flight, dialect, peers)
+        super().__init__(config, flight, dialect, peers, signing)
         sc, sysid = config.scenario, config.sysid
         own = tuple(f for f in sc.faults if f.kind == "member_clock" and f.touches(sysid))
         self.clock = ClockModel(ClockConfig(), config.seed, own, self.span_s)

@@ -36,6 +36,7 @@ from ground.node import GroundNode
 from ground.service import GroundService
 from protocol.dialect import load_dialect
 from protocol.ports import Address, Peers, ground_port, uav_port
+from protocol.signing import timestamp_10us
 
 __all__ = ["resolve", "run_ground", "run_uav", "up"]
 
@@ -89,7 +90,8 @@ async def _uav_main(opts: UavOptions) -> int:
     port = uav_port(opts.base_port, opts.sysid)
     # bound before it says it is ready: nothing sent to it after the start is lost
     sock = _bind(opts, port, f"uav {opts.sysid}")
-    node = make_node(config, flight, dialect, opts.peers(scenario))
+    signing = opts.signing(scenario, timestamp_10us(time.time()))
+    node = make_node(config, flight, dialect, opts.peers(scenario), signing)
     epoch = await _epoch(opts, f"uav{opts.sysid}")
     node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
     stop = asyncio.Event()
@@ -122,7 +124,8 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     gconf = opts.ground_config(scenario, FormationFlight(scenario))
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite, results_only=True)
     sock = _bind(opts, ground_port(opts.base_port), "the ground")
-    node = GroundNode(gconf, dialect, opts.peers(scenario))
+    signing = opts.signing(scenario, timestamp_10us(time.time()))
+    node = GroundNode(gconf, dialect, opts.peers(scenario), signing)
     epoch = await _epoch(opts, "ground")
     node.peers = resolve(node.peers)
     timebase = opts.timebase(epoch)

@@ -33,6 +33,7 @@ from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
 from ground.store import RunRecord
 from protocol.ports import DEFAULT_BASE_PORT, Address, Peers, validate_base_port
+from protocol.signing import Signing, load_key
 from protocol.timebase import Timebase
 from protocol.units import PS_PER_S
 
@@ -88,6 +89,9 @@ class FlightOptions:
     method: Method | None = opt(None, "the leader's fix method (default: the scenario's)")
     align: bool | None = opt(None, "bring a frame's ranges to one epoch (default: scenario)")
     command: str | None = opt(None, "the command line recorded with the run (default: this one)")
+    signing_key_file: Path | None = opt(
+        None, "MAVLink 2 signing key file (default: the scenario's)", flag="--signing-key"
+    )
 
     def __post_init__(self) -> None:
         if self.duration_s is not None and not (
@@ -110,6 +114,16 @@ class FlightOptions:
 
     def load_scenario(self) -> Scenario:
         return load_scenario(self.scenario)
+
+    def signing_key(self, scenario: Scenario) -> bytes | None:
+        """The run's signing key: --signing-key, else the scenario's, else none."""
+        path = self.signing_key_file or scenario.security.signing_key_file
+        return None if path is None else load_key(path)
+
+    def signing(self, scenario: Scenario, timestamp: int = 0) -> Signing | None:
+        """This process's signing (first timestamp ``timestamp``), or None."""
+        key = self.signing_key(scenario)
+        return None if key is None else Signing(key, timestamp_10us=timestamp)
 
     def node_config(self, scenario: Scenario, sysid: int) -> NodeConfig:
         fix, nav = scenario.fix, scenario.navigation
@@ -217,6 +231,7 @@ class RunOptions(FlightOptions):
 
     def fingerprint(self) -> dict[str, object]:
         """What every process of one run must agree on (compared at the start handshake)."""
+        key = self.signing_key(load_scenario(self.scenario))
         return {
             "scenario_sha256": hashlib.sha256(Path(self.scenario).read_bytes()).hexdigest(),
             "speedup": self.speedup,
@@ -228,6 +243,7 @@ class RunOptions(FlightOptions):
             "method": self.method,
             "align": self.align,
             "base_port": self.base_port,
+            "signing_key_sha256": None if key is None else hashlib.sha256(key).hexdigest(),
         }
 
 

@@ -32,13 +32,14 @@ def build_network(
     flight = flight if flight is not None else FormationFlight(scenario)
     dialect = load_dialect()
     peers = Peers.plan(scenario.sysids)  # the default port plan's addresses, in memory
+    signing = opts.signing(scenario)
     net = InMemoryNetwork()
     for sysid in scenario.sysids:
-        node = make_node(opts.node_config(scenario, sysid), flight, dialect, peers)
+        node = make_node(opts.node_config(scenario, sysid), flight, dialect, peers, signing)
         net.add(peers.uav(sysid), node)
     # in memory nothing is late: the ground ends when the last fix is due
     gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0)
-    ground = GroundNode(gconf, dialect, peers)
+    ground = GroundNode(gconf, dialect, peers, signing)
     net.add(peers.ground, ground)
     return net, ground
 

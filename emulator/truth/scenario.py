@@ -10,6 +10,7 @@ the paper prints them (``*_ecef_km``).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.resources
 import math
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ __all__ = [
     "NavigationConfig",
     "RadioConfig",
     "Scenario",
+    "SecurityConfig",
     "TdmaConfig",
     "TurnConfig",
     "UavConfig",
@@ -50,6 +52,8 @@ SURFACE_RADIUS_KM = (6300.0, 6450.0)
 #: Fractional frequency offsets beyond this are not a clock (1e-3 = 1000 ppm).
 MAX_DRIFT = 1e-3
 MAX_SYSID = 255
+#: Fault indices salt the channel's random streams below 100 (devices/streams.py).
+MAX_FAULTS = 99
 MAX_MEMBER_DISTANCE_M = 1000.0
 MIN_MEMBERS = 4
 
@@ -326,6 +330,14 @@ class FixConfig:
 
 
 @dataclass(frozen=True)
+class SecurityConfig:
+    """MAVLink 2 signing of every frame of the run (README, "Signing")."""
+
+    #: a key file (64 hex characters, or a passphrase); relative to the scenario file
+    signing_key_file: str | None = None
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     flight: FlightConfig
@@ -339,6 +351,7 @@ class Scenario:
     fix: FixConfig = field(default_factory=FixConfig)
     radio: RadioConfig = field(default_factory=RadioConfig)
     faults: tuple[FaultConfig, ...] = field(default=())
+    security: SecurityConfig = field(default_factory=SecurityConfig)
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:
@@ -358,6 +371,8 @@ class Scenario:
                 f"{slots} slots of {self.tdma.slot_ms} ms do not fit in a "
                 f"{self.tdma.frame_ms} ms frame",
             )
+        if len(self.faults) > MAX_FAULTS:
+            raise ConfigError("", "faults", f"at most {MAX_FAULTS} faults, got {len(self.faults)}")
         for i, fault in enumerate(self.faults):
             for s in (*fault.sysids, *((fault.carrier_sysid,) if fault.carrier_sysid else ())):
                 if s not in sysids:
@@ -387,4 +402,10 @@ class Scenario:
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load a scenario TOML file (default: the paper's flight)."""
-    return load_toml(Scenario, DEFAULT_SCENARIO if path is None else path)
+    p = Path(DEFAULT_SCENARIO if path is None else path)
+    scenario = load_toml(Scenario, p)
+    key = scenario.security.signing_key_file
+    if key is not None and not Path(key).is_absolute():
+        security = SecurityConfig(signing_key_file=str(p.resolve().parent / key))
+        scenario = dataclasses.replace(scenario, security=security)
+    return scenario
