@@ -89,7 +89,14 @@ def test_fault_command_through_the_ground_and_its_answer(
     acks = gcs.answers("COMMAND_ACK", 3)
     assert [a.result for a in acks] == [0]  # type: ignore[attr-defined]
     assert run.uavs[3].faults.failure == FAILURE_TYPE_OFF
+
+    def heartbeats() -> int:
+        return sum(1 for _, ev in gcs.got if ev.sysid == 3 and type(ev).__name__ == "Heartbeat")
+
+    before = heartbeats()
     run.net.run(until_s=4.0)
+    # OFF silences the ranging link only: its HEARTBEATs at 2.04 and 3.04 s go on
+    assert heartbeats() == before + 2
     ok = dialect.MAVLink_command_long_message(
         3, 1, MAV_CMD_INJECT_FAILURE, 0, FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, FAILURE_TYPE_OK,
         0, 0, 0, 0, 0,

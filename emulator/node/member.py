@@ -91,16 +91,21 @@ class MemberNode(TdmaNode):
         if any(f.active(t_s) for f in self._off):
             return  # silent: the fault "off", as if killed
         lost, garbage, delay_s = self.faults.effect(frame, sysid, self.config.seed)
-        if lost:
-            return
         t_true, p_true, v_true = self._true_send(frame, t_ps)
         t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
         reported = p_true + self._navigation.error(frame)
         lat, lon, alt = ecef2geodetic(reported)
         boot_ms = round(t_s * 1000.0)
+        # the telemetry link: HEARTBEAT and position, for the ground and any GCS
         events: list[Event] = [Heartbeat(sysid)] if self._heartbeat_due(frame) else []
+        events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ecef2nedv(v_true, lat, lon)))
+        if lost:
+            # a runtime link fault silences the ranging link only: the vehicle stays
+            # visible (a GCS would declare it lost and refuse to command it) and
+            # answers commands, so the fault can be cleared over MAVLink
+            self._send(self.peers.ground, events)
+            return
         events += [
-            GlobalPosition(sysid, boot_ms, lat, lon, alt, ecef2nedv(v_true, lat, lon)),
             Beacon(sysid, frame, self.tdma.slot_of(sysid), t_ps, _vec3(reported), self.config.k),
             Truth(sysid, frame, t_signal.ps, t_signal.frac, _vec3(p_true), _vec3(v_true), 0.0),
         ]
