@@ -52,6 +52,8 @@ class FixRow:
     hdop: float
     vdop: float
     residual_m: float
+    #: sim seconds from the frame's last synthetic send time to its row at the ground
+    latency_s: float = float("nan")
 
 
 @dataclass

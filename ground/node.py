@@ -16,6 +16,7 @@ in sim time, or when every expected frame has its row. No I/O: rows wait in
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import Counter
@@ -62,9 +63,15 @@ class GroundConfig:
 
     def frames_due(self, now_s: float) -> int:
         """Frames of the run whose fix was due by sim time ``now_s`` (end plus deadline)."""
-        lag = self.frame_end_offset_s + self.deadline_s
-        due = math.floor((now_s - lag) / self.frame_s + 1e-9) + 1 - self.first_frame
-        return max(0, min(self.expected_frames, due))
+        return self._frames_by(now_s - self.deadline_s)
+
+    def frames_ended(self, now_s: float) -> int:
+        """Frames of the run whose last slot had ended by ``now_s`` (their fix may be out)."""
+        return self._frames_by(now_s)
+
+    def _frames_by(self, t_s: float) -> int:
+        n = math.floor((t_s - self.frame_end_offset_s) / self.frame_s + 1e-9) + 1
+        return max(0, min(self.expected_frames, n - self.first_frame))
 
 
 class GroundNode:
@@ -152,9 +159,15 @@ class GroundNode:
             return
         self._joined.add(row.frame)
         c = self.config
-        self.latency_s.append(now_s - (row.frame * c.frame_s + c.last_send_offset_s))
-        self._rows.append(row)
+        latency = now_s - (row.frame * c.frame_s + c.last_send_offset_s)
+        self.latency_s.append(latency)
+        self._rows.append(dataclasses.replace(row, latency_s=latency))
         self.rows_made += 1
+
+    def resume(self, frames: set[int]) -> None:
+        """Carry on a run whose rows for ``frames`` are stored already (a restarted ground)."""
+        self._joined |= frames
+        self.rows_made = len(self._joined)
 
     def _route_from_client(self, ev: Event, raw: bytes, addr: Address) -> None:
         target = getattr(ev.msg, "target_system", None) if isinstance(ev, Other) else None

@@ -55,7 +55,8 @@ def check_invariants(summary: dict[str, Any]) -> None:
     frames, fixes, reported = summary["frames"], summary["fixes"], summary["frames_reported"]
     availability = summary["availability"]
     problems = []
-    if not 0 <= fixes <= reported <= frames <= summary["frames_planned"]:
+    missed = summary.get("frames_missed_by_ground", 0)
+    if not 0 <= fixes <= reported <= frames - missed <= summary["frames_planned"]:
         problems.append(
             f"expected 0 <= fixes ({fixes}) <= frames_reported ({reported}) <= frames ({frames})"
             f" <= frames_planned ({summary['frames_planned']})"
@@ -79,23 +80,27 @@ def summarise(
     frame_s: float = 0.1,
     frames_flown: int | None = None,
     first_frame: int = 0,
+    missed: set[int] | None = None,
 ) -> dict[str, Any]:
     """The run's summary; ``windows`` (kind, start_s, end_s) add per-fault-window figures.
 
     ``frames_flown``: how many of the ``expected_frames`` (from ``first_frame``)
     were due when the run ended (all of them unless it was cut short); frames
     with a row count as flown whenever their row came. Only flown frames count
-    in ``frames``, ``lost_slots`` and ``availability``.
+    in ``frames``, ``lost_slots`` and ``availability``. ``missed``: frames the
+    ground could not see (it was down): reported apart, neither lost nor a fix.
     """
     due = expected_frames if frames_flown is None else frames_flown
     rows = [r for r in rows if first_frame <= r.frame < first_frame + expected_frames]
     seen = len(rows)
     flown = due + sum(1 for r in rows if r.frame >= first_frame + due)
+    unseen = sum(1 for f in (missed or set()) if first_frame <= f < first_frame + flown)
     ok = [r for r in rows if r.available]
     err = np.array([r.err_m for r in ok])
     bias = np.array([r.bias_err_m for r in ok])
     lost = sum(lost_slots(members, r.members_heard) for r in rows)
-    lost += members * max(0, flown - seen)
+    lost += members * max(0, flown - unseen - seen)
+    observed = flown - unseen
 
     def stat(fn: Any, a: np.ndarray) -> float | None:
         return float(fn(a)) if a.size else None
@@ -105,9 +110,10 @@ def summarise(
         "frames": flown,
         "frames_planned": expected_frames,
         "frames_reported": seen,
+        "frames_missed_by_ground": unseen,
         "fixes": len(ok),
         "lost_slots": int(lost),
-        "availability": len(ok) / flown if flown else 0.0,
+        "availability": len(ok) / observed if observed else 0.0,
         "error_mean_m": stat(np.mean, err),
         "error_var_m2": stat(np.var, err),
         "error_rms_m": stat(lambda a: np.sqrt(np.mean(a**2)), err),

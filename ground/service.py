@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -43,19 +44,54 @@ class GroundService:
         *,
         progress: bool = False,
         batch_rows: int = 500,
+        resume_at_s: float | None = None,
     ) -> None:
+        """``resume_at_s``: reopen the unfinished run in ``run_dir`` at that sim time.
+
+        A restarted ground keeps every committed row, records the frames it
+        could not see (from the last stored frame to the frames ended at
+        ``resume_at_s``) as missed, and ends the run as if it had not stopped.
+        """
         self.node = node
         self.run_dir = run_dir
         self.store = FixStore(run_dir / "metrics.sqlite", batch_rows=batch_rows)
+        now = time.time()
         self.record = dataclasses.replace(
-            record, started_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            record,
+            started_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(now)),
+            started_unix_s=now,
         )
+        if resume_at_s is not None:
+            self._resume(resume_at_s)
         self.store.write_run(self.record)
         self.progress = progress
-        self.started = time.time()
         self._last_refresh = 0.0
         self._live: Live | None = None
         self._now_s = 0.0
+
+    def _resume(self, now_s: float) -> None:
+        earlier = self.store.run()
+        if earlier is None or not earlier.same_run(self.record):
+            raise ValueError(f"{self.run_dir}: no unfinished run of these parameters to resume")
+        self.record = dataclasses.replace(
+            self.record, started_utc=earlier.started_utc, started_unix_s=earlier.started_unix_s
+        )
+        stored = self.store.frames()
+        config = self.node.config
+        last = max(stored, default=config.first_frame - 1)
+        # a fix may leave the leader as soon as its frame ends, before its deadline:
+        # every frame ended by now may have been sent while the ground was down
+        # (one that arrives after all gets its row and is not missed)
+        ended = config.first_frame + config.frames_ended(now_s) - 1
+        self.store.add_missed(last + 1, ended)
+        self.node.resume(stored)
+        log.info(
+            "resumed %s: %d rows kept, frames %d..%d missed",
+            self.run_dir,
+            len(stored),
+            last + 1,
+            ended,
+        )
 
     def __enter__(self) -> GroundService:
         if self.progress:
@@ -92,6 +128,7 @@ class GroundService:
         config = self.node.config
         rows = self.store.all()
         flown = config.expected_frames if self.node.done else config.frames_due(now_s)
+        missed = self.store.missed() - {r.frame for r in rows}
         summary = summarise(
             rows,
             expected_frames=config.expected_frames,
@@ -102,14 +139,18 @@ class GroundService:
             frame_s=config.frame_s,
             frames_flown=flown,
             first_frame=config.first_frame,
+            missed=missed,
         )
         summary["complete"] = bool(summary["complete"] and self.node.done)
         summary["malformed_datagrams"] = self.node.decoder.stats.malformed
-        if self.node.latency_s:
-            lat_ms = np.array(self.node.latency_s) / config.speedup * 1e3
+        latency = np.array([r.latency_s for r in rows if math.isfinite(r.latency_s)])
+        if latency.size:  # every stored row's, over the whole run (restarts included)
+            lat_ms = latency / config.speedup * 1e3
             summary["fix_latency_median_ms"] = float(np.median(lat_ms))
             summary["fix_latency_p99_ms"] = float(np.percentile(lat_ms, 99))
-        summary["wall_s"] = time.time() - self.started
+        summary["wall_s"] = time.time() - self.record.started_unix_s
+        summary["duplicate_rows"] = self.store.duplicates
+        summary["store_integrity_ok"] = self.store.integrity_ok()
         summary["ground_cpu_s"] = time.process_time()
         summary["rejected"] = dict(self.node.rejected + self.node.decoder.stats.rejected)
         summary["run_dir"] = str(self.run_dir)
@@ -136,6 +177,6 @@ class GroundService:
             f"{a.mean:.4g}",
             f"{a.rms:.4g}",
             f"{a.last_err:.4g}",
-            f"{time.time() - self.started:.1f}",
+            f"{time.time() - self.record.started_unix_s:.1f}",
         )
         return t

@@ -16,7 +16,7 @@ from typing import Any
 
 from ground.monitor import FixRow
 
-__all__ = ["FixStore", "RunRecord"]
+__all__ = ["FixStore", "RunRecord", "unfinished_run"]
 
 _COLUMNS = [f.name for f in dataclasses.fields(FixRow)]
 _TYPES = {"bool": "INTEGER", "int": "INTEGER", "float": "REAL"}
@@ -36,11 +36,29 @@ class RunRecord:
     version: str
     command: str
     started_utc: str = ""
+    started_unix_s: float = 0.0
     wall_s: float | None = None
     complete: bool | None = None
 
+    def same_run(self, other: RunRecord) -> bool:
+        """Whether ``other`` describes the same run (a restarted ground resumes it)."""
+        keys = ("scenario_sha256", "seed", "method", "speedup", "start_s", "duration_s")
+        return all(getattr(self, k) == getattr(other, k) for k in keys)
+
 
 _RUN_COLUMNS = [f.name for f in dataclasses.fields(RunRecord)]
+
+
+def unfinished_run(path: Path) -> RunRecord | None:
+    """The run record in the store at ``path`` if that run has not ended, else None."""
+    if not path.exists():
+        return None
+    store = FixStore(path)
+    try:
+        record = store.run()
+    finally:
+        store.close()
+    return record if record is not None and record.complete is None else None
 
 
 class FixStore:
@@ -58,12 +76,36 @@ class FixStore:
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=OFF")
         self._uncommitted = 0
+        #: rows refused because their frame was stored already
+        self.duplicates = 0
         self._last_commit_s: float | None = None
         hints = {f.name: str(f.type) for f in dataclasses.fields(FixRow)}
         cols = ", ".join(f"{c} {_TYPES.get(hints[c], 'REAL')}" for c in _COLUMNS)
         self.db.execute(f"CREATE TABLE IF NOT EXISTS fixes ({cols}, PRIMARY KEY (frame))")
         self.db.execute(f"CREATE TABLE IF NOT EXISTS run ({', '.join(_RUN_COLUMNS)})")
+        # frames the ground could not see (it was down): neither lost nor flown clean
+        self.db.execute("CREATE TABLE IF NOT EXISTS missed (first_frame, last_frame)")
         self.db.commit()
+
+    def add_missed(self, first_frame: int, last_frame: int) -> None:
+        """Record that the ground was down for frames first..last (inclusive)."""
+        if last_frame >= first_frame:
+            self.db.execute("INSERT INTO missed VALUES (?, ?)", (first_frame, last_frame))
+            self.db.commit()
+
+    def missed(self) -> set[int]:
+        """Every frame in a recorded gap."""
+        out: set[int] = set()
+        for first, last in self.db.execute("SELECT first_frame, last_frame FROM missed"):
+            out.update(range(int(first), int(last) + 1))
+        return out
+
+    def frames(self) -> set[int]:
+        """The frames stored (committed or not)."""
+        return {int(f) for (f,) in self.db.execute("SELECT frame FROM fixes")}
+
+    def integrity_ok(self) -> bool:
+        return bool(self.db.execute("PRAGMA integrity_check").fetchone()[0] == "ok")
 
     def write_run(self, record: RunRecord) -> None:
         """Record what made this run (one row, replaced when the run ends)."""
@@ -88,8 +130,12 @@ class FixStore:
             self._last_commit_s = now_s
         if values:
             marks = ", ".join("?" for _ in _COLUMNS)
-            self.db.executemany(f"INSERT OR REPLACE INTO fixes VALUES ({marks})", values)
-            self._uncommitted += len(values)
+            # a row is written once: a frame that comes again (a restarted leader) is kept out
+            before = self.db.total_changes
+            self.db.executemany(f"INSERT OR IGNORE INTO fixes VALUES ({marks})", values)
+            written = self.db.total_changes - before
+            self.duplicates += len(values) - written
+            self._uncommitted += written
         if self._uncommitted >= self.batch_rows or (
             self._uncommitted and now_s - self._last_commit_s >= self.batch_s
         ):

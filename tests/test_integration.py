@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import sqlite3
 import subprocess
@@ -295,3 +296,60 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     assert 0.5 < summary["availability"] < 0.95  # the seconds without member 3
     assert all(a for t, a in rows if t < 4.0)  # before the kill
     assert all(a for t, a in rows if t > 25.0)  # it came back, restarted, at the current frame
+
+
+def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
+    tmp_path: Path,
+) -> None:
+    """kill -9 the leader, then the ground: both come back; committed rows stay as they were."""
+    import signal
+
+    run_dir = tmp_path / "restart"
+    base = free_base_port()
+    cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
+    cmd += ["--base-port", str(base), "--gcs", f"127.0.0.1:{gcs_port(base)}", "--no-progress"]
+    cmd += ["--duration", "40", "--speedup", "4", "--restart-on-failure"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+    def pid_of(marker: str) -> int:
+        deadline = time.time() + 60.0
+        while time.time() < deadline:
+            for pid in _children(run_dir):
+                if marker.encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    return pid
+            time.sleep(0.1)
+        raise AssertionError(f"no child {marker}")
+
+    import os
+
+    while not (run_dir / "sync" / "epoch").exists():
+        time.sleep(0.1)
+    time.sleep(3.0)
+    db_path = run_dir / "metrics.sqlite"
+    os.kill(pid_of("--sysid\x001"), signal.SIGKILL)  # the leader
+    time.sleep(3.0)
+    with sqlite3.connect(db_path) as db:  # what the ground has committed before it dies
+        before = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
+    os.kill(pid_of("ground\x00"), signal.SIGKILL)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err.decode()
+    assert err.count(b"restarting it (1 of 3)") == 2
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["complete"] is True and summary["store_integrity_ok"] is True
+    assert summary["duplicate_rows"] == 0 and summary["frames_missed_by_ground"] > 0
+    with sqlite3.connect(db_path) as db:
+        after = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
+        missed = db.execute("SELECT first_frame, last_frame FROM missed").fetchall()
+    assert after[: len(before)] == before  # nothing committed was rewritten
+    assert len(missed) == 1
+    # the leader's gap is lost slots; the ground's gap is "missed", not lost
+    frames = [r[0] for r in after]
+    gaps = [(a, b) for a, b in itertools.pairwise(frames) if b != a + 1]
+    assert len(gaps) == 2 and gaps[1] == (missed[0][0] - 1, missed[0][1] + 1)
+    # after its restart the leader relearns its clock: back under 1 cm within 100 frames
+    err_by_frame = {r[0]: (r[2], r[17]) for r in after}  # available, err_m
+    back = gaps[0][1]
+    recovered = next(
+        f for f in frames if f >= back and err_by_frame[f][0] and err_by_frame[f][1] < 0.01
+    )
+    assert recovered - back < 100

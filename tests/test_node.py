@@ -122,10 +122,30 @@ def test_leader_counts_garbage_and_ignores_foreign_beacons(
     beacon = Beacon(1, 0, 0, 1_000, (0.0, 0.0, 0.0), 0.0)  # "from" the leader itself
     leader.receive_datagram(Encoder(dialect, 1).encode([beacon]), src, 0.0)
     assert leader.decoder.stats.malformed == 1
-    # frame 0 expires with nothing usable: one UNAVAILABLE report, no fix
+    leader.handle_timer(0.001)  # its first slot: HEARTBEAT to the ground
+    assert [addr for addr, _ in leader.datagrams_to_send()] == [peers.ground]
+    # the ten frames expire with nothing usable: ten UNAVAILABLE reports, no fix
     leader.handle_timer(10.0)
     assert leader.fixes == 0
     assert [addr for addr, _ in leader.datagrams_to_send()] == [peers.ground] * 10
+    assert leader.rejected["not a member of the scenario"] == 0  # its own beacon: ignored
+
+
+def test_a_restarted_leader_reports_only_frames_still_due(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    peers = Peers.plan(paper.sysids)
+    cfg = NodeConfig(paper, 1, start_s=0.0, duration_s=10.0, fix_deadline_s=0.5)
+    leader = make_node(cfg, flight, dialect, peers)
+    assert isinstance(leader, LeaderNode)
+    from protocol.codec import Decoder, FixReport
+
+    # started 5 s into the run: frame f's fix is due at 0.1 f + 0.6 s, so frames
+    # 0..43 are past and never reported; frame 44 is due now
+    leader.handle_timer(5.0)
+    out = [ev for _, d in leader.datagrams_to_send() for ev in Decoder(dialect).decode(d)]
+    reports = [ev for ev in out if isinstance(ev, FixReport)]
+    assert [r.frame for r in reports] == [44] and leader.fixes == 0
 
 
 def test_node_rejects_unknown_sysid_and_empty_runs(

@@ -61,3 +61,35 @@ def test_round_trip_with_nan(tmp_path: Path) -> None:
 def test_bad_batches_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="batches must be positive"):
         FixStore(tmp_path / "m.sqlite", batch_rows=0)
+
+
+def test_a_row_is_written_once(tmp_path: Path) -> None:
+    store = FixStore(tmp_path / "m.sqlite")
+    store.add([row(0), row(1)], now_s=0.0)
+    store.commit()
+    again = dataclasses.replace(row(1, available=False), status=16)  # a restarted leader's
+    store.add([again, row(2)], now_s=1.0)
+    back = store.all()
+    assert [r.available for r in back] == [True, True, True] and store.duplicates == 1
+    assert store.integrity_ok()
+    store.close()
+
+
+def test_missed_frames_and_the_run_record(tmp_path: Path) -> None:
+    from ground.store import RunRecord, unfinished_run
+
+    path = tmp_path / "m.sqlite"
+    store = FixStore(path)
+    rec = RunRecord("s.toml", "ab", 1, "closed_form", 25.0, 0.0, None, "0.1.0", "tsitl up")
+    store.write_run(rec)
+    store.add_missed(10, 14)
+    store.add_missed(20, 20)
+    assert store.missed() == {10, 11, 12, 13, 14, 20}
+    store.close()
+    found = unfinished_run(path)
+    assert found is not None and found.same_run(rec)
+    assert not found.same_run(dataclasses.replace(rec, seed=2))
+    store = FixStore(path)
+    store.write_run(dataclasses.replace(rec, complete=True, wall_s=3.0))
+    store.close()
+    assert unfinished_run(path) is None  # a finished run is not reopened

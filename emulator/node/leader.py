@@ -139,6 +139,17 @@ class LeaderNode(TdmaNode):
     def _busy(self) -> bool:
         return super()._busy() or self._to_solve < self.frames.stop
 
+    def _join(self, now_ps: int) -> None:
+        """A leader (re)started into a running flight solves only frames still due.
+
+        The frames whose deadline passed before it started are not its to
+        report: the ground has their rows already, or counts them lost.
+        """
+        super()._join(now_ps)
+        now_s = now_ps / PS_PER_S
+        while self._to_solve < self.frames.stop and self._deadline_s(self._to_solve) < now_s:
+            self._to_solve += 1
+
     def _on_timer(self, now_s: float) -> None:
         self._solve_ready(now_s)
 

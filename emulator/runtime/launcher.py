@@ -19,10 +19,8 @@ import logging
 import os
 import signal
 import socket
-import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from emulator.node import make_node
@@ -30,10 +28,12 @@ from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, 
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
 from emulator.runtime.rundir import claim
 from emulator.runtime.shell import bind_udp, serve
-from emulator.runtime.sync import release, reset, synchronise
+from emulator.runtime.supervisor import Child, Supervisor
+from emulator.runtime.sync import reset, synchronise
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundNode
 from ground.service import GroundService
+from ground.store import unfinished_run
 from protocol.dialect import load_dialect
 from protocol.ports import Address, Peers, ground_port, uav_port
 from protocol.signing import timestamp_10us
@@ -41,10 +41,6 @@ from protocol.signing import timestamp_10us
 __all__ = ["resolve", "run_ground", "run_uav", "up"]
 
 log = logging.getLogger(__name__)
-
-#: Wall seconds the children get to stop after SIGINT before they are killed.
-STOP_TIMEOUT_S = 10.0
-POLL_S = 0.1
 
 
 def resolve(peers: Peers) -> Peers:
@@ -76,10 +72,10 @@ def _install_signals(stop: asyncio.Event) -> None:
 
 
 async def _epoch(opts: RunOptions, name: str) -> float | None:
-    """The run's epoch: from the start handshake when there is one."""
-    if opts.sync_dir is None:
+    """The run's epoch: given (a restart joins the running flight), else by the handshake."""
+    if opts.epoch is not None or opts.sync_dir is None:
         return opts.epoch
-    return await synchronise(opts.sync_dir, name, opts.fingerprint())
+    return await synchronise(opts.sync_dir, name, opts.fingerprint(), run_wall_s=opts.run_wall_s())
 
 
 async def _uav_main(opts: UavOptions) -> int:
@@ -122,7 +118,14 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     scenario = opts.load_scenario()
     dialect = load_dialect()  # before the clock starts
     gconf = opts.ground_config(scenario, FormationFlight(scenario))
-    run_dir = claim(opts.run_dir, overwrite=opts.overwrite, results_only=True)
+    record = opts.record(scenario)
+    earlier = None if opts.run_dir is None else unfinished_run(opts.run_dir / "metrics.sqlite")
+    resume = earlier is not None and earlier.same_run(record) and not opts.overwrite
+    if resume:
+        assert opts.run_dir is not None
+        run_dir = opts.run_dir  # a restarted ground: reopen the run, keep every row
+    else:
+        run_dir = claim(opts.run_dir, overwrite=opts.overwrite, results_only=True)
     sock = _bind(opts, ground_port(opts.base_port), "the ground")
     signing = opts.signing(scenario, timestamp_10us(time.time()))
     node = GroundNode(gconf, dialect, opts.peers(scenario), signing)
@@ -131,7 +134,13 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     timebase = opts.timebase(epoch)
     stop = asyncio.Event()
     _install_signals(stop)
-    service = GroundService(node, run_dir, opts.record(scenario), progress=opts.progress)
+    service = GroundService(
+        node,
+        run_dir,
+        record,
+        progress=opts.progress,
+        resume_at_s=timebase.sim(time.time()) if resume else None,
+    )
     with service:
         try:
             await serve(
@@ -152,16 +161,6 @@ def run_ground(opts: GroundOptions) -> dict[str, Any]:
     return asyncio.run(_ground_main(opts))
 
 
-def _tail(path: Path, lines: int = 10) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
-    except OSError:
-        return "(no log)"
-
-
-Procs = dict[str, tuple[subprocess.Popen[bytes], Path]]
-
-
 def up(opts: UpOptions, *, verbose: bool = False) -> int:
     """Start the UAV processes and the ground, wait for them, report; returns the exit code."""
     scenario = opts.load_scenario()
@@ -174,7 +173,6 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     shared = dataclasses.replace(opts, sync_dir=sync, epoch=None, command=command)
     config = write_options(shared, run_dir / "run.toml")
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
-    procs: Procs = {}
     flight = FormationFlight(scenario)
     frames = opts.node_config(scenario, scenario.leader.sysid).frames(flight)
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
@@ -184,91 +182,31 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
         f"run dir {run_dir}",
         flush=True,
     )
+    children = [
+        Child(
+            f"uav{s}",
+            [*exe, "uav", "--config", str(config), "--sysid", str(s)],
+            logs / f"uav{s}.log",
+        )
+        for s in scenario.sysids
+    ]
+    ground = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
+    ground.append("--progress" if opts.progress else "--no-progress")
+    children.append(Child("ground", ground, logs / "ground.log", piped=True))
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # children die with us
+    sup = Supervisor(children, env, sync)
     with signals_interrupt():
         try:
-            for sysid in scenario.sysids:
-                log_path = logs / f"uav{sysid}.log"
-                with log_path.open("wb") as fh:
-                    p = subprocess.Popen(
-                        [*exe, "uav", "--config", str(config), "--sysid", str(sysid)],
-                        stdout=fh,
-                        stderr=subprocess.STDOUT,
-                        env=env,
-                    )
-                procs[f"uav{sysid}"] = (p, log_path)
-            ground_cmd = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
-            ground_cmd.append("--progress" if opts.progress else "--no-progress")
-            g = subprocess.Popen(ground_cmd, stdout=subprocess.PIPE, stderr=None, env=env)
-            procs["ground"] = (g, logs / "ground.log")
-            if not _release(procs, sync):
+            sup.start()
+            if not sup.release():
                 return 1
-            return _wait(procs)
+            code = sup.wait(restart_on_failure=opts.restart_on_failure)
+            sup.print_output()
+            return code
         except (KeyboardInterrupt, Interrupted) as exc:
             signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
             name = signal.Signals(signum).name
             print(f"tsitl up: {name}, stopping the processes", file=sys.stderr)
-            _stop(procs)
-            _print_ground_output(procs)
+            sup.stop()
+            sup.print_output()
             return 128 + signum
-
-
-def _release(procs: Procs, sync: Path) -> bool:
-    """Wait until every child is ready, then give them all one epoch."""
-
-    def failed() -> str | None:
-        for name, (p, log_path) in procs.items():
-            if p.poll() is not None:
-                return f"{name} exited with code {p.returncode} while starting:\n{_tail(log_path)}"
-        return None
-
-    started = time.time()
-    try:
-        release(sync, len(procs), failed=failed)
-    except (RuntimeError, TimeoutError) as exc:
-        print(f"tsitl up: {exc}", file=sys.stderr)
-        _stop(procs)
-        return False
-    print(
-        f"tsitl up: all {len(procs)} processes ready after {time.time() - started:.1f} s",
-        flush=True,
-    )
-    return True
-
-
-def _stop(procs: Procs) -> None:
-    for p, _ in procs.values():
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    deadline = time.time() + STOP_TIMEOUT_S
-    for p, _ in procs.values():
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            p.wait(timeout=max(0.1, deadline - time.time()))
-        if p.poll() is None:
-            p.kill()
-
-
-def _wait(procs: Procs) -> int:
-    while True:
-        for name, (p, log_path) in procs.items():
-            code = p.poll()
-            if code not in (None, 0):
-                print(f"tsitl up: {name} exited with code {code}; last log lines:", file=sys.stderr)
-                print(_tail(log_path), file=sys.stderr)
-                _stop(procs)
-                return 1
-        if all(p.poll() is not None for p, _ in procs.values()):
-            break
-        time.sleep(POLL_S)
-    _print_ground_output(procs)
-    return 0
-
-
-def _print_ground_output(procs: Procs) -> None:
-    """What the ground printed (its summary), once it has ended."""
-    ground = procs.get("ground")
-    if ground is None or ground[0].stdout is None or ground[0].poll() is None:
-        return
-    out = ground[0].stdout.read().decode(errors="replace")
-    if out:
-        print(out, end="", flush=True)

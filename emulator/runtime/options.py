@@ -229,6 +229,13 @@ class RunOptions(FlightOptions):
             epoch = time.time()
         return Timebase(epoch - self.start_s / self.speedup, self.speedup)
 
+    def run_wall_s(self) -> float:
+        """Wall seconds from the epoch to the end of the run (its last fix due, and a grace)."""
+        scenario = load_scenario(self.scenario)
+        flight = FormationFlight(scenario)
+        gconf = self.ground_config(scenario, flight)
+        return (gconf.end_s + gconf.grace_s - self.start_s) / self.speedup
+
     def fingerprint(self) -> dict[str, object]:
         """What every process of one run must agree on (compared at the start handshake)."""
         key = self.signing_key(load_scenario(self.scenario))
@@ -271,6 +278,10 @@ class GroundOptions(RunOptions):
 @dataclass(frozen=True)
 class UpOptions(GroundOptions):
     """`tsitl up`: every UAV process and the ground on this host."""
+
+    restart_on_failure: bool = opt(
+        False, "start a child that dies again; it joins at the current frame"
+    )
 
 
 def _version() -> str:

@@ -58,10 +58,18 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 
 async def synchronise(
-    sync_dir: Path, name: str, fingerprint: dict[str, Any], timeout_s: float = 120.0
+    sync_dir: Path,
+    name: str,
+    fingerprint: dict[str, Any],
+    timeout_s: float = 120.0,
+    *,
+    run_wall_s: float | None = None,
 ) -> float:
     """Report ``name`` ready with its run ``fingerprint``; wait for the epoch; return it.
 
+    ``run_wall_s``: how long the run lasts in wall seconds. A process restarted
+    into a run already under way (same fingerprint, epoch less than that long
+    ago) takes its epoch and joins at the current frame.
     Raises :class:`HandshakeError` when the releaser aborts the run, TimeoutError
     when no epoch comes.
     """
@@ -79,6 +87,13 @@ async def synchronise(
                     if kind == ABORT:
                         raise HandshakeError(str(doc.get("message")))
                     return float(doc["epoch"])
+            running = _read_json(sync_dir / EPOCH)
+            if (
+                run_wall_s is not None
+                and running is not None
+                and _joinable(running, fingerprint, run_wall_s)
+            ):
+                return float(running["epoch"])
             now = time.time()
             if now > deadline:
                 raise TimeoutError(f"no epoch in {sync_dir / EPOCH} after {timeout_s} s")
@@ -88,6 +103,15 @@ async def synchronise(
             await asyncio.sleep(POLL_S)
     finally:
         ready.unlink(missing_ok=True)
+
+
+def _joinable(doc: dict[str, Any], fingerprint: dict[str, Any], run_wall_s: float) -> bool:
+    """An epoch of this very run, under way now: a restarted process may join it."""
+    same = json.dumps(doc.get("fingerprint"), sort_keys=True) == json.dumps(
+        fingerprint, sort_keys=True
+    )
+    epoch = float(doc.get("epoch", 0.0))
+    return same and epoch < time.time() < epoch + run_wall_s
 
 
 def reset(sync: Path) -> None:
@@ -159,7 +183,8 @@ def release(
         _write_json(sync / ABORT, {"message": problem, "tokens": tokens})
         raise HandshakeError(problem)
     epoch = time.time() + LEAD_S
-    _write_json(sync / EPOCH, {"epoch": epoch, "tokens": tokens})
+    fingerprint = next(iter(ready.values())).get("fingerprint")
+    _write_json(sync / EPOCH, {"epoch": epoch, "tokens": tokens, "fingerprint": fingerprint})
     return epoch
 
 
