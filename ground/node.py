@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ground.monitor import FixRow, GroundMonitor
+from ground.runtime_faults import RuntimeFaultLog
 from protocol.codec import Beacon, Decoder, Event, FixReport, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Address, Peers
@@ -96,6 +97,8 @@ class GroundNode:
         self.rows_made = 0
         #: frames from the UAVs that were not used, by reason
         self.rejected: Counter[str] = Counter()
+        #: INJECT_FAILURE and SIM_* changes routed here and accepted by the UAVs
+        self.runtime_faults = RuntimeFaultLog()
         self._joined: set[int] = set()
         self._rows: list[FixRow] = []
         self._out: list[tuple[Address, bytes]] = []
@@ -125,6 +128,8 @@ class GroundNode:
                     continue  # simulation only: never forwarded
             if isinstance(ev, Beacon):
                 continue  # the ranging link's own traffic: not for the GCS
+            if isinstance(ev, Other):
+                self.runtime_faults.answered(ev.sysid, ev.msg, now_s)
             forward.append(raw)
         if forward:
             stream = b"".join(forward)
@@ -177,5 +182,7 @@ class GroundNode:
             self.clients.add(addr)
         sysids = self.config.sysids
         targets = sysids if target == 0 else ((target,) if target in sysids else ())
+        assert isinstance(ev, Other)
+        self.runtime_faults.routed(ev.msg, targets)
         for sysid in targets:
             self._out.append((self.peers.uav(sysid), raw))

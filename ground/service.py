@@ -135,7 +135,7 @@ class GroundService:
             members=config.members,
             seed=config.seed,
             method=config.method,
-            windows=list(config.windows),
+            windows=[*config.windows, *self.node.runtime_faults.as_dicts(now_s)],
             frame_s=config.frame_s,
             frames_flown=flown,
             first_frame=config.first_frame,

@@ -104,6 +104,11 @@ def test_fault_command_through_the_ground_and_its_answer(
     gcs.send(run.peers.ground, ok)
     run.net.run()
     assert run.uavs[3].faults.failure == FAILURE_TYPE_OK
+    # the summary's runtime window: from the accepted OFF to the accepted OK, sim time
+    [window] = run.ground.runtime_faults.as_dicts(end_s=99.0)
+    assert window["kind"] == "runtime link off" and window["sysids"] == [3]
+    assert window["start_s"] == pytest.approx(2.0, abs=0.01)
+    assert window["end_s"] == pytest.approx(4.0, abs=0.01)
     rows = sorted(run.ground.take_rows(), key=lambda r: r.frame)
     heard = {r.frame: r.members_heard for r in rows}
     assert all(heard[f] == 4 for f in range(0, 19))  # before the command

@@ -74,12 +74,14 @@ def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixtu
         time.sleep(1.5)
         mav.param_set_send(3, 1, b"SIM_JAM_LOSS", 0.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
         assert wait_for(conn, "PARAM_VALUE", 3, param_id="SIM_JAM_LOSS").param_value == 0.0
-        # FAILURE_TYPE_OFF on member 4, accepted, then OK clears it
-        mav.command_long_send(4, 1, 420, 0, 105, 1, 0, 0, 0, 0, 0)
-        assert wait_for(conn, "COMMAND_ACK", 4).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
-        time.sleep(1.0)
-        mav.command_long_send(4, 1, 420, 0, 105, 0, 0, 0, 0, 0, 0)
-        assert wait_for(conn, "COMMAND_ACK", 4).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        # FAILURE_TYPE_OFF on member 4, accepted, then OK clears it; six times: every ACK
+        # comes, and an OFF member still sends its HEARTBEAT (a GCS keeps it, can clear it)
+        for _ in range(6):
+            mav.command_long_send(4, 1, 420, 0, 105, 1, 0, 0, 0, 0, 0)
+            assert wait_for(conn, "COMMAND_ACK", 4).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+            assert wait_for(conn, "HEARTBEAT", 4, timeout=2.0) is not None
+            mav.command_long_send(4, 1, 420, 0, 105, 0, 0, 0, 0, 0, 0)
+            assert wait_for(conn, "COMMAND_ACK", 4).result == mavutil.mavlink.MAV_RESULT_ACCEPTED
         # `tsitl fault`, directly to the leader's port
         assert (
             main(["fault", "--sysid", "1", "--via", "direct", "--base-port", str(base), "params"])
@@ -103,4 +105,9 @@ def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixtu
     summary = json.loads((run_dir / "summary.json").read_text())
     # the jammed and silenced seconds lost frames; the rest flew clean
     assert summary["lost_slots"] > 0
+    # the runtime faults routed through the ground are in the summary, in sim time
+    runtime = [w for w in summary["fault_windows"] if str(w["index"]).startswith("runtime")]
+    kinds = [(w["kind"], w["sysids"]) for w in runtime]
+    assert ("runtime SIM_JAM_LOSS 1", [3]) in kinds and kinds.count(("runtime link off", [4])) == 6
+    assert all(0.0 <= w["start_s"] <= w["end_s"] <= 60.0 for w in runtime)
     assert 0.5 < summary["availability"] < 1.0
