@@ -9,6 +9,7 @@ frames of this run.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,3 +168,88 @@ def test_forged_fix_reports_outside_the_run_are_refused(
     assert len(run.rows) == 60 and {r.frame for r in run.rows} == set(range(1000, 1060))
     assert run.ground.rejected["frame outside the run"] == attacks
     assert digest(run.rows) == clean_digest(paper, flight, dialect)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_over_udp_a_flood_changes_nothing_and_is_counted(  # noqa: PLR0915 - one scene
+    tmp_path: Path, dialect: Dialect
+) -> None:
+    """Random, cut and bit-flipped datagrams, foreign beacons and forged fixes on loopback."""
+    import json
+    import re
+    import socket
+    import threading
+    import time
+
+    from emulator.cli import main
+    from protocol.ports import ground_port, uav_port
+    from tests.conftest import free_base_port, gcs_port
+
+    def run(name: str, flood: bool) -> dict[str, object]:
+        base = free_base_port()
+        argv = ["up", "--run-dir", str(tmp_path / name), "--base-port", str(base)]
+        argv += ["--gcs", f"127.0.0.1:{gcs_port(base)}", "--no-progress", "--seed", "7"]
+        argv += ["--duration", "20", "--speedup", "4"]
+        stop = threading.Event()
+        sent = {"n": 0}
+
+        def attack() -> None:
+            rng = np.random.default_rng(3)
+            good = Encoder(dialect, 3).encode(
+                [Beacon(3, 10, 2, 10**12, (3.98e6, 1.42e6, 4.76e6), 0.0)]
+            )
+            foreign = Encoder(dialect, 8).encode(
+                [Beacon(8, 10, 1, 10**12, (3.98e6, 1.42e6, 4.76e6), 0.0)]
+            )
+            forged = Encoder(dialect, 1).encode([FixReport.unavailable(1, 500_000, 0, 4)])
+            targets = [
+                ("127.0.0.1", uav_port(base, 1)),
+                ("127.0.0.1", uav_port(base, 4)),
+                ("127.0.0.1", ground_port(base)),
+            ]
+            epoch = tmp_path / name / "sync" / "epoch"
+            while not epoch.exists() and not stop.is_set():
+                time.sleep(0.05)
+            time.sleep(0.6)  # the run is under way
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                while not stop.is_set() and sent["n"] < 20_000:
+                    pick = int(rng.integers(5))
+                    if pick == 0:
+                        data = rng.bytes(int(rng.integers(1, 300)))
+                    elif pick == 1:
+                        data = good[: int(rng.integers(1, len(good)))]
+                    elif pick == 2:
+                        flipped = bytearray(good)
+                        flipped[int(rng.integers(len(good)))] ^= 1 << int(rng.integers(8))
+                        data = bytes(flipped)
+                    else:
+                        data = foreign if pick == 3 else forged
+                    s.sendto(data, targets[sent["n"] % 3])
+                    sent["n"] += 1
+                    if sent["n"] % 50 == 0:
+                        time.sleep(0.0125)  # about 4000 a second, for the run's 5 s
+
+        flooder = threading.Thread(target=attack, daemon=True)
+        if flood:
+            flooder.start()
+        try:
+            assert main(argv) == 0
+        finally:
+            stop.set()
+            if flood:
+                flooder.join(timeout=10.0)
+        summary = json.loads((tmp_path / name / "summary.json").read_text())
+        summary["sent"] = sent["n"]
+        leader_log = (tmp_path / name / "logs" / "uav1.log").read_text()
+        summary["leader_malformed"] = int(re.search(r"malformed (\d+)", leader_log).group(1))  # type: ignore[union-attr]
+        return summary
+
+    clean = run("clean", flood=False)
+    flooded = run("flooded", flood=True)
+    assert flooded["digest"] == clean["digest"]
+    assert flooded["availability"] == 1.0 and flooded["lost_slots"] == 0
+    assert int(flooded["sent"]) > 5_000  # type: ignore[call-overload]
+    assert int(flooded["malformed_datagrams"]) > 0 and flooded["leader_malformed"] > 0  # type: ignore[call-overload]
+    rejected = flooded["rejected"]
+    assert isinstance(rejected, dict) and rejected["frame outside the run"] > 0

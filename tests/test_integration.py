@@ -353,3 +353,39 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
         f for f in frames if f >= back and err_by_frame[f][0] and err_by_frame[f][1] < 0.01
     )
     assert recovered - back < 100
+
+
+def _busy_loop(stop_at: float) -> None:
+    while time.time() < stop_at:
+        pass
+
+
+def test_under_load_a_run_is_the_quiet_one_or_says_what_it_lost(tmp_path: Path) -> None:
+    """Two busy loops on both cores: the same digest, or the slots lost are in the summary."""
+    import multiprocessing
+    import sqlite3
+
+    def fly(name: str) -> tuple[dict, dict[int, tuple[int, float]]]:  # type: ignore[type-arg]
+        summary = up(tmp_path, name, "--start", "100", "--duration", "60", "--speedup", "25")
+        with sqlite3.connect(tmp_path / name / "metrics.sqlite") as db:
+            rows = db.execute("SELECT frame, members_heard, err_m FROM fixes").fetchall()
+        return summary, {f: (h, e) for f, h, e in rows}
+
+    quiet, quiet_rows = fly("quiet")
+    assert quiet["lost_slots"] == 0
+    for n in range(3):
+        loops = [
+            multiprocessing.Process(target=_busy_loop, args=(time.time() + 60.0,)) for _ in range(2)
+        ]
+        for p in loops:
+            p.start()
+        try:
+            loaded, rows = fly(f"loaded{n}")
+        finally:
+            for p in loops:
+                p.terminate()
+                p.join()
+        # the same errors, or the summary says slots were lost: never silently different
+        # (a lost slot also changes later frames, through the bias-rate history)
+        assert loaded["digest"] == quiet["digest"] or loaded["lost_slots"] > 0
+        assert loaded["complete"] is True and len(rows) == len(quiet_rows)
