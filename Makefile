@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/tsitl demo --run-dir runs/demo
+	$(BIN)/tsitl demo
 
 lint: $(STAMP)
 	$(BIN)/ruff check emulator ground protocol tests bench

@@ -134,7 +134,13 @@ def _cmd_fault(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from emulator.cli.study import demo
 
-    return demo(args.scenario, args.run_dir, speedup=args.speedup, base_port=args.base_port)
+    return demo(
+        args.scenario,
+        args.run_dir,
+        speedup=args.speedup,
+        base_port=args.base_port,
+        overwrite=args.overwrite,
+    )
 
 
 def _sub(
@@ -165,7 +171,8 @@ def _study_parsers(sub: Any) -> None:
 
     p = _sub(sub, "demo", "the main job: run the paper's flight end to end", _cmd_demo)
     p.add_argument("--scenario", type=Path, default=None, help="scenario TOML (default: paper)")
-    p.add_argument("--run-dir", type=Path, default=Path("runs/demo"))
+    p.add_argument("--run-dir", type=Path, default=None, help="default: a fresh runs/<time>")
+    p.add_argument("--overwrite", action="store_true", help="replace the run in --run-dir")
     p.add_argument("--speedup", type=float, default=25.0, help="default 25: about a minute")
     p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="moves every port")
 

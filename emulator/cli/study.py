@@ -133,12 +133,22 @@ def sweep(
     return 0
 
 
-def demo(scenario_path: Path | None, run_dir: Path, *, speedup: float, base_port: int) -> int:
+def demo(
+    scenario_path: Path | None,
+    run_dir: Path | None,
+    *,
+    speedup: float,
+    base_port: int,
+    overwrite: bool = False,
+) -> int:
     """The main job: the paper's flight as UAV processes and the ground, then the k study."""
     from emulator.runtime.launcher import up
     from emulator.runtime.options import UpOptions
+    from emulator.runtime.rundir import claim
 
     scenario = scenario_with(scenario_path)
+    run_dir = claim(run_dir, overwrite=overwrite)
+    print(f"tsitl demo: everything goes to {run_dir}", flush=True)
     code = trajectory(
         scenario, rate_hz=10.0, csv=run_dir / "truth.csv", plot=run_dir / "tracks.png"
     )

@@ -33,6 +33,11 @@ RUN_FILES = (
     "run.toml",
     "logs",
     "sync",
+    # what `tsitl demo` adds: the truth tracks, the flight's run and the k study
+    "truth.csv",
+    "flight",
+    "sweep.json",
+    "sweep",
 )
 #: What shows that a run's results are there (the ground refuses only these:
 #: `tsitl up` writes logs and options before it starts the ground).
