@@ -75,3 +75,36 @@ def test_bind_failure_is_an_os_error_naming_nothing_hidden() -> None:
             bind_udp(taken.getsockname())
     finally:
         taken.close()
+
+
+class Faulty(Echo):
+    """Raises on one datagram: the shell must keep driving it."""
+
+    def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
+        if data == b"boom":
+            raise ZeroDivisionError("a bug in a node")
+        super().receive_datagram(data, addr, now_s)
+
+
+def test_a_node_that_raises_is_still_driven() -> None:
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    client.settimeout(5.0)
+    sock = bind_udp(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    node = Faulty(client.getsockname())
+    errors: list[object] = []
+
+    async def main() -> None:
+        asyncio.get_running_loop().set_exception_handler(lambda _loop, ctx: errors.append(ctx))
+        task = asyncio.ensure_future(serve(node, sock=sock, timebase=Timebase(time.time(), 1.0)))
+        await asyncio.sleep(0.05)
+        client.sendto(b"boom", ("127.0.0.1", port))
+        await asyncio.sleep(0.4)  # the timer at 0.2 s still fires
+        client.sendto(b"bye", ("127.0.0.1", port))
+        await asyncio.wait_for(task, 5.0)
+
+    asyncio.run(main())
+    got = {client.recv(100) for _ in range(2)}
+    client.close()
+    assert got == {b"hello", b"echo:bye"} and len(errors) == 1

@@ -128,16 +128,23 @@ class _Shell:
         delay = max(0.0, self.timebase.wall(t_next) - time.time())
         self.timer = self.loop.call_later(delay, self.on_timer)
 
+    # try/finally, not except: a bug in a node is reported by asyncio's exception
+    # handler, and the node is still driven (its timer re-armed, its output sent)
+
     def on_timer(self) -> None:
         self.timer = None
         self.stats.timer_calls += 1
-        self.node.handle_timer(self.timebase.sim(time.time()))
-        self.after_call()
+        try:
+            self.node.handle_timer(self.timebase.sim(time.time()))
+        finally:
+            self.after_call()
 
     def on_datagram(self, data: bytes, addr: Address) -> None:
         self.stats.received += 1
-        self.node.receive_datagram(data, addr, self.timebase.sim(time.time()))
-        self.after_call()
+        try:
+            self.node.receive_datagram(data, addr, self.timebase.sim(time.time()))
+        finally:
+            self.after_call()
 
     def close(self) -> None:
         if self.timer is not None:
