@@ -308,7 +308,7 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     base = free_base_port()
     cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
     cmd += ["--base-port", str(base), "--gcs", f"127.0.0.1:{gcs_port(base)}", "--no-progress"]
-    cmd += ["--duration", "40", "--speedup", "4", "--restart-on-failure"]
+    cmd += ["--duration", "60", "--speedup", "4", "--restart-on-failure"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
     def pid_of(marker: str) -> int:
@@ -327,9 +327,17 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     time.sleep(3.0)
     db_path = run_dir / "metrics.sqlite"
     os.kill(pid_of("--sysid\x001"), signal.SIGKILL)  # the leader
-    time.sleep(3.0)
-    with sqlite3.connect(db_path) as db:  # what the ground has committed before it dies
-        before = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
+    # wait until the store shows the leader back and its fix under 1 cm again
+    # (frames before, a gap, frames after), then kill the ground
+    deadline, before = time.time() + 30.0, []
+    while time.time() < deadline:
+        with sqlite3.connect(db_path) as db:  # what the ground has committed so far
+            before = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
+        frames = [r[0] for r in before]
+        gap = next((b for a, b in itertools.pairwise(frames) if b != a + 1), None)
+        if gap is not None and any(r[0] >= gap and r[2] and r[17] < 0.01 for r in before):
+            break
+        time.sleep(0.2)
     os.kill(pid_of("ground\x00"), signal.SIGKILL)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err.decode()
