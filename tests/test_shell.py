@@ -44,12 +44,17 @@ class Echo:
             self._out.append((("127.0.0.1", 9), b"to a closed port"))  # never kills the socket
 
 
-def test_shell_answers_the_sender_and_fires_the_timer() -> None:
+def sockets() -> tuple[socket.socket, socket.socket, int]:
+    """A client socket, and the node's bound socket with its port (both from the OS)."""
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.bind(("127.0.0.1", 0))
     client.settimeout(5.0)
     sock = bind_udp(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
+    return client, sock, int(sock.getsockname()[1])
+
+
+def test_shell_answers_the_sender_and_fires_the_timer() -> None:
+    client, sock, port = sockets()
     node = Echo(client.getsockname())
 
     async def main() -> None:
@@ -87,11 +92,7 @@ class Faulty(Echo):
 
 
 def test_a_node_that_raises_is_still_driven() -> None:
-    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    client.bind(("127.0.0.1", 0))
-    client.settimeout(5.0)
-    sock = bind_udp(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
+    client, sock, port = sockets()
     node = Faulty(client.getsockname())
     errors: list[object] = []
 
