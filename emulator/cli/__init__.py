@@ -69,6 +69,13 @@ def _cmd_trajectory(args: argparse.Namespace) -> int:
     return trajectory(scenario, rate_hz=args.rate, csv=args.csv, plot=args.plot)
 
 
+def _cmd_geometry(args: argparse.Namespace) -> int:
+    from emulator.cli.study import geometry, scenario_with
+
+    scenario = scenario_with(args.scenario, args.straight)
+    return geometry(scenario, k_m=args.k, rate_hz=args.rate, plot=args.plot, json_path=args.json)
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from emulator.cli.study import scenario_with, sweep
 
@@ -168,6 +175,13 @@ def _study_parsers(sub: Any) -> None:
     p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--plots", type=Path, default=None, help="directory for the PNG plots")
+
+    p = _sub(sub, "geometry", "Cramér-Rao bounds along the flight, and what helps", _cmd_geometry)
+    _add_scenario(p)
+    p.add_argument("--k", type=float, default=0.5, help="range error, m, 1-sigma (default 0.5)")
+    p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
+    p.add_argument("--plot", type=Path, default=None, help="output PNG path")
+    p.add_argument("--json", type=Path, default=None, help="output JSON path")
 
     p = _sub(sub, "demo", "the main job: run the paper's flight end to end", _cmd_demo)
     p.add_argument("--scenario", type=Path, default=None, help="scenario TOML (default: paper)")

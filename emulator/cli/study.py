@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
@@ -20,7 +21,7 @@ from emulator.devices.navigation import ErrorModel
 from emulator.truth.scenario import METHODS, Method, Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 
-__all__ = ["DEMO_KS", "demo", "scenario_with", "sweep", "trajectory"]
+__all__ = ["DEMO_KS", "demo", "geometry", "scenario_with", "sweep", "trajectory"]
 
 #: The k values of the demo's short study (the paper's 0.5 and 3, and exact data).
 DEMO_KS = (0.0, 0.5, 3.0)
@@ -130,6 +131,62 @@ def sweep(
             plot_trace([t for t in traces if t.k == k], names, plots)
         plot_against_k(rows, plots)
         print(f"plots -> {plots}/")
+    return 0
+
+
+def geometry(
+    scenario: Scenario, *, k_m: float, rate_hz: float, plot: Path | None, json_path: Path | None
+) -> int:
+    """The Cramér-Rao bound along the flight per configuration, and what would help."""
+    from emulator.study.geometry import along_flight, formation_variants
+
+    if not (k_m > 0.0 and rate_hz > 0.0):
+        raise ValueError(f"--k {k_m} and --rate {rate_hz}: expected numbers > 0")
+    flight = FormationFlight(scenario)
+    truth = flight.states(flight.times(rate_hz))
+    bounds = along_flight(truth, k_m)
+    console = Console(width=max(TABLE_WIDTH, Console().width))
+    table = Table(title=f"{scenario.name}: 1-sigma bound along the flight, range error {k_m:g} m")
+    for col in ("configuration", "east m (median, max)", "north m", "up m"):
+        table.add_column(col, justify="right")
+    for name, sigma in bounds.items():
+        cells = [f"{np.median(sigma[:, i]):.3g}, {np.max(sigma[:, i]):.3g}" for i in range(3)]
+        table.add_row(name, *cells)
+    console.print(table)
+    variants = formation_variants(truth.position[0, 0], truth.position[0, 1:], k_m)
+    names = list(bounds)
+    vt = Table(title="the formation at the start, changed (east / north / up 1-sigma, m)")
+    vt.add_column("formation")
+    for name in names:
+        vt.add_column(name, justify="right")
+    for v in variants:
+        vt.add_row(v.name, *("/".join(f"{x:.3g}" for x in v.sigma_enu_m[n]) for n in names))
+    console.print(vt)
+    one_way = names[0]
+    best = min(variants, key=lambda v: float(np.hypot(*v.sigma_enu_m[one_way][:2])))
+    horiz = float(np.hypot(*best.sigma_enu_m[one_way][:2]))
+    print(f"for one-way ranging the bound favours: {best.name} (horizontal {horiz:.3g} m)")
+    if json_path is not None:
+        doc = {
+            "scenario": scenario.name,
+            "k_m": k_m,
+            "rate_hz": rate_hz,
+            "along_flight": {
+                n: {"median_enu_m": np.median(b, axis=0).tolist(), "max_enu_m": b.max(0).tolist()}
+                for n, b in bounds.items()
+            },
+            "variants": [
+                {"name": v.name, "sigma_enu_m": {n: v.sigma_enu_m[n].tolist() for n in names}}
+                for v in variants
+            ],
+        }
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(doc, indent=2) + "\n")
+        print(f"json -> {json_path}")
+    if plot is not None:
+        from emulator.study.geometry_plots import plot_bounds
+
+        print(f"plot -> {plot_bounds(truth.t_s, bounds, k_m, plot)}")
     return 0
 
 
