@@ -17,6 +17,8 @@ processes happen to run.
 | channel timing noise | (seed, frame, sysid, 999) | one normal per beacon |
 | runtime link fault | (seed, frame, sysid, 0x5117) | loss, intermittent, noise |
 | k study, draw d of the i-th k | (seed, i, d) | every member's error of one flight |
+| baro bias random walk | (seed, 0xBA20) | the whole walk |
+| baro noise | (seed, 0xBA21, frame) | one normal per reading |
 
 Fault indices stay below 100 (the scenario loader allows at most
 :data:`MAX_FAULTS`), so the salts never collide.
@@ -33,6 +35,7 @@ from emulator.truth.scenario import MAX_FAULTS
 __all__ = [
     "MAX_FAULTS",
     "Salt",
+    "baro_noise_rng",
     "channel_rng",
     "clock_rng",
     "navigation_rng",
@@ -49,6 +52,8 @@ class Salt(enum.IntEnum):
     CHANNEL_BURST = 100  # + the fault's index
     CHANNEL_TIMING = 999
     RUNTIME_LINK = 0x5117
+    BARO_WALK = 0xBA20
+    BARO_NOISE = 0xBA21
 
 
 def navigation_rng(seed: int, sysid: int, frame: int | None = None) -> np.random.Generator:
@@ -70,6 +75,11 @@ def channel_rng(seed: int, frame: int, sysid: int, salt: int) -> np.random.Gener
 def runtime_link_rng(seed: int, frame: int, sysid: int) -> np.random.Generator:
     """The runtime link fault's draws for one beacon."""
     return np.random.default_rng([seed, frame, sysid, int(Salt.RUNTIME_LINK)])
+
+
+def baro_noise_rng(seed: int, frame: int) -> np.random.Generator:
+    """The leader's baro noise in one frame."""
+    return np.random.default_rng([seed, int(Salt.BARO_NOISE), frame])
 
 
 def study_rng(seed: int, k_index: int, draw: int) -> np.random.Generator:

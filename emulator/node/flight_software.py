@@ -22,13 +22,15 @@ fixes' biases, so rho_i + bdot (t_e - t_i) is referred to t_e.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.inertial import InertialSensor
-from emulator.fix import DEFAULT_METHOD, Fix, Method, solve_fix
+from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
+from emulator.fix.height import height_aided
 from emulator.node.radio import RangeMeasurement
 from protocol.status import MIN_RANGES
 from protocol.timebase import Instant
@@ -39,6 +41,9 @@ __all__ = ["FixOutput", "FlightSoftware"]
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
+
+#: A range's weight never exceeds that of this sigma, m (members stating k = 0).
+RANGE_SIGMA_FLOOR_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -61,8 +66,14 @@ class FlightSoftware:
         method: Method = DEFAULT_METHOD,
         align: bool = True,
         bias_rate: bool = True,
+        baro: Callable[[int, Instant], float] | None = None,
+        baro_sigma_m: float = 1.0,
     ) -> None:
         self.ins = ins
+        #: the baro's reading (m above the ellipsoid) in a frame at an instant of the
+        #: leader's clock: the sensor, not truth
+        self.baro = baro
+        self.baro_sigma_m = baro_sigma_m
         self.method = method
         self.align = align
         self.bias_rate = bias_rate
@@ -105,6 +116,53 @@ class FlightSoftware:
         h.append((epoch, position, bias))
         del h[: -self.HISTORY]
 
+    def _height_aided(
+        self,
+        frame: int,
+        epoch: Instant,
+        anchors: F64,
+        rho: F64,
+        prior: F64 | None,
+        ranges: list[RangeMeasurement],
+    ) -> Fix:
+        """``wls_baro``: the ranges and the baro's height (emulator.fix.height)."""
+        if self.baro is None:
+            raise ValueError("method wls_baro needs the leader's baro")
+        height = self.baro(frame, epoch)
+        sigma = np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+        if prior is not None:
+            start = np.append(prior, self._history[-1][2])
+        else:  # the first fix: from the closed form, whatever height it has
+            cf = solve_fix(anchors, rho, method="closed_form")
+            start = np.append(cf.position, cf.bias)
+        hf = height_aided(
+            anchors,
+            rho,
+            height,
+            sigma_range_m=sigma,
+            sigma_height_m=self.baro_sigma_m,
+            start=start,
+        )
+        finite = bool(np.all(np.isfinite(hf.position)))
+        status = (0 if hf.converged else int(FixStatus.NOT_CONVERGED)) | (
+            0 if finite else int(FixStatus.DEGENERATE)
+        )
+        res = rho - np.linalg.norm(anchors - hf.position, axis=-1) - hf.bias
+        return Fix(
+            position=hf.position,
+            bias=np.asarray(hf.bias),
+            status=np.asarray(status, dtype=np.int64),
+            residual_rms_m=np.asarray(hf.residual_rms_m),
+            chi2=np.asarray(np.sum((res / sigma) ** 2)),
+            alt_position=hf.position,
+            alt_bias=np.asarray(hf.bias),
+            root_separation_m=np.asarray(0.0),
+            iterations=np.asarray(hf.iterations),
+            method="wls_baro",
+            anchors=anchors,
+            sigma_m=np.asarray(sigma),
+        )
+
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
         heard = len(ranges)
         if heard == 0:
@@ -127,7 +185,10 @@ class FlightSoftware:
         if self._history:
             # the previous fix carried forward by dead reckoning
             prior = self._history[-1][1] - moved[heard]
-        fix = solve_fix(anchors, rho, prior=prior, method=self.method)
+        if self.method == "wls_baro":
+            fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
+        else:
+            fix = solve_fix(anchors, rho, prior=prior, method=self.method)
         if fix.ok:
             self._remember(epoch, fix.position.copy(), float(fix.bias))
         return FixOutput(frame, epoch, fix, heard)

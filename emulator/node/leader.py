@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.devices.baro import Barometer
 from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.inertial import InertialSensor
@@ -108,11 +109,14 @@ class LeaderNode(TdmaNode):
             jammers=self._jammers,
             seed=config.seed,
         )
+        self.baro = Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s)
         self.fsw = FlightSoftware(
             InertialSensor(self.track.position, self.clock),
             method=config.method,
             align=config.align,
             bias_rate=config.bias_rate,
+            baro=self._read_baro,
+            baro_sigma_m=sc.sensors.baro.sigma_m,
         )
         self.members = len(sc.members)
         self._member_sysids = frozenset(m.sysid for m in sc.members)
@@ -176,6 +180,12 @@ class LeaderNode(TdmaNode):
 
     def _deadline_s(self, frame: int) -> float:
         return self.tdma.frame_end_ps(frame) / PS_PER_S + self.config.fix_deadline_s
+
+    def _read_baro(self, frame: int, epoch: Instant) -> float:
+        """The baro's reading at the instant the leader's clock reads ``epoch`` (the sensor)."""
+        t_true = self.clock.true_of(epoch).seconds
+        _, _, h_true = ecef2geodetic(self.track.position(np.array([t_true]))[0])
+        return self.baro.read(frame, t_true, h_true)
 
     def _jammers(self, t_s: float) -> dict[int, F64]:
         """True positions of the jammers active at sim time ``t_s``, by fault index."""

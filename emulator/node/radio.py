@@ -40,6 +40,8 @@ class RangeMeasurement:
     t_tx_ps: int
     t_rx: Instant  # leader's clock
     position: tuple[float, float, float]  # the member's reported position
+    #: the member's stated accuracy of that position (its beacon's), m
+    accuracy_m: float = 0.0
 
 
 class LeaderRadio:
@@ -102,7 +104,12 @@ class LeaderRadio:
             t_rx_local = self.clock.read(t0.plus(float(dt) + delay))
             out.append(
                 RangeMeasurement(
-                    beacon.sysid, beacon.frame, beacon.t_tx_ps, t_rx_local, beacon.position
+                    beacon.sysid,
+                    beacon.frame,
+                    beacon.t_tx_ps,
+                    t_rx_local,
+                    beacon.position,
+                    beacon.accuracy_m,
                 )
             )
         return out

@@ -24,7 +24,9 @@ from emulator.truth.config import ConfigError, load_toml
 __all__ = [
     "DEFAULT_METHOD",
     "DEFAULT_SCENARIO",
+    "ESTIMATORS",
     "METHODS",
+    "BaroConfig",
     "ClockConfig",
     "FaultConfig",
     "FixConfig",
@@ -34,6 +36,7 @@ __all__ = [
     "RadioConfig",
     "Scenario",
     "SecurityConfig",
+    "SensorsConfig",
     "TdmaConfig",
     "TurnConfig",
     "UavConfig",
@@ -298,6 +301,33 @@ class FaultConfig:
 
 
 @dataclass(frozen=True)
+class BaroConfig:
+    """The leader's barometric altimeter (read by methods that use a height: ``wls_baro``)."""
+
+    #: white noise of a reading, 1-sigma, m
+    sigma_m: float = 1.0
+    #: constant bias, m
+    bias_m: float = 0.0
+    #: bias random walk, m per sqrt(s)
+    walk_m_per_sqrt_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.sigma_m > 0.0:
+            raise ConfigError("", "sigma_m", f"expected > 0, got {self.sigma_m}")
+        if not self.walk_m_per_sqrt_s >= 0.0:
+            raise ConfigError(
+                "", "walk_m_per_sqrt_s", f"expected >= 0, got {self.walk_m_per_sqrt_s}"
+            )
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """The leader's own sensors."""
+
+    baro: BaroConfig = field(default_factory=BaroConfig)
+
+
+@dataclass(frozen=True)
 class NavigationConfig:
     """The members' navigation error: k * N(0, 1) per ECEF axis (paper eq. (34)-(41))."""
 
@@ -311,8 +341,12 @@ class NavigationConfig:
 
 #: The fix methods (see :func:`emulator.fix.solve_fix`): one list for the
 #: scenario file, the command line and the solvers.
-Method = Literal["paper", "closed_form", "wls"]
+Method = Literal["paper", "closed_form", "wls", "wls_baro"]
+#: the snapshot methods of :func:`emulator.fix.solve_fix` (ranges only)
 METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
+#: every method the leader's flight software runs: the snapshot ones, and
+#: ``wls_baro``, height-aided least squares with the leader's baro
+ESTIMATORS: tuple[Method, ...] = (*METHODS, "wls_baro")
 #: The default everywhere: on this geometry least squares slides along the
 #: valley of the merged roots (README, "Why closed_form and not wls").
 DEFAULT_METHOD: Method = "closed_form"
@@ -352,6 +386,7 @@ class Scenario:
     radio: RadioConfig = field(default_factory=RadioConfig)
     faults: tuple[FaultConfig, ...] = field(default=())
     security: SecurityConfig = field(default_factory=SecurityConfig)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:

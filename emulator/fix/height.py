@@ -1,0 +1,142 @@
+"""Height-aided snapshot fix: pseudo-ranges and a barometric height, weighted least squares.
+
+The measurements: one-way pseudo-ranges ``rho_i = |p - a_i| + b`` (sigma_i)
+and the leader's barometric height ``h = height(p)`` above the WGS-84
+ellipsoid (sigma_h). The height fixes what the formation's geometry cannot
+(the paper's formation at one height has VDOP ~3000, and with the leader
+inside it the two roots of the range equations mirror through its plane):
+the estimate minimises ``sum_i (rho_i - |p - a_i| - b)^2 / sigma_i^2 + (h -
+height(p))^2 / sigma_h^2`` by Levenberg-Marquardt damped Gauss-Newton
+(Marquardt 1963), with d height / dp the ellipsoid's normal at p. Its
+covariance at the solution is the Cramér-Rao bound of the set
+(:mod:`emulator.fix.bounds`). Batched over leading epoch axes.
+
+Shapes: anchors (..., n, 3) ECEF m; rho (..., n) m; height (...) m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from emulator.fix.dop import safe_inv
+from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
+
+__all__ = ["HeightFix", "height_aided"]
+
+F64 = NDArray[np.float64]
+
+_MAX_ITER = 30
+_TOL_M = 1e-7
+_LAMBDA0, _LAMBDA_MIN, _LAMBDA_MAX = 1e-9, 1e-12, 1e12
+
+
+@dataclass(frozen=True)
+class HeightFix:
+    """The height-aided fix of each epoch, with its covariance (x, y, z, b) ECEF m^2."""
+
+    position: F64  # (..., 3)
+    bias: F64  # (...)
+    covariance: F64  # (..., 4, 4)
+    converged: NDArray[np.bool_]  # (...)
+    iterations: NDArray[np.int64]  # (...)
+    residual_rms_m: F64  # (...) of the range residuals
+
+
+def _up_and_height(p: F64) -> tuple[F64, F64]:
+    phi, lam, h = ecef2geodetic_rad(p)
+    return enu_basis(phi, lam)[2], h
+
+
+def _residuals(a: F64, rho: F64, height: F64, y: F64, centre: F64) -> tuple[F64, F64, F64]:
+    """Range residuals (..., n), height residual (...), up (..., 3) at y."""
+    d = y[..., None, :3] - a
+    pred = np.linalg.norm(d, axis=-1) + y[..., 3:4]
+    up, h = _up_and_height(y[..., :3] + centre)
+    return rho - pred, height - h, up
+
+
+def _cost(r: F64, rh: F64, w: F64, wh: F64) -> F64:
+    return np.asarray(np.sum(w * r * r, axis=-1) + wh * rh * rh)
+
+
+def height_aided(
+    anchors: ArrayLike,
+    rho: ArrayLike,
+    height_m: ArrayLike,
+    *,
+    sigma_range_m: ArrayLike,
+    sigma_height_m: ArrayLike,
+    start: ArrayLike,
+) -> HeightFix:
+    """Solve position and clock bias from pseudo-ranges and a height, from ``start (..., 4)``.
+
+    ``start`` is (x, y, z, b) near the answer: a closed-form fix, or the previous
+    one carried forward; its height need not be right (the baro pulls it in).
+    """
+    a_abs = np.asarray(anchors, dtype=float)
+    r = np.asarray(rho, dtype=float)
+    hb = np.asarray(height_m, dtype=float)
+    w = np.broadcast_to(1.0 / np.asarray(sigma_range_m, dtype=float) ** 2, r.shape)
+    wh = np.broadcast_to(1.0 / np.asarray(sigma_height_m, dtype=float) ** 2, hb.shape)
+    centre = a_abs.mean(axis=-2)
+    a = a_abs - centre[..., None, :]
+    y = np.array(start, dtype=float, copy=True)
+    y[..., :3] -= centre
+    converged = np.zeros(hb.shape, dtype=bool)
+    iters = np.zeros(hb.shape, dtype=np.int64)
+    lam = np.full(hb.shape, _LAMBDA0)
+    res, res_h, up = _residuals(a, r, hb, y, centre)
+    cost = _cost(res, res_h, w, wh)
+    eye = np.eye(4)
+    for _ in range(_MAX_ITER):
+        active = ~converged
+        if not np.any(active):
+            break
+        h = _jacobian(a, y, up)
+        wk = np.concatenate([w, wh[..., None]], axis=-1)
+        rk = np.concatenate([res, res_h[..., None]], axis=-1)
+        hw = h * wk[..., None]
+        normal = np.einsum("...ki,...kj->...ij", hw, h)
+        grad = np.einsum("...ki,...k->...i", hw, rk)
+        diag = np.einsum("...ii->...i", normal)
+        damped = normal + lam[..., None, None] * (diag[..., None, :] * eye)
+        step = np.einsum("...ij,...j->...i", safe_inv(damped), grad)
+        step = np.where(active[..., None] & np.isfinite(step), step, 0.0)
+        trial = y + step
+        t_res, t_res_h, t_up = _residuals(a, r, hb, trial, centre)
+        new_cost = _cost(t_res, t_res_h, w, wh)
+        accept = active & (new_cost <= cost)
+        y = np.where(accept[..., None], trial, y)
+        res = np.where(accept[..., None], t_res, res)
+        res_h = np.where(accept, t_res_h, res_h)
+        up = np.where(accept[..., None], t_up, up)
+        cost = np.where(accept, new_cost, cost)
+        lam = np.where(
+            accept, np.maximum(lam * 0.1, _LAMBDA_MIN), np.minimum(lam * 10, _LAMBDA_MAX)
+        )
+        iters = iters + active
+        converged = converged | (active & (np.max(np.abs(step), axis=-1) < _TOL_M))
+    h = _jacobian(a, y, up)
+    wk = np.concatenate([w, wh[..., None]], axis=-1)
+    cov = safe_inv(np.einsum("...ki,...k,...kj->...ij", h, wk, h))
+    y[..., :3] += centre
+    return HeightFix(
+        position=y[..., :3],
+        bias=y[..., 3],
+        covariance=cov,
+        converged=converged,
+        iterations=iters,
+        residual_rms_m=np.sqrt(np.mean(res**2, axis=-1)),
+    )
+
+
+def _jacobian(a: F64, y: F64, up: F64) -> F64:
+    """Rows (..., n + 1, 4): the unit lines of sight and 1 for the bias; the up and 0."""
+    d = y[..., None, :3] - a
+    los = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    ranges = np.concatenate([los, np.ones((*los.shape[:-1], 1))], axis=-1)
+    height = np.concatenate([up, np.zeros((*up.shape[:-1], 1))], axis=-1)[..., None, :]
+    return np.concatenate([ranges, height], axis=-2)
