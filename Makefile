@@ -16,8 +16,8 @@ demo: $(STAMP)
 	$(BIN)/tsitl demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check emulator ground protocol tests bench
-	$(BIN)/ruff format --check emulator ground protocol tests bench
+	$(BIN)/ruff check emulator ground protocol tests bench docs/examples
+	$(BIN)/ruff format --check emulator ground protocol tests bench docs/examples
 
 typecheck: $(STAMP)
 	$(BIN)/mypy --strict

@@ -72,7 +72,8 @@ class Fix:
     alt_bias: F64
     root_separation_m: F64
     iterations: NDArray[np.int64]
-    method: Method
+    #: the solver: a Method, or the flight software's estimator that made the fix
+    method: str
     anchors: F64
     sigma_m: F64
 

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from emulator.devices.navigation import ERROR_MODELS, ErrorModel
-from emulator.truth.scenario import DEFAULT_METHOD, ESTIMATORS, Method, Scenario
+from emulator.truth.scenario import DEFAULT_METHOD, Scenario, method_error, valid_method
 from emulator.truth.trajectory import FormationFlight
 from protocol.tdma import TdmaSchedule
 
@@ -30,7 +30,7 @@ class NodeConfig:
     seed: int = 0
     k: float = 0.0
     model: ErrorModel = "fixed"
-    method: Method = DEFAULT_METHOD
+    method: str = DEFAULT_METHOD
     align: bool = True
     bias_rate: bool = True
     #: beacons of a frame later than this after its end are lost to the fix
@@ -41,8 +41,8 @@ class NodeConfig:
             raise ValueError(f"k must be a finite number >= 0, got {self.k}")
         if self.model not in ERROR_MODELS:
             raise ValueError(f"model must be 'fixed' or 'white', got {self.model!r}")
-        if self.method not in ESTIMATORS:
-            raise ValueError(f"method must be one of {', '.join(ESTIMATORS)}, got {self.method!r}")
+        if not valid_method(self.method):
+            raise ValueError(f"method: {method_error(self.method)}")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError(f"duration must be positive, got {self.duration_s} s")
         if self.sysid not in self.scenario.sysids:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +32,7 @@ from numpy.typing import NDArray
 from emulator.devices.inertial import InertialSensor
 from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
 from emulator.fix.height import height_aided
+from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
 from emulator.node.radio import RangeMeasurement
 from protocol.status import MIN_RANGES
 from protocol.timebase import Instant
@@ -44,6 +46,30 @@ F64 = NDArray[np.float64]
 
 #: A range's weight never exceeds that of this sigma, m (members stating k = 0).
 RANGE_SIGMA_FLOOR_M = 0.01
+
+
+def _vec3(v: F64) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _fix(
+    position: F64, bias: float, status: int, res: F64, sigma: F64, anchors: F64, method: str
+) -> Fix:
+    """A one-epoch Fix from an estimator that has one solution (no second root)."""
+    return Fix(
+        position=position,
+        bias=np.asarray(bias),
+        status=np.asarray(status, dtype=np.int64),
+        residual_rms_m=np.asarray(np.sqrt(np.mean(res**2))),
+        chi2=np.asarray(np.sum((res / sigma) ** 2)),
+        alt_position=position,
+        alt_bias=np.asarray(bias),
+        root_separation_m=np.asarray(0.0),
+        iterations=np.asarray(0),
+        method=method,
+        anchors=anchors,
+        sigma_m=np.asarray(sigma),
+    )
 
 
 @dataclass(frozen=True)
@@ -63,13 +89,15 @@ class FlightSoftware:
         self,
         ins: InertialSensor,
         *,
-        method: Method = DEFAULT_METHOD,
+        method: str = DEFAULT_METHOD,
         align: bool = True,
         bias_rate: bool = True,
         baro: Callable[[int, Instant], float] | None = None,
         baro_sigma_m: float = 1.0,
     ) -> None:
         self.ins = ins
+        #: a user's estimator, for a method "package.module:Name" (emulator.fix.plugin)
+        self.estimator: Estimator | None = load_estimator(method) if is_plugin(method) else None
         #: the baro's reading (m above the ellipsoid) in a frame at an instant of the
         #: leader's clock: the sensor, not truth
         self.baro = baro
@@ -116,6 +144,40 @@ class FlightSoftware:
         h.append((epoch, position, bias))
         del h[: -self.HISTORY]
 
+    def _plugin(
+        self,
+        frame: int,
+        epoch: Instant,
+        anchors: F64,
+        rho: F64,
+        prior: F64 | None,
+        ranges: list[RangeMeasurement],
+    ) -> Fix | None:
+        """A user's estimator: the frame's measurements in, its fix (or None) out."""
+        assert self.estimator is not None
+        sigma = np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+        inputs = FrameInput(
+            frame=frame,
+            epoch_s=epoch.seconds,
+            ranges=tuple(
+                RangeInput(m.sysid, _vec3(a), float(r), float(s))
+                for m, a, r, s in zip(ranges, anchors, rho, sigma, strict=True)
+            ),
+            baro_height_m=self.baro(frame, epoch) if self.baro is not None else float("nan"),
+            baro_sigma_m=self.baro_sigma_m,
+            prior_ecef_m=None if prior is None else _vec3(prior),
+            prior_bias_m=None if prior is None else float(self._history[-1][2]),
+        )
+        out = self.estimator.fix(inputs)
+        if out is None:
+            return None
+        position = np.asarray(out.position_ecef_m, dtype=float)
+        bias = float(out.bias_m)
+        finite = bool(np.all(np.isfinite(position)) and np.isfinite(bias))
+        status = int(out.status) | (0 if finite else int(FixStatus.DEGENERATE))
+        res = rho - np.linalg.norm(anchors - position, axis=-1) - bias
+        return _fix(position, bias, status, res, sigma, anchors, self.method)
+
     def _height_aided(
         self,
         frame: int,
@@ -148,20 +210,7 @@ class FlightSoftware:
             0 if finite else int(FixStatus.DEGENERATE)
         )
         res = rho - np.linalg.norm(anchors - hf.position, axis=-1) - hf.bias
-        return Fix(
-            position=hf.position,
-            bias=np.asarray(hf.bias),
-            status=np.asarray(status, dtype=np.int64),
-            residual_rms_m=np.asarray(hf.residual_rms_m),
-            chi2=np.asarray(np.sum((res / sigma) ** 2)),
-            alt_position=hf.position,
-            alt_bias=np.asarray(hf.bias),
-            root_separation_m=np.asarray(0.0),
-            iterations=np.asarray(hf.iterations),
-            method="wls_baro",
-            anchors=anchors,
-            sigma_m=np.asarray(sigma),
-        )
+        return _fix(hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro")
 
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
         heard = len(ranges)
@@ -185,10 +234,14 @@ class FlightSoftware:
         if self._history:
             # the previous fix carried forward by dead reckoning
             prior = self._history[-1][1] - moved[heard]
-        if self.method == "wls_baro":
+        if self.estimator is not None:
+            fix = self._plugin(frame, epoch, anchors, rho, prior, ranges)
+        elif self.method == "wls_baro":
             fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
         else:
-            fix = solve_fix(anchors, rho, prior=prior, method=self.method)
+            fix = solve_fix(anchors, rho, prior=prior, method=cast(Method, self.method))
+        if fix is None:
+            return FixOutput(frame, epoch, None, heard)
         if fix.ok:
             self._remember(epoch, fix.position.copy(), float(fix.bias))
         return FixOutput(frame, epoch, fix, heard)

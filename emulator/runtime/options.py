@@ -28,7 +28,13 @@ import tomli_w
 from emulator.devices.navigation import ErrorModel
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.truth.config import build, read_toml
-from emulator.truth.scenario import DEFAULT_SCENARIO, Method, Scenario, load_scenario
+from emulator.truth.scenario import (
+    DEFAULT_SCENARIO,
+    Scenario,
+    load_scenario,
+    method_error,
+    valid_method,
+)
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
 from ground.store import RunRecord
@@ -86,7 +92,9 @@ class FlightOptions:
     model: ErrorModel | None = opt(None, "navigation error model (default: the scenario's)")
     duration_s: float | None = opt(None, "sim seconds to fly (default: all)", flag="--duration")
     start_s: float = opt(0.0, "sim time of the first frame, s", flag="--start")
-    method: Method | None = opt(None, "the leader's fix method (default: the scenario's)")
+    method: str | None = opt(
+        None, "the leader's fix method, or a plug-in package.module:Name (default: scenario's)"
+    )
     align: bool | None = opt(None, "bring a frame's ranges to one epoch (default: scenario)")
     command: str | None = opt(None, "the command line recorded with the run (default: this one)")
     signing_key_file: Path | None = opt(
@@ -104,6 +112,8 @@ class FlightOptions:
             raise ValueError(f"--seed {self.seed}: expected an integer >= 0")
         if self.k is not None and not (math.isfinite(self.k) and self.k >= 0.0):
             raise ValueError(f"--k {self.k}: expected a finite number >= 0")
+        if self.method is not None and not valid_method(self.method):
+            raise ValueError(f"--method: {method_error(self.method)}")
 
     @property
     def sim_per_wall(self) -> float:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.resources
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -352,15 +353,32 @@ ESTIMATORS: tuple[Method, ...] = (*METHODS, "wls_baro")
 DEFAULT_METHOD: Method = "closed_form"
 
 
+_PLUGIN = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
+
+
+def valid_method(method: str) -> bool:
+    """A built-in estimator, or a plug-in's ``package.module:Name``."""
+    return method in ESTIMATORS or _PLUGIN.fullmatch(method) is not None
+
+
+def method_error(method: str) -> str:
+    return f"expected one of {', '.join(ESTIMATORS)} or package.module:Name, got {method!r}"
+
+
 @dataclass(frozen=True)
 class FixConfig:
     """The leader's flight software."""
 
-    method: Method = DEFAULT_METHOD
+    #: one of ESTIMATORS, or a plug-in "package.module:Name" (emulator.fix.plugin)
+    method: str = DEFAULT_METHOD
     #: bring the frame's ranges to one epoch with the leader's own motion
     align: bool = True
     #: correct the ranges for the bias rate estimated from the last fixes
     bias_rate: Literal["estimate", "off"] = "estimate"
+
+    def __post_init__(self) -> None:
+        if not valid_method(self.method):
+            raise ConfigError("", "method", method_error(self.method))
 
 
 @dataclass(frozen=True)
