@@ -155,7 +155,7 @@ def test_node_rejects_unknown_sysid_and_empty_runs(
         NodeConfig(paper, 9)
     with pytest.raises(ValueError, match="no whole TDMA frame"):
         NodeConfig(paper, 1, start_s=2000.0, duration_s=1.0).frames(flight)
-    with pytest.raises(ValueError, match="method must be one of"):
+    with pytest.raises(ValueError, match="method: expected one of paper, closed_form, wls"):
         NodeConfig(paper, 1, method="lsq")  # type: ignore[arg-type]
 
 
