@@ -54,6 +54,9 @@ class FixRow:
     residual_m: float
     #: sim seconds from the frame's last synthetic send time to its row at the ground
     latency_s: float = float("nan")
+    #: the leader's horizontal and vertical 1-sigma of the fix (its covariance), m
+    sigma_h_m: float = float("nan")
+    sigma_v_m: float = float("nan")
 
 
 @dataclass
@@ -116,6 +119,8 @@ def _row(fix: FixReport, truth: Truth) -> FixRow:
         hdop=fix.hdop,
         vdop=fix.vdop,
         residual_m=fix.residual_m,
+        sigma_h_m=fix.sigma_h_m,
+        sigma_v_m=fix.sigma_v_m,
     )
 
 

@@ -69,6 +69,21 @@ def check_invariants(summary: dict[str, Any]) -> None:
         raise SummaryError("; ".join(problems))
 
 
+def _consistency(ok: list[FixRow]) -> dict[str, float | None]:
+    """The fixes' errors against their own stated 1-sigma (the estimator's covariance)."""
+    rows = [r for r in ok if np.isfinite(r.sigma_h_m) and np.isfinite(r.sigma_v_m)]
+    if not rows:
+        return {"sigma_h_median_m": None, "sigma_v_median_m": None, "within_3sigma_h": None}
+    h = np.hypot([r.err_e_m for r in rows], [r.err_n_m for r in rows])
+    sigma_h = np.array([r.sigma_h_m for r in rows])
+    return {
+        "sigma_h_median_m": float(np.median(sigma_h)),
+        "sigma_v_median_m": float(np.median([r.sigma_v_m for r in rows])),
+        # for a 2-D Gaussian with this covariance, 3 sigma_h holds about 98.9%
+        "within_3sigma_h": float(np.mean(h <= 3.0 * sigma_h)),
+    }
+
+
 def summarise(
     rows: list[FixRow],
     *,
@@ -120,6 +135,7 @@ def summarise(
         "error_p95_m": stat(lambda a: np.quantile(a, 0.95), err),
         "error_max_m": stat(np.max, err),
         "bias_error_rms_m": stat(lambda a: np.sqrt(np.mean(a**2)), bias),
+        **_consistency(ok),
         "seed": seed,
         "method": method,
         "digest": digest(rows),
@@ -177,4 +193,35 @@ def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
     paths.append(out_dir / "tracks.png")
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
+    paths.append(_plot_consistency(ok, out_dir / "consistency.png"))
     return paths
+
+
+def _plot_consistency(ok: list[FixRow], path: Path) -> Path:
+    """Horizontal and vertical error against the fix's own 1- and 3-sigma, over time."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    rows = [r for r in ok if np.isfinite(r.sigma_h_m)]
+    if rows:
+        t = np.array([r.t_s for r in rows])
+        parts = (
+            (
+                np.hypot([r.err_e_m for r in rows], [r.err_n_m for r in rows]),
+                "sigma_h_m",
+                "horizontal",
+            ),
+            (np.abs([r.err_u_m for r in rows]), "sigma_v_m", "vertical"),
+        )
+        for ax, (err, key, label) in zip(axes, parts, strict=True):
+            sigma = np.array([getattr(r, key) for r in rows])
+            ax.fill_between(t, 0.0, 3.0 * sigma, color="tab:blue", alpha=0.15, label="3 sigma")
+            ax.plot(t, sigma, color="tab:blue", lw=0.8, label="1 sigma")
+            ax.plot(t, err, ".", color="tab:red", ms=1.5, label=f"|{label} error|")
+            ax.set_ylabel(f"{label}, m")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8, loc="upper right")
+    axes[0].set_title("The fix against its own covariance (the estimator's 1 and 3 sigma)")
+    axes[-1].set_xlabel("t, s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -88,6 +88,9 @@ class FixReport:
     status: int
     members_used: int
     members_heard: int
+    #: horizontal and vertical 1-sigma from the estimator's covariance, m (NaN: none)
+    sigma_h_m: float = float("nan")
+    sigma_v_m: float = float("nan")
 
     @classmethod
     def unavailable(cls, sysid: int, frame: int, t_epoch_ps: int, members_heard: int) -> FixReport:
@@ -193,6 +196,8 @@ class Encoder:
                 ev.status,
                 ev.members_used,
                 ev.members_heard,
+                _f32(ev.sigma_h_m),
+                _f32(ev.sigma_v_m),
             )
         if isinstance(ev, Heartbeat):
             return m.MAVLink_heartbeat_message(
@@ -253,6 +258,8 @@ def _event(msg: Any) -> Event:
             msg.status,
             msg.members_used,
             msg.members_heard,
+            msg.sigma_h,
+            msg.sigma_v,
         )
     if name == "HEARTBEAT":
         return Heartbeat(sysid)

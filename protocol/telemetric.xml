@@ -34,6 +34,9 @@
       <field type="uint16_t" name="status">FixStatus flags; 0 is a clean fix.</field>
       <field type="uint8_t" name="members_used">Number of pseudo-ranges used (0: no fix in this frame).</field>
       <field type="uint8_t" name="members_heard">Number of members heard in this frame.</field>
+      <extensions/>
+      <field type="float" name="sigma_h" units="m">Horizontal 1-sigma of the fix from the estimator's covariance (NaN: none).</field>
+      <field type="float" name="sigma_v" units="m">Vertical 1-sigma of the fix from the estimator's covariance (NaN: none).</field>
     </message>
     <message id="43102" name="SIM_TRUTH">
       <description>Simulation only: the sender's true state, read by the emulated radio and the ground monitor, never by flight software.</description>

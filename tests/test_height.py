@@ -93,4 +93,8 @@ def test_the_leader_inside_with_a_baro_flies_at_its_bound(
         )
         expected = np.sqrt(np.mean(bound**2, axis=0))
         assert rms[:2] == pytest.approx(expected[:2], rel=0.1)
+        # the fix states its own covariance, and the errors keep to it
+        sigma_h = np.array([r.sigma_h_m for r in run.rows])
+        assert np.median(sigma_h) == pytest.approx(np.hypot(*expected[:2]), rel=0.02)
+        assert np.mean(np.hypot(err[:, 0], err[:, 1]) <= 3 * sigma_h) >= 0.97
     assert rms[2] == pytest.approx(1.0, rel=0.15)  # the height is the baro's, 1 m

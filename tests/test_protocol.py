@@ -37,7 +37,9 @@ def test_round_trip_every_event() -> None:
         GlobalPosition(3, 123456, 48.6287506, 19.6192240, 1850.0, (1.25, 86.0, -0.5)),
         Beacon(3, 9, 2, 957_123_456_789_012, (3979461.123456789, 1418527.5, 4764761.25), 0.5),
         Truth(3, 9, 957_123_456_789_012, 0.375, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0), 749.48),
-        FixReport(3, 9, 10**15, (1.5, 2.5, 3.5), 749.5, 2.0, 1.5, 70000.0, 120.0, 1e-6, 1, 4, 4),
+        FixReport(
+            3, 9, 10**15, (1.5, 2.5, 3.5), 749.5, 2.0, 1.5, 70000.0, 120.0, 1e-6, 1, 4, 4, 0.5, 2.0
+        ),
     ]
     got = dec.decode(link.encode(events))
     assert got[0] == events[0]
@@ -52,6 +54,7 @@ def test_round_trip_every_event() -> None:
     assert isinstance(fix, FixReport)
     assert fix.position == events[4].position and fix.bias_m == 749.5
     assert fix.vdop == pytest.approx(70000.0)
+    assert (fix.sigma_h_m, fix.sigma_v_m) == (0.5, 2.0)  # the covariance's, in the extensions
     assert dec.stats.malformed == 0
     assert dec.stats.frames == 5
 

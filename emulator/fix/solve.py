@@ -26,6 +26,7 @@ from emulator.fix.solvers import (
     paper_roots,
     polish,
 )
+from emulator.truth.geodesy import enu_rotation
 from emulator.truth.scenario import DEFAULT_METHOD, METHODS, Method
 from protocol.status import MIN_RANGES, FixStatus, usable
 
@@ -76,6 +77,8 @@ class Fix:
     method: str
     anchors: F64
     sigma_m: F64
+    #: an estimator's own covariance (..., 4, 4), when it has one beyond the ranges'
+    given_covariance: F64 | None = None
 
     @property
     def ambiguous(self) -> NDArray[np.bool_]:
@@ -92,8 +95,21 @@ class Fix:
 
     @cached_property
     def covariance(self) -> F64:
-        """Cramér-Rao covariance (..., 4, 4) of (x, y, z, b) in ECEF m^2 (:func:`crb`)."""
+        """Covariance (..., 4, 4) of (x, y, z, b) in ECEF m^2.
+
+        The estimator's own when it gave one (a baro-aided or plug-in fix), else
+        the Cramér-Rao bound of the ranges (:func:`crb`).
+        """
+        if self.given_covariance is not None:
+            return self.given_covariance
         return crb(self.anchors, self.position, self.sigma_m)
+
+    def sigma_hv_m(self) -> tuple[F64, F64]:
+        """Horizontal and vertical 1-sigma (...) m from :attr:`covariance`, at the fix."""
+        rot = enu_rotation(self.position)
+        enu = np.einsum("...ij,...jk,...lk->...il", rot, self.covariance[..., :3, :3], rot)
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), np.sqrt(enu[..., 2, 2])
 
 
 def _distances(p: F64, a: F64) -> F64:

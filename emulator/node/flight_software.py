@@ -53,7 +53,14 @@ def _vec3(v: F64) -> tuple[float, float, float]:
 
 
 def _fix(
-    position: F64, bias: float, status: int, res: F64, sigma: F64, anchors: F64, method: str
+    position: F64,
+    bias: float,
+    status: int,
+    res: F64,
+    sigma: F64,
+    anchors: F64,
+    method: str,
+    covariance: F64 | None,
 ) -> Fix:
     """A one-epoch Fix from an estimator that has one solution (no second root)."""
     return Fix(
@@ -69,6 +76,7 @@ def _fix(
         method=method,
         anchors=anchors,
         sigma_m=np.asarray(sigma),
+        given_covariance=covariance,
     )
 
 
@@ -176,7 +184,8 @@ class FlightSoftware:
         finite = bool(np.all(np.isfinite(position)) and np.isfinite(bias))
         status = int(out.status) | (0 if finite else int(FixStatus.DEGENERATE))
         res = rho - np.linalg.norm(anchors - position, axis=-1) - bias
-        return _fix(position, bias, status, res, sigma, anchors, self.method)
+        cov = None if out.covariance is None else np.asarray(out.covariance, dtype=float)
+        return _fix(position, bias, status, res, sigma, anchors, self.method, cov)
 
     def _height_aided(
         self,
@@ -210,7 +219,9 @@ class FlightSoftware:
             0 if finite else int(FixStatus.DEGENERATE)
         )
         res = rho - np.linalg.norm(anchors - hf.position, axis=-1) - hf.bias
-        return _fix(hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro")
+        return _fix(
+            hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro", hf.covariance
+        )
 
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
         heard = len(ranges)
@@ -239,7 +250,9 @@ class FlightSoftware:
         elif self.method == "wls_baro":
             fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
         else:
-            fix = solve_fix(anchors, rho, prior=prior, method=cast(Method, self.method))
+            sigma = np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+            method = cast(Method, self.method)
+            fix = solve_fix(anchors, rho, prior=prior, method=method, sigma_m=sigma)
         if fix is None:
             return FixOutput(frame, epoch, None, heard)
         if fix.ok:

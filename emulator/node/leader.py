@@ -245,6 +245,7 @@ class LeaderNode(TdmaNode):
                 report = dataclasses.replace(report, status=report.status | int(FixStatus.SUSPECT))
         else:
             fix, d = out.fix, out.fix.dop
+            sigma_h, sigma_v = fix.sigma_hv_m()
             report = FixReport(
                 sysid=sysid,
                 frame=out.frame,
@@ -259,6 +260,8 @@ class LeaderNode(TdmaNode):
                 status=int(fix.status) | (int(FixStatus.SUSPECT) if suspect else 0),
                 members_used=len(fix.anchors),
                 members_heard=out.members_heard,
+                sigma_h_m=float(sigma_h),
+                sigma_v_m=float(sigma_v),
             )
             self.fixes += 1
         bias_m = self.clock.bias_m(true_t.seconds)

@@ -30,6 +30,7 @@ RUN_FILES = (
     "summary.json",
     "error.png",
     "tracks.png",
+    "consistency.png",
     "run.toml",
     "logs",
     "sync",
