@@ -28,7 +28,8 @@ def test_a_second_run_into_the_same_directory_is_refused(
     capsys.readouterr()
     assert main([*SIM, "--run-dir", str(run)]) == 2
     err = capsys.readouterr().err
-    assert f"--run-dir {run}: holds a run already (consistency.png, error.png, metrics.sqlite" in err
+    held = "consistency.png, error.png, metrics.sqlite"
+    assert f"--run-dir {run}: holds a run already ({held}" in err
     assert "--overwrite" in err
     assert main([*SIM, "--run-dir", str(run), "--overwrite"]) == 0
     summary = json.loads((run / "summary.json").read_text())
