@@ -52,6 +52,10 @@ class Beacon:
     t_tx_ps: int
     position: Vec3
     accuracy_m: float
+    #: two-way ranging: the sender's clock reading of the leader's beacon of this
+    #: frame, ps and fraction (0: none heard)
+    t_rx_leader_ps: int = 0
+    t_rx_leader_frac: float = 0.0
 
     def __post_init__(self) -> None:
         if self.t_tx_ps < 0:
@@ -176,7 +180,13 @@ class Encoder:
         m = self._m
         if isinstance(ev, Beacon):
             return m.MAVLink_ranging_beacon_message(
-                ev.t_tx_ps, *ev.position, ev.frame, _f32(ev.accuracy_m), ev.slot
+                ev.t_tx_ps,
+                *ev.position,
+                ev.frame,
+                _f32(ev.accuracy_m),
+                ev.slot,
+                ev.t_rx_leader_ps,
+                ev.t_rx_leader_frac,
             )
         if isinstance(ev, Truth):
             return m.MAVLink_sim_truth_message(
@@ -232,7 +242,16 @@ def _event(msg: Any) -> Event:
     sysid = int(msg.get_srcSystem())
     name = msg.get_type()
     if name == "RANGING_BEACON":
-        return Beacon(sysid, msg.frame, msg.slot, msg.t_tx_ps, (msg.x, msg.y, msg.z), msg.accuracy)
+        return Beacon(
+            sysid,
+            msg.frame,
+            msg.slot,
+            msg.t_tx_ps,
+            (msg.x, msg.y, msg.z),
+            msg.accuracy,
+            msg.t_rx_leader_ps,
+            msg.t_rx_leader_frac,
+        )
     if name == "SIM_TRUTH":
         return Truth(
             sysid,
@@ -285,21 +304,41 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def _beacon_problems(ev: Beacon) -> list[tuple[bool, str]]:
+    return [
+        (
+            _finite(*ev.position, ev.accuracy_m) and max(map(abs, ev.position)) < MAX_ECEF_M,
+            "beacon position not finite or out of range",
+        ),
+        (0 <= ev.t_tx_ps < MAX_TIME_PS and ev.frame >= 0, "beacon time or frame out of range"),
+        (
+            0 <= ev.t_rx_leader_ps < MAX_TIME_PS and 0.0 <= ev.t_rx_leader_frac < 1.0,
+            "beacon's two-way time out of range",
+        ),
+    ]
+
+
+def _truth_problems(ev: Truth) -> list[tuple[bool, str]]:
+    return [
+        (
+            _finite(*ev.position, *ev.velocity, ev.bias_m) and 0.0 <= ev.t_frac_ps < 1.0,
+            "truth not finite or fraction outside [0, 1)",
+        ),
+        (0 <= ev.t_ps < MAX_TIME_PS and ev.frame >= 0, "truth time or frame out of range"),
+    ]
+
+
 def _invalid(ev: Event) -> str | None:
     """Why an event's values are impossible, or None: checked before anyone sees them."""
     if isinstance(ev, Beacon):
-        if not (_finite(*ev.position, ev.accuracy_m) and max(map(abs, ev.position)) < MAX_ECEF_M):
-            return "beacon position not finite or out of range"
-        if not 0 <= ev.t_tx_ps < MAX_TIME_PS or ev.frame < 0:
-            return "beacon time or frame out of range"
+        checks = _beacon_problems(ev)
     elif isinstance(ev, Truth):
-        if not (_finite(*ev.position, *ev.velocity, ev.bias_m) and 0.0 <= ev.t_frac_ps < 1.0):
-            return "truth not finite or fraction outside [0, 1)"
-        if not 0 <= ev.t_ps < MAX_TIME_PS or ev.frame < 0:
-            return "truth time or frame out of range"
-    elif isinstance(ev, FixReport) and ev.frame < 0:
-        return "fix frame out of range"
-    return None
+        checks = _truth_problems(ev)
+    elif isinstance(ev, FixReport):
+        checks = [(ev.frame >= 0, "fix frame out of range")]
+    else:
+        checks = []
+    return next((why for ok, why in checks if not ok), None)
 
 
 @dataclass

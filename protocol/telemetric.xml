@@ -17,6 +17,9 @@
       <field type="uint32_t" name="frame">TDMA frame number.</field>
       <field type="float" name="accuracy" units="m">Stated 1-sigma accuracy of the reported position per axis.</field>
       <field type="uint8_t" name="slot">TDMA slot within the frame.</field>
+      <extensions/>
+      <field type="uint64_t" name="t_rx_leader_ps" units="ps">Two-way ranging: when the sender's clock read the arrival of the leader's beacon of this frame, integer picoseconds (0: not heard).</field>
+      <field type="float" name="t_rx_leader_frac" units="ps">The fraction of a picosecond of t_rx_leader_ps, in [0, 1).</field>
     </message>
     <message id="43101" name="TELEMETRIC_FIX">
       <description>The leader's telemetric fix of one TDMA frame: position and clock bias from the members' pseudo-ranges.</description>

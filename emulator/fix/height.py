@@ -70,12 +70,16 @@ def height_aided(
     sigma_range_m: ArrayLike,
     sigma_height_m: ArrayLike,
     start: ArrayLike,
+    with_bias: bool = True,
 ) -> HeightFix:
     """Solve position and clock bias from pseudo-ranges and a height, from ``start (..., 4)``.
 
     ``start`` is (x, y, z, b) near the answer: a closed-form fix, or the previous
     one carried forward; its height need not be right (the baro pulls it in).
+    ``with_bias=False``: two-way ranges (``rho_i = |p - a_i|``), the bias held at
+    start's (0) and not estimated; the covariance's bias row and column are 0.
     """
+    n_state = 4 if with_bias else 3
     a_abs = np.asarray(anchors, dtype=float)
     r = np.asarray(rho, dtype=float)
     hb = np.asarray(height_m, dtype=float)
@@ -95,15 +99,17 @@ def height_aided(
         active = ~converged
         if not np.any(active):
             break
-        h = _jacobian(a, y, up)
+        h = _jacobian(a, y, up)[..., :n_state]
         wk = np.concatenate([w, wh[..., None]], axis=-1)
         rk = np.concatenate([res, res_h[..., None]], axis=-1)
         hw = h * wk[..., None]
         normal = np.einsum("...ki,...kj->...ij", hw, h)
         grad = np.einsum("...ki,...k->...i", hw, rk)
         diag = np.einsum("...ii->...i", normal)
-        damped = normal + lam[..., None, None] * (diag[..., None, :] * eye)
+        damped = normal + lam[..., None, None] * (diag[..., None, :] * eye[:n_state, :n_state])
         step = np.einsum("...ij,...j->...i", safe_inv(damped), grad)
+        if not with_bias:
+            step = np.concatenate([step, np.zeros((*step.shape[:-1], 1))], axis=-1)
         step = np.where(active[..., None] & np.isfinite(step), step, 0.0)
         trial = y + step
         t_res, t_res_h, t_up = _residuals(a, r, hb, trial, centre)
@@ -119,9 +125,11 @@ def height_aided(
         )
         iters = iters + active
         converged = converged | (active & (np.max(np.abs(step), axis=-1) < _TOL_M))
-    h = _jacobian(a, y, up)
+    h = _jacobian(a, y, up)[..., :n_state]
     wk = np.concatenate([w, wh[..., None]], axis=-1)
     cov = safe_inv(np.einsum("...ki,...k,...kj->...ij", h, wk, h))
+    if not with_bias:  # the bias was not estimated: pad its row and column with 0
+        cov = np.pad(cov, [(0, 0)] * (cov.ndim - 2) + [(0, 1), (0, 1)])
     y[..., :3] += centre
     return HeightFix(
         position=y[..., :3],

@@ -223,6 +223,52 @@ class FlightSoftware:
             hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro", hf.covariance
         )
 
+    def solve_two_way(self, frame: int, ranges: list[tuple[RangeMeasurement, float]]) -> FixOutput:
+        """The fix from two-way ranges (no clock bias) and the baro (``wls_baro``).
+
+        The ranges are geometric distances at each member's reception instant;
+        the anchors are brought to the frame's epoch with the leader's own
+        displacement, as for one-way ranges. Three ranges and the height suffice.
+        """
+        heard = len(ranges)
+        if heard == 0:
+            return FixOutput(frame, Instant(0), None, 0)
+        measured = [m for m, _ in ranges]
+        base = measured[0].t_rx
+        epoch = base.plus(float(np.mean([m.t_rx.minus(base) for m in measured])))
+        if heard < MIN_RANGES - 1 or self.baro is None or self.method != "wls_baro":
+            return FixOutput(frame, epoch, None, heard)
+        r = np.array([rng for _, rng in ranges])
+        anchors = np.array([m.position for m in measured], dtype=float)
+        at = [m.t_rx for m in measured] + ([self._history[-1][0]] if self._history else [])
+        moved = self.ins.displacement(epoch, at)
+        if self.align:
+            anchors = anchors - moved[:heard]
+        height = self.baro(frame, epoch)
+        sigma = np.maximum([m.accuracy_m for m in measured], RANGE_SIGMA_FLOOR_M)
+        if self._history:
+            start = np.append(self._history[-1][1] - moved[heard], 0.0)
+        else:  # the members' centre, at the baro's height (the baro pulls it in)
+            start = np.append(anchors.mean(axis=0), 0.0)
+        hf = height_aided(
+            anchors,
+            r,
+            height,
+            sigma_range_m=sigma,
+            sigma_height_m=self.baro_sigma_m,
+            start=start,
+            with_bias=False,
+        )
+        finite = bool(np.all(np.isfinite(hf.position)))
+        status = (0 if hf.converged else int(FixStatus.NOT_CONVERGED)) | (
+            0 if finite else int(FixStatus.DEGENERATE)
+        )
+        res = r - np.linalg.norm(anchors - hf.position, axis=-1)
+        fix = _fix(hf.position, 0.0, status, res, sigma, anchors, "wls_baro", hf.covariance)
+        if fix.ok:
+            self._remember(epoch, fix.position.copy(), 0.0)
+        return FixOutput(frame, epoch, fix, heard)
+
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
         heard = len(ranges)
         if heard == 0:

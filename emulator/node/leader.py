@@ -24,7 +24,8 @@ from emulator.devices.inertial import InertialSensor
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.flight_software import FixOutput, FlightSoftware
-from emulator.node.radio import LeaderRadio
+from emulator.node.radio import LeaderRadio, RangeMeasurement
+from emulator.node.twr import ds_twr_range_m
 from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
@@ -129,6 +130,9 @@ class LeaderNode(TdmaNode):
         self.suspect_frames = 0
         self.fixes = 0
         self._pending: dict[int, _Pending] = {}
+        #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
+        self.two_way = sc.ranging.mode == "two_way"
+        self._measured: dict[int, tuple[list[RangeMeasurement], bool]] = {}
         self._to_solve = self.frames.start
         self._last_velocity = np.zeros(3)
 
@@ -137,7 +141,9 @@ class LeaderNode(TdmaNode):
     def next_timer(self) -> float | None:
         times = [t] if (t := super().next_timer()) is not None else []
         if self._to_solve < self.frames.stop:
-            times.append(self._deadline_s(self._to_solve))
+            # two-way: a frame's ranges need the next frame's beacons too
+            last = min(self._to_solve + self.two_way, self.frames.stop - 1)
+            times.append(self._deadline_s(last))
         return min(times) if times else None
 
     def _busy(self) -> bool:
@@ -175,6 +181,19 @@ class LeaderNode(TdmaNode):
             events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
         if events:
             self._send(self.peers.ground, events)
+        if self.two_way:  # the leader's own beacon, and its truth for the members' radios
+            self._send_beacon(frame)
+
+    def _send_beacon(self, frame: int) -> None:
+        sysid = self.config.sysid
+        t_ps = self._send_time_ps(frame)
+        t_true = self.clock.true_of(Instant(t_ps))
+        t = np.array([t_true.seconds])
+        p, v = self.track.position(t)[0], self.track.velocity(t)[0]
+        beacon = Beacon(sysid, frame, 0, t_ps, (0.0, 0.0, 0.0), 0.0)
+        truth = Truth(sysid, frame, t_true.ps, t_true.frac, _vec3(p), _vec3(v), 0.0)
+        data = self.encoder.encode([beacon, truth])
+        self._out += [(self.peers.uav(m.sysid), data) for m in self.config.scenario.members]
 
     # -- the frame's fix ----------------------------------------------------------
 
@@ -216,8 +235,44 @@ class LeaderNode(TdmaNode):
         if why is not None:
             self.rejected[why] += 1
 
+    def _close(self, frame: int, now_s: float | None) -> bool:
+        """Two-way: measure ``frame`` once it is complete or expired; whether it is measured."""
+        if frame in self._measured:
+            return True
+        pend = self._pending.get(frame, _Pending())
+        expired = now_s is not None and now_s >= self._deadline_s(frame)
+        if not (pend.complete(self.members) or expired):
+            return False
+        self._pending.pop(frame, None)
+        self._measured[frame] = (self.radio.receive(pend.measured()), bool(pend.contested))
+        return True
+
+    def _solve_two_way(self, now_s: float | None) -> None:
+        """Solve frames in order once they and the next frame are measured (DS-TWR)."""
+        while self._to_solve < self.frames.stop:
+            frame = self._to_solve
+            last = frame + 1 == self.frames.stop
+            if not (self._close(frame, now_s) and (last or self._close(frame + 1, now_s))):
+                return
+            this, contested = self._measured.pop(frame)
+            following = {m.sysid: m for m in self._measured.get(frame + 1, ([], False))[0]}
+            t1 = Instant(self._send_time_ps(frame))
+            t5 = Instant(self._send_time_ps(frame + 1))
+            ranges = [
+                (m, ds_twr_range_m(t1, m, t5, following[m.sysid]))
+                for m in this
+                if m.sysid in following
+            ]
+            out = self.fsw.solve_two_way(frame, [(m, r) for m, r in ranges if r is not None])
+            self.suspect_frames += contested
+            self._report(out, suspect=contested)
+            self._to_solve += 1
+
     def _solve_ready(self, now_s: float | None) -> None:
         """Solve frames in order: complete ones, and (given now_s) expired ones."""
+        if self.two_way:
+            self._solve_two_way(now_s)
+            return
         while self._to_solve < self.frames.stop:
             frame = self._to_solve
             pend = self._pending.get(frame, _Pending())
@@ -251,7 +306,7 @@ class LeaderNode(TdmaNode):
                 frame=out.frame,
                 t_epoch_ps=epoch.ps,
                 position=_vec3(fix.position),
-                bias_m=float(fix.bias),
+                bias_m=float("nan") if self.two_way else float(fix.bias),  # two-way: none
                 gdop=float(d.gdop),
                 hdop=float(d.hdop),
                 vdop=float(d.vdop),

@@ -24,7 +24,7 @@ from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.signing import Signing
 from protocol.timebase import Instant
-from protocol.units import PS_PER_S
+from protocol.units import C_MPS, PS_PER_S
 
 __all__ = ["MemberNode", "garble"]
 
@@ -70,6 +70,9 @@ class MemberNode(TdmaNode):
         states = flight.states(t_send)
         self._truth_p = states.position[:, self.index]
         self._truth_v = states.velocity[:, self.index]
+        #: two-way ranging: when this member's clock read the leader's beacon, by frame
+        self._leader_rx: dict[int, Instant] = {}
+        self._leader = sc.leader.sysid
 
     @property
     def navigation(self) -> MemberNavigation:
@@ -83,6 +86,25 @@ class MemberNode(TdmaNode):
         t_true = self.clock.true_of(Instant(t_ps))
         st = self.flight.states([min(max(t_true.seconds, 0.0), self.flight.duration_s)])
         return t_true, st.position[0, self.index], st.velocity[0, self.index]
+
+    def _on_events(self, events: list[Event]) -> None:
+        """The leader's beacon with its truth sidecar: this member's radio reads it (two-way)."""
+        beacon = next(
+            (e for e in events if isinstance(e, Beacon) and e.sysid == self._leader), None
+        )
+        truth = next((e for e in events if isinstance(e, Truth) and e.sysid == self._leader), None)
+        if beacon is None or truth is None or truth.frame != beacon.frame:
+            return
+        if beacon.frame not in self.frames or beacon.frame < self._next_frame:
+            return
+        t_tx = Instant(truth.t_ps, truth.t_frac_ps)
+        p_tx = np.asarray(truth.position)
+        tau = 0.0
+        for _ in range(2):  # light time, the member moving while the signal flies
+            t = min(max(t_tx.plus(tau).seconds, 0.0), self.flight.duration_s)
+            p_rx = self.flight.states([t]).position[0, self.index]
+            tau = float(np.linalg.norm(p_rx - p_tx)) / C_MPS
+        self._leader_rx[beacon.frame] = self.clock.read(t_tx.plus(tau))
 
     def _transmit(self, frame: int) -> None:
         sysid = self.config.sysid
@@ -99,6 +121,7 @@ class MemberNode(TdmaNode):
         # the telemetry link: HEARTBEAT and position, for the ground and any GCS
         events: list[Event] = [Heartbeat(sysid)] if self._heartbeat_due(frame) else []
         events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ecef2nedv(v_true, lat, lon)))
+        rx = self._leader_rx.pop(frame, None)
         if lost:
             # a runtime link fault silences the ranging link only: the vehicle stays
             # visible (a GCS would declare it lost and refuse to command it) and
@@ -106,7 +129,16 @@ class MemberNode(TdmaNode):
             self._send(self.peers.ground, events)
             return
         events += [
-            Beacon(sysid, frame, self.tdma.slot_of(sysid), t_ps, _vec3(reported), self.config.k),
+            Beacon(
+                sysid,
+                frame,
+                self.tdma.slot_of(sysid),
+                t_ps,
+                _vec3(reported),
+                self.config.k,
+                rx.ps if rx is not None else 0,
+                rx.frac if rx is not None else 0.0,
+            ),
             Truth(sysid, frame, t_signal.ps, t_signal.frac, _vec3(p_true), _vec3(v_true), 0.0),
         ]
         data = self.encoder.encode(events)

@@ -42,6 +42,8 @@ class RangeMeasurement:
     position: tuple[float, float, float]  # the member's reported position
     #: the member's stated accuracy of that position (its beacon's), m
     accuracy_m: float = 0.0
+    #: two-way: the member's clock reading of the leader's beacon of this frame
+    t_rx_leader: Instant | None = None
 
 
 class LeaderRadio:
@@ -110,6 +112,11 @@ class LeaderRadio:
                     t_rx_local,
                     beacon.position,
                     beacon.accuracy_m,
+                    (
+                        Instant(beacon.t_rx_leader_ps, beacon.t_rx_leader_frac)
+                        if beacon.t_rx_leader_ps
+                        else None
+                    ),
                 )
             )
         return out

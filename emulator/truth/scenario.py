@@ -35,6 +35,7 @@ __all__ = [
     "Method",
     "NavigationConfig",
     "RadioConfig",
+    "RangingConfig",
     "Scenario",
     "SecurityConfig",
     "SensorsConfig",
@@ -322,6 +323,15 @@ class BaroConfig:
 
 
 @dataclass(frozen=True)
+class RangingConfig:
+    """How the leader ranges: ``one_way`` (the paper's pseudo-ranges, clock bias unknown)
+    or ``two_way`` (the leader's beacon and the members' replies: round-trip ranges by
+    asymmetric double-sided two-way ranging, no bias; needs ``[fix] method = "wls_baro"``)."""
+
+    mode: Literal["one_way", "two_way"] = "one_way"
+
+
+@dataclass(frozen=True)
 class SensorsConfig:
     """The leader's own sensors."""
 
@@ -405,6 +415,7 @@ class Scenario:
     faults: tuple[FaultConfig, ...] = field(default=())
     security: SecurityConfig = field(default_factory=SecurityConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
+    ranging: RangingConfig = field(default_factory=RangingConfig)
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:
