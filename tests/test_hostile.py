@@ -25,7 +25,18 @@ ATTACKER = ("127.0.0.1", 45000)
 START, DURATION = 100.0, 6.0
 
 
+_CLEAN: dict[tuple[int, int, int], str] = {}
+
+
 def clean_digest(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> str:
+    """The digest of the clean run (flown once per session: the inputs are session fixtures)."""
+    key = (id(paper), id(flight), id(dialect))
+    if key not in _CLEAN:
+        _CLEAN[key] = _clean_digest(paper, flight, dialect)
+    return _CLEAN[key]
+
+
+def _clean_digest(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> str:
     run = build(paper, flight, dialect, start=START, duration=DURATION)
     run.net.run()
     return digest(run.ground.take_rows())

@@ -71,7 +71,18 @@ def fly_spoofed(
     return run
 
 
+_CLEAN: dict[tuple[int, int, int], str] = {}
+
+
 def clean(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> str:
+    """The digest of the clean run (flown once per session: the inputs are session fixtures)."""
+    key = (id(paper), id(flight), id(dialect))
+    if key not in _CLEAN:
+        _CLEAN[key] = _clean(paper, flight, dialect)
+    return _CLEAN[key]
+
+
+def _clean(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> str:
     run = signed_run(paper, flight, dialect, KEY)
     run.net.run()
     return digest(run.ground.take_rows())
