@@ -30,8 +30,9 @@ from emulator.runtime.rundir import claim
 from emulator.runtime.shell import bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
 from emulator.runtime.sync import reset, synchronise
+from emulator.truth.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight
-from ground.node import GroundNode
+from ground.node import GroundConfig, GroundNode
 from ground.service import GroundService
 from ground.store import unfinished_run
 from protocol.dialect import load_dialect
@@ -71,11 +72,15 @@ def _install_signals(stop: asyncio.Event) -> None:
             loop.add_signal_handler(sig, stop.set)
 
 
-async def _epoch(opts: RunOptions, name: str) -> float | None:
+async def _epoch(
+    opts: RunOptions, name: str, scenario: Scenario, gconf: GroundConfig
+) -> float | None:
     """The run's epoch: given (a restart joins the running flight), else by the handshake."""
     if opts.epoch is not None or opts.sync_dir is None:
         return opts.epoch
-    return await synchronise(opts.sync_dir, name, opts.fingerprint(), run_wall_s=opts.run_wall_s())
+    return await synchronise(
+        opts.sync_dir, name, opts.fingerprint(scenario), run_wall_s=opts.run_wall_s(gconf)
+    )
 
 
 async def _uav_main(opts: UavOptions) -> int:
@@ -88,7 +93,8 @@ async def _uav_main(opts: UavOptions) -> int:
     sock = _bind(opts, port, f"uav {opts.sysid}")
     signing = opts.signing(scenario, timestamp_10us(time.time()))
     node = make_node(config, flight, dialect, opts.peers(scenario), signing)
-    epoch = await _epoch(opts, f"uav{opts.sysid}")
+    gconf = opts.ground_config(scenario, flight)
+    epoch = await _epoch(opts, f"uav{opts.sysid}", scenario, gconf)
     node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
     stop = asyncio.Event()
     _install_signals(stop)
@@ -129,7 +135,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     sock = _bind(opts, ground_port(opts.base_port), "the ground")
     signing = opts.signing(scenario, timestamp_10us(time.time()))
     node = GroundNode(gconf, dialect, opts.peers(scenario), signing)
-    epoch = await _epoch(opts, "ground")
+    epoch = await _epoch(opts, "ground", scenario, gconf)
     node.peers = resolve(node.peers)
     timebase = opts.timebase(epoch)
     stop = asyncio.Event()

@@ -239,16 +239,13 @@ class RunOptions(FlightOptions):
             epoch = time.time()
         return Timebase(epoch - self.start_s / self.speedup, self.speedup)
 
-    def run_wall_s(self) -> float:
+    def run_wall_s(self, gconf: GroundConfig) -> float:
         """Wall seconds from the epoch to the end of the run (its last fix due, and a grace)."""
-        scenario = load_scenario(self.scenario)
-        flight = FormationFlight(scenario)
-        gconf = self.ground_config(scenario, flight)
         return (gconf.end_s + gconf.grace_s - self.start_s) / self.speedup
 
-    def fingerprint(self) -> dict[str, object]:
+    def fingerprint(self, scenario: Scenario) -> dict[str, object]:
         """What every process of one run must agree on (compared at the start handshake)."""
-        key = self.signing_key(load_scenario(self.scenario))
+        key = self.signing_key(scenario)
         return {
             "scenario_sha256": hashlib.sha256(Path(self.scenario).read_bytes()).hexdigest(),
             "speedup": self.speedup,
