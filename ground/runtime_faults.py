@@ -16,13 +16,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from protocol.codec import param_name, same_float32
+
 __all__ = ["RuntimeFaultLog", "RuntimeWindow"]
 
 MAV_CMD_INJECT_FAILURE = 420
 MAV_RESULT_ACCEPTED = 0
 FAILURE_NAMES = {0: "ok", 1: "off", 3: "garbage", 6: "delayed", 7: "intermittent"}
 _INSTANT = "SIM_CLK_STEP"
-_F32_REL = 1e-6
 
 
 @dataclass
@@ -48,7 +49,7 @@ class RuntimeFaultLog:
             for s in sysids:
                 self._asked[(s, "link")] = float(round(msg.param2))
         elif kind == "PARAM_SET":
-            name = _name(msg.param_id)
+            name = param_name(msg.param_id)
             if name.startswith("SIM_"):
                 for s in sysids:
                     self._asked[(s, name)] = float(msg.param_value)
@@ -61,13 +62,13 @@ class RuntimeFaultLog:
             if asked is not None and msg.result == MAV_RESULT_ACCEPTED:
                 self._change(sysid, "link", FAILURE_NAMES.get(int(asked), str(asked)), now_s)
         elif kind == "PARAM_VALUE":
-            name = _name(msg.param_id)
+            name = param_name(msg.param_id)
             asked = self._asked.pop((sysid, name), None)
             if asked is None:
                 return
             # the echo is the value kept: equal to what was asked when taken (a clock
             # step echoes the sum of the steps, so it is taken when in range)
-            took = abs(float(msg.param_value) - asked) <= _F32_REL * max(1.0, abs(asked))
+            took = same_float32(float(msg.param_value), asked)
             if took or name == _INSTANT:
                 self._change(sysid, name, f"{asked:g}", now_s)
 
@@ -92,9 +93,3 @@ class RuntimeFaultLog:
             }
             for i, w in enumerate(self.windows)
         ]
-
-
-def _name(raw: Any) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode(errors="replace")
-    return str(raw).split("\x00", 1)[0]

@@ -35,11 +35,35 @@ __all__ = [
     "Heartbeat",
     "Other",
     "Truth",
+    "as_vec3",
+    "param_name",
+    "same_float32",
 ]
 
 log = logging.getLogger(__name__)
 
 Vec3 = tuple[float, float, float]
+
+
+def as_vec3(v: Any) -> Vec3:
+    """A 3-vector (an array, say) as the plain float triple an event holds."""
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def param_name(raw: Any) -> str:
+    """A PARAM_* message's ``param_id`` as text (pymavlink gives bytes or str, NUL-padded)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode(errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+#: float32 on the wire: a parameter echoed back equal to the value set, within this
+F32_REL = 1e-6
+
+
+def same_float32(echoed: float, value: float) -> bool:
+    """Whether a REAL32 parameter echo is the value that was set."""
+    return abs(echoed - value) <= F32_REL * max(1.0, abs(value))
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from emulator.node.commands import (
     MAV_PARAM_TYPE_REAL32,
     PARAMS,
 )
-from protocol.codec import Decoder, Encoder, Other
+from protocol.codec import Decoder, Encoder, Other, param_name, same_float32
 from protocol.dialect import Dialect, load_dialect
 from protocol.ports import ground_port, uav_port
 from protocol.signing import Signing, load_key, timestamp_10us
@@ -61,17 +61,12 @@ def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
     return [m.MAVLink_param_request_list_message(args.sysid, 1)], "PARAM_VALUE"
 
 
-#: float32 on the wire: a value set comes back within this relative difference
-_F32_REL = 1e-6
-
-
 def _set_result(args: argparse.Namespace, name: str, echoed: float) -> int:
     """0 when the UAV took the value; 1, with its refusal, when it kept another."""
     low, high = PARAMS[args.name]
-    if name == "SIM_CLK_STEP":  # it reads back the sum of the steps: judge by the range
-        took = low <= args.value <= high
-    else:
-        took = abs(echoed - args.value) <= _F32_REL * max(1.0, abs(args.value))
+    # SIM_CLK_STEP reads back the sum of the steps: judge it by its range
+    step = name == "SIM_CLK_STEP"
+    took = low <= args.value <= high if step else same_float32(echoed, args.value)
     if took:
         return 0
     print(
@@ -113,8 +108,7 @@ def run_fault(args: argparse.Namespace) -> int:
                     result = RESULTS.get(msg.result, msg.result)
                     print(f"uav {args.sysid}: command {msg.command} {result}")
                     return 0 if msg.result == 0 else 1
-                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
-                name = name.rstrip(chr(0))
+                name = param_name(msg.param_id)
                 print(f"uav {args.sysid}: {name} = {msg.param_value:g}")
                 if args.action == "set":
                     return _set_result(args, name, float(msg.param_value))

@@ -36,6 +36,7 @@ from typing import Any
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import SUPPORTED_FAILURE_TYPES, RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
+from protocol.codec import param_name
 from protocol.dialect import Dialect
 
 __all__ = ["PARAMS", "CommandHandler"]
@@ -111,7 +112,7 @@ class CommandHandler:
             "COMMAND_LONG": lambda m, _: [self._ack(m.command, self._command(m))],
             "PARAM_REQUEST_LIST": lambda _m, _t: [self._param_value(n) for n in self.names()],
             "PARAM_REQUEST_READ": lambda m, _: self._read(m),
-            "PARAM_SET": lambda m, t: self._set(_param_name(m.param_id), float(m.param_value), t),
+            "PARAM_SET": lambda m, t: self._set(param_name(m.param_id), float(m.param_value), t),
         }
         handler = handlers.get(msg.get_type())
         return [] if handler is None else handler(msg, now_s)
@@ -119,7 +120,7 @@ class CommandHandler:
     def _read(self, msg: Any) -> list[Any]:
         """PARAM_REQUEST_READ by name, else by index; nothing for neither."""
         names = self.names()
-        name = _param_name(msg.param_id)
+        name = param_name(msg.param_id)
         if name in names:
             return [self._param_value(name)]
         if 0 <= msg.param_index < len(names):
@@ -158,9 +159,3 @@ class CommandHandler:
             assert self.navigation is not None
             self.navigation.k = value
         return [self._param_value(name)]
-
-
-def _param_name(raw: Any) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode(errors="replace")
-    return str(raw).split("\x00", 1)[0]

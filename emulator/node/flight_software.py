@@ -34,6 +34,7 @@ from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
 from emulator.fix.height import height_aided
 from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
 from emulator.node.radio import RangeMeasurement
+from protocol.codec import as_vec3
 from protocol.status import MIN_RANGES
 from protocol.timebase import Instant
 from protocol.units import C_MPS
@@ -46,10 +47,6 @@ F64 = NDArray[np.float64]
 
 #: A range's weight never exceeds that of this sigma, m (members stating k = 0).
 RANGE_SIGMA_FLOOR_M = 0.01
-
-
-def _vec3(v: F64) -> tuple[float, float, float]:
-    return float(v[0]), float(v[1]), float(v[2])
 
 
 def _fix(
@@ -168,12 +165,12 @@ class FlightSoftware:
             frame=frame,
             epoch_s=epoch.seconds,
             ranges=tuple(
-                RangeInput(m.sysid, _vec3(a), float(r), float(s))
+                RangeInput(m.sysid, as_vec3(a), float(r), float(s))
                 for m, a, r, s in zip(ranges, anchors, rho, sigma, strict=True)
             ),
             baro_height_m=self.baro(frame, epoch) if self.baro is not None else float("nan"),
             baro_sigma_m=self.baro_sigma_m,
-            prior_ecef_m=None if prior is None else _vec3(prior),
+            prior_ecef_m=None if prior is None else as_vec3(prior),
             prior_bias_m=None if prior is None else float(self._history[-1][2]),
         )
         out = self.estimator.fix(inputs)

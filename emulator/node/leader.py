@@ -28,7 +28,7 @@ from emulator.node.radio import LeaderRadio, RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
 from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
-from protocol.codec import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
+from protocol.codec import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.signing import Signing
@@ -77,10 +77,6 @@ class _Pending:
         """The members with both halves, by sysid."""
         pairs = [(b, t) for b, t in self.pairs.values() if b is not None and t is not None]
         return sorted(pairs, key=lambda bt: bt[0].sysid)
-
-
-def _vec3(v: F64) -> tuple[float, float, float]:
-    return float(v[0]), float(v[1]), float(v[2])
 
 
 class LeaderNode(TdmaNode):
@@ -191,7 +187,7 @@ class LeaderNode(TdmaNode):
         t = np.array([t_true.seconds])
         p, v = self.track.position(t)[0], self.track.velocity(t)[0]
         beacon = Beacon(sysid, frame, 0, t_ps, (0.0, 0.0, 0.0), 0.0)
-        truth = Truth(sysid, frame, t_true.ps, t_true.frac, _vec3(p), _vec3(v), 0.0)
+        truth = Truth(sysid, frame, t_true.ps, t_true.frac, as_vec3(p), as_vec3(v), 0.0)
         data = self.encoder.encode([beacon, truth])
         self._out += [(self.peers.uav(m.sysid), data) for m in self.config.scenario.members]
 
@@ -305,7 +301,7 @@ class LeaderNode(TdmaNode):
                 sysid=sysid,
                 frame=out.frame,
                 t_epoch_ps=epoch.ps,
-                position=_vec3(fix.position),
+                position=as_vec3(fix.position),
                 bias_m=float("nan") if self.two_way else float(fix.bias),  # two-way: none
                 gdop=float(d.gdop),
                 hdop=float(d.hdop),
@@ -321,6 +317,6 @@ class LeaderNode(TdmaNode):
             self.fixes += 1
         bias_m = self.clock.bias_m(true_t.seconds)
         truth = Truth(
-            sysid, out.frame, true_t.ps, true_t.frac, _vec3(p_true), _vec3(v_true), bias_m
+            sysid, out.frame, true_t.ps, true_t.frac, as_vec3(p_true), as_vec3(v_true), bias_m
         )
         self._send(self.peers.ground, [report, truth])

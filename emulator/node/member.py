@@ -19,7 +19,7 @@ from emulator.node.config import NodeConfig
 from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from emulator.truth.scenario import ClockConfig
 from emulator.truth.trajectory import FormationFlight
-from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth
+from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.signing import Signing
@@ -40,10 +40,6 @@ def garble(data: bytes) -> bytes:
     return bytes(
         b ^ _GARBLE_MASK if i % _GARBLE_EVERY == _GARBLE_FROM else b for i, b in enumerate(data)
     )
-
-
-def _vec3(v: F64) -> tuple[float, float, float]:
-    return float(v[0]), float(v[1]), float(v[2])
 
 
 class MemberNode(TdmaNode):
@@ -134,12 +130,12 @@ class MemberNode(TdmaNode):
                 frame,
                 self.tdma.slot_of(sysid),
                 t_ps,
-                _vec3(reported),
+                as_vec3(reported),
                 self.config.k,
                 rx.ps if rx is not None else 0,
                 rx.frac if rx is not None else 0.0,
             ),
-            Truth(sysid, frame, t_signal.ps, t_signal.frac, _vec3(p_true), _vec3(v_true), 0.0),
+            Truth(sysid, frame, t_signal.ps, t_signal.frac, as_vec3(p_true), as_vec3(v_true), 0.0),
         ]
         data = self.encoder.encode(events)
         if garbage:
