@@ -17,12 +17,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from protocol.codec import param_name, same_float32
+from protocol.mav import FAILURE_TYPES, MAV_CMD_INJECT_FAILURE, MAV_RESULT_ACCEPTED
 
 __all__ = ["RuntimeFaultLog", "RuntimeWindow"]
 
-MAV_CMD_INJECT_FAILURE = 420
-MAV_RESULT_ACCEPTED = 0
-FAILURE_NAMES = {0: "ok", 1: "off", 3: "garbage", 6: "delayed", 7: "intermittent"}
+FAILURE_NAMES = {value: name for name, value in FAILURE_TYPES.items()}
 _INSTANT = "SIM_CLK_STEP"
 
 

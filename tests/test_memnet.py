@@ -7,11 +7,15 @@ import time
 import pytest
 
 from emulator import FormationFlight, Scenario
-from emulator.devices.faults import FAILURE_TYPE_OFF, FAILURE_TYPE_OK
-from emulator.node.commands import FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, MAV_CMD_INJECT_FAILURE
 from emulator.runtime.memnet import InMemoryNetwork
 from protocol.codec import Decoder, Encoder, Event, Other
 from protocol.dialect import Dialect
+from protocol.mav import (
+    FAILURE_TYPE_OFF,
+    FAILURE_TYPE_OK,
+    FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+    MAV_CMD_INJECT_FAILURE,
+)
 from protocol.ports import Address
 from tests.helpers import MemoryRun, build
 

@@ -21,6 +21,7 @@ from emulator.runtime.options import (
 from emulator.runtime.sync import HandshakeError
 from emulator.truth.config import ConfigError
 from emulator.truth.scenario import METHODS
+from protocol.mav import FAILURE_TYPES
 from protocol.ports import DEFAULT_BASE_PORT
 
 __all__ = ["main"]
@@ -213,7 +214,7 @@ def _run_parsers(sub: Any) -> None:
     p.add_argument("--signing-key", type=Path, default=None, help="sign with this key file")
     fsub = p.add_subparsers(dest="action", required=True)
     q = fsub.add_parser("link", help="MAV_CMD_INJECT_FAILURE on the UAV's MAVLink signal")
-    q.add_argument("type", choices=("ok", "off", "intermittent", "garbage", "delayed"))
+    q.add_argument("type", choices=tuple(FAILURE_TYPES))
     q = fsub.add_parser("set", help="PARAM_SET a SIM_* parameter")
     q.add_argument("name")
     q.add_argument("value", type=float)

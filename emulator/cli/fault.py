@@ -13,42 +13,29 @@ import socket
 import time
 from typing import Any
 
-from emulator.devices.faults import (
-    FAILURE_TYPE_DELAYED,
-    FAILURE_TYPE_GARBAGE,
-    FAILURE_TYPE_INTERMITTENT,
-    FAILURE_TYPE_OFF,
-    FAILURE_TYPE_OK,
-)
-from emulator.node.commands import (
+from emulator.node.commands import PARAMS
+from protocol.codec import Decoder, Encoder, Other, param_name, same_float32
+from protocol.dialect import Dialect, load_dialect
+from protocol.mav import (
+    FAILURE_TYPES,
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
     MAV_CMD_INJECT_FAILURE,
     MAV_PARAM_TYPE_REAL32,
-    PARAMS,
+    MAV_RESULTS,
 )
-from protocol.codec import Decoder, Encoder, Other, param_name, same_float32
-from protocol.dialect import Dialect, load_dialect
 from protocol.ports import ground_port, uav_port
 from protocol.signing import Signing, load_key, timestamp_10us
 
 __all__ = ["run_fault"]
 
 GCS_SYSID = 255
-TYPES = {
-    "ok": FAILURE_TYPE_OK,
-    "off": FAILURE_TYPE_OFF,
-    "intermittent": FAILURE_TYPE_INTERMITTENT,
-    "garbage": FAILURE_TYPE_GARBAGE,
-    "delayed": FAILURE_TYPE_DELAYED,
-}
-RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 
 
 def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
     if args.action == "link":
         cmd = m.MAVLink_command_long_message(
             args.sysid, 1, MAV_CMD_INJECT_FAILURE, 0,
-            FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, TYPES[args.type], 0, 0, 0, 0, 0,
+            FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, FAILURE_TYPES[args.type], 0, 0, 0, 0, 0,
         )  # fmt: skip
         return [cmd], "COMMAND_ACK"
     if args.action == "set":
@@ -105,7 +92,7 @@ def run_fault(args: argparse.Namespace) -> int:
                     continue
                 got += 1
                 if answer == "COMMAND_ACK":
-                    result = RESULTS.get(msg.result, msg.result)
+                    result = MAV_RESULTS.get(msg.result, msg.result)
                     print(f"uav {args.sysid}: command {msg.command} {result}")
                     return 0 if msg.result == 0 else 1
                 name = param_name(msg.param_id)

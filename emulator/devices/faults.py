@@ -11,6 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from emulator.devices.streams import runtime_link_rng
+from protocol.mav import (
+    FAILURE_TYPE_DELAYED,
+    FAILURE_TYPE_GARBAGE,
+    FAILURE_TYPE_INTERMITTENT,
+    FAILURE_TYPE_OFF,
+    FAILURE_TYPE_OK,
+    FAILURE_TYPES,
+)
 from protocol.units import C_MPS
 
 __all__ = [
@@ -24,20 +32,7 @@ __all__ = [
     "RuntimeFaults",
 ]
 
-FAILURE_TYPE_OK = 0
-FAILURE_TYPE_OFF = 1
-FAILURE_TYPE_GARBAGE = 3
-FAILURE_TYPE_DELAYED = 6
-FAILURE_TYPE_INTERMITTENT = 7
-SUPPORTED_FAILURE_TYPES = frozenset(
-    {
-        FAILURE_TYPE_OK,
-        FAILURE_TYPE_OFF,
-        FAILURE_TYPE_GARBAGE,
-        FAILURE_TYPE_DELAYED,
-        FAILURE_TYPE_INTERMITTENT,
-    }
-)
+SUPPORTED_FAILURE_TYPES = frozenset(FAILURE_TYPES.values())
 #: DELAYED: the signal arrives this much late (10 ns: a 3 m range bias).
 DELAY_S = 10e-9
 #: INTERMITTENT: the probability that a beacon is lost.

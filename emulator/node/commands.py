@@ -38,16 +38,17 @@ from emulator.devices.faults import SUPPORTED_FAILURE_TYPES, RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from protocol.codec import param_name
 from protocol.dialect import Dialect
+from protocol.mav import (
+    FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+    MAV_CMD_INJECT_FAILURE,
+    MAV_PARAM_TYPE_REAL32,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+)
 
 __all__ = ["PARAMS", "CommandHandler"]
 
 log = logging.getLogger(__name__)
-
-MAV_CMD_INJECT_FAILURE = 420
-FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL = 105
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_DENIED = 2
-MAV_PARAM_TYPE_REAL32 = 9
 
 #: name -> (low, high)
 PARAMS: dict[str, tuple[float, float]] = {

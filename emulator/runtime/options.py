@@ -38,7 +38,14 @@ from emulator.truth.scenario import (
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
 from ground.store import RunRecord
-from protocol.ports import DEFAULT_BASE_PORT, Address, Peers, validate_base_port
+from protocol.ports import (
+    DEFAULT_BASE_PORT,
+    MAX_PORT,
+    MAX_SYSID,
+    Address,
+    Peers,
+    validate_base_port,
+)
 from protocol.signing import Signing, load_key
 from protocol.timebase import Timebase
 from protocol.units import PS_PER_S
@@ -58,8 +65,6 @@ __all__ = [
 ]
 
 OptionsT = TypeVar("OptionsT", bound="FlightOptions")
-MAX_SYSID = 255
-MAX_PORT = 65535
 
 #: Wall seconds of lag a beacon may have before the leader gives up on its frame.
 WALL_LAG_S = 1.0

@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 
 from emulator.truth.config import ConfigError, load_toml
+from protocol.ports import MAX_SYSID
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -56,7 +57,6 @@ HEIGHT_RANGE_M = (-500.0, 30_000.0)
 SURFACE_RADIUS_KM = (6300.0, 6450.0)
 #: Fractional frequency offsets beyond this are not a clock (1e-3 = 1000 ppm).
 MAX_DRIFT = 1e-3
-MAX_SYSID = 255
 #: Fault indices salt the channel's random streams below 100 (devices/streams.py).
 MAX_FAULTS = 99
 MAX_MEMBER_DISTANCE_M = 1000.0

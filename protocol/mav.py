@@ -1,0 +1,42 @@
+"""The MAVLink enum values the project uses (common.xml), in one place.
+
+They are the standard's numbers, needed where no generated dialect module is at
+hand (the fault state, the ground's runtime-fault log, `tsitl fault`).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "FAILURE_TYPES",
+    "FAILURE_TYPE_DELAYED",
+    "FAILURE_TYPE_GARBAGE",
+    "FAILURE_TYPE_INTERMITTENT",
+    "FAILURE_TYPE_OFF",
+    "FAILURE_TYPE_OK",
+    "FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL",
+    "MAV_CMD_INJECT_FAILURE",
+    "MAV_PARAM_TYPE_REAL32",
+    "MAV_RESULTS",
+    "MAV_RESULT_ACCEPTED",
+    "MAV_RESULT_DENIED",
+]
+
+MAV_CMD_INJECT_FAILURE = 420
+FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL = 105
+FAILURE_TYPE_OK = 0
+FAILURE_TYPE_OFF = 1
+FAILURE_TYPE_GARBAGE = 3
+FAILURE_TYPE_DELAYED = 6
+FAILURE_TYPE_INTERMITTENT = 7
+#: the failure types the emulator supports, by the name `tsitl fault link` takes
+FAILURE_TYPES = {
+    "ok": FAILURE_TYPE_OK,
+    "off": FAILURE_TYPE_OFF,
+    "intermittent": FAILURE_TYPE_INTERMITTENT,
+    "garbage": FAILURE_TYPE_GARBAGE,
+    "delayed": FAILURE_TYPE_DELAYED,
+}
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
+MAV_PARAM_TYPE_REAL32 = 9
