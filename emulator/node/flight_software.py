@@ -49,6 +49,18 @@ F64 = NDArray[np.float64]
 RANGE_SIGMA_FLOOR_M = 0.01
 
 
+def _range_sigmas(ranges: list[RangeMeasurement]) -> F64:
+    """Each range's sigma: its member's stated accuracy, never below the floor."""
+    return np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+
+
+def _epoch_of(ranges: list[RangeMeasurement]) -> Instant:
+    """The frame's fix epoch: the mean of its receptions, on the leader's clock."""
+    base = ranges[0].t_rx
+    offsets = np.array([m.t_rx.minus(base) for m in ranges])
+    return base.plus(float(offsets.mean()))
+
+
 def _fix(
     position: F64,
     bias: float,
@@ -160,7 +172,7 @@ class FlightSoftware:
     ) -> Fix | None:
         """A user's estimator: the frame's measurements in, its fix (or None) out."""
         assert self.estimator is not None
-        sigma = np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+        sigma = _range_sigmas(ranges)
         inputs = FrameInput(
             frame=frame,
             epoch_s=epoch.seconds,
@@ -197,7 +209,7 @@ class FlightSoftware:
         if self.baro is None:
             raise ValueError("method wls_baro needs the leader's baro")
         height = self.baro(frame, epoch)
-        sigma = np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+        sigma = _range_sigmas(ranges)
         if prior is not None:
             start = np.append(prior, self._history[-1][2])
         else:  # the first fix: from the closed form, whatever height it has
@@ -231,8 +243,7 @@ class FlightSoftware:
         if heard == 0:
             return FixOutput(frame, Instant(0), None, 0)
         measured = [m for m, _ in ranges]
-        base = measured[0].t_rx
-        epoch = base.plus(float(np.mean([m.t_rx.minus(base) for m in measured])))
+        epoch = _epoch_of(measured)
         if heard < MIN_RANGES - 1 or self.baro is None or self.method != "wls_baro":
             return FixOutput(frame, epoch, None, heard)
         r = np.array([rng for _, rng in ranges])
@@ -242,7 +253,7 @@ class FlightSoftware:
         if self.align:
             anchors = anchors - moved[:heard]
         height = self.baro(frame, epoch)
-        sigma = np.maximum([m.accuracy_m for m in measured], RANGE_SIGMA_FLOOR_M)
+        sigma = _range_sigmas(measured)
         if self._history:
             start = np.append(self._history[-1][1] - moved[heard], 0.0)
         else:  # the members' centre, at the baro's height (the baro pulls it in)
@@ -270,9 +281,7 @@ class FlightSoftware:
         heard = len(ranges)
         if heard == 0:
             return FixOutput(frame, Instant(0), None, 0)
-        base = ranges[0].t_rx
-        offsets = np.array([m.t_rx.minus(base) for m in ranges])
-        epoch = base.plus(float(offsets.mean()))
+        epoch = _epoch_of(ranges)
         if heard < MIN_RANGES:
             return FixOutput(frame, epoch, None, heard)
         rho = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in ranges])
@@ -293,7 +302,7 @@ class FlightSoftware:
         elif self.method == "wls_baro":
             fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
         else:
-            sigma = np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+            sigma = _range_sigmas(ranges)
             method = cast(Method, self.method)
             fix = solve_fix(anchors, rho, prior=prior, method=method, sigma_m=sigma)
         if fix is None:
