@@ -20,8 +20,12 @@ from tests.helpers import fly
 D_M = 600.0
 
 
-def exchange(leader_ppm: float, member_ppm: float, offset_s: float = 3e-3) -> float:
-    """One DS-TWR exchange over frames f and f + 1 (member slot 60 ms after the leader's)."""
+def exchange(leader_ppm: float, member_ppm: float, offset_s: float = 3e-3) -> tuple[float, float]:
+    """One exchange over frames f and f + 1 (member slot 60 ms after the leader's).
+
+    Returns the double-sided range and, from the same timestamps, the single-sided
+    one ((T_round1 - T_reply1) / 2, what one exchange alone would give).
+    """
     tof = D_M / C_MPS
 
     def leader(t: float) -> Instant:  # what the leader's clock reads at true time t
@@ -37,19 +41,23 @@ def exchange(leader_ppm: float, member_ppm: float, offset_s: float = 3e-3) -> fl
     following = RangeMeasurement(2, 1, member(t3 + 0.1).ps, leader(t3 + 0.1 + tof), (0, 0, 0))
     following = dataclasses.replace(following, t_rx_leader=member(t5 + tof))
     r = ds_twr_range_m(leader(t1), this, leader(t5), following)
-    assert r is not None
-    return r
+    assert r is not None and this.t_rx_leader is not None
+    round1 = this.t_rx.minus(leader(t1))
+    reply1 = Instant(this.t_tx_ps).minus(this.t_rx_leader)
+    return r, C_MPS * (round1 - reply1) / 2
 
 
 @pytest.mark.parametrize("ppm", [0.0, 1.0, 10.0, -10.0])
 def test_ds_twr_cancels_clock_offsets_and_drift(ppm: float) -> None:
-    assert exchange(ppm, -ppm) == pytest.approx(D_M, abs=1e-3)  # a millimetre at 10 ppm
+    double, _ = exchange(ppm, -ppm)
+    assert double == pytest.approx(D_M, abs=1e-3)  # a millimetre at 10 ppm
 
 
 def test_single_sided_would_not() -> None:
-    # what single-sided TWR gives at 1 ppm: (round1 - reply1) / 2 off by ppm * reply / 2
-    reply = 0.06
-    assert 1e-6 * reply / 2 * C_MPS > 8.0  # metres: why the double-sided formula
+    _, single = exchange(1.0, -1.0)  # 2 ppm between the clocks, a 60 ms reply
+    assert abs(single - D_M) > 8.0  # metres: why the double-sided formula
+    _, still = exchange(0.0, 0.0)
+    assert still == pytest.approx(D_M, abs=1e-3)  # without drift the two agree
 
 
 def two_way(scenario: Scenario) -> Scenario:
