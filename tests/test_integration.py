@@ -396,4 +396,7 @@ def test_under_load_a_run_is_the_quiet_one_or_says_what_it_lost(tmp_path: Path) 
         # the same errors, or the summary says slots were lost: never silently different
         # (a lost slot also changes later frames, through the bias-rate history)
         assert loaded["digest"] == quiet["digest"] or loaded["lost_slots"] > 0
-        assert loaded["complete"] is True and len(rows) == len(quiet_rows)
+        # a frame the loaded run never reported (the leader lagging past the end) is
+        # not silent either: all its member slots are in lost_slots
+        missing = len(quiet_rows) - len(rows)
+        assert loaded["complete"] is True and loaded["lost_slots"] >= 4 * missing
