@@ -39,11 +39,21 @@ class FixStatus(enum.IntFlag):
     #: Two different beacons (or truth sidecars) claimed one member's slot in the
     #: frame: that member was left out and the frame is not trusted (set by the leader).
     SUSPECT = 32
+    #: The residual (chi-square) test of the fix failed and no member could be
+    #: excluded to pass it: a fault is present and not located (emulator.fix.integrity).
+    INTEGRITY = 64
+    #: The residual test failed with every member and passed with one left
+    #: out: that member was excluded and the fix solved without it. A warning.
+    EXCLUDED = 128
 
 
 #: Any of these flags makes a fix unusable; the others are warnings.
 UNUSABLE = (
-    FixStatus.DEGENERATE | FixStatus.NOT_CONVERGED | FixStatus.UNAVAILABLE | FixStatus.SUSPECT
+    FixStatus.DEGENERATE
+    | FixStatus.NOT_CONVERGED
+    | FixStatus.UNAVAILABLE
+    | FixStatus.SUSPECT
+    | FixStatus.INTEGRITY
 )
 
 

@@ -9,6 +9,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from emulator.devices.navigation import ErrorModel
 from emulator.runtime.options import (
     FlightOptions,
     GroundOptions,
@@ -78,16 +79,34 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from emulator.cli.study import scenario_with, sweep
+    from emulator.cli.study import navigation, scenario_with, sweep
+
+    if args.navigation:
+        if args.method is not None:
+            raise ValueError("--method: the navigation study runs every configuration; drop it")
+        models: list[ErrorModel] = ["fixed", "white"] if args.model == "both" else [args.model]
+        return navigation(
+            scenario_with(args.scenario, args.straight),
+            ks=args.k,
+            models=models,
+            seeds=args.draws,
+            seed=args.seed,
+            rate_hz=args.rate if args.rate is not None else 10.0,
+            json_path=args.json,
+            plots=args.plots,
+            command="tsitl sweep " + " ".join(args.argv),
+        )
+    if args.model == "both":
+        raise ValueError("--model both: only with --navigation")
 
     return sweep(
         scenario_with(args.scenario, args.straight),
         ks=args.k,
-        methods=args.method,
+        methods=args.method if args.method is not None else list(METHODS),
         draws=args.draws,
         model=args.model,
         seed=args.seed,
-        rate_hz=args.rate,
+        rate_hz=args.rate if args.rate is not None else 1.0,
         json_path=args.json,
         plots=args.plots,
         command="tsitl sweep " + " ".join(args.argv),
@@ -170,10 +189,31 @@ def _study_parsers(sub: Any) -> None:
     _add_scenario(p)
     p.add_argument("--k", type=_floats, required=True, help="comma-separated k values")
     p.add_argument("--draws", type=int, default=20, help="Monte Carlo draws per k (default 20)")
-    p.add_argument("--model", choices=("fixed", "white"), default="fixed")
-    p.add_argument("--method", type=_methods, default=list(METHODS), help="comma-separated")
+    p.add_argument(
+        "--model",
+        choices=("fixed", "white", "both"),
+        default="fixed",
+        help="both: fixed and white (--navigation only)",
+    )
+    p.add_argument(
+        "--method",
+        type=_methods,
+        default=None,
+        help="comma-separated (default: every snapshot method)",
+    )
     p.add_argument("--seed", type=int, default=None, help="default: the scenario's seed")
-    p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="epochs per second (default 1; 10, the frame rate, with --navigation)",
+    )
+    p.add_argument(
+        "--navigation",
+        action="store_true",
+        help="the navigation study: every configuration against its bound "
+        "(docs/NAVIGATION.md); --draws is then the number of seeds",
+    )
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--plots", type=Path, default=None, help="directory for the PNG plots")
 

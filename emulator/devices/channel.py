@@ -14,8 +14,9 @@ noise kTB * NF that is the SINR of each member's link. The SINR sets
   PER = 1 - (1 - Q(sqrt(2 Eb/N0)))^bits.
 
 Simple forms users ask for: ``loss`` (independent), ``burst_loss``
-(Gilbert-Elliott), ``range_noise``. Every random draw is seeded by (seed,
-frame, sysid), so a run depends on its seed only.
+(Gilbert-Elliott), ``range_noise``, ``meaconer`` (a fixed extra delay).
+Every random draw is seeded by (seed, frame, sysid), so a run depends on
+its seed only.
 
 Units: dBm, dB, Hz, metres, seconds.
 """
@@ -45,7 +46,7 @@ __all__ = [
 F64 = NDArray[np.float64]
 
 #: The fault kinds that act on the channel (the others act on clocks or members).
-CHANNEL_FAULTS = ("jammer", "loss", "burst_loss", "range_noise")
+CHANNEL_FAULTS = ("jammer", "loss", "burst_loss", "range_noise", "meaconer")
 
 
 def fspl_db(distance_m: F64 | float, frequency_hz: float) -> F64:
@@ -178,4 +179,12 @@ class RadioChannel:
             delay = math.sqrt(var) * float(
                 self._rng(frame, sysid, Salt.CHANNEL_TIMING).standard_normal()
             )
+        for f in self.faults:  # a meaconer: the signal rebroadcast late, no draw
+            if (
+                f.kind == "meaconer"
+                and f.delay_ns is not None
+                and f.active(t_s)
+                and f.touches(sysid)
+            ):
+                delay += f.delay_ns * 1e-9
         return ChannelEffect(lost, delay, sinr_out)

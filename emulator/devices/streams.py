@@ -19,6 +19,9 @@ processes happen to run.
 | k study, draw d of the i-th k | (seed, i, d) | every member's error of one flight |
 | baro bias random walk | (seed, 0xBA20) | the whole walk |
 | baro noise | (seed, 0xBA21, frame) | one normal per reading |
+| inertial velocity bias | (seed, 0x1B1A) | the whole Gauss-Markov table |
+| inertial velocity noise | (seed, 0x1B1B, frame) | three normals per reading |
+| navigation study, draw s | (seed, 0x57D1, k index, model index, s) | one flight's every error |
 
 Fault indices stay below 100 (the scenario loader allows at most
 :data:`MAX_FAULTS`), so the salts never collide.
@@ -38,7 +41,9 @@ __all__ = [
     "baro_noise_rng",
     "channel_rng",
     "clock_rng",
+    "inertial_noise_rng",
     "navigation_rng",
+    "navigation_study_rng",
     "runtime_link_rng",
     "study_rng",
 ]
@@ -54,6 +59,9 @@ class Salt(enum.IntEnum):
     RUNTIME_LINK = 0x5117
     BARO_WALK = 0xBA20
     BARO_NOISE = 0xBA21
+    INERTIAL_BIAS = 0x1B1A
+    INERTIAL_NOISE = 0x1B1B
+    NAVIGATION_STUDY = 0x57D1
 
 
 def navigation_rng(seed: int, sysid: int, frame: int | None = None) -> np.random.Generator:
@@ -80,6 +88,18 @@ def runtime_link_rng(seed: int, frame: int, sysid: int) -> np.random.Generator:
 def baro_noise_rng(seed: int, frame: int) -> np.random.Generator:
     """The leader's baro noise in one frame."""
     return np.random.default_rng([seed, int(Salt.BARO_NOISE), frame])
+
+
+def inertial_noise_rng(seed: int, frame: int) -> np.random.Generator:
+    """The leader's inertial velocity noise in one frame."""
+    return np.random.default_rng([seed, int(Salt.INERTIAL_NOISE), frame])
+
+
+def navigation_study_rng(
+    seed: int, k_index: int, model_index: int, draw: int
+) -> np.random.Generator:
+    """One draw of the navigation study (:mod:`emulator.study.navigation`)."""
+    return np.random.default_rng([seed, int(Salt.NAVIGATION_STUDY), k_index, model_index, draw])
 
 
 def study_rng(seed: int, k_index: int, draw: int) -> np.random.Generator:

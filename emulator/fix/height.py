@@ -24,12 +24,13 @@ from numpy.typing import ArrayLike, NDArray
 from emulator.fix.dop import safe_inv
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 
-__all__ = ["HeightFix", "height_aided"]
+__all__ = ["HeightFix", "height_aided", "start_at_height"]
 
 F64 = NDArray[np.float64]
 
-_MAX_ITER = 30
+_MAX_ITER = 50
 _TOL_M = 1e-7
+_RTOL_COST = 1e-12
 _LAMBDA0, _LAMBDA_MIN, _LAMBDA_MAX = 1e-9, 1e-12, 1e12
 
 
@@ -56,6 +57,35 @@ def _residuals(a: F64, rho: F64, height: F64, y: F64, centre: F64) -> tuple[F64,
     pred = np.linalg.norm(d, axis=-1) + y[..., 3:4]
     up, h = _up_and_height(y[..., :3] + centre)
     return rho - pred, height - h, up
+
+
+def start_at_height(
+    position: ArrayLike,
+    bias: ArrayLike,
+    height_m: ArrayLike,
+    fallback: ArrayLike,
+    max_offset_m: float = 2_000.0,
+) -> F64:
+    """A start (..., 4) for :func:`height_aided`: ``position`` moved along its up to ``height_m``.
+
+    A one-way closed-form fix on a flat formation can be off by kilometres in
+    height (VDOP ~3000), and from there least squares may settle in a false
+    minimum; at the baro's height it starts in the right valley. Where the
+    closed form has no answer (NaN) or one further than ``max_offset_m`` from
+    ``fallback`` (..., 3), the members' centre say (complex roots on noisy data
+    can land hundreds of kilometres away), the start is the fallback with bias 0
+    (the bias is linear in the ranges: the first step finds it).
+    """
+    p = np.asarray(position, dtype=float)
+    b = np.asarray(bias, dtype=float)
+    back = np.asarray(fallback, dtype=float)
+    with np.errstate(invalid="ignore"):
+        near = np.linalg.norm(p - back, axis=-1) <= max_offset_m
+    ok = np.all(np.isfinite(p), axis=-1) & np.isfinite(b) & near
+    p = np.where(ok[..., None], p, back)
+    up, h = _up_and_height(p)
+    p = p + (np.asarray(height_m, dtype=float) - h)[..., None] * up
+    return np.concatenate([p, np.where(ok, b, 0.0)[..., None]], axis=-1)
 
 
 def _cost(r: F64, rh: F64, w: F64, wh: F64) -> F64:
@@ -115,6 +145,8 @@ def height_aided(
         t_res, t_res_h, t_up = _residuals(a, r, hb, trial, centre)
         new_cost = _cost(t_res, t_res_h, w, wh)
         accept = active & (new_cost <= cost)
+        # or the cost no longer moves: in a flat valley the steps shrink slower than the cost
+        flat = accept & (cost - new_cost <= _RTOL_COST * cost)
         y = np.where(accept[..., None], trial, y)
         res = np.where(accept[..., None], t_res, res)
         res_h = np.where(accept, t_res_h, res_h)
@@ -124,7 +156,7 @@ def height_aided(
             accept, np.maximum(lam * 0.1, _LAMBDA_MIN), np.minimum(lam * 10, _LAMBDA_MAX)
         )
         iters = iters + active
-        converged = converged | (active & (np.max(np.abs(step), axis=-1) < _TOL_M))
+        converged = converged | flat | (active & (np.max(np.abs(step), axis=-1) < _TOL_M))
     h = _jacobian(a, y, up)[..., :n_state]
     wk = np.concatenate([w, wh[..., None]], axis=-1)
     cov = safe_inv(np.einsum("...ki,...k,...kj->...ij", h, wk, h))

@@ -21,6 +21,7 @@ fixes' biases, so rho_i + bdot (t_e - t_i) is referred to t_e.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,10 +29,13 @@ from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import stats
 
 from emulator.devices.inertial import InertialSensor
 from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
-from emulator.fix.height import height_aided
+from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
+from emulator.fix.height import HeightFix, height_aided, start_at_height
+from emulator.fix.integrity import DEFAULT_FALSE_ALARM, raim
 from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
 from emulator.node.radio import RangeMeasurement
 from protocol.codec import as_vec3
@@ -111,8 +115,17 @@ class FlightSoftware:
         bias_rate: bool = True,
         baro: Callable[[int, Instant], float] | None = None,
         baro_sigma_m: float = 1.0,
+        ekf: EkfConfig | None = None,
+        integrity: bool = True,
+        false_alarm: float = DEFAULT_FALSE_ALARM,
     ) -> None:
         self.ins = ins
+        #: method "ekf": the filter's models (None: their defaults); the filter once started
+        self.ekf_config = ekf or EkfConfig()
+        self.ekf: Ekf | None = None
+        #: the residual test of wls_baro, the innovation gate of ekf
+        self.integrity = integrity
+        self.false_alarm = false_alarm
         #: a user's estimator, for a method "package.module:Name" (emulator.fix.plugin)
         self.estimator: Estimator | None = load_estimator(method) if is_plugin(method) else None
         #: the baro's reading (m above the ellipsoid) in a frame at an instant of the
@@ -129,8 +142,19 @@ class FlightSoftware:
     MIN_LINE = 2
     MIN_SCATTER = 3
 
+    #: a slope is used only where it is this many standard errors from zero
+    RATE_SIGNIFICANCE = 3.0
+
     def _bias_rate(self) -> float:
-        """Slope of a straight line through the last fixes' biases, m/s."""
+        """Slope of a straight line through the last fixes' biases, m/s.
+
+        With three fixes or more the slope counts only where it stands out of
+        its own standard error (from the line's scatter): on the paper's
+        formation with noisy members each fix's bias is off by tens of metres,
+        and a slope fitted through that noise, times the 40 ms between a frame's
+        receptions, would add metres to the ranges. Exact fixes have no scatter:
+        their slope always counts.
+        """
         if not self.bias_rate or len(self._history) < self.MIN_LINE:
             return 0.0
         t_ref = self._history[-1][0]
@@ -138,7 +162,15 @@ class FlightSoftware:
         b = np.array([h[2] for h in self._history])
         tc = t - t.mean()
         denom = float(tc @ tc)
-        return float(tc @ (b - b.mean()) / denom) if denom > 0 else 0.0
+        if denom <= 0:
+            return 0.0
+        slope = float(tc @ (b - b.mean()) / denom)
+        if len(b) >= self.MIN_SCATTER:
+            resid = b - b.mean() - slope * tc
+            se = float(np.sqrt(resid @ resid / (len(b) - 2) / denom))
+            if abs(slope) < self.RATE_SIGNIFICANCE * se:
+                return 0.0
+        return slope
 
     def _remember(self, epoch: Instant, position: F64, bias: float) -> None:
         """Keep the fix for the bias rate; restart the line when the clock jumps.
@@ -196,6 +228,48 @@ class FlightSoftware:
         cov = None if out.covariance is None else np.asarray(out.covariance, dtype=float)
         return _fix(position, bias, status, res, sigma, anchors, self.method, cov)
 
+    def _snapshot_with_height(
+        self, anchors: F64, rho: F64, height: float, sigma: F64, start: F64, *, with_bias: bool
+    ) -> tuple[HeightFix, int]:
+        """Height-aided least squares, tested and (on an alarm) one member excluded.
+
+        The status flags: INTEGRITY when the test failed and no exclusion passed,
+        EXCLUDED when one member was left out (emulator.fix.integrity).
+        """
+        dof = len(rho) + 1 - (4 if with_bias else 3)
+        if not self.integrity or dof < 1:
+            return height_aided(
+                anchors,
+                rho,
+                height,
+                sigma_range_m=sigma,
+                sigma_height_m=self.baro_sigma_m,
+                start=start,
+                with_bias=with_bias,
+            ), 0
+        check = raim(
+            anchors,
+            rho,
+            height,
+            sigma_range_m=sigma,
+            sigma_height_m=self.baro_sigma_m,
+            start=start,
+            with_bias=with_bias,
+            false_alarm=self.false_alarm,
+        )
+        flags = 0
+        if bool(check.unresolved):
+            flags |= int(FixStatus.INTEGRITY)
+            log.warning(
+                "integrity: residual test failed (T %.1f > %.1f), no exclusion",
+                float(check.statistic),
+                check.threshold,
+            )
+        elif int(check.excluded) >= 0:
+            flags |= int(FixStatus.EXCLUDED)
+            log.info("integrity: member at index %d excluded", int(check.excluded))
+        return check.fix, flags
+
     def _height_aided(
         self,
         frame: int,
@@ -207,30 +281,83 @@ class FlightSoftware:
     ) -> Fix:
         """``wls_baro``: the ranges and the baro's height (emulator.fix.height)."""
         if self.baro is None:
-            raise ValueError("method wls_baro needs the leader's baro")
+            raise ValueError(f"method {self.method} needs the leader's baro")
         height = self.baro(frame, epoch)
         sigma = _range_sigmas(ranges)
-        if prior is not None:
-            start = np.append(prior, self._history[-1][2])
-        else:  # the first fix: from the closed form, whatever height it has
-            cf = solve_fix(anchors, rho, method="closed_form")
-            start = np.append(cf.position, cf.bias)
-        hf = height_aided(
-            anchors,
-            rho,
-            height,
-            sigma_range_m=sigma,
-            sigma_height_m=self.baro_sigma_m,
-            start=start,
-        )
+        # from the closed form moved to the baro's height: the previous fix, carried
+        # forward, lies tens of metres along this geometry's valley of near-equal
+        # cost, which damped Gauss-Newton crawls along; the closed form does not
+        cf = solve_fix(anchors, rho, method="closed_form")
+        fallback = anchors.mean(axis=0) if prior is None else prior
+        start = start_at_height(cf.position, cf.bias, height, fallback)
+        hf, flags = self._snapshot_with_height(anchors, rho, height, sigma, start, with_bias=True)
         finite = bool(np.all(np.isfinite(hf.position)))
-        status = (0 if hf.converged else int(FixStatus.NOT_CONVERGED)) | (
-            0 if finite else int(FixStatus.DEGENERATE)
+        status = (
+            flags
+            | (0 if hf.converged else int(FixStatus.NOT_CONVERGED))
+            | (0 if finite else int(FixStatus.DEGENERATE))
         )
         res = rho - np.linalg.norm(anchors - hf.position, axis=-1) - hf.bias
         return _fix(
             hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro", hf.covariance
         )
+
+    # -- the tracking filter (method "ekf") -------------------------------------------
+
+    def _ekf_start(self, frame: int, first: FixOutput, *, one_way: bool) -> FixOutput:
+        """Start the filter from the frame's snapshot fix (its joint covariance, inflated
+        4x: the first fix is the least linear); that fix is the frame's report."""
+        f = first.fix
+        if f is None or not f.ok or f.given_covariance is None:
+            return first
+        cov = np.asarray(f.given_covariance, dtype=float).copy()
+        if not one_way:  # no bias measured: any prior, it stays unobserved
+            cov[3, 3] = 1.0
+        self.ekf = Ekf.start(
+            self.ekf_config,
+            f.position[None],
+            np.array([float(f.bias)]),
+            4.0 * cov[None],
+            self.ins.velocity(frame, first.epoch)[None],
+            first.epoch.seconds,
+        )
+        return FixOutput(
+            frame, first.epoch, dataclasses.replace(f, method="ekf"), first.members_heard
+        )
+
+    def _ekf_frame(
+        self, frame: int, items: list[tuple[RangeMeasurement, float]], *, one_way: bool
+    ) -> FixOutput:
+        """One frame of the filter: each range at its own reception, then the baro and
+        the inertial velocity at the frame's last reception (the fix's epoch)."""
+        assert self.baro is not None and self.ekf is not None
+        ekf = self.ekf
+        order = sorted(items, key=lambda mz: mz[0].t_rx.seconds)
+        sigma = _range_sigmas([m for m, _ in order])
+        anchors = np.array([m.position for m, _ in order], dtype=float)
+        z = np.array([r for _, r in order])
+        gate = float(stats.chi2.isf(self.false_alarm, 1)) if self.integrity else None
+        ekf.predict(order[0][0].t_rx.seconds)
+        if one_way and len(order) >= JUMP_MIN_RANGES:
+            ekf.clock_jump(anchors[None], z[None], sigma[None], np.ones((1, len(z)), dtype=bool))
+        gated = 0
+        for (m, r), a, sg in zip(order, anchors, sigma, strict=True):
+            ekf.predict(m.t_rx.seconds)
+            nis = ekf.update_range(a[None], [r], [sg], one_way=one_way, gate=gate)
+            gated += int(not np.isfinite(nis[0]))
+        epoch = order[-1][0].t_rx
+        ekf.update_height([self.baro(frame, epoch)], [self.baro_sigma_m])
+        ekf.update_velocity(self.ins.velocity(frame, epoch)[None], self.ekf_config.ins_sigma_mps)
+        position = ekf.position[0].copy()
+        bias = float(ekf.x[0, 9]) if one_way else 0.0
+        cov = ekf.p[0][np.ix_([0, 1, 2, 9], [0, 1, 2, 9])]
+        res = z - np.linalg.norm(anchors - position, axis=-1) - (bias if one_way else 0.0)
+        status = int(FixStatus.EXCLUDED) if gated else 0
+        if gated:
+            log.info("ekf: %d range(s) of frame %d failed the innovation gate", gated, frame)
+        fix = _fix(position, bias, status, res, sigma, anchors, "ekf", cov)
+        self._remember(epoch, position, bias)
+        return FixOutput(frame, epoch, fix, len(items))
 
     def solve_two_way(self, frame: int, ranges: list[tuple[RangeMeasurement, float]]) -> FixOutput:
         """The fix from two-way ranges (no clock bias) and the baro (``wls_baro``).
@@ -244,8 +371,10 @@ class FlightSoftware:
             return FixOutput(frame, Instant(0), None, 0)
         measured = [m for m, _ in ranges]
         epoch = _epoch_of(measured)
-        if heard < MIN_RANGES - 1 or self.baro is None or self.method != "wls_baro":
+        if heard < MIN_RANGES - 1 or self.baro is None or self.method not in ("wls_baro", "ekf"):
             return FixOutput(frame, epoch, None, heard)
+        if self.method == "ekf" and self.ekf is not None:
+            return self._ekf_frame(frame, ranges, one_way=False)
         r = np.array([rng for _, rng in ranges])
         anchors = np.array([m.position for m in measured], dtype=float)
         at = [m.t_rx for m in measured] + ([self._history[-1][0]] if self._history else [])
@@ -258,24 +387,19 @@ class FlightSoftware:
             start = np.append(self._history[-1][1] - moved[heard], 0.0)
         else:  # the members' centre, at the baro's height (the baro pulls it in)
             start = np.append(anchors.mean(axis=0), 0.0)
-        hf = height_aided(
-            anchors,
-            r,
-            height,
-            sigma_range_m=sigma,
-            sigma_height_m=self.baro_sigma_m,
-            start=start,
-            with_bias=False,
-        )
+        hf, flags = self._snapshot_with_height(anchors, r, height, sigma, start, with_bias=False)
         finite = bool(np.all(np.isfinite(hf.position)))
-        status = (0 if hf.converged else int(FixStatus.NOT_CONVERGED)) | (
-            0 if finite else int(FixStatus.DEGENERATE)
+        status = (
+            flags
+            | (0 if hf.converged else int(FixStatus.NOT_CONVERGED))
+            | (0 if finite else int(FixStatus.DEGENERATE))
         )
         res = r - np.linalg.norm(anchors - hf.position, axis=-1)
         fix = _fix(hf.position, 0.0, status, res, sigma, anchors, "wls_baro", hf.covariance)
         if fix.ok:
             self._remember(epoch, fix.position.copy(), 0.0)
-        return FixOutput(frame, epoch, fix, heard)
+        out = FixOutput(frame, epoch, fix, heard)
+        return self._ekf_start(frame, out, one_way=False) if self.method == "ekf" else out
 
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
         heard = len(ranges)
@@ -285,6 +409,10 @@ class FlightSoftware:
         if heard < MIN_RANGES:
             return FixOutput(frame, epoch, None, heard)
         rho = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in ranges])
+        if self.method == "ekf" and self.ekf is not None:  # each range at its own epoch
+            return self._ekf_frame(
+                frame, list(zip(ranges, rho.tolist(), strict=True)), one_way=True
+            )
         anchors = np.array([m.position for m in ranges], dtype=float)
         d = np.array([epoch.minus(m.t_rx) for m in ranges])  # t_e - t_i
         # one inertial call: the displacement to every reception and to the last fix
@@ -299,7 +427,7 @@ class FlightSoftware:
             prior = self._history[-1][1] - moved[heard]
         if self.estimator is not None:
             fix = self._plugin(frame, epoch, anchors, rho, prior, ranges)
-        elif self.method == "wls_baro":
+        elif self.method in ("wls_baro", "ekf"):
             fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
         else:
             sigma = _range_sigmas(ranges)
@@ -309,4 +437,5 @@ class FlightSoftware:
             return FixOutput(frame, epoch, None, heard)
         if fix.ok:
             self._remember(epoch, fix.position.copy(), float(fix.bias))
-        return FixOutput(frame, epoch, fix, heard)
+        out = FixOutput(frame, epoch, fix, heard)
+        return self._ekf_start(frame, out, one_way=True) if self.method == "ekf" else out

@@ -21,6 +21,7 @@ from emulator.devices.baro import Barometer
 from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.inertial import InertialSensor
+from emulator.fix.ekf import EkfConfig
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.flight_software import FixOutput, FlightSoftware
@@ -41,6 +42,10 @@ __all__ = ["LeaderNode"]
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
+
+#: The filter's weight of the inertial velocity never exceeds that of this sigma, m/s
+#: (an exact sensor, the default, would otherwise make its covariance singular).
+EKF_VELOCITY_FLOOR_MPS = 1e-3
 
 #: The scenario's fault kinds that act on the leader's clock.
 LEADER_CLOCK_FAULTS = ("clock_step", "clock_ppm", "clock_ramp")
@@ -107,13 +112,32 @@ class LeaderNode(TdmaNode):
             seed=config.seed,
         )
         self.baro = Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s)
+        ins = sc.sensors.inertial
+        h0, hm2 = sc.leader_clock.allan
         self.fsw = FlightSoftware(
-            InertialSensor(self.track.position, self.clock),
+            InertialSensor(
+                self.track.position,
+                self.clock,
+                ins,
+                seed=config.seed,
+                span_s=self.span_s,
+                frame_s=self.tdma.frame_s,
+                leader_velocity=self.track.velocity,
+            ),
             method=config.method,
             align=config.align,
             bias_rate=config.bias_rate,
             baro=self._read_baro,
             baro_sigma_m=sc.sensors.baro.sigma_m,
+            ekf=EkfConfig(
+                h0=h0,
+                h_minus2=hm2,
+                ins_sigma_mps=max(ins.velocity_sigma_mps, EKF_VELOCITY_FLOOR_MPS),
+                ins_bias_sigma_mps=ins.bias_sigma_mps,
+                ins_bias_tau_s=ins.bias_tau_s,
+            ),
+            integrity=sc.fix.integrity,
+            false_alarm=sc.fix.false_alarm,
         )
         self.members = len(sc.members)
         self._member_sysids = frozenset(m.sysid for m in sc.members)

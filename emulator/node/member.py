@@ -58,6 +58,9 @@ class MemberNode(TdmaNode):
         super().__init__(config, flight, dialect, peers, signing)
         sc, sysid = config.scenario, config.sysid
         own = tuple(f for f in sc.faults if f.kind == "member_clock" and f.touches(sysid))
+        self._false_position = tuple(
+            f for f in sc.faults if f.kind == "false_position" and f.touches(sysid)
+        )
         self.clock = ClockModel(ClockConfig(), config.seed, own, self.span_s)
         self._off = [f for f in sc.faults if f.kind == "off" and f.touches(sysid)]
         self._navigation = MemberNavigation(config.k, config.model, config.seed, sysid)
@@ -112,6 +115,8 @@ class MemberNode(TdmaNode):
         t_true, p_true, v_true = self._true_send(frame, t_ps)
         t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
         reported = p_true + self._navigation.error(frame)
+        for f in self._false_position:  # a false position, offset and ramp
+            reported = reported + f.position_offset_m(t_s)
         lat, lon, alt = ecef2geodetic(reported)
         boot_ms = round(t_s * 1000.0)
         # the telemetry link: HEARTBEAT and position, for the ground and any GCS

@@ -19,9 +19,12 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from emulator.truth.config import ConfigError, load_toml
 from protocol.ports import MAX_SYSID
+
+F64 = NDArray[np.float64]
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -33,6 +36,7 @@ __all__ = [
     "FaultConfig",
     "FixConfig",
     "FlightConfig",
+    "InertialConfig",
     "Method",
     "NavigationConfig",
     "RadioConfig",
@@ -221,6 +225,8 @@ FaultKind = Literal[
     "clock_ppm",
     "clock_ramp",
     "member_clock",
+    "false_position",
+    "meaconer",
 ]
 
 _REQUIRED: dict[str, tuple[str, ...]] = {
@@ -233,6 +239,8 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
     "clock_ppm": ("ppm",),
     "clock_ramp": ("ppm_per_s",),
     "member_clock": ("ppm",),
+    "false_position": (),
+    "meaconer": ("delay_ns",),
 }
 
 
@@ -267,6 +275,11 @@ class FaultConfig:
     step_s: float | None = None
     ppm: float | None = None
     ppm_per_s: float | None = None
+    # false_position: the member reports its position moved by offset_m + ramp_mps * (t - start)
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ramp_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # meaconer: the member's ranging signal rebroadcast late (a range bias of c * delay)
+    delay_ns: float | None = None
 
     def __post_init__(self) -> None:
         if not self.end_s > self.start_s:
@@ -292,14 +305,24 @@ class FaultConfig:
                 "position_ecef_km",
                 "a jammer needs exactly one of position_ecef_km, carrier_sysid",
             )
-        if self.kind == "member_clock" and not self.sysids:
-            raise ConfigError("", "sysids", "a member_clock fault names its members")
+        if self.kind in ("member_clock", "false_position", "meaconer") and not self.sysids:
+            raise ConfigError("", "sysids", f"a {self.kind} fault names its members")
+        if self.kind == "false_position" and not any((*self.offset_m, *self.ramp_mps)):
+            raise ConfigError("", "offset_m", "a false_position fault needs offset_m or ramp_mps")
+        if self.delay_ns is not None and not self.delay_ns >= 0.0:
+            raise ConfigError("", "delay_ns", f"expected >= 0, got {self.delay_ns}")
 
     def active(self, t_s: float) -> bool:
         return self.start_s <= t_s < self.end_s
 
     def touches(self, sysid: int) -> bool:
         return not self.sysids or sysid in self.sysids
+
+    def position_offset_m(self, t_s: float) -> F64:
+        """A false_position fault's offset (3,) ECEF m at sim time t (0 outside its window)."""
+        if not self.active(t_s):
+            return np.zeros(3)
+        return np.asarray(self.offset_m) + np.asarray(self.ramp_mps) * (t_s - self.start_s)
 
 
 @dataclass(frozen=True)
@@ -326,9 +349,36 @@ class BaroConfig:
 class RangingConfig:
     """How the leader ranges: ``one_way`` (the paper's pseudo-ranges, clock bias unknown)
     or ``two_way`` (the leader's beacon and the members' replies: round-trip ranges by
-    asymmetric double-sided two-way ranging, no bias; needs ``[fix] method = "wls_baro"``)."""
+    asymmetric double-sided two-way ranging, no bias; needs ``[fix] method = "wls_baro"``
+    or ``"ekf"``)."""
 
     mode: Literal["one_way", "two_way"] = "one_way"
+
+
+@dataclass(frozen=True)
+class InertialConfig:
+    """The leader's inertial velocity: truth + bias + white noise, per ECEF axis.
+
+    The bias is a first-order Gauss-Markov process (standard deviation
+    ``bias_sigma_mps``, correlation time ``bias_tau_s``): the slowly wandering
+    velocity error of an inertial unit aided by air data. All zero (the
+    default) is exact dead reckoning, the special case the snapshot fix's
+    epoch alignment has always used.
+    """
+
+    #: white noise of a velocity reading, 1-sigma per axis, m/s
+    velocity_sigma_mps: float = 0.0
+    #: bias instability, 1-sigma per axis, m/s
+    bias_sigma_mps: float = 0.0
+    #: the bias's correlation time, s
+    bias_tau_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_sigma_mps", "bias_sigma_mps"):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError("", name, f"expected >= 0, got {getattr(self, name)}")
+        if not self.bias_tau_s > 0.0:
+            raise ConfigError("", "bias_tau_s", f"expected > 0, got {self.bias_tau_s}")
 
 
 @dataclass(frozen=True)
@@ -336,6 +386,7 @@ class SensorsConfig:
     """The leader's own sensors."""
 
     baro: BaroConfig = field(default_factory=BaroConfig)
+    inertial: InertialConfig = field(default_factory=InertialConfig)
 
 
 @dataclass(frozen=True)
@@ -352,12 +403,13 @@ class NavigationConfig:
 
 #: The fix methods (see :func:`emulator.fix.solve_fix`): one list for the
 #: scenario file, the command line and the solvers.
-Method = Literal["paper", "closed_form", "wls", "wls_baro"]
+Method = Literal["paper", "closed_form", "wls", "wls_baro", "ekf"]
 #: the snapshot methods of :func:`emulator.fix.solve_fix` (ranges only)
 METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
 #: every method the leader's flight software runs: the snapshot ones, and
-#: ``wls_baro``, height-aided least squares with the leader's baro
-ESTIMATORS: tuple[Method, ...] = (*METHODS, "wls_baro")
+#: ``wls_baro``, height-aided least squares with the leader's baro, and ``ekf``,
+#: the tracking filter (emulator.fix.ekf) on the ranges, the baro and the inertial velocity
+ESTIMATORS: tuple[Method, ...] = (*METHODS, "wls_baro", "ekf")
 #: The default everywhere: on this geometry least squares slides along the
 #: valley of the merged roots (README, "Why closed_form and not wls").
 DEFAULT_METHOD: Method = "closed_form"
@@ -385,10 +437,18 @@ class FixConfig:
     align: bool = True
     #: correct the ranges for the bias rate estimated from the last fixes
     bias_rate: Literal["estimate", "off"] = "estimate"
+    #: the residual test and exclusion of one member (wls_baro), the innovation gate (ekf)
+    integrity: bool = True
+    #: the false-alarm probability of that test, per fix (per range for the gate)
+    false_alarm: float = 1e-3
 
     def __post_init__(self) -> None:
         if not valid_method(self.method):
             raise ConfigError("", "method", method_error(self.method))
+        if not 0.0 < self.false_alarm < 1.0:
+            raise ConfigError(
+                "", "false_alarm", f"expected a probability in (0, 1), got {self.false_alarm}"
+            )
 
 
 @dataclass(frozen=True)
@@ -434,6 +494,13 @@ class Scenario:
                 "tdma.slot_ms",
                 f"{slots} slots of {self.tdma.slot_ms} ms do not fit in a "
                 f"{self.tdma.frame_ms} ms frame",
+            )
+        if self.ranging.mode == "two_way" and self.fix.method not in ("wls_baro", "ekf"):
+            raise ConfigError(
+                "",
+                "fix.method",
+                f'two-way ranging has no clock bias to solve: expected "wls_baro" or "ekf", '
+                f"got {self.fix.method!r}",
             )
         if len(self.faults) > MAX_FAULTS:
             raise ConfigError("", "faults", f"at most {MAX_FAULTS} faults, got {len(self.faults)}")
