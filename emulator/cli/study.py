@@ -28,6 +28,7 @@ DEMO_KS = (0.0, 0.5, 3.0)
 DEMO_DRAWS = 10
 #: The sweep's table is at least this wide, so that no column wraps.
 TABLE_WIDTH = 120
+NAVIGATION_TABLE_WIDTH = 150
 
 
 def scenario_with(
@@ -183,7 +184,7 @@ def navigation(
     }
     json_path.parent.mkdir(parents=True, exist_ok=True)
     json_path.write_text(json.dumps(doc, indent=2) + "\n")
-    console = Console(width=max(TABLE_WIDTH, Console().width))
+    console = Console(width=max(NAVIGATION_TABLE_WIDTH, Console().width))
     console.print(navigation_table(rows, seeds, len(truths["paper"].t_s)))
     for t in targets:
         print(f"{'met   ' if t.met else 'MISSED'} {t.name}: {t.measured}")
@@ -213,7 +214,10 @@ def navigation_table(rows: Sequence[object], seeds: int, epochs: int) -> Table:
         "NEES",
     )
     for col in cols:
-        table.add_column(col, justify="left" if col == "configuration" else "right")
+        if col == "configuration":
+            table.add_column(col, justify="left", no_wrap=True)
+        else:
+            table.add_column(col, justify="right")
     for r in rows:
         assert isinstance(r, NavRow)
         table.add_row(

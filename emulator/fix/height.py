@@ -17,6 +17,7 @@ Shapes: anchors (..., n, 3) ECEF m; rho (..., n) m; height (...) m.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from emulator.fix.dop import safe_inv
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 
-__all__ = ["HeightFix", "height_aided", "start_at_height"]
+__all__ = ["HeightFix", "best_of", "centre_start", "height_aided", "start_at_height"]
 
 F64 = NDArray[np.float64]
 
@@ -44,6 +45,7 @@ class HeightFix:
     converged: NDArray[np.bool_]  # (...)
     iterations: NDArray[np.int64]  # (...)
     residual_rms_m: F64  # (...) of the range residuals
+    cost: F64  # (...) the weighted sum of squared residuals, baro included
 
 
 def _up_and_height(p: F64) -> tuple[F64, F64]:
@@ -88,6 +90,23 @@ def start_at_height(
     return np.concatenate([p, np.where(ok, b, 0.0)[..., None]], axis=-1)
 
 
+def centre_start(
+    anchors: ArrayLike, rho: ArrayLike, height_m: ArrayLike, *, with_bias: bool
+) -> F64:
+    """A start (..., 4) at the members' centre moved to the baro's height; the bias that
+    fits it (one-way) or 0. With the leader inside the formation it is next to the leader."""
+    a = np.asarray(anchors, dtype=float)
+    c = a.mean(axis=-2)
+    up, h = _up_and_height(c)
+    p = c + (np.asarray(height_m, dtype=float) - h)[..., None] * up
+    b = np.zeros(p.shape[:-1])
+    if with_bias:
+        b = np.mean(
+            np.asarray(rho, dtype=float) - np.linalg.norm(a - p[..., None, :], axis=-1), axis=-1
+        )
+    return np.concatenate([p, b[..., None]], axis=-1)
+
+
 def _cost(r: F64, rh: F64, w: F64, wh: F64) -> F64:
     return np.asarray(np.sum(w * r * r, axis=-1) + wh * rh * rh)
 
@@ -108,68 +127,116 @@ def height_aided(
     one carried forward; its height need not be right (the baro pulls it in).
     ``with_bias=False``: two-way ranges (``rho_i = |p - a_i|``), the bias held at
     start's (0) and not estimated; the covariance's bias row and column are 0.
+    ``sigma_height_m`` = inf: no baro (its row has no weight).
     """
     n_state = 4 if with_bias else 3
     a_abs = np.asarray(anchors, dtype=float)
-    r = np.asarray(rho, dtype=float)
-    hb = np.asarray(height_m, dtype=float)
-    w = np.broadcast_to(1.0 / np.asarray(sigma_range_m, dtype=float) ** 2, r.shape)
-    wh = np.broadcast_to(1.0 / np.asarray(sigma_height_m, dtype=float) ** 2, hb.shape)
+    lead = a_abs.shape[:-2]
+    n = a_abs.shape[-2]
+    a_abs = a_abs.reshape(-1, n, 3)
+    count = a_abs.shape[0]
+    r = np.broadcast_to(np.asarray(rho, dtype=float), (*lead, n)).reshape(count, n)
+    hb = np.broadcast_to(np.asarray(height_m, dtype=float), lead).reshape(count)
+    w = np.broadcast_to(1.0 / np.asarray(sigma_range_m, dtype=float) ** 2, (*lead, n))
+    w = w.reshape(count, n)
+    wh = np.broadcast_to(1.0 / np.asarray(sigma_height_m, dtype=float) ** 2, lead).reshape(count)
     centre = a_abs.mean(axis=-2)
-    a = a_abs - centre[..., None, :]
-    y = np.array(start, dtype=float, copy=True)
-    y[..., :3] -= centre
-    converged = np.zeros(hb.shape, dtype=bool)
-    iters = np.zeros(hb.shape, dtype=np.int64)
-    lam = np.full(hb.shape, _LAMBDA0)
+    a = a_abs - centre[:, None, :]
+    y = np.array(np.broadcast_to(np.asarray(start, dtype=float), (*lead, 4)), copy=True)
+    y = y.reshape(count, 4)
+    y[:, :3] -= centre
+    converged = np.zeros(count, dtype=bool)
+    iters = np.zeros(count, dtype=np.int64)
+    lam = np.full(count, _LAMBDA0)
     res, res_h, up = _residuals(a, r, hb, y, centre)
     cost = _cost(res, res_h, w, wh)
-    eye = np.eye(4)
     for _ in range(_MAX_ITER):
-        active = ~converged
-        if not np.any(active):
+        idx = np.nonzero(~converged)[0]  # only the epochs still moving: a few stragglers
+        if idx.size == 0:  # must not cost a pass over the whole batch each
             break
-        h = _jacobian(a, y, up)[..., :n_state]
-        wk = np.concatenate([w, wh[..., None]], axis=-1)
-        rk = np.concatenate([res, res_h[..., None]], axis=-1)
-        hw = h * wk[..., None]
-        normal = np.einsum("...ki,...kj->...ij", hw, h)
-        grad = np.einsum("...ki,...k->...i", hw, rk)
-        diag = np.einsum("...ii->...i", normal)
-        damped = normal + lam[..., None, None] * (diag[..., None, :] * eye[:n_state, :n_state])
-        step = np.einsum("...ij,...j->...i", safe_inv(damped), grad)
-        if not with_bias:
-            step = np.concatenate([step, np.zeros((*step.shape[:-1], 1))], axis=-1)
-        step = np.where(active[..., None] & np.isfinite(step), step, 0.0)
-        trial = y + step
-        t_res, t_res_h, t_up = _residuals(a, r, hb, trial, centre)
-        new_cost = _cost(t_res, t_res_h, w, wh)
-        accept = active & (new_cost <= cost)
-        # or the cost no longer moves: in a flat valley the steps shrink slower than the cost
-        flat = accept & (cost - new_cost <= _RTOL_COST * cost)
-        y = np.where(accept[..., None], trial, y)
-        res = np.where(accept[..., None], t_res, res)
-        res_h = np.where(accept, t_res_h, res_h)
-        up = np.where(accept[..., None], t_up, up)
-        cost = np.where(accept, new_cost, cost)
-        lam = np.where(
-            accept, np.maximum(lam * 0.1, _LAMBDA_MIN), np.minimum(lam * 10, _LAMBDA_MAX)
+        state = (y[idx], res[idx], res_h[idx], up[idx], cost[idx], lam[idx])
+        data = (a[idx], r[idx], hb[idx], w[idx], wh[idx], centre[idx])
+        y[idx], res[idx], res_h[idx], up[idx], cost[idx], lam[idx], done = _lm_step(
+            data, state, n_state
         )
-        iters = iters + active
-        converged = converged | flat | (active & (np.max(np.abs(step), axis=-1) < _TOL_M))
+        iters[idx] += 1
+        converged[idx] = done
     h = _jacobian(a, y, up)[..., :n_state]
-    wk = np.concatenate([w, wh[..., None]], axis=-1)
+    wk = np.concatenate([w, wh[:, None]], axis=-1)
     cov = safe_inv(np.einsum("...ki,...k,...kj->...ij", h, wk, h))
     if not with_bias:  # the bias was not estimated: pad its row and column with 0
-        cov = np.pad(cov, [(0, 0)] * (cov.ndim - 2) + [(0, 1), (0, 1)])
-    y[..., :3] += centre
+        cov = np.pad(cov, [(0, 0), (0, 1), (0, 1)])
+    y[:, :3] += centre
     return HeightFix(
-        position=y[..., :3],
-        bias=y[..., 3],
-        covariance=cov,
-        converged=converged,
-        iterations=iters,
-        residual_rms_m=np.sqrt(np.mean(res**2, axis=-1)),
+        position=y[:, :3].reshape(*lead, 3),
+        bias=y[:, 3].reshape(lead),
+        covariance=cov.reshape(*lead, 4, 4),
+        converged=converged.reshape(lead),
+        iterations=iters.reshape(lead),
+        residual_rms_m=np.sqrt(np.mean(res**2, axis=-1)).reshape(lead),
+        cost=cost.reshape(lead),
+    )
+
+
+def _lm_step(
+    data: tuple[F64, F64, F64, F64, F64, F64],
+    state: tuple[F64, F64, F64, F64, F64, F64],
+    n_state: int,
+) -> tuple[F64, F64, F64, F64, F64, F64, NDArray[np.bool_]]:
+    """One damped Gauss-Newton step of the epochs in ``state``; and which converged."""
+    a, r, hb, w, wh, centre = data
+    y, res, res_h, up, cost, lam = state
+    h = _jacobian(a, y, up)[..., :n_state]
+    wk = np.concatenate([w, wh[:, None]], axis=-1)
+    rk = np.concatenate([res, res_h[:, None]], axis=-1)
+    hw = h * wk[..., None]
+    normal = np.einsum("...ki,...kj->...ij", hw, h)
+    grad = np.einsum("...ki,...k->...i", hw, rk)
+    diag = np.einsum("...ii->...i", normal)
+    damped = normal + lam[:, None, None] * (diag[:, None, :] * np.eye(n_state))
+    step = np.einsum("...ij,...j->...i", safe_inv(damped), grad)
+    if n_state == 3:  # noqa: PLR2004 - no bias: its step is 0
+        step = np.concatenate([step, np.zeros((step.shape[0], 1))], axis=-1)
+    step = np.where(np.isfinite(step), step, 0.0)
+    trial = y + step
+    t_res, t_res_h, t_up = _residuals(a, r, hb, trial, centre)
+    new_cost = _cost(t_res, t_res_h, w, wh)
+    accept = new_cost <= cost
+    # or the cost no longer moves: in a flat valley the steps shrink slower than the cost
+    flat = accept & (cost - new_cost <= _RTOL_COST * cost)
+    lam = np.where(accept, np.maximum(lam * 0.1, _LAMBDA_MIN), np.minimum(lam * 10, _LAMBDA_MAX))
+    return (
+        np.where(accept[:, None], trial, y),
+        np.where(accept[:, None], t_res, res),
+        np.where(accept, t_res_h, res_h),
+        np.where(accept[:, None], t_up, up),
+        np.where(accept, new_cost, cost),
+        lam,
+        flat | (np.max(np.abs(step), axis=-1) < _TOL_M),
+    )
+
+
+def best_of(fixes: list[HeightFix]) -> HeightFix:
+    """Per epoch, the fix of least cost among solutions from different starts."""
+    costs = np.stack([np.where(np.isfinite(f.cost), f.cost, np.inf) for f in fixes])
+    pick = np.argmin(costs, axis=0)
+
+    def choose(name: str) -> NDArray[Any]:
+        vals = [np.asarray(getattr(f, name)) for f in fixes]
+        out = np.array(vals[0], copy=True)
+        for j, v in enumerate(vals[1:], start=1):
+            m = pick == j
+            out[m] = v[m]
+        return out
+
+    return HeightFix(
+        position=choose("position"),
+        bias=choose("bias"),
+        covariance=choose("covariance"),
+        converged=choose("converged"),
+        iterations=choose("iterations"),
+        residual_rms_m=choose("residual_rms_m"),
+        cost=choose("cost"),
     )
 
 

@@ -21,6 +21,7 @@ Batched over leading epoch axes, like :func:`emulator.fix.height.height_aided`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
-from emulator.fix.height import HeightFix, height_aided
+from emulator.fix.height import HeightFix, best_of, height_aided
 from emulator.truth.geodesy import ecef2geodetic_rad
 
 __all__ = ["DEFAULT_FALSE_ALARM", "Integrity", "raim"]
@@ -75,10 +76,12 @@ def raim(
     start: ArrayLike,
     with_bias: bool,
     false_alarm: float = DEFAULT_FALSE_ALARM,
+    more_starts: Sequence[ArrayLike] = (),
 ) -> Integrity:
     """Solve, test and, on an alarm, try to exclude one member.
 
     ``sigma_height_m`` = inf: no baro (its row has no weight and no degree of freedom).
+    ``more_starts``: other starts; per epoch the solution of least cost is kept.
     """
     if not 0.0 < false_alarm < 1.0:
         raise ValueError(f"false_alarm: expected a probability in (0, 1), got {false_alarm}")
@@ -108,7 +111,7 @@ def raim(
             with_bias=with_bias,
         )
 
-    full = solve(sig, start)
+    full = best_of([solve(sig, s) for s in (start, *more_starts)])
     t_full = _statistic(full, a, r, hb, w, wh, with_bias)
     threshold = float(stats.chi2.isf(false_alarm, dof))
     alarm = t_full > threshold
@@ -156,4 +159,5 @@ def _pick(
         converged=choose("converged"),
         iterations=choose("iterations"),
         residual_rms_m=choose("residual_rms_m"),
+        cost=choose("cost"),
     )

@@ -88,16 +88,28 @@ class TdmaNode(ABC):
     def next_timer(self) -> float | None:
         """Sim time (s) of the next timer, or None when nothing is left."""
         if self._next_frame < self.frames.stop:
-            return self._send_time_ps(self._next_frame) / PS_PER_S
+            due = self._send_time_ps(self._next_frame)
+            return max(due, self._hold_until_ps(self._next_frame, due)) / PS_PER_S
         return None
+
+    def _hold_until_ps(self, frame: int, due_ps: int) -> int:
+        """Until when the slot of ``frame`` (due at ``due_ps``) may wait for its input.
+
+        The default is not at all. A member ranging two-way waits for the leader's
+        beacon of the frame, whose receive time its own beacon reports: its send
+        time is synthetic, so a datagram sent late in wall time is the same
+        measurement, and over UDP the leader's beacon can come after the slot.
+        """
+        return due_ps
 
     def handle_timer(self, now_s: float) -> None:
         now_ps = round(now_s * PS_PER_S)
         if not self._joined:
             self._join(now_ps)
-        while (
-            self._next_frame < self.frames.stop and self._send_time_ps(self._next_frame) <= now_ps
-        ):
+        while self._next_frame < self.frames.stop:
+            due = self._send_time_ps(self._next_frame)
+            if due > now_ps or self._hold_until_ps(self._next_frame, due) > now_ps:
+                break
             self._transmit(self._next_frame)
             self._next_frame += 1
         self._on_timer(now_s)

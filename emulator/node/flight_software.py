@@ -359,32 +359,50 @@ class FlightSoftware:
         self._remember(epoch, position, bias)
         return FixOutput(frame, epoch, fix, len(items))
 
-    def solve_two_way(self, frame: int, ranges: list[tuple[RangeMeasurement, float]]) -> FixOutput:
-        """The fix from two-way ranges (no clock bias) and the baro (``wls_baro``).
+    def solve_two_way(
+        self,
+        frame: int,
+        ranges: list[tuple[RangeMeasurement, float]],
+        heard: int | None = None,
+    ) -> FixOutput:
+        """The fix from two-way ranges (no clock bias) and the baro (``wls_baro``, ``ekf``).
 
         The ranges are geometric distances at each member's reception instant;
         the anchors are brought to the frame's epoch with the leader's own
         displacement, as for one-way ranges. Three ranges and the height suffice.
+        ``heard``: the members heard in the frame (default: those with a range);
+        the run's last frame hears them all and has no range (no next frame).
         """
-        heard = len(ranges)
-        if heard == 0:
-            return FixOutput(frame, Instant(0), None, 0)
+        heard = len(ranges) if heard is None else heard
+        if not ranges:
+            return FixOutput(frame, Instant(0), None, heard)
         measured = [m for m, _ in ranges]
         epoch = _epoch_of(measured)
-        if heard < MIN_RANGES - 1 or self.baro is None or self.method not in ("wls_baro", "ekf"):
+        if (
+            len(ranges) < MIN_RANGES - 1
+            or self.baro is None
+            or self.method
+            not in (
+                "wls_baro",
+                "ekf",
+            )
+        ):
             return FixOutput(frame, epoch, None, heard)
         if self.method == "ekf" and self.ekf is not None:
-            return self._ekf_frame(frame, ranges, one_way=False)
+            return dataclasses.replace(
+                self._ekf_frame(frame, ranges, one_way=False), members_heard=heard
+            )
         r = np.array([rng for _, rng in ranges])
         anchors = np.array([m.position for m in measured], dtype=float)
         at = [m.t_rx for m in measured] + ([self._history[-1][0]] if self._history else [])
         moved = self.ins.displacement(epoch, at)
+        n = len(measured)
         if self.align:
-            anchors = anchors - moved[:heard]
+            anchors = anchors - moved[:n]
         height = self.baro(frame, epoch)
         sigma = _range_sigmas(measured)
         if self._history:
-            start = np.append(self._history[-1][1] - moved[heard], 0.0)
+            start = np.append(self._history[-1][1] - moved[n], 0.0)
         else:  # the members' centre, at the baro's height (the baro pulls it in)
             start = np.append(anchors.mean(axis=0), 0.0)
         hf, flags = self._snapshot_with_height(anchors, r, height, sigma, start, with_bias=False)

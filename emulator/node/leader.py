@@ -153,6 +153,8 @@ class LeaderNode(TdmaNode):
         #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
         self.two_way = sc.ranging.mode == "two_way"
         self._measured: dict[int, tuple[list[RangeMeasurement], bool]] = {}
+        #: the first frame this leader transmits in (a restarted one joins later)
+        self._first_beacon = self.frames.start
         self._to_solve = self.frames.start
         self._last_velocity = np.zeros(3)
 
@@ -176,6 +178,7 @@ class LeaderNode(TdmaNode):
         report: the ground has their rows already, or counts them lost.
         """
         super()._join(now_ps)
+        self._first_beacon = self._next_frame
         now_s = now_ps / PS_PER_S
         while self._to_solve < self.frames.stop and self._deadline_s(self._to_solve) < now_s:
             self._to_solve += 1
@@ -202,7 +205,13 @@ class LeaderNode(TdmaNode):
         if events:
             self._send(self.peers.ground, events)
         if self.two_way:  # the leader's own beacon, and its truth for the members' radios
-            self._send_beacon(frame)
+            # one frame ahead in wall time: its send time is the slot's (synthetic), and a
+            # member reads it only once it has arrived in sim time, but over UDP a datagram
+            # sent in the slot itself can come after the member's own slot (a lost range)
+            if frame == self._first_beacon:
+                self._send_beacon(frame)
+            if frame + 1 < self.frames.stop:
+                self._send_beacon(frame + 1)
 
     def _send_beacon(self, frame: int) -> None:
         sysid = self.config.sysid
@@ -283,7 +292,8 @@ class LeaderNode(TdmaNode):
                 for m in this
                 if m.sysid in following
             ]
-            out = self.fsw.solve_two_way(frame, [(m, r) for m, r in ranges if r is not None])
+            two_way = [(m, r) for m, r in ranges if r is not None]
+            out = self.fsw.solve_two_way(frame, two_way, heard=len(this))
             self.suspect_frames += contested
             self._report(out, suspect=contested)
             self._to_solve += 1

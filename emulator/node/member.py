@@ -18,10 +18,10 @@ from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from emulator.truth.scenario import ClockConfig
-from emulator.truth.trajectory import FormationFlight
+from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.dialect import Dialect
-from protocol.ports import Peers
+from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.timebase import Instant
 from protocol.units import C_MPS, PS_PER_S
@@ -30,6 +30,9 @@ __all__ = ["MemberNode", "garble"]
 
 F64 = NDArray[np.float64]
 
+
+#: A two-way slot waits for the leader's beacon at most this fraction of the fix deadline.
+HOLD_FRACTION = 0.5
 
 #: FAILURE_TYPE_GARBAGE flips every seventh byte from the fourth (no CRC survives).
 _GARBLE_EVERY, _GARBLE_FROM, _GARBLE_MASK = 7, 3, 0x5A
@@ -71,7 +74,22 @@ class MemberNode(TdmaNode):
         self._truth_v = states.velocity[:, self.index]
         #: two-way ranging: when this member's clock read the leader's beacon, by frame
         self._leader_rx: dict[int, Instant] = {}
+        #: this member's truth for the leader's beacons, made at the first one
+        self._track: HermiteTrack | None = None
         self._leader = sc.leader.sysid
+        self._two_way = sc.ranging.mode == "two_way"
+        #: how long a slot waits for the leader's beacon of its frame (two-way), ps
+        self._hold_ps = round(HOLD_FRACTION * config.fix_deadline_s * PS_PER_S)
+
+    def _hold_until_ps(self, frame: int, due_ps: int) -> int:
+        if not self._two_way or frame in self._leader_rx:
+            return due_ps
+        return due_ps + self._hold_ps
+
+    def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
+        super().receive_datagram(data, addr, now_s)
+        if self._two_way and self._joined:
+            self.handle_timer(now_s)  # a held slot goes as soon as the leader's beacon is in
 
     @property
     def navigation(self) -> MemberNavigation:
@@ -98,10 +116,12 @@ class MemberNode(TdmaNode):
             return
         t_tx = Instant(truth.t_ps, truth.t_frac_ps)
         p_tx = np.asarray(truth.position)
+        if self._track is None:  # tabulated once: the flight's own states cost a millisecond
+            self._track = HermiteTrack.uav(self.flight, self.index, *self.span_s)
         tau = 0.0
         for _ in range(2):  # light time, the member moving while the signal flies
             t = min(max(t_tx.plus(tau).seconds, 0.0), self.flight.duration_s)
-            p_rx = self.flight.states([t]).position[0, self.index]
+            p_rx = self._track.position(np.array([t]))[0]
             tau = float(np.linalg.norm(p_rx - p_tx)) / C_MPS
         self._leader_rx[beacon.frame] = self.clock.read(t_tx.plus(tau))
 

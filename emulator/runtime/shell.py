@@ -119,13 +119,26 @@ class _Shell:
         self.arm()
 
     def arm(self) -> None:
-        if self.timer is not None:
-            self.timer.cancel()
+        """(Re)schedule the node's next timer.
+
+        A timer already due no later than the new one stays: cancelling and
+        re-making it on every datagram would starve it whenever datagrams come
+        faster than they are handled (the loop runs I/O callbacks first, and a
+        cancelled handle that was ready is skipped), so a busy member would
+        never send its slot.
+        """
         t_next = self.node.next_timer()
         if t_next is None:
+            if self.timer is not None:
+                self.timer.cancel()
             self.timer = self.loop.call_later(IDLE_TICK_S, self.on_timer)  # keep on_idle ticking
             return
         delay = max(0.0, self.timebase.wall(t_next) - time.time())
+        when = self.loop.time() + delay
+        if self.timer is not None:
+            if not self.timer.cancelled() and self.timer.when() <= when:
+                return
+            self.timer.cancel()
         self.timer = self.loop.call_later(delay, self.on_timer)
 
     # try/finally, not except: a bug in a node is reported by asyncio's exception

@@ -47,7 +47,7 @@ from emulator.devices.streams import navigation_study_rng
 from emulator.fix import solve_fix
 from emulator.fix.bounds import Configuration, Ranging, enu_sigma
 from emulator.fix.ekf import Ekf, EkfConfig
-from emulator.fix.height import height_aided, start_at_height
+from emulator.fix.height import HeightFix, best_of, centre_start, height_aided, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, raim
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.scenario import ClockConfig, FaultConfig, InertialConfig
@@ -107,6 +107,7 @@ CONFIGURATIONS = (
     NavConfig("EKF one-way + baro + inertial", "one_way", True, "ekf"),
     NavConfig("EKF two-way + baro + inertial", "two_way", True, "ekf"),
     NavConfig("leader-centred one-way + baro", "one_way", True, "snapshot", "leader-centred"),
+    NavConfig("leader-centred two-way + baro", "two_way", True, "snapshot", "leader-centred"),
 )
 
 
@@ -222,66 +223,63 @@ class Estimate:
     nis_dof: F64 | None = None  # (B, T) its degrees of freedom
 
 
+def _height_snapshot(
+    anchors: F64, rho: F64, baro: F64, sigma: F64, sigma_h: float, *, one_way: bool
+) -> HeightFix:
+    """Height-aided least squares of epochs (N, n): from the closed form at the baro's
+    height and from the members' centre (one-way), the members' centre (two-way); per
+    epoch the solution of least cost."""
+    if one_way:
+        cf = solve_fix(anchors, rho, method="closed_form")
+        starts = [
+            start_at_height(cf.position, cf.bias, baro, anchors.mean(axis=1)),
+            centre_start(anchors, rho, baro, with_bias=True),
+        ]
+    else:
+        starts = [np.concatenate([anchors.mean(axis=1), np.zeros((len(rho), 1))], axis=-1)]
+    return best_of(
+        [
+            height_aided(
+                anchors,
+                rho,
+                baro,
+                sigma_range_m=sigma,
+                sigma_height_m=sigma_h,
+                start=st,
+                with_bias=one_way,
+            )
+            for st in starts
+        ]
+    )
+
+
 def _snapshot(d: Draws, config: NavConfig, setup: Setup) -> Estimate:
     b_n, t_n, n = d.anchors.shape[:3]
     anchors = d.anchors.reshape(-1, n, 3)
     sigma = np.repeat(d.sigma, t_n)[:, None] * np.ones(n)
-    if config.ranging == "one_way" and not config.baro:
-        rho = d.one_way().reshape(-1, n)
+    one_way = config.ranging == "one_way"
+    rho = (d.one_way() if one_way else d.two_way()).reshape(-1, n)
+    if one_way and not config.baro:
         fix = solve_fix(anchors, rho, method="closed_form", sigma_m=sigma)
-        return Estimate(
-            fix.position.reshape(b_n, t_n, 3), fix.covariance[..., :3, :3].reshape(b_n, t_n, 3, 3)
-        )
-    baro = d.baro_m.reshape(-1)
+        cov = fix.covariance[..., :3, :3]
+        return Estimate(fix.position.reshape(b_n, t_n, 3), cov.reshape(b_n, t_n, 3, 3))
     sigma_h = setup.baro_sigma_m if config.baro else math.inf
-    if config.ranging == "one_way":
-        rho = d.one_way().reshape(-1, n)
-        cf = solve_fix(anchors, rho, method="closed_form")
-        start = start_at_height(cf.position, cf.bias, baro, anchors.mean(axis=1))
-        with_bias = True
-    else:
-        rho = d.two_way().reshape(-1, n)
-        # the members' centre, at the baro's height where there is one (it pulls the fix in)
-        start = np.concatenate([anchors.mean(axis=1), np.zeros((len(rho), 1))], axis=-1)
-        with_bias = False
-    hf = height_aided(
-        anchors,
-        rho,
-        baro,
-        sigma_range_m=sigma,
-        sigma_height_m=sigma_h,
-        start=start,
-        with_bias=with_bias,
-    )
-    return Estimate(
-        hf.position.reshape(b_n, t_n, 3), hf.covariance[..., :3, :3].reshape(b_n, t_n, 3, 3)
-    )
+    hf = _height_snapshot(anchors, rho, d.baro_m.reshape(-1), sigma, sigma_h, one_way=one_way)
+    cov = hf.covariance[..., :3, :3]
+    return Estimate(hf.position.reshape(b_n, t_n, 3), cov.reshape(b_n, t_n, 3, 3))
 
 
 def _first_fix(d: Draws, config: NavConfig, setup: Setup) -> tuple[F64, F64, F64]:
     """The filter's start: the snapshot + baro fix of epoch 0, (B, 3), (B,), (B, 4, 4)."""
     n = d.anchors.shape[2]
-    anchors = d.anchors[:, 0]
+    one_way = config.ranging == "one_way"
+    rho = (d.one_way() if one_way else d.two_way())[:, 0]
     sigma = d.sigma[:, None] * np.ones(n)
-    baro = d.baro_m[:, 0]
-    if config.ranging == "one_way":
-        rho = d.one_way()[:, 0]
-        cf = solve_fix(anchors, rho, method="closed_form")
-        start = start_at_height(cf.position, cf.bias, baro, anchors.mean(axis=1))
-    else:
-        rho = d.two_way()[:, 0]
-        start = np.concatenate([anchors.mean(axis=1), np.zeros((len(rho), 1))], axis=-1)
-    hf = height_aided(
-        anchors,
-        rho,
-        baro,
-        sigma_range_m=sigma,
-        sigma_height_m=setup.baro_sigma_m,
-        start=start,
-        with_bias=config.ranging == "one_way",
+    hf = _height_snapshot(
+        d.anchors[:, 0], rho, d.baro_m[:, 0], sigma, setup.baro_sigma_m, one_way=one_way
     )
     cov = hf.covariance.copy()
-    if config.ranging == "two_way":  # no bias measured: any prior, it stays unobserved
+    if not one_way:  # no bias measured: any prior, it stays unobserved
         cov[:, 3, 3] = 1.0
     # a start not trusted beyond twice its own bound (nonlinear at the first epoch)
     return hf.position, hf.bias, 4.0 * cov
@@ -495,8 +493,10 @@ def _raim(
     if one_way:
         cf = solve_fix(a, r, method="closed_form")
         start = start_at_height(cf.position, cf.bias, d.baro_m.reshape(-1), a.mean(axis=1))
+        more = [centre_start(a, r, d.baro_m.reshape(-1), with_bias=True)]
     else:
         start = np.concatenate([a.mean(axis=1), np.zeros((len(r), 1))], axis=-1)
+        more = []
     res = raim(
         a,
         r,
@@ -506,6 +506,7 @@ def _raim(
         start=start,
         with_bias=one_way,
         false_alarm=setup.false_alarm,
+        more_starts=more,
     )
     return res.alarm, res.excluded, res.unresolved, res.dof
 
@@ -752,7 +753,12 @@ def _by_k(rows: Sequence[NavRow]) -> dict[float, dict[str, list[NavRow]]]:
 
 
 #: The study's integrity runs: the snapshot configurations with a redundancy.
-INTEGRITY_CONFIGS = ("one-way + baro", "two-way + baro", "leader-centred one-way + baro")
+INTEGRITY_CONFIGS = (
+    "one-way + baro",
+    "two-way + baro",
+    "leader-centred one-way + baro",
+    "leader-centred two-way + baro",
+)
 #: Its epochs: one in ``INTEGRITY_EVERY`` of the study's (epochs are independent).
 INTEGRITY_EVERY = 10
 #: The recovery runs: the filters through a clock step and an outage, at these times, s.

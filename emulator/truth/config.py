@@ -23,7 +23,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "build", "load_toml", "read_toml"]
+__all__ = ["ConfigError", "build", "load_toml", "read_extended", "read_toml"]
 
 
 class ConfigError(ValueError):
@@ -186,6 +186,42 @@ def read_toml(path: str | Path) -> dict[str, object]:
         raise ConfigError(str(p), "", f"not valid TOML: {exc}") from None
 
 
+#: A file that starts from another: ``extends = "paper.toml"`` (relative to the file).
+EXTENDS = "extends"
+#: ... no deeper than this (a loop of files would never end).
+MAX_EXTENDS = 8
+
+
+def _merge(base: dict[str, object], top: dict[str, object]) -> dict[str, object]:
+    """``top`` over ``base``: tables merge key by key, anything else (arrays too) replaces."""
+    out = dict(base)
+    for key, value in top.items():
+        old = out.get(key)
+        if isinstance(old, dict) and isinstance(value, dict):
+            out[key] = _merge(old, value)
+        else:
+            out[key] = value
+    return out
+
+
+def read_extended(path: str | Path, depth: int = 0) -> dict[str, object]:
+    """Parse a TOML file and, if it has ``extends = "other.toml"``, lay it over that file.
+
+    Tables merge key by key; arrays of tables (``members``, ``faults``) replace
+    the base's whole. The chain may be up to :data:`MAX_EXTENDS` files long.
+    """
+    p = Path(path)
+    data = read_toml(p)
+    base = data.pop(EXTENDS, None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(str(p), EXTENDS, f"expected a file name, got {_describe(base)}")
+    if depth >= MAX_EXTENDS:
+        raise ConfigError(str(p), EXTENDS, f"more than {MAX_EXTENDS} files extend each other")
+    return _merge(read_extended(p.parent / base, depth + 1), data)
+
+
 def load_toml(cls: type[T], path: str | Path) -> T:
-    """Parse the TOML file at ``path`` into the frozen dataclass ``cls``."""
-    return _build(cls, read_toml(path), str(path), "")
+    """Parse the TOML file at ``path`` (and any file it extends) into the dataclass ``cls``."""
+    return _build(cls, read_extended(path), str(path), "")

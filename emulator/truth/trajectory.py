@@ -358,6 +358,16 @@ class HermiteTrack:
         p, v = flight.leader_state(t)
         return cls(t0_s, step_s, p, v)
 
+    @classmethod
+    def uav(
+        cls, flight: FormationFlight, index: int, t0_s: float, t1_s: float, step_s: float = 0.05
+    ) -> HermiteTrack:
+        """The track of the UAV at ``index`` (0 the leader) over [t0, t1]."""
+        n = math.ceil((t1_s - t0_s) / step_s) + 1
+        t = np.asarray(t0_s + step_s * np.arange(n), dtype=np.float64)
+        st = flight.states(np.clip(t, 0.0, flight.duration_s))
+        return cls(t0_s, step_s, st.position[:, index], st.velocity[:, index])
+
     def _locate(self, t_s: F64) -> tuple[NDArray[np.int64], F64]:
         u = (np.atleast_1d(np.asarray(t_s, dtype=float)) - self.t0) / self.step
         i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
