@@ -13,7 +13,7 @@ import enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["MIN_RANGES", "UNUSABLE", "FixStatus", "usable"]
+__all__ = ["MIN_RANGES", "MIN_RANGES_AIDED", "UNUSABLE", "FixStatus", "usable"]
 
 #: Position and clock bias are four unknowns: a fix needs four ranges.
 MIN_RANGES = 4
@@ -57,7 +57,16 @@ UNUSABLE = (
 )
 
 
+#: With a baro height, three ranges are enough (two-way ranging, or one member
+#: left out of four): the fewest a usable fix can have used.
+MIN_RANGES_AIDED = MIN_RANGES - 1
+
+
 def usable(status: ArrayLike, members_used: ArrayLike = MIN_RANGES) -> NDArray[np.bool_]:
-    """Whether fixes with these flags (and this many ranges used) are usable, (...) bool."""
+    """Whether fixes with these flags (and this many ranges used) are usable, (...) bool.
+
+    The leader decides when a frame has too few ranges for its estimator (it
+    flags it UNAVAILABLE); below three no estimator here has a fix.
+    """
     s = np.asarray(status, dtype=np.int64)
-    return np.asarray(((s & int(UNUSABLE)) == 0) & (np.asarray(members_used) >= MIN_RANGES))
+    return np.asarray(((s & int(UNUSABLE)) == 0) & (np.asarray(members_used) >= MIN_RANGES_AIDED))

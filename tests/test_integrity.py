@@ -156,3 +156,28 @@ def test_flown_faults_are_flagged_never_silently_used(
             assert not usable(r.status)
         elif r.status & FixStatus.EXCLUDED:
             assert usable(r.status)
+
+
+@pytest.mark.parametrize("method", ["wls_baro", "ekf"])
+def test_both_gives_the_clock_and_finds_a_meaconer(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect, method: str
+) -> None:
+    """``[ranging] mode = "both"``, k 0.5 white, the leader's clock 10 ppm fast: the
+    clock bias from one-way minus two-way ranges to millimetres (the navigation error
+    cancels); a 40 ns meaconer on member 3 from 103 s is left out of every fix."""
+    faults = (
+        FaultConfig("clock_ppm", start_s=0.0, ppm=10.0),
+        FaultConfig("meaconer", start_s=103.0, sysids=(3,), delay_ns=40.0),
+    )
+    sc = dataclasses.replace(two_way(paper, *faults, method=method), ranging=RangingConfig("both"))
+    run = fly(sc, flight, dialect, start=100.0, duration=6.0, k=0.5, model="white", method=method)
+    ok = [r for r in run.rows if r.available]
+    assert len(ok) >= 59
+    bias_err = np.array([r.bias_err_m for r in ok])
+    assert np.sqrt(np.mean(bias_err**2)) < 0.01
+    after = [r for r in ok if r.t_s >= 103.1]
+    assert np.mean([bool(r.status & FixStatus.EXCLUDED) for r in after]) > 0.95
+    before = [r for r in ok if r.t_s < 103.0]
+    assert np.mean([bool(r.status & FixStatus.EXCLUDED) for r in before]) < 0.05
+    h = np.hypot([r.err_e_m for r in after], [r.err_n_m for r in after])
+    assert np.sqrt(np.mean(h**2)) < (0.7 if method == "wls_baro" else 0.4)  # near the bound

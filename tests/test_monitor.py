@@ -48,10 +48,23 @@ def test_join_by_frame_in_either_order_and_errors_in_enu() -> None:
     assert mon.agg.frames == 2 and mon.agg.fixes == 2
 
 
+def test_three_ranges_with_a_member_excluded_are_a_fix() -> None:
+    """Two-way + baro needs three ranges: a member left out (EXCLUDED) still makes a fix."""
+    mon = GroundMonitor(members=4)
+    mon.add_fix(fix(1, (1.0, 0.0, 0.0), status=int(FixStatus.EXCLUDED), members_used=3))
+    r = mon.add_truth(truth(1))
+    assert r is not None and r.available and r.err_m == pytest.approx(1.0)
+
+
 @pytest.mark.parametrize(
     ("status", "used"),
-    [(int(FixStatus.DEGENERATE), 4), (int(FixStatus.NOT_CONVERGED), 5), (0, 3)],
-    ids=["degenerate", "not-converged", "three-ranges"],
+    [
+        (int(FixStatus.DEGENERATE), 4),
+        (int(FixStatus.NOT_CONVERGED), 5),
+        (int(FixStatus.INTEGRITY), 4),
+        (0, 2),
+    ],
+    ids=["degenerate", "not-converged", "integrity", "two-ranges"],
 )
 def test_unusable_fixes_count_as_frames_not_fixes(status: int, used: int) -> None:
     mon = GroundMonitor(members=4)

@@ -232,6 +232,14 @@ class Ekf:
         var = np.broadcast_to(np.asarray(sigma_m, dtype=float) ** 2, nu.shape)
         return self._update(h, nu, var, np.ones(nu.shape, dtype=bool))
 
+    def update_clock(self, z_m: ArrayLike, sigma_m: ArrayLike) -> F64:
+        """A measurement of the clock bias itself (B,), m; NIS (B,)."""
+        h = np.zeros_like(self.x)
+        h[:, B_] = 1.0
+        nu = np.asarray(z_m, dtype=float) - self.x[:, B_]
+        var = np.broadcast_to(np.asarray(sigma_m, dtype=float) ** 2, nu.shape)
+        return self._update(h, nu, var, np.ones(nu.shape, dtype=bool))
+
     def update_velocity(self, z_mps: ArrayLike, sigma_mps: float) -> F64:
         """The inertial velocity (B, 3) = v + u + noise; the sum of the three NIS (B,)."""
         z = np.asarray(z_mps, dtype=float)

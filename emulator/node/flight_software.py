@@ -35,7 +35,7 @@ from emulator.devices.inertial import InertialSensor
 from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
 from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
 from emulator.fix.height import HeightFix, height_aided, start_at_height
-from emulator.fix.integrity import DEFAULT_FALSE_ALARM, raim
+from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, raim
 from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
 from emulator.node.radio import RangeMeasurement
 from protocol.codec import as_vec3
@@ -43,7 +43,7 @@ from protocol.status import MIN_RANGES
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
-__all__ = ["FixOutput", "FlightSoftware"]
+__all__ = ["ClockLine", "FixOutput", "FlightSoftware"]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +51,8 @@ F64 = NDArray[np.float64]
 
 #: A range's weight never exceeds that of this sigma, m (members stating k = 0).
 RANGE_SIGMA_FLOOR_M = 0.01
+#: A clock line (bias and rate) needs this many members.
+MIN_LINE_FIT = 2
 
 
 def _range_sigmas(ranges: list[RangeMeasurement]) -> F64:
@@ -91,6 +93,18 @@ def _fix(
         sigma_m=np.asarray(sigma),
         given_covariance=covariance,
     )
+
+
+@dataclass(frozen=True)
+class ClockLine:
+    """The leader's clock bias as a straight line: ``bias_m`` at ``epoch``, ``rate_mps``."""
+
+    epoch: Instant
+    bias_m: float
+    rate_mps: float
+
+    def at(self, t: Instant) -> float:
+        return self.bias_m + self.rate_mps * t.minus(self.epoch)
 
 
 @dataclass(frozen=True)
@@ -326,7 +340,12 @@ class FlightSoftware:
         )
 
     def _ekf_frame(
-        self, frame: int, items: list[tuple[RangeMeasurement, float]], *, one_way: bool
+        self,
+        frame: int,
+        items: list[tuple[RangeMeasurement, float]],
+        *,
+        one_way: bool,
+        clock: ClockLine | None = None,
     ) -> FixOutput:
         """One frame of the filter: each range at its own reception, then the baro and
         the inertial velocity at the frame's last reception (the fix's epoch)."""
@@ -348,8 +367,10 @@ class FlightSoftware:
         epoch = order[-1][0].t_rx
         ekf.update_height([self.baro(frame, epoch)], [self.baro_sigma_m])
         ekf.update_velocity(self.ins.velocity(frame, epoch)[None], self.ekf_config.ins_sigma_mps)
+        if clock is not None and np.isfinite(clock.bias_m):  # both: the clock measured directly
+            ekf.update_clock([clock.at(epoch)], [RANGE_SIGMA_FLOOR_M])
         position = ekf.position[0].copy()
-        bias = float(ekf.x[0, 9]) if one_way else 0.0
+        bias = float(ekf.x[0, 9]) if one_way or clock is not None else 0.0
         cov = ekf.p[0][np.ix_([0, 1, 2, 9], [0, 1, 2, 9])]
         res = z - np.linalg.norm(anchors - position, axis=-1) - (bias if one_way else 0.0)
         status = int(FixStatus.EXCLUDED) if gated else 0
@@ -359,11 +380,56 @@ class FlightSoftware:
         self._remember(epoch, position, bias)
         return FixOutput(frame, epoch, fix, len(items))
 
+    def clock_from_both(
+        self, ranges: list[tuple[RangeMeasurement, float]]
+    ) -> tuple[ClockLine, set[int]]:
+        """``both``: the clock bias as a line in time (m at an epoch, m/s), and the
+        members whose one-way range disagrees with their two-way one (a meaconer).
+
+        For each member d_i = c (t_rx - t_tx) - r_i = b(t_rx_i) + timing noise: the
+        members' navigation error is in both ranges and cancels. A straight line
+        through d_i against t_rx_i gives b and its rate; a member whose residual
+        fails the chi-square test (the radio's 1 cm timing floor, the configured
+        false-alarm probability) is left out, the largest first, while two degrees
+        of freedom remain.
+        """
+        measured = [m for m, _ in ranges]
+        epoch = _epoch_of(measured)
+        t = np.array([m.t_rx.minus(epoch) for m in measured])
+        d = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) - r for m, r in ranges])
+        keep = np.ones(len(d), dtype=bool)
+        out: set[int] = set()
+        while True:
+            tk, dk = t[keep], d[keep]
+            if len(dk) < MIN_LINE_FIT:
+                return ClockLine(epoch, float(dk.mean()) if len(dk) else float("nan"), 0.0), out
+            design = np.stack([np.ones_like(tk), tk], axis=-1)
+            coef, *_ = np.linalg.lstsq(design, dk, rcond=None)
+            res = dk - design @ coef
+            dof = len(dk) - 2
+            stat = float(np.sum((res / RANGE_SIGMA_FLOOR_M) ** 2))
+            if (
+                not self.integrity
+                or dof < MIN_DOF_EXCLUSION
+                or stat <= stats.chi2.isf(self.false_alarm, dof)
+            ):
+                return ClockLine(epoch, float(coef[0]), float(coef[1])), out
+            worst = int(np.flatnonzero(keep)[np.argmax(np.abs(res))])
+            keep[worst] = False
+            out.add(measured[worst].sysid)
+            log.info(
+                "both: member %d's one-way and two-way ranges disagree: left out",
+                measured[worst].sysid,
+            )
+
     def solve_two_way(
         self,
         frame: int,
         ranges: list[tuple[RangeMeasurement, float]],
         heard: int | None = None,
+        *,
+        both: bool = False,
+        clock: ClockLine | None = None,
     ) -> FixOutput:
         """The fix from two-way ranges (no clock bias) and the baro (``wls_baro``, ``ekf``).
 
@@ -372,10 +438,22 @@ class FlightSoftware:
         displacement, as for one-way ranges. Three ranges and the height suffice.
         ``heard``: the members heard in the frame (default: those with a range);
         the run's last frame hears them all and has no range (no next frame).
+        ``both``: the one-way pseudo-ranges of the same beacons give the clock
+        bias (:meth:`clock_from_both`), reported with the fix (``clock``).
         """
         heard = len(ranges) if heard is None else heard
         if not ranges:
             return FixOutput(frame, Instant(0), None, heard)
+        if both:  # the clock from the two kinds of range; a meaconer's member left out
+            line, meaconed = self.clock_from_both(ranges)
+            ranges = [(m, r) for m, r in ranges if m.sysid not in meaconed]
+            out = self.solve_two_way(frame, ranges, heard, clock=line)
+            if meaconed and out.fix is not None:
+                status = int(out.fix.status) | int(FixStatus.EXCLUDED)
+                out = dataclasses.replace(
+                    out, fix=dataclasses.replace(out.fix, status=np.asarray(status))
+                )
+            return out
         measured = [m for m, _ in ranges]
         epoch = _epoch_of(measured)
         if (
@@ -389,9 +467,8 @@ class FlightSoftware:
         ):
             return FixOutput(frame, epoch, None, heard)
         if self.method == "ekf" and self.ekf is not None:
-            return dataclasses.replace(
-                self._ekf_frame(frame, ranges, one_way=False), members_heard=heard
-            )
+            out = self._ekf_frame(frame, ranges, one_way=False, clock=clock)
+            return dataclasses.replace(out, members_heard=heard)
         r = np.array([rng for _, rng in ranges])
         anchors = np.array([m.position for m in measured], dtype=float)
         at = [m.t_rx for m in measured] + ([self._history[-1][0]] if self._history else [])
@@ -413,9 +490,10 @@ class FlightSoftware:
             | (0 if finite else int(FixStatus.DEGENERATE))
         )
         res = r - np.linalg.norm(anchors - hf.position, axis=-1)
-        fix = _fix(hf.position, 0.0, status, res, sigma, anchors, "wls_baro", hf.covariance)
+        bias = 0.0 if clock is None else clock.at(epoch)
+        fix = _fix(hf.position, bias, status, res, sigma, anchors, "wls_baro", hf.covariance)
         if fix.ok:
-            self._remember(epoch, fix.position.copy(), 0.0)
+            self._remember(epoch, fix.position.copy(), bias)
         out = FixOutput(frame, epoch, fix, heard)
         return self._ekf_start(frame, out, one_way=False) if self.method == "ekf" else out
 

@@ -151,7 +151,9 @@ class LeaderNode(TdmaNode):
         self.fixes = 0
         self._pending: dict[int, _Pending] = {}
         #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
-        self.two_way = sc.ranging.mode == "two_way"
+        self.two_way = sc.ranging.mode in ("two_way", "both")
+        #: both: the one-way pseudo-ranges of the same beacons give the clock
+        self.both = sc.ranging.mode == "both"
         self._measured: dict[int, tuple[list[RangeMeasurement], bool]] = {}
         #: the first frame this leader transmits in (a restarted one joins later)
         self._first_beacon = self.frames.start
@@ -293,7 +295,7 @@ class LeaderNode(TdmaNode):
                 if m.sysid in following
             ]
             two_way = [(m, r) for m, r in ranges if r is not None]
-            out = self.fsw.solve_two_way(frame, two_way, heard=len(this))
+            out = self.fsw.solve_two_way(frame, two_way, heard=len(this), both=self.both)
             self.suspect_frames += contested
             self._report(out, suspect=contested)
             self._to_solve += 1
@@ -336,7 +338,8 @@ class LeaderNode(TdmaNode):
                 frame=out.frame,
                 t_epoch_ps=epoch.ps,
                 position=as_vec3(fix.position),
-                bias_m=float("nan") if self.two_way else float(fix.bias),  # two-way: none
+                # two-way alone has no clock bias; both measures it
+                bias_m=float("nan") if self.two_way and not self.both else float(fix.bias),
                 gdop=float(d.gdop),
                 hdop=float(d.hdop),
                 vdop=float(d.vdop),

@@ -350,9 +350,12 @@ class RangingConfig:
     """How the leader ranges: ``one_way`` (the paper's pseudo-ranges, clock bias unknown)
     or ``two_way`` (the leader's beacon and the members' replies: round-trip ranges by
     asymmetric double-sided two-way ranging, no bias; needs ``[fix] method = "wls_baro"``
-    or ``"ekf"``)."""
+    or ``"ekf"``); ``both``: two-way ranges for the position and, from the one-way
+    pseudo-ranges of the same beacons, the leader's clock bias and drift (the
+    difference of the two cancels the members' navigation error), which also
+    exposes a meaconer (a delayed signal moves the one-way range twice as much)."""
 
-    mode: Literal["one_way", "two_way"] = "one_way"
+    mode: Literal["one_way", "two_way", "both"] = "one_way"
 
 
 @dataclass(frozen=True)
@@ -495,7 +498,7 @@ class Scenario:
                 f"{slots} slots of {self.tdma.slot_ms} ms do not fit in a "
                 f"{self.tdma.frame_ms} ms frame",
             )
-        if self.ranging.mode == "two_way" and self.fix.method not in ("wls_baro", "ekf"):
+        if self.ranging.mode != "one_way" and self.fix.method not in ("wls_baro", "ekf"):
             raise ConfigError(
                 "",
                 "fix.method",

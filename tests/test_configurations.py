@@ -1,0 +1,42 @@
+"""The navigation configurations over UDP: real processes at the demo's speedup, the
+same digest as in memory, no lost slots, the covariance in the summary and plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from emulator.cli import main
+from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
+from tests.conftest import free_base_port, gcs_port
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+
+SCENARIOS = ("two-way-baro", "two-way-ekf", "leader-centred-baro")
+#: The demo's speedup (tsitl demo, make demo).
+DEMO_SPEEDUP = "25"
+
+
+def summary(run_dir: Path) -> dict:  # type: ignore[type-arg]
+    return json.loads((run_dir / "summary.json").read_text())  # type: ignore[no-any-return]
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_configuration_over_udp_is_the_in_memory_run(tmp_path: Path, name: str) -> None:
+    scenario = DEFAULT_SCENARIO.parent / f"{name}.toml"
+    sc = load_scenario(scenario)
+    assert sc.name == name and sc.navigation.k == 0.5  # the file extends another
+    common = ["--scenario", str(scenario), "--start", "300", "--duration", "20"]
+    assert main(["simulate", *common, "--run-dir", str(tmp_path / "memory")]) == 0
+    port = free_base_port()
+    argv = ["up", *common, "--run-dir", str(tmp_path / "udp"), "--base-port", str(port)]
+    argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress", "--speedup", DEMO_SPEEDUP]
+    assert main(argv) == 0
+    memory, udp = summary(tmp_path / "memory"), summary(tmp_path / "udp")
+    assert udp["lost_slots"] == 0
+    assert udp["digest"] == memory["digest"]
+    assert udp["fixes"] >= 199  # two-way: the run's last frame has no next frame
+    assert udp["within_3sigma_h"] > 0.95  # errors inside their own stated covariance
+    assert (tmp_path / "udp" / "consistency.png").stat().st_size > 0
