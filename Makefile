@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench clean
+.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -44,6 +44,11 @@ test: lint typecheck pytest
 bench: $(STAMP)
 	$(BIN)/python bench/bench_fix.py
 	$(BIN)/python bench/bench_flight.py --speedup 25,30
+	$(BIN)/python bench/bench_navigation.py
+
+# the navigation study alone (about 10 minutes on 2 cores): docs/NAVIGATION.md
+bench-navigation: $(STAMP)
+	$(BIN)/python bench/bench_navigation.py --out runs/navigation
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -95,7 +95,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             json_path=args.json,
             plots=args.plots,
             command="tsitl sweep " + " ".join(args.argv),
+            markdown_path=args.markdown,
         )
+    if args.markdown is not None:
+        raise ValueError("--markdown: only with --navigation")
     if args.model == "both":
         raise ValueError("--model both: only with --navigation")
 
@@ -213,6 +216,9 @@ def _study_parsers(sub: Any) -> None:
         action="store_true",
         help="the navigation study: every configuration against its bound "
         "(docs/NAVIGATION.md); --draws is then the number of seeds",
+    )
+    p.add_argument(
+        "--markdown", type=Path, default=None, help="--navigation: also its tables as Markdown"
     )
     p.add_argument("--json", type=Path, required=True)
     p.add_argument("--plots", type=Path, default=None, help="directory for the PNG plots")

@@ -146,6 +146,7 @@ def navigation(
     json_path: Path,
     plots: Path | None,
     command: str,
+    markdown_path: Path | None = None,
 ) -> int:
     """The navigation study: every configuration against its bound, integrity, recovery."""
     from emulator.study import navigation as nav
@@ -189,6 +190,10 @@ def navigation(
     for t in targets:
         print(f"{'met   ' if t.met else 'MISSED'} {t.name}: {t.measured}")
     print(f"json -> {json_path}")
+    if markdown_path is not None:
+        markdown_path.parent.mkdir(parents=True, exist_ok=True)
+        markdown_path.write_text(nav.markdown(doc))
+        print(f"markdown -> {markdown_path}")
     if plots is not None:
         print(f"plot -> {plot_configurations(rows, plots / 'configurations.png')}")
     return 0

@@ -16,6 +16,7 @@ Shapes: anchors (..., n, 3) ECEF m; rho (..., n) m; height (...) m.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from emulator.fix.dop import safe_inv
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 
-__all__ = ["HeightFix", "best_of", "centre_start", "height_aided", "start_at_height"]
+__all__ = ["HeightFix", "best_of", "centre_start", "height_aided", "select", "start_at_height"]
 
 F64 = NDArray[np.float64]
 
@@ -216,10 +217,8 @@ def _lm_step(
     )
 
 
-def best_of(fixes: list[HeightFix]) -> HeightFix:
-    """Per epoch, the fix of least cost among solutions from different starts."""
-    costs = np.stack([np.where(np.isfinite(f.cost), f.cost, np.inf) for f in fixes])
-    pick = np.argmin(costs, axis=0)
+def select(fixes: list[HeightFix], pick: NDArray[np.int64]) -> HeightFix:
+    """Per epoch, the fix ``fixes[pick]`` (``pick`` of the epochs' shape)."""
 
     def choose(name: str) -> NDArray[Any]:
         vals = [np.asarray(getattr(f, name)) for f in fixes]
@@ -229,15 +228,13 @@ def best_of(fixes: list[HeightFix]) -> HeightFix:
             out[m] = v[m]
         return out
 
-    return HeightFix(
-        position=choose("position"),
-        bias=choose("bias"),
-        covariance=choose("covariance"),
-        converged=choose("converged"),
-        iterations=choose("iterations"),
-        residual_rms_m=choose("residual_rms_m"),
-        cost=choose("cost"),
-    )
+    return HeightFix(**{f.name: choose(f.name) for f in dataclasses.fields(HeightFix)})
+
+
+def best_of(fixes: list[HeightFix]) -> HeightFix:
+    """Per epoch, the fix of least cost among solutions from different starts."""
+    costs = np.stack([np.where(np.isfinite(f.cost), f.cost, np.inf) for f in fixes])
+    return select(fixes, np.argmin(costs, axis=0))
 
 
 def _jacobian(a: F64, y: F64, up: F64) -> F64:

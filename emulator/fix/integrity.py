@@ -23,13 +23,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
-from emulator.fix.height import HeightFix, best_of, height_aided
+from emulator.fix.height import HeightFix, best_of, height_aided, select
 from emulator.truth.geodesy import ecef2geodetic_rad
 
 __all__ = ["DEFAULT_FALSE_ALARM", "Integrity", "raim"]
@@ -135,29 +134,5 @@ def raim(
         )
         excluded = np.where(passes, best, -1)
         unresolved = alarm & ~passes
-        fix = _pick(full, subsets, excluded)
+        fix = select([full, *(f for f, _ in subsets)], excluded + 1)
     return Integrity(fix, t_full, dof, threshold, alarm, excluded, unresolved)
-
-
-def _pick(
-    full: HeightFix, subsets: list[tuple[HeightFix, F64]], excluded: NDArray[np.int64]
-) -> HeightFix:
-    """Per epoch, the full fix or the excluded subset's."""
-
-    def choose(name: str) -> NDArray[Any]:
-        out: NDArray[Any] = np.array(getattr(full, name), copy=True)
-        for j, (fj, _) in enumerate(subsets):
-            m = excluded == j
-            val = getattr(fj, name)
-            out[m] = val[m]
-        return out
-
-    return HeightFix(
-        position=choose("position"),
-        bias=choose("bias"),
-        covariance=choose("covariance"),
-        converged=choose("converged"),
-        iterations=choose("iterations"),
-        residual_rms_m=choose("residual_rms_m"),
-        cost=choose("cost"),
-    )

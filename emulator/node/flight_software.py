@@ -25,7 +25,7 @@ import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -251,26 +251,15 @@ class FlightSoftware:
         EXCLUDED when one member was left out (emulator.fix.integrity).
         """
         dof = len(rho) + 1 - (4 if with_bias else 3)
+        common: dict[str, Any] = {
+            "sigma_range_m": sigma,
+            "sigma_height_m": self.baro_sigma_m,
+            "start": start,
+            "with_bias": with_bias,
+        }
         if not self.integrity or dof < 1:
-            return height_aided(
-                anchors,
-                rho,
-                height,
-                sigma_range_m=sigma,
-                sigma_height_m=self.baro_sigma_m,
-                start=start,
-                with_bias=with_bias,
-            ), 0
-        check = raim(
-            anchors,
-            rho,
-            height,
-            sigma_range_m=sigma,
-            sigma_height_m=self.baro_sigma_m,
-            start=start,
-            with_bias=with_bias,
-            false_alarm=self.false_alarm,
-        )
+            return height_aided(anchors, rho, height, **common), 0
+        check = raim(anchors, rho, height, false_alarm=self.false_alarm, **common)
         flags = 0
         if bool(check.unresolved):
             flags |= int(FixStatus.INTEGRITY)

@@ -12,6 +12,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.study.figures import save_figure
+
 __all__ = ["plot_bounds"]
 
 log = logging.getLogger(__name__)
@@ -32,9 +34,4 @@ def plot_bounds(
     axes[0].set_title(f"Cramér-Rao bound of the leader's position, range error {k_m:g} m (1-sigma)")
     axes[0].legend(fontsize=8, ncol=2)
     axes[-1].set_xlabel("t, s")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    log.info("wrote %s", path)
-    return path
+    return save_figure(fig, path)

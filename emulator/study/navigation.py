@@ -64,6 +64,7 @@ __all__ = [
     "draw",
     "estimate",
     "integrity_rates",
+    "markdown",
     "recovery",
     "run_all",
     "run_study",
@@ -825,3 +826,71 @@ def steps(ks: Sequence[float], models: Sequence[ErrorModel]) -> int:
         + len(INTEGRITY_CONFIGS) * len(ks)
         + n_ekf * len(RECOVERY_EVENTS)
     )
+
+
+# -- the study as Markdown (docs/NAVIGATION.md) --------------------------------------------
+
+
+def _f(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{x:.3g}"
+
+
+def markdown(doc: dict[str, object]) -> str:
+    """The study's JSON document as Markdown tables: the rows, integrity, recovery, targets."""
+    rows = doc["rows"]
+    assert isinstance(rows, list)
+    out = [
+        f"Command: `{doc['command']}` ({doc['seeds']} seeds, {doc['rate_hz']} epochs/s, "
+        f"seed {doc['seed']}).",
+        "",
+        "| configuration | k | model | 3D mean | 3D RMS | 3D p95 | h mean | h RMS | h p95 "
+        "| h bound | RMS/bound | sigma_h | NEES |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        out.append(
+            f"| {r['configuration']} | {r['k']:g} | {r['model']} | "
+            + " | ".join(
+                _f(float(r[key]))
+                for key in (
+                    "mean_3d_m", "rms_3d_m", "p95_3d_m", "mean_h_m", "rms_h_m", "p95_h_m",
+                    "bound_h_m", "rms_over_bound", "sigma_h_m", "nees",
+                )
+            )
+            + " |"
+        )  # fmt: skip
+    integrity = doc["integrity"]
+    assert isinstance(integrity, list)
+    out += [
+        "",
+        "| integrity: configuration | k | fault | dof | false alarms (configured) | detection "
+        "| correct exclusion |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for i in integrity:
+        excl = float(i["correct_exclusion_rate"])
+        out.append(
+            f"| {i['configuration']} | {i['k']:g} | {i['fault']} | {i['dof']} | "
+            f"{float(i['false_alarm_rate']):.2e} ({float(i['false_alarm_configured']):.0e}) | "
+            f"{100 * float(i['detection_rate']):.2f}% | {_pct(excl)} |"
+        )
+    recoveries = doc["recovery"]
+    assert isinstance(recoveries, list)
+    out += [
+        "",
+        "| recovery: configuration | event | at, s | steady 3D RMS, m | peak excess, m "
+        "| back after, s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for rec in recoveries:
+        out.append(
+            f"| {rec['configuration']} | {rec['event']} | {float(rec['at_s']):g} | "
+            f"{float(rec['steady_m']):.3f} | {float(rec['peak_excess_m']):.3f} | "
+            f"{_f(float(rec['recovered_after_s']))} |"
+        )
+    tgts = doc["targets"]
+    assert isinstance(tgts, list)
+    out += ["", "| target | measured | met |", "|---|---|---|"]
+    for t in tgts:
+        out.append(f"| {t['name']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |")
+    return "\n".join(out) + "\n"

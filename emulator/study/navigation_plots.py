@@ -11,6 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from emulator.study.figures import save_figure
 from emulator.study.navigation import NavRow
 
 __all__ = ["plot_configurations"]
@@ -41,9 +42,4 @@ def plot_configurations(rows: Sequence[NavRow], path: Path) -> Path:
         ax.set_title(f"error model {model}")
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    log.info("wrote %s", path)
-    return path
+    return save_figure(fig, path)

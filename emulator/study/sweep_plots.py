@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from emulator.study.figures import save_figure
 from emulator.study.sweep import SweepRow, SweepTrace
 
 __all__ = ["plot_against_k", "plot_trace"]
@@ -21,12 +22,7 @@ log = logging.getLogger(__name__)
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    log.info("wrote %s", path)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_trace(traces: Sequence[SweepTrace], names: Sequence[str], out_dir: Path) -> list[Path]:

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from emulator.study.figures import save_figure
 from emulator.truth.tracks import local_en
 from emulator.truth.trajectory import FlightTruth
 
@@ -47,9 +48,4 @@ def plot_tracks(truth: FlightTruth, names: list[str], path: str | Path) -> None:
         pad = 0.5
         ax_turn.set_xlim(sel[..., 0].min() - pad, sel[..., 0].max() + pad)
         ax_turn.set_ylim(sel[..., 1].min() - pad, sel[..., 1].max() + pad)
-    fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    log.info("wrote %s", p)
+    save_figure(fig, path)
