@@ -13,6 +13,7 @@ from emulator.node.radio import RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
 from emulator.truth.scenario import ClockConfig, FaultConfig, FixConfig, RangingConfig
 from protocol.dialect import Dialect
+from protocol.status import FixStatus
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 from tests.helpers import fly
@@ -94,3 +95,20 @@ def test_two_way_reaches_its_bound_and_ignores_the_leader_clock(
     )
     expected = np.sqrt(np.mean(bound[:, :2] ** 2, axis=0))
     assert np.sqrt(np.mean(err**2, axis=0)) == pytest.approx(expected, rel=0.1)
+
+
+def test_a_clock_step_spoils_only_the_exchanges_across_it(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    """A 1 us step of the leader's clock at 102.05 s: DS-TWR cancels offsets, not a step
+    inside an exchange; the frames whose rounds span it are off (and flagged by the
+    residual test), every other frame is exact (k = 0)."""
+    fault = FaultConfig(kind="clock_step", start_s=102.05, step_s=1e-6)
+    scenario = dataclasses.replace(two_way(paper), faults=(fault,))
+    run = fly(scenario, flight, dialect, start=100.0, duration=5.0, method="wls_baro")
+    ok = [r for r in run.rows if r.available]
+    bad = [r for r in ok if np.hypot(r.err_e_m, r.err_n_m) > 0.01]
+    assert all(101.9 < r.t_s < 102.3 for r in bad)  # the exchanges across the step only
+    assert len(ok) >= 46  # of 49 frames with a next frame
+    flagged = [r for r in run.rows if r.status & (FixStatus.INTEGRITY | FixStatus.EXCLUDED)]
+    assert all(101.9 < r.t_s < 102.3 for r in flagged)

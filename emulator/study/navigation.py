@@ -364,6 +364,9 @@ class NavRow:
     nees: float
     #: fraction of epochs whose draw-averaged NEES lies in its 95% chi-square band
     nees_in_band: float
+    #: the filter's normalised innovations squared per degree of freedom (1 when
+    #: consistent; NaN for a snapshot, which has no innovations)
+    nis_per_dof: float = math.nan
 
     def to_dict(self) -> dict[str, float | int | str]:
         return asdict(self)
@@ -429,6 +432,11 @@ def score(d: Draws, config: NavConfig, setup: Setup, est: Estimate, model: str) 
         sigma_h_m=float(np.sqrt(np.nanmean(sig_h**2))),
         nees=float(np.nanmean(nees)),
         nees_in_band=float(np.mean((avg >= lo) & (avg <= hi))),
+        nis_per_dof=(
+            math.nan
+            if est.nis is None or est.nis_dof is None
+            else float(np.nansum(est.nis) / np.sum(est.nis_dof))
+        ),
     )
 
 
@@ -844,17 +852,17 @@ def markdown(doc: dict[str, object]) -> str:
         f"seed {doc['seed']}).",
         "",
         "| configuration | k | model | 3D mean | 3D RMS | 3D p95 | h mean | h RMS | h p95 "
-        "| h bound | RMS/bound | sigma_h | NEES |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| h bound | RMS/bound | sigma_h | NEES | NIS/dof |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         out.append(
             f"| {r['configuration']} | {r['k']:g} | {r['model']} | "
             + " | ".join(
-                _f(float(r[key]))
+                _f(float(r.get(key, math.nan)))
                 for key in (
                     "mean_3d_m", "rms_3d_m", "p95_3d_m", "mean_h_m", "rms_h_m", "p95_h_m",
-                    "bound_h_m", "rms_over_bound", "sigma_h_m", "nees",
+                    "bound_h_m", "rms_over_bound", "sigma_h_m", "nees", "nis_per_dof",
                 )
             )
             + " |"
