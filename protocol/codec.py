@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.dialect import Dialect
+from protocol.mav import MAV_COMP_ID_ONBOARD_COMPUTER, MAV_COMP_ID_TELEMETRY_RADIO
 from protocol.signing import Signing
 from protocol.status import FixStatus
 
@@ -188,17 +189,32 @@ class Encoder:
     ) -> None:
         self.sysid = sysid
         self._m = dialect
-        self._mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self._seq = 0  # ours: pymavlink only advances it in send()
+        # three streams, each with its own sequence (pymavlink and a GCS count loss per
+        # system and component): the autopilot's (HEARTBEAT, GLOBAL_POSITION_INT, command
+        # answers); the ranging radio's beacons and the simulation's truth, which the
+        # ground never forwards (sharing one sequence made every forwarded datagram look
+        # like a lost frame); and the telemetric navigation's TELEMETRIC_FIX, which a GCS
+        # without the dialect cannot parse (in the autopilot's sequence it would count
+        # as lost too)
+        self._mav = self._stream(sysid, compid, signing)
+        self._radio = self._stream(sysid, MAV_COMP_ID_TELEMETRY_RADIO, signing)
+        self._nav = self._stream(sysid, MAV_COMP_ID_ONBOARD_COMPUTER, signing)
+        # ours: pymavlink only advances its own in send()
+        self._seqs = {id(m): 0 for m in (self._mav, self._radio, self._nav)}
+
+    def _stream(self, sysid: int, compid: int, signing: Signing | None) -> Any:
+        mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         if signing is not None:  # pymavlink signs in pack() and advances the timestamp
-            self._mav.signing.secret_key = signing.key
-            self._mav.signing.link_id = signing.link_id
-            self._mav.signing.timestamp = signing.timestamp_10us
-            self._mav.signing.sign_outgoing = True
+            mav.signing.secret_key = signing.key
+            mav.signing.link_id = signing.link_id
+            mav.signing.timestamp = signing.timestamp_10us
+            mav.signing.sign_outgoing = True
+        return mav
 
     @property
     def seq(self) -> int:
-        return self._seq
+        """The next sequence number of the stream a GCS sees."""
+        return self._seqs[id(self._mav)]
 
     def _message(self, ev: Event) -> Any:
         m = self._m
@@ -256,9 +272,16 @@ class Encoder:
         """One datagram holding one MAVLink 2 frame per event."""
         frames = []
         for ev in events:
-            self._mav.seq = self._seq
-            frames.append(self._message(ev).pack(self._mav))
-            self._seq = (self._seq + 1) % 256
+            mav = (
+                self._radio
+                if isinstance(ev, Beacon | Truth)
+                else self._nav
+                if isinstance(ev, FixReport)
+                else self._mav
+            )
+            mav.seq = self._seqs[id(mav)]
+            frames.append(self._message(ev).pack(mav))
+            self._seqs[id(mav)] = (mav.seq + 1) % 256
         return b"".join(frames)
 
 
@@ -374,7 +397,7 @@ class DecoderStats:
     #: frames dropped, by reason
     rejected: Counter[str] = field(default_factory=Counter)
     seq_gaps: int = 0
-    last_seq: dict[int, int] = field(default_factory=dict)
+    last_seq: dict[tuple[int, int], int] = field(default_factory=dict)
 
 
 def _accepted_streams(before: dict[Any, int], msgs: list[Any]) -> dict[Any, int]:
@@ -453,17 +476,20 @@ class Decoder:
                 self.stats.rejected[why] += 1
                 bad = True
                 continue
-            self._count_seq(int(msg.get_srcSystem()), int(msg.get_seq()))
+            self._count_seq(
+                (int(msg.get_srcSystem()), int(msg.get_srcComponent())), int(msg.get_seq())
+            )
             out.append((ev, bytes(msg.get_msgbuf())))
         if bad or not out or mav.buf_len() > 0:  # bad frames, nothing, or a cut-off tail
             self.stats.malformed += 1
         self.stats.frames += len(out)
         return out
 
-    def _count_seq(self, sysid: int, seq: int) -> None:
-        last = self.stats.last_seq.get(sysid)
+    def _count_seq(self, source: tuple[int, int], seq: int) -> None:
+        """Gaps per (sysid, compid), as pymavlink and a GCS count them."""
+        last = self.stats.last_seq.get(source)
         if last is not None:
             gap = (seq - last - 1) % 256
             if gap < _SEQ_HALF:
                 self.stats.seq_gaps += gap
-        self.stats.last_seq[sysid] = seq
+        self.stats.last_seq[source] = seq

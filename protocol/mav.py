@@ -15,6 +15,8 @@ __all__ = [
     "FAILURE_TYPE_OK",
     "FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL",
     "MAV_CMD_INJECT_FAILURE",
+    "MAV_COMP_ID_ONBOARD_COMPUTER",
+    "MAV_COMP_ID_TELEMETRY_RADIO",
     "MAV_PARAM_TYPE_REAL32",
     "MAV_RESULTS",
     "MAV_RESULT_ACCEPTED",
@@ -22,6 +24,13 @@ __all__ = [
 ]
 
 MAV_CMD_INJECT_FAILURE = 420
+#: The component the ranging radio's beacons and the simulation's truth go out
+#: under, with their own sequence (the ground never forwards them to a GCS).
+MAV_COMP_ID_TELEMETRY_RADIO = 68
+#: The leader's telemetric navigation (TELEMETRIC_FIX) goes out under this one, with
+#: its own sequence: a GCS without the dialect skips those frames, and the autopilot
+#: component's sequence it counts stays whole.
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
 FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL = 105
 FAILURE_TYPE_OK = 0
 FAILURE_TYPE_OFF = 1

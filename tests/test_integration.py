@@ -152,6 +152,40 @@ def test_mavutil_client_sees_five_vehicles(tmp_path: Path) -> None:
         assert alt == pytest.approx(1850.0, abs=1.0)
 
 
+def test_a_gcs_counts_no_link_loss_over_a_whole_run(tmp_path: Path) -> None:
+    """pymavlink's own loss count (``mav_loss``, per system and component, what MAVProxy's
+    ``link`` shows) over every frame a GCS gets in a 10 s run on loopback: none lost,
+    by a client without the project's dialect (TELEMETRIC_FIX unknown to it)."""
+    from pymavlink import mavutil
+
+    base = free_base_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port(base)}", source_system=255)
+    done = threading.Event()
+    result: list[int] = []
+    argv = ["up", "--run-dir", str(tmp_path / "loss"), "--base-port", str(base)]
+    argv += ["--gcs", f"127.0.0.1:{gcs_port(base)}", "--no-progress", "--duration", "10"]
+    argv += ["--speedup", "4"]
+
+    def run() -> None:
+        result.append(main(argv))
+        done.set()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    deadline = time.time() + 90.0
+    sources: set[tuple[int, int]] = set()
+    while time.time() < deadline and not (done.is_set() and conn.recv_match(timeout=0.2) is None):
+        msg = conn.recv_match(blocking=True, timeout=0.2)
+        if msg is not None:
+            sources.add((msg.get_srcSystem(), msg.get_srcComponent()))
+    thread.join(timeout=90.0)
+    conn.close()
+    assert result == [0]
+    assert {s for s, _ in sources} >= {1, 2, 3, 4, 5}  # and 0: the frames it cannot parse
+    assert conn.mav_count > 500  # 10 s of five vehicles
+    assert conn.mav_loss == 0
+
+
 def test_up_rejects_bad_values_before_starting(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import itertools
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ from hypothesis import strategies as st
 
 from protocol import dialect
 from protocol.codec import Beacon, Decoder, Encoder, FixReport, GlobalPosition, Heartbeat, Truth
+from protocol.mav import MAV_COMP_ID_TELEMETRY_RADIO
 from protocol.tdma import TdmaSchedule
 from protocol.timebase import Instant, Timebase
 
@@ -131,3 +133,33 @@ def test_timebase() -> None:
     assert tb.wall(40.0) == 1002.0
     with pytest.raises(ValueError, match="speedup must be positive"):
         Timebase(0.0, 0.0)
+
+
+def test_the_gcs_stream_has_no_sequence_gaps_by_pymavlink_count() -> None:
+    """A member's datagram: HEARTBEAT, GLOBAL_POSITION_INT (for a GCS), RANGING_BEACON and
+    SIM_TRUTH (never forwarded). The last two go out under the radio's component with
+    their own sequence, so the frames a GCS gets count no loss in pymavlink's own
+    per-(system, component) accounting (``mav_loss``), over many datagrams."""
+    d = dialect.load_dialect()
+    link = Encoder(d, 3)
+    gcs = d.MAVLink(None)
+    gcs.robust_parsing = True
+    seqs: dict[tuple[int, int], list[int]] = {}
+    for frame in range(300):
+        data = link.encode(
+            [
+                Heartbeat(3),
+                GlobalPosition(3, frame * 100, 48.6, 19.1, 1850.0, (0.0, 86.1, 0.0)),
+                Beacon(3, frame, 2, frame * 10**11, (1.0, 2.0, 3.0), 0.5),
+                Truth(3, frame, frame * 10**11, 0.0, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0), 0.0),
+            ]
+        )
+        for msg in gcs.parse_buffer(data) or []:
+            key = (msg.get_srcSystem(), msg.get_srcComponent())
+            seqs.setdefault(key, []).append(msg.get_seq())
+    # what the ground forwards: the autopilot component's frames only
+    forwarded = seqs[(3, 1)]
+    assert len(forwarded) == 600
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(forwarded))
+    radio = seqs[(3, MAV_COMP_ID_TELEMETRY_RADIO)]
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(radio))
