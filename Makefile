@@ -6,10 +6,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/tsitl dialect --install >/dev/null   # pymavlink's tools decode the dialect by name
 	touch $(STAMP)
 
 demo: $(STAMP)

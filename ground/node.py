@@ -102,6 +102,8 @@ class GroundNode:
         self._joined: set[int] = set()
         self._rows: list[FixRow] = []
         self._out: list[tuple[Address, bytes]] = []
+        #: every valid frame from the UAVs, SIM_TRUTH included, with its sim time: the tlog
+        self._tlog: list[tuple[float, bytes]] = []
 
     # -- the sans-I/O interface -------------------------------------------------
 
@@ -122,6 +124,7 @@ class GroundNode:
             if ev.sysid not in self.config.sysids:
                 self._route_from_client(ev, raw, addr)
                 continue
+            self._tlog.append((now_s, raw))
             if isinstance(ev, Truth | FixReport):
                 self._join(ev, now_s)
                 if isinstance(ev, Truth):
@@ -141,6 +144,11 @@ class GroundNode:
     def take_rows(self) -> list[FixRow]:
         """Rows made since the last call, for the store."""
         out, self._rows = self._rows, []
+        return out
+
+    def take_tlog(self) -> list[tuple[float, bytes]]:
+        """(sim time, frame) of every UAV frame received since the last call, for the tlog."""
+        out, self._tlog = self._tlog, []
         return out
 
     # -- inside -------------------------------------------------------------------

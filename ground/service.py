@@ -24,6 +24,7 @@ from rich.table import Table
 from ground.node import GroundNode
 from ground.report import plot_run, summarise, write_summary
 from ground.store import FixStore, RunRecord
+from ground.tlog import TlogWriter
 
 __all__ = ["GroundService"]
 
@@ -55,6 +56,8 @@ class GroundService:
         self.node = node
         self.run_dir = run_dir
         self.store = FixStore(run_dir / "metrics.sqlite", batch_rows=batch_rows)
+        #: every frame the ground received from the UAVs, at its sim time (ground/tlog.py)
+        self.tlog = TlogWriter(run_dir / "flight.tlog")
         now = time.time()
         self.record = dataclasses.replace(
             record,
@@ -111,6 +114,7 @@ class GroundService:
         """Store the rows made so far (sim time ``now_s``) and refresh the table."""
         self._now_s = now_s
         self.store.add(self.node.take_rows(), now_s)
+        self.tlog.write(self.node.take_tlog())
         wall = time.time()
         if self._live is not None and wall - self._last_refresh > REFRESH_S:
             self._live.update(self._table())
@@ -125,6 +129,8 @@ class GroundService:
         """
         now_s = self._now_s if now_s is None else now_s
         self.store.add(self.node.take_rows(), now_s)
+        self.tlog.write(self.node.take_tlog())
+        self.tlog.close()
         config = self.node.config
         rows = self.store.all()
         flown = config.expected_frames if self.node.done else config.frames_due(now_s)
@@ -154,6 +160,7 @@ class GroundService:
         summary["ground_cpu_s"] = time.process_time()
         summary["rejected"] = dict(self.node.rejected + self.node.decoder.stats.rejected)
         summary["run_dir"] = str(self.run_dir)
+        summary["tlog_frames"] = self.tlog.records
         done = dataclasses.replace(
             self.record, wall_s=summary["wall_s"], complete=summary["complete"]
         )

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ground.monitor import FixRow
+from protocol.status import FixStatus
 
 __all__ = ["FixStore", "RunRecord", "unfinished_run"]
 
@@ -85,6 +86,13 @@ class FixStore:
         self.db.execute(f"CREATE TABLE IF NOT EXISTS run ({', '.join(_RUN_COLUMNS)})")
         # frames the ground could not see (it was down): neither lost nor flown clean
         self.db.execute("CREATE TABLE IF NOT EXISTS missed (first_frame, last_frame)")
+        # the status bits by name (README, "metrics.sqlite"): one 0/1 column per flag
+        flags = ", ".join(
+            f"(status & {int(flag)}) != 0 AS {str(flag.name).lower()}"
+            for flag in FixStatus
+            if flag.value and flag.name
+        )
+        self.db.execute(f"CREATE VIEW IF NOT EXISTS fix_flags AS SELECT *, {flags} FROM fixes")
         self.db.commit()
 
     def add_missed(self, first_frame: int, last_frame: int) -> None:

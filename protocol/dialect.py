@@ -29,13 +29,26 @@ from types import ModuleType
 import pymavlink
 from pymavlink.generator import mavgen
 
-__all__ = ["DIALECT_XML", "Dialect", "cache_dir", "generate", "load_dialect"]
+__all__ = [
+    "DIALECT_XML",
+    "INSTALLED_NAME",
+    "Dialect",
+    "cache_dir",
+    "generate",
+    "install",
+    "installed",
+    "load_dialect",
+    "uninstall",
+]
 
 log = logging.getLogger(__name__)
 
 DIALECT_XML = Path(__file__).resolve().parent / "telemetric.xml"
 _INCLUDES = ("common.xml", "standard.xml", "minimal.xml")
 _MODULE = "telemetric_mavlink"
+#: The name other tools know it by once installed: ``pymavlink.dialects.v20.telemetric``,
+#: ``mavlogdump.py --dialect telemetric``, ``mavproxy.py --dialect telemetric``.
+INSTALLED_NAME = "telemetric"
 
 
 def _definitions_dir() -> Path:
@@ -115,3 +128,59 @@ def load_dialect() -> Dialect:
     sys.modules[_MODULE] = module
     spec.loader.exec_module(module)
     return module
+
+
+def _targets(target_dir: Path | None) -> list[Path]:
+    """Where :func:`install` writes: pymavlink's ``dialects/v20`` and ``dialects/v10``.
+
+    mavutil looks in ``v10`` unless ``MAVLINK20`` is set in the environment; the
+    MAVLink 2 module decodes MAVLink 1 frames as well, so one module serves both.
+    """
+    if target_dir is not None:
+        return [target_dir]
+    v20 = _definitions_dir()
+    return [v20, v20.parent / "v10"]
+
+
+def installed(target_dir: Path | None = None) -> bool:
+    """Whether :func:`install` put this very dialect into pymavlink's dialect folders."""
+    module = _module_path().read_bytes()
+    for d in _targets(target_dir):
+        py = d / f"{INSTALLED_NAME}.py"
+        if not (py.exists() and py.read_bytes() == module):
+            return False
+    return True
+
+
+def install(target_dir: Path | None = None) -> list[Path]:
+    """Put the dialect where pymavlink's tools look for it (explicit: ``tsitl dialect --install``).
+
+    Writes ``telemetric.py`` (the generated module) and ``telemetric.xml`` into
+    pymavlink's ``dialects/v20`` and ``v10`` (or ``target_dir``), so that
+    ``mavutil`` (``dialect="telemetric"``), ``mavlogdump.py --dialect telemetric``
+    and MAVProxy's ``--dialect telemetric`` decode RANGING_BEACON, SIM_TRUTH and
+    TELEMETRIC_FIX by name. Each file is replaced atomically; the paths written.
+    """
+    written = []
+    for d in _targets(target_dir):
+        for src, name in (
+            (_module_path(), f"{INSTALLED_NAME}.py"),
+            (DIALECT_XML, f"{INSTALLED_NAME}.xml"),
+        ):
+            with tempfile.NamedTemporaryFile(dir=d, delete=False, suffix=".tmp") as tmp:
+                tmp.write(src.read_bytes())
+            os.replace(tmp.name, d / name)
+            written.append(d / name)
+        log.info("installed the MAVLink dialect into %s", d)
+    return written
+
+
+def uninstall(target_dir: Path | None = None) -> list[Path]:
+    """Remove what :func:`install` wrote; the paths removed."""
+    removed = []
+    for d in _targets(target_dir):
+        for name in (f"{INSTALLED_NAME}.py", f"{INSTALLED_NAME}.xml"):
+            if (d / name).exists():
+                (d / name).unlink()
+                removed.append(d / name)
+    return removed

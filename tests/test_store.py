@@ -93,3 +93,19 @@ def test_missed_frames_and_the_run_record(tmp_path: Path) -> None:
     store.write_run(dataclasses.replace(rec, complete=True, wall_s=3.0))
     store.close()
     assert unfinished_run(path) is None  # a finished run is not reopened
+
+
+def test_fix_flags_view_names_every_status_bit(tmp_path: Path) -> None:
+    """metrics.sqlite's ``fix_flags`` view: one 0/1 column per FixStatus flag."""
+    from protocol.status import FixStatus
+
+    store = FixStore(tmp_path / "m.sqlite", batch_rows=1)
+    flagged = dataclasses.replace(row(1), status=int(FixStatus.AMBIGUOUS | FixStatus.EXCLUDED))
+    store.add([row(0), flagged], now_s=0.1)
+    store.close()
+    with sqlite3.connect(tmp_path / "m.sqlite") as db:
+        names = [str(f.name).lower() for f in FixStatus if f.value]
+        got = db.execute(f"SELECT frame, {', '.join(names)} FROM fix_flags ORDER BY frame")
+        rows = {r[0]: dict(zip(names, r[1:], strict=True)) for r in got}
+    assert set(rows[0].values()) == {0}
+    assert {k for k, v in rows[1].items() if v} == {"ambiguous", "excluded"}

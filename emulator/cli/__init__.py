@@ -267,6 +267,27 @@ def _run_parsers(sub: Any) -> None:
     fsub.add_parser("params", help="PARAM_REQUEST_LIST: list the SIM_* parameters")
 
 
+def _cmd_dialect(args: argparse.Namespace) -> int:
+    from protocol import dialect
+
+    if args.install and args.uninstall:
+        raise ValueError("--install and --uninstall: give one")
+    if args.install:
+        for path in dialect.install(args.into):
+            print(f"wrote {path}")
+        print(f"decode by name with: mavlogdump.py --dialect {dialect.INSTALLED_NAME} FILE.tlog")
+        return 0
+    if args.uninstall:
+        for path in dialect.uninstall(args.into):
+            print(f"removed {path}")
+        return 0
+    state = (
+        "installed" if dialect.installed(args.into) else "not installed (tsitl dialect --install)"
+    )
+    print(f"dialect {dialect.DIALECT_XML} ({state} for pymavlink's tools)")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tsitl",
@@ -276,6 +297,16 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _study_parsers(sub)
     _run_parsers(sub)
+    p = _sub(sub, "dialect", "the MAVLink dialect: install it for pymavlink's tools", _cmd_dialect)
+    p.add_argument(
+        "--install",
+        action="store_true",
+        help="write telemetric.py and .xml into pymavlink's dialects/v20",
+    )
+    p.add_argument("--uninstall", action="store_true", help="remove what --install wrote")
+    p.add_argument(
+        "--into", type=Path, default=None, help="another dialect folder (default: pymavlink's)"
+    )
     return parser
 
 

@@ -1,0 +1,75 @@
+"""The run's telemetry log, RUN_DIR/flight.tlog, in the standard format.
+
+Each record is an 8-byte big-endian count of microseconds, then one raw
+MAVLink frame: what MAVProxy writes and what pymavlink's tools read
+(``mavlogdump.py``, ``mavutil.mavlink_connection("flight.tlog")``). Here the
+time is the run's sim time, so a log lines up with metrics.sqlite and with
+the scenario, not with the wall clock of the machine that ran it.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from types import TracebackType
+
+__all__ = ["TlogWriter", "read_tlog"]
+
+_STAMP = struct.Struct(">Q")
+#: A MAVLink 2 frame: magic, payload length at byte 1, incompat flags at byte 2.
+_V2_MAGIC, _V2_HEADER, _V2_CRC, _V2_SIGNATURE, _SIGNED = 0xFD, 10, 2, 13, 0x01
+_V1_MAGIC, _V1_HEADER = 0xFE, 6
+
+
+class TlogWriter:
+    """Appends (sim time, frame) records to a .tlog file (append: a resumed run goes on)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fh = path.open("ab")
+        self.records = 0
+
+    def write(self, records: Iterable[tuple[float, bytes]]) -> None:
+        for t_s, frame in records:
+            self._fh.write(_STAMP.pack(max(0, round(t_s * 1e6))) + frame)
+            self.records += 1
+
+    def close(self) -> None:
+        self._fh.close()
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def _frame_length(data: bytes, at: int) -> int:
+    magic = data[at]
+    if magic == _V2_MAGIC:
+        n = _V2_HEADER + data[at + 1] + _V2_CRC
+        return n + (_V2_SIGNATURE if data[at + 2] & _SIGNED else 0)
+    if magic == _V1_MAGIC:
+        return _V1_HEADER + data[at + 1] + _V2_CRC
+    raise ValueError(f"byte {at}: not a MAVLink frame (magic 0x{magic:02x})")
+
+
+def read_tlog(path: Path) -> Iterator[tuple[float, bytes]]:
+    """The (sim time s, raw frame) records of a .tlog file, in order.
+
+    A cut-off last record (a run killed while writing) ends the log; any other
+    damage is a ValueError naming the byte offset.
+    """
+    data = path.read_bytes()
+    at = 0
+    while at + _STAMP.size + 2 <= len(data):
+        (us,) = _STAMP.unpack_from(data, at)
+        start = at + _STAMP.size
+        end = start + _frame_length(data, start)
+        if end > len(data):
+            return
+        yield us / 1e6, data[start:end]
+        at = end

@@ -1,0 +1,85 @@
+"""The run's flight.tlog and the dialect for pymavlink's tools."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from emulator.cli import main
+from ground.tlog import TlogWriter, read_tlog
+from protocol import dialect as dialects
+from protocol.codec import Decoder, Encoder, FixReport, Heartbeat
+from protocol.dialect import Dialect
+
+
+def fix(frame: int) -> FixReport:
+    return FixReport(
+        sysid=1, frame=frame, t_epoch_ps=frame * 10**11, position=(3979461.0, 1418527.0, 4764761.0),
+        bias_m=749.5, gdop=1.0, hdop=1.0, vdop=1.0, tdop=1.0, residual_m=0.0, status=0,
+        members_used=4, members_heard=4, sigma_h_m=0.5, sigma_v_m=1.0,
+    )  # fmt: skip
+
+
+def test_records_round_trip_in_order_with_their_sim_time(tmp_path: Path, dialect: Dialect) -> None:
+    enc = Encoder(dialect, 1)
+    frames = []
+    for f in range(50):
+        data = enc.encode([Heartbeat(1), fix(f)])
+        frames += [(f * 0.1 + 0.08, raw) for _, raw in Decoder(dialect).decode_raw(data)]
+    path = tmp_path / "flight.tlog"
+    with TlogWriter(path) as w:
+        w.write(frames)
+    back = list(read_tlog(path))
+    assert [raw for _, raw in back] == [raw for _, raw in frames]
+    assert [t for t, _ in back] == pytest.approx([t for t, _ in frames], abs=1e-6)
+    # a cut-off last record (a killed run) ends the log, nothing else is lost
+    path.write_bytes(path.read_bytes()[:-5])
+    assert len(list(read_tlog(path))) == len(frames) - 1
+    path.write_bytes(b"\x00" * 8 + b"\x42garbage")
+    with pytest.raises(ValueError, match="byte 8"):
+        list(read_tlog(path))
+
+
+def test_a_run_writes_every_uav_frame_to_its_tlog(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert main(["simulate", "--duration", "3", "--run-dir", str(run)]) == 0
+    records = list(read_tlog(run / "flight.tlog"))
+    kinds = {
+        type(ev).__name__
+        for _, raw in records
+        for ev in Decoder(dialects.load_dialect()).decode(raw)
+    }
+    assert {"Beacon", "Truth", "FixReport", "Heartbeat", "GlobalPosition"} <= kinds
+    times = [t for t, _ in records]
+    assert times == sorted(times) and times[0] > 0.0 and times[-1] < 3.2  # sim time
+    assert len([1 for _, raw in records if raw[7:10] == bytes([0x5D, 0xA8, 0x00])]) == 30  # fixes
+
+
+def test_install_writes_the_dialect_for_pymavlink(tmp_path: Path) -> None:
+    written = dialects.install(tmp_path)
+    assert {p.name for p in written} == {"telemetric.py", "telemetric.xml"}
+    assert dialects.installed(tmp_path)
+    assert "TELEMETRIC_FIX" in (tmp_path / "telemetric.py").read_text()
+    assert {p.name for p in dialects.uninstall(tmp_path)} == {"telemetric.py", "telemetric.xml"}
+    assert not dialects.installed(tmp_path)
+
+
+@pytest.mark.slow
+def test_mavlogdump_decodes_a_recorded_run_by_name(tmp_path: Path) -> None:
+    """pymavlink's own mavlogdump.py, with the dialect `make` installed, prints the
+    TELEMETRIC_FIX fields of a run's flight.tlog."""
+    run = tmp_path / "run"
+    assert main(["simulate", "--duration", "2", "--run-dir", str(run)]) == 0
+    assert dialects.installed(), "the Makefile installs the dialect: run `tsitl dialect --install`"
+    script = Path(sys.executable).parent / "mavlogdump.py"
+    out = subprocess.run(
+        [sys.executable, str(script), "--dialect", "telemetric", "--types", "TELEMETRIC_FIX",
+         str(run / "flight.tlog")],
+        capture_output=True, text=True, timeout=60, check=True,
+    ).stdout  # fmt: skip
+    lines = [line for line in out.splitlines() if "TELEMETRIC_FIX" in line]
+    assert len(lines) == 20
+    assert "members_used : 4" in lines[0] and "sigma_h" in lines[0] and "frame : 0" in lines[0]
