@@ -83,3 +83,45 @@ def test_mavlogdump_decodes_a_recorded_run_by_name(tmp_path: Path) -> None:
     lines = [line for line in out.splitlines() if "TELEMETRIC_FIX" in line]
     assert len(lines) == 20
     assert "members_used : 4" in lines[0] and "sigma_h" in lines[0] and "frame : 0" in lines[0]
+
+
+def summary(run: Path) -> dict:  # type: ignore[type-arg]
+    import json
+
+    return json.loads((run / "summary.json").read_text())  # type: ignore[no-any-return]
+
+
+def test_replay_reproduces_the_recording_and_runs_another_estimator(tmp_path: Path) -> None:
+    """A 20 s run recorded in memory, replayed: the same digest with its method; with
+    wls_baro, the digest of a run flown with wls_baro from the start."""
+    flags = ["--duration", "20", "--k", "0.5", "--model", "white"]
+    assert main(["simulate", *flags, "--run-dir", str(tmp_path / "rec")]) == 0
+    assert main(["replay", str(tmp_path / "rec"), "--run-dir", str(tmp_path / "rep")]) == 0
+    assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "rec")["digest"]
+    other = ["--method", "wls_baro"]
+    assert main(["replay", str(tmp_path / "rec"), *other, "--run-dir", str(tmp_path / "b")]) == 0
+    assert main(["simulate", *flags, *other, "--run-dir", str(tmp_path / "flown")]) == 0
+    replayed, flown = summary(tmp_path / "b"), summary(tmp_path / "flown")
+    assert replayed["digest"] == flown["digest"] != summary(tmp_path / "rec")["digest"]
+    assert replayed["replay_sim_s_per_wall_s"] > 1.0
+
+
+def test_replay_names_what_is_missing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replay", str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
+    assert main(["simulate", "--duration", "1", "--run-dir", str(tmp_path / "r")]) == 0
+    (tmp_path / "r" / "flight.tlog").unlink()
+    assert main(["replay", str(tmp_path / "r"), "--run-dir", str(tmp_path / "x")]) == 2
+    assert "no flight.tlog" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_udp_recording_replays_to_its_digest(tmp_path: Path) -> None:
+    from tests.conftest import free_base_port, gcs_port
+
+    port = free_base_port()
+    argv = ["up", "--duration", "10", "--speedup", "25", "--run-dir", str(tmp_path / "udp")]
+    argv += ["--base-port", str(port), "--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress"]
+    assert main(argv) == 0
+    assert main(["replay", str(tmp_path / "udp"), "--run-dir", str(tmp_path / "rep")]) == 0
+    assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "udp")["digest"]

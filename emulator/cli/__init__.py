@@ -267,6 +267,26 @@ def _run_parsers(sub: Any) -> None:
     fsub.add_parser("params", help="PARAM_REQUEST_LIST: list the SIM_* parameters")
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import json
+
+    from emulator.runtime.replay import recorded_options, replay
+
+    opts = recorded_options(
+        args.source, method=args.method, scenario=args.scenario, run_dir=args.run_dir,
+        overwrite=args.overwrite, command="tsitl replay " + " ".join(args.argv),
+    )  # fmt: skip
+    summary = replay(args.source, opts)
+    _print_summary(summary)
+    print(f"replay: {summary['replay_sim_s_per_wall_s']:.0f} sim seconds per wall second")
+    recorded = args.source / "summary.json"
+    if recorded.exists():
+        before = json.loads(recorded.read_text()).get("digest")
+        same = "the same as" if before == summary["digest"] else "not"
+        print(f"digest {same} the recording's ({str(before)[:16]})")
+    return 0
+
+
 def _cmd_dialect(args: argparse.Namespace) -> int:
     from protocol import dialect
 
@@ -297,6 +317,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _study_parsers(sub)
     _run_parsers(sub)
+    p = _sub(sub, "replay", "a recorded run's flight.tlog through the leader again", _cmd_replay)
+    p.add_argument("source", type=Path, help="the recorded run directory")
+    p.add_argument("--method", default=None, help="the leader's fix method (default: the run's)")
+    p.add_argument("--scenario", type=Path, default=None, help="default: the run's scenario")
+    p.add_argument("--run-dir", type=Path, default=None, help="default: a fresh runs/<time>")
+    p.add_argument("--overwrite", action="store_true", help="replace the run in --run-dir")
     p = _sub(sub, "dialect", "the MAVLink dialect: install it for pymavlink's tools", _cmd_dialect)
     p.add_argument(
         "--install",

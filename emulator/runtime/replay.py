@@ -1,0 +1,152 @@
+"""`tsitl replay`: a recorded flight through the leader's flight software again, offline.
+
+A run's ``flight.tlog`` holds every frame the ground received from the UAVs,
+the members' RANGING_BEACON and SIM_TRUTH included. Replay builds the leader
+(the run's scenario and seed, the method of the recording or another) and
+the ground on the in-memory network, and a source that sends the leader
+those recorded member frames at the instants they were sent (their own
+timestamps), then writes a new run directory: metrics, summary, plots, its
+own tlog. No sockets, as fast as the CPU allows.
+
+With the recording's method the replay's digest is the recording's: the
+leader's radio, clock and sensors come from the same seed, and the members'
+reports are the recorded ones. Another method is how to compare estimators
+on one recorded flight. What a recording does not hold is not replayed:
+runtime faults set over MAVLink during the run (their effect on the members'
+own frames is in the recording; on the leader's radio it is not).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import sqlite3
+import time
+from pathlib import Path
+from typing import Any
+
+from emulator.node import make_node
+from emulator.runtime.memnet import InMemoryNetwork
+from emulator.runtime.options import SimulateOptions
+from emulator.runtime.rundir import claim
+from emulator.truth.trajectory import FormationFlight
+from ground.node import GroundNode
+from ground.report import write_summary
+from ground.service import GroundService
+from ground.tlog import read_tlog
+from protocol.codec import Beacon, Decoder, Truth
+from protocol.dialect import load_dialect
+from protocol.ports import Address, Peers
+from protocol.units import PS_PER_S
+
+__all__ = ["RecordedMembers", "recorded_options", "replay"]
+
+log = logging.getLogger(__name__)
+
+
+class RecordedMembers:
+    """A sans-I/O node that sends the recorded member frames to the leader, each at its time."""
+
+    def __init__(self, frames: list[tuple[float, bytes]], leader: Address) -> None:
+        self._frames = sorted(frames, key=lambda tf: tf[0])
+        self._next = 0
+        self._leader = leader
+        self._out: list[tuple[Address, bytes]] = []
+        self.done = not self._frames
+
+    def next_timer(self) -> float | None:
+        return self._frames[self._next][0] if self._next < len(self._frames) else None
+
+    def handle_timer(self, now_s: float) -> None:
+        while self._next < len(self._frames) and self._frames[self._next][0] <= now_s:
+            self._out.append((self._leader, self._frames[self._next][1]))
+            self._next += 1
+        self.done = self._next >= len(self._frames)
+
+    def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
+        """The leader's answers and beacons are not for a recording."""
+
+    def datagrams_to_send(self) -> list[tuple[Address, bytes]]:
+        out, self._out = self._out, []
+        return out
+
+
+def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
+    """The options that made the run in ``source`` (its store's run table), overridden."""
+    store = source / "metrics.sqlite"
+    if not store.exists():
+        raise ValueError(f"{source}: no metrics.sqlite: not a run directory")
+    with sqlite3.connect(store) as db:
+        row = db.execute(
+            "SELECT scenario_path, seed, method, start_s, duration_s FROM run"
+        ).fetchone()
+    if row is None:
+        raise ValueError(f"{store}: its run table is empty")
+    scenario, seed, method, start_s, duration_s = row
+    values: dict[str, Any] = {
+        "scenario": Path(scenario),
+        "seed": int(seed),
+        "method": str(method),
+        "start_s": float(start_s),
+        "duration_s": None if duration_s is None else float(duration_s),
+    }
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    if not Path(values["scenario"]).exists():
+        raise ValueError(f"--scenario: the recording's scenario {values['scenario']} is gone")
+    return SimulateOptions(**values)
+
+
+def _member_frames(
+    records: list[tuple[float, bytes]], members: frozenset[int]
+) -> list[tuple[float, bytes]]:
+    """The members' beacons and truth, each at the instant it was sent."""
+    dialect = load_dialect()
+    out = []
+    for _, raw in records:
+        for ev in Decoder(dialect).decode(raw):
+            if ev.sysid not in members:
+                continue
+            if isinstance(ev, Beacon):
+                out.append((ev.t_tx_ps / PS_PER_S, raw))
+            elif isinstance(ev, Truth):
+                out.append((ev.t_ps / PS_PER_S, raw))
+            else:
+                continue
+    return out
+
+
+def replay(source: Path, opts: SimulateOptions) -> dict[str, Any]:
+    """Replay ``source``'s flight.tlog through the leader of ``opts``; the new run's summary."""
+    tlog = source / "flight.tlog"
+    if not tlog.exists():
+        raise ValueError(f"{source}: no flight.tlog to replay")
+    t0 = time.perf_counter()
+    scenario = opts.load_scenario()
+    flight = FormationFlight(scenario)
+    dialect = load_dialect()
+    peers = Peers.plan(scenario.sysids)
+    members = frozenset(m.sysid for m in scenario.members)
+    frames = _member_frames(list(read_tlog(tlog)), members)
+    if not frames:
+        raise ValueError(f"{tlog}: no member beacons to replay")
+    net = InMemoryNetwork()
+    leader = scenario.leader.sysid
+    node = make_node(opts.node_config(scenario, leader), flight, dialect, peers, None)
+    net.add(peers.uav(leader), node)
+    net.add(peers.uav(next(iter(sorted(members)))), RecordedMembers(frames, peers.uav(leader)))
+    gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0)
+    ground = GroundNode(gconf, dialect, peers, None)
+    net.add(peers.ground, ground)
+    run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
+    record = opts.record(scenario)
+    with GroundService(ground, run_dir, record) as service:
+        while net.step():
+            service.pump(net.now_s)
+        summary = service.finish()
+    wall = time.perf_counter() - t0
+    flown = float(summary.get("frames", 0)) * scenario.tdma.frame_ms / 1000.0
+    summary["replay_sim_s_per_wall_s"] = flown / wall if wall > 0 else float("inf")
+    summary["replayed_from"] = str(source)
+    write_summary(summary, run_dir / "summary.json")
+    log.info("replayed %s: %.0f sim s in %.1f wall s", source, flown, wall)
+    return summary
