@@ -287,6 +287,13 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from ground.html import write_report
+
+    print(f"report -> {write_report(args.run_dir, args.out)}")
+    return 0
+
+
 def _cmd_dialect(args: argparse.Namespace) -> int:
     from protocol import dialect
 
@@ -323,6 +330,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", type=Path, default=None, help="default: the run's scenario")
     p.add_argument("--run-dir", type=Path, default=None, help="default: a fresh runs/<time>")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --run-dir")
+    p = _sub(sub, "report", "one self-contained HTML page of a run", _cmd_report)
+    p.add_argument("run_dir", type=Path, help="the run directory")
+    p.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/report.html")
     p = _sub(sub, "dialect", "the MAVLink dialect: install it for pymavlink's tools", _cmd_dialect)
     p.add_argument(
         "--install",
