@@ -22,7 +22,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.dialect import Dialect
-from protocol.mav import MAV_COMP_ID_ONBOARD_COMPUTER, MAV_COMP_ID_TELEMETRY_RADIO
+from protocol.mav import (
+    CUSTOM_MODE_FORMATION,
+    HEARTBEAT_BASE_MODE,
+    MAV_COMP_ID_ONBOARD_COMPUTER,
+    MAV_COMP_ID_TELEMETRY_RADIO,
+)
 from protocol.signing import Signing
 from protocol.status import FixStatus
 
@@ -251,7 +256,12 @@ class Encoder:
             )
         if isinstance(ev, Heartbeat):
             return m.MAVLink_heartbeat_message(
-                _MAV_TYPE_FIXED_WING, _MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3
+                _MAV_TYPE_FIXED_WING,
+                _MAV_AUTOPILOT_GENERIC,
+                HEARTBEAT_BASE_MODE,
+                CUSTOM_MODE_FORMATION,
+                4,  # MAV_STATE_ACTIVE
+                3,
             )
         if isinstance(ev, GlobalPosition):
             vn, ve, vd = ev.velocity_ned

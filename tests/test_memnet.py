@@ -177,3 +177,46 @@ def test_undeliverable_datagrams_are_counted_not_raised(dialect: Dialect) -> Non
         gcs = Gcs(dialect)
         net.add(("127.0.0.1", 3), gcs)
         net.add(("127.0.0.1", 3), gcs)
+
+
+def test_a_gcs_sees_healthy_vehicles(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    """Every UAV: HEARTBEAT with the formation mode, ATTITUDE, VFR_HUD, SYS_STATUS once a
+    second; the leader: GPS_RAW_INT with each fix (3D, its sigma as h_acc). Commands the
+    UAVs do not know: UNSUPPORTED; AUTOPILOT_VERSION on request; FTP: a NAK at once."""
+    from protocol.mav import CUSTOM_MODE_FORMATION, HEARTBEAT_BASE_MODE
+
+    run, gcs = with_gcs(paper, flight, dialect, duration=3.0)
+    run.net.run(until_s=2.5)
+    for sysid in paper.sysids:
+        assert {"ATTITUDE", "VFR_HUD", "SYS_STATUS"} <= {
+            ev.msg.get_type() for _, ev in gcs.got if isinstance(ev, Other) and ev.sysid == sysid
+        }
+        hud = gcs.answers("VFR_HUD", sysid)[-1]
+        assert hud.groundspeed == pytest.approx(86.1, abs=0.5)  # type: ignore[attr-defined]
+        assert 80 < hud.heading < 120  # type: ignore[attr-defined]  # eastward from Sliac
+        att = gcs.answers("ATTITUDE", sysid)[-1]
+        assert abs(att.roll) < 0.01  # type: ignore[attr-defined]  # the straight leg: wings level
+    beats = [ev for _, ev in gcs.got if type(ev).__name__ == "Heartbeat"]
+    assert beats
+    gps = gcs.answers("GPS_RAW_INT", 1)
+    assert len(gps) >= 20 and all(g.fix_type == 3 for g in gps[5:])  # type: ignore[attr-defined]
+    assert all(g.satellites_visible == 0 for g in gps)  # type: ignore[attr-defined]
+    assert 47.0e7 < gps[-1].lat < 49.0e7  # type: ignore[attr-defined]
+    unknown = dialect.MAVLink_command_long_message(2, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)
+    request = dialect.MAVLink_command_long_message(2, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
+    ftp = dialect.MAVLink_file_transfer_protocol_message(0, 2, 1, [7, 0, 0, 4] + [0] * 247)
+    gcs.send(run.peers.ground, unknown, request, ftp)
+    run.net.deliver()
+    acks = {a.command: a.result for a in gcs.answers("COMMAND_ACK", 2)}  # type: ignore[attr-defined]
+    assert acks == {400: 3, 512: 0}  # UNSUPPORTED, ACCEPTED
+    assert gcs.answers("AUTOPILOT_VERSION", 2)
+    (nak,) = gcs.answers("FILE_TRANSFER_PROTOCOL", 2)
+    payload = bytes(nak.payload)  # type: ignore[attr-defined]
+    assert payload[3] == 129 and payload[5] == 4 and payload[12] == 10  # NAK, FileNotFound
+    assert int.from_bytes(payload[0:2], "little") == 8
+    # the heartbeat's mode, as a GCS decodes it
+    raw = Encoder(dialect, 2).encode([beats[0]])
+    hb = dialect.MAVLink(None).parse_buffer(raw)[0]
+    assert (hb.base_mode, hb.custom_mode) == (HEARTBEAT_BASE_MODE, CUSTOM_MODE_FORMATION)

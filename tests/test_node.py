@@ -10,7 +10,7 @@ import pytest
 from emulator import FormationFlight, Scenario
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
 from emulator.truth.scenario import ClockConfig
-from protocol.codec import Beacon, GlobalPosition, Heartbeat, Truth
+from protocol.codec import Beacon, GlobalPosition, Heartbeat, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.status import FixStatus
@@ -47,8 +47,11 @@ def test_member_sends_its_slot_to_the_leader_and_the_ground_by_address(
     assert [addr for addr, _ in out] == [("127.0.0.1", 20010), ("127.0.0.1", 20100)]
     events = Decoder(dialect).decode(out[0][1])
     kinds = [type(e) for e in events]
-    assert kinds == [Heartbeat, GlobalPosition, Beacon, Truth]  # frame 0: a heartbeat too
-    beacon = events[2]
+    # frame 0: the once-a-second HEARTBEAT, ATTITUDE, VFR_HUD, SYS_STATUS too
+    assert kinds == [Heartbeat, Other, Other, Other, GlobalPosition, Beacon, Truth]
+    names = [e.msg.get_type() for e in events if isinstance(e, Other)]
+    assert names == ["ATTITUDE", "VFR_HUD", "SYS_STATUS"]
+    beacon = events[5]
     assert isinstance(beacon, Beacon) and beacon.t_tx_ps == 41_000_000_000
 
 

@@ -13,7 +13,11 @@ MAV_CMD_INJECT_FAILURE (420), param1 = FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL
 - DELAYED (6) delays the signal by 10 ns (a 3 m range bias on that link);
 - INTERMITTENT (7) loses half the beacons.
 
-Other units or types are answered MAV_RESULT_DENIED.
+Other units or types are answered MAV_RESULT_DENIED; other commands
+MAV_RESULT_UNSUPPORTED, but MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION
+(answered with it). A MAVLink FTP request gets a NAK at once (no files here),
+so a GCS asking for the parameter file falls back to PARAM_REQUEST_LIST
+without waiting for a timeout.
 
 Parameters (MAV_PARAM_TYPE_REAL32), see README:
 
@@ -40,10 +44,15 @@ from protocol.codec import param_name
 from protocol.dialect import Dialect
 from protocol.mav import (
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+    FTP_ERR_FILE_NOT_FOUND,
+    FTP_OPCODE_NAK,
     MAV_CMD_INJECT_FAILURE,
+    MAV_CMD_REQUEST_MESSAGE,
     MAV_PARAM_TYPE_REAL32,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
+    MAV_RESULT_UNSUPPORTED,
+    MAVLINK_MSG_ID_AUTOPILOT_VERSION,
 )
 
 __all__ = ["PARAMS", "CommandHandler"]
@@ -110,7 +119,8 @@ class CommandHandler:
         if getattr(msg, "target_system", None) not in (0, self.sysid):
             return []
         handlers: dict[str, Callable[[Any, float], list[Any]]] = {
-            "COMMAND_LONG": lambda m, _: [self._ack(m.command, self._command(m))],
+            "COMMAND_LONG": lambda m, _: self._command_long(m),
+            "FILE_TRANSFER_PROTOCOL": lambda m, _: self._ftp(m),
             "PARAM_REQUEST_LIST": lambda _m, _t: [self._param_value(n) for n in self.names()],
             "PARAM_REQUEST_READ": lambda m, _: self._read(m),
             "PARAM_SET": lambda m, t: self._set(param_name(m.param_id), float(m.param_value), t),
@@ -128,10 +138,42 @@ class CommandHandler:
             return [self._param_value(names[msg.param_index])]
         return []
 
+    def _command_long(self, msg: Any) -> list[Any]:
+        if msg.command == MAV_CMD_REQUEST_MESSAGE:
+            if round(msg.param1) == MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+                return [self._ack(msg.command, MAV_RESULT_ACCEPTED), self._autopilot_version()]
+            return [self._ack(msg.command, MAV_RESULT_UNSUPPORTED)]
+        return [self._ack(msg.command, self._command(msg))]
+
+    def _autopilot_version(self) -> Any:
+        """AUTOPILOT_VERSION: MAVLink 2 and parameters as floats; version 0.1.0; no vendor."""
+        caps = 4 | 8192  # MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | MAVLINK2
+        zeros = [0] * 8
+        return self._m.MAVLink_autopilot_version_message(
+            caps, 0x00010000, 0, 0, 0, zeros, zeros, zeros, 0, 0, self.sysid
+        )
+
+    def _ftp(self, msg: Any) -> list[Any]:
+        """MAVLink FTP: a NAK at once (there is no file system here)."""
+        request = bytes(msg.payload)
+        seq = int.from_bytes(request[0:2], "little")
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) % 65536).to_bytes(2, "little")
+        reply[2] = request[2]  # session
+        reply[3] = FTP_OPCODE_NAK
+        reply[4] = 1  # size: one error byte
+        reply[5] = request[3]  # the opcode answered
+        reply[12] = FTP_ERR_FILE_NOT_FOUND
+        return [
+            self._m.MAVLink_file_transfer_protocol_message(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)
+            )
+        ]
+
     def _command(self, msg: Any) -> int:
         if msg.command != MAV_CMD_INJECT_FAILURE:
             log.info("uav %d: command %d not supported", self.sysid, msg.command)
-            return MAV_RESULT_DENIED
+            return MAV_RESULT_UNSUPPORTED
         unit, ftype = round(msg.param1), round(msg.param2)
         if unit != FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL or ftype not in SUPPORTED_FAILURE_TYPES:
             log.info("uav %d: failure unit %d type %d denied", self.sysid, unit, ftype)

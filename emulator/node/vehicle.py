@@ -1,0 +1,105 @@
+"""What a ground control station expects of a vehicle, from the flight state.
+
+Once a second (with HEARTBEAT) every UAV sends ATTITUDE (heading from the
+velocity, pitch from the climb, bank from the turn: tan(roll) = v psi' / g
+for a coordinated turn), VFR_HUD and SYS_STATUS; the leader sends
+GPS_RAW_INT with every fix, carrying the telemetric fix's quality: fix type
+3D for a usable fix, 0 (no fix) otherwise; eph the HDOP x 100, h_acc and
+v_acc the estimator's 1-sigma in mm; satellites 0 (there are none).
+HEARTBEAT says fixed wing, a defined custom mode (``protocol.mav``:
+CUSTOM_MODE_FORMATION, base mode CUSTOM_MODE_ENABLED | AUTO_ENABLED |
+SAFETY_ARMED), active.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
+from protocol.dialect import Dialect
+from protocol.status import usable
+
+__all__ = ["gps_raw", "status_messages"]
+
+F64 = NDArray[np.float64]
+
+G_MPS2 = 9.80665
+#: MAVLink's "unknown" for uint16 fields
+UINT16_UNKNOWN = 65535
+#: GPS_FIX_TYPE
+GPS_FIX_TYPE_NO_FIX, GPS_FIX_TYPE_3D_FIX = 1, 3
+#: SYS_STATUS sensor bits: 3D gyro 1, accel 2, absolute pressure 8, GPS 32
+_SENSORS = 1 | 2 | 8 | 32
+
+
+def _ned(p: F64, v: F64) -> tuple[float, float, float, float, float, float]:
+    lat, lon, alt = ecef2geodetic(p)
+    vn, ve, vd = ecef2nedv(v, lat, lon)
+    return lat, lon, alt, vn, ve, vd
+
+
+def status_messages(
+    m: Dialect, boot_ms: int, p: F64, v: F64, v_before: F64, dt_s: float
+) -> list[Any]:
+    """ATTITUDE, VFR_HUD and SYS_STATUS of a UAV at position ``p`` with velocity ``v``
+    (ECEF), ``v_before`` its velocity ``dt_s`` earlier (for the turn rate)."""
+    _, _, alt, vn, ve, vd = _ned(p, v)
+    _, _, _, vn0, ve0, _ = _ned(p, v_before)
+    speed_h = math.hypot(vn, ve)
+    heading = math.atan2(ve, vn)
+    turn = math.remainder(heading - math.atan2(ve0, vn0), 2.0 * math.pi) / dt_s if dt_s > 0 else 0.0
+    roll = math.atan(speed_h * turn / G_MPS2)
+    pitch = math.atan2(-vd, speed_h)
+    heading_deg = math.degrees(heading) % 360.0
+    return [
+        m.MAVLink_attitude_message(boot_ms, roll, pitch, heading, 0.0, 0.0, turn),
+        m.MAVLink_vfr_hud_message(speed_h, speed_h, round(heading_deg) % 360, 50, alt, -vd),
+        m.MAVLink_sys_status_message(
+            _SENSORS, _SENSORS, _SENSORS, 100, 24000, -1, 100, 0, 0, 0, 0, 0, 0
+        ),
+    ]
+
+
+def gps_raw(
+    m: Dialect,
+    time_us: int,
+    position: F64,
+    velocity: F64,
+    status: int,
+    members_used: int,
+    hdop: float,
+    sigma_h_m: float,
+    sigma_v_m: float,
+) -> Any:
+    """GPS_RAW_INT carrying the leader's telemetric fix (see the module's docstring)."""
+    lat, lon, alt, vn, ve, _ = _ned(position, velocity)
+    ok = bool(usable(status, members_used))
+
+    def u16(x: float) -> int:
+        return UINT16_UNKNOWN if not math.isfinite(x) else max(0, min(UINT16_UNKNOWN - 1, round(x)))
+
+    def u32(x: float) -> int:
+        return 0 if not math.isfinite(x) else max(0, min(2**32 - 1, round(x)))
+
+    return m.MAVLink_gps_raw_int_message(
+        time_us,
+        GPS_FIX_TYPE_3D_FIX if ok else GPS_FIX_TYPE_NO_FIX,
+        round(lat * 1e7),
+        round(lon * 1e7),
+        round(alt * 1000.0),
+        u16(hdop * 100.0),
+        UINT16_UNKNOWN,
+        u16(math.hypot(vn, ve) * 100.0),
+        u16((math.degrees(math.atan2(ve, vn)) % 360.0) * 100.0),
+        0,
+        round(alt * 1000.0),
+        u32(sigma_h_m * 1000.0),
+        u32(sigma_v_m * 1000.0),
+        0,
+        0,
+        0,
+    )
