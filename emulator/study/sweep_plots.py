@@ -21,6 +21,13 @@ __all__ = ["plot_against_k", "plot_trace"]
 log = logging.getLogger(__name__)
 
 
+#: the signed mean m_x is drawn linear within this of zero, m
+MEAN_LINEAR_M = 1e-3
+#: the position panels switch from a linear axis (in um or mm) to symlog above this, m
+SYMLOG_FROM_M = 1e-2
+UM_BELOW_M = 1e-4
+
+
 def _save(fig: Figure, path: Path) -> Path:
     return save_figure(fig, path)
 
@@ -47,8 +54,17 @@ def plot_trace(traces: Sequence[SweepTrace], names: Sequence[str], out_dir: Path
             ax.plot(t, tr.error_enu_m[:, j], lw=0.8, label=lab)
         ax.plot(t, np.linalg.norm(tr.error_ecef_m, axis=-1), color="red", lw=1.2, label="|error|")
         ax.set_title(f"{tr.method}: fix error, k = {k:g} (first draw)")
-        ax.set_ylabel("m")
-        ax.set_yscale("symlog", linthresh=1e-2)
+        top = float(np.nanmax(np.abs(tr.error_ecef_m))) if tr.error_ecef_m.size else 0.0
+        if top < SYMLOG_FROM_M:  # small errors: a linear axis in a unit that reads plainly
+            scale, unit = (1e6, "µm") if top < UM_BELOW_M else (1e3, "mm")
+            for line in ax.get_lines():
+                line.set_ydata(np.asarray(line.get_ydata()) * scale)
+            ax.relim()
+            ax.autoscale_view()
+            ax.set_ylabel(unit)
+        else:
+            ax.set_ylabel("m")
+            ax.set_yscale("symlog", linthresh=SYMLOG_FROM_M)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=4)
     axes[-1, 0].set_xlabel("t, s")
@@ -66,18 +82,21 @@ def plot_against_k(rows: Sequence[SweepRow], out_dir: Path) -> Path:
         ("error_var_m2", "σ_p², m² (Fig. 19)", True),
     ]
     methods = list(dict.fromkeys(r.method for r in rows))
+    positive = [r.k for r in rows if r.k > 0]
+    # k = 0 (exact data) is a point too: a symmetric-log axis, linear below the least k
+    k_lin = min(positive) / 2.0 if positive else 1.0
     for ax, (field, label, log_y) in zip(axes.flat, panels, strict=True):
         for m in methods:
-            sel = [r for r in rows if r.method == m and r.k > 0]
+            sel = [r for r in rows if r.method == m]
             ks = [r.k for r in sel]
             vals = [getattr(r, field) for r in sel]
             ax.plot(ks, vals, "o-", label=m)
-        ax.set_xscale("log")
-        if log_y:
+        ax.set_xscale("symlog", linthresh=k_lin)
+        if log_y:  # positive even for exact data (rounding): a log axis holds k = 0 too
             ax.set_yscale("log")
-        else:
-            ax.set_yscale("symlog", linthresh=0.1)
-        ax.set_xlabel("k")
+        else:  # a signed mean: linear within a millimetre of zero
+            ax.set_yscale("symlog", linthresh=MEAN_LINEAR_M)
+        ax.set_xlabel("k, m (navigation error, 1-sigma per axis; 0: exact data)")
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
