@@ -29,7 +29,7 @@ def test_exact_data_tracks_the_truth_to_a_micrometre(flight: FormationFlight) ->
     setup = nav.Setup(seeds=2, baro_sigma_m=1e-3, inertial=EXACT)
     d = nav.draw(truth, setup, 0.0, "white")
     d = dataclasses.replace(d, baro_m=np.broadcast_to(truth.geodetic[:, 0, 2], d.baro_m.shape))
-    cfg = setup.ekf(0.1)
+    cfg = setup.ekf()
     leader = truth.position[:, 0]
     for one_way in (True, False):
         ekf = Ekf.start(

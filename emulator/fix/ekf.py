@@ -22,7 +22,7 @@ covariance stays symmetric and positive): a one-way range
 and the inertial velocity ``v + u`` (three scalars). Every update returns
 its normalised innovation squared (NIS, chi-square with 1 degree of
 freedom when the filter is consistent); NEES needs the truth and is
-computed by whoever has it (the study, the tests).
+computed by whoever has it (the study: ``emulator.study.navigation``).
 
 Clock jumps: :meth:`Ekf.clock_jump` checks a frame's one-way innovations
 before they are used. When their sum of squares is far outside its
@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
+from emulator.truth.scenario import ClockConfig, InertialConfig
 from protocol.units import C_MPS
 
 __all__ = ["N_STATE", "Ekf", "EkfConfig"]
@@ -58,6 +59,8 @@ P_, V_, U_, B_, D_ = slice(0, 3), slice(3, 6), slice(6, 9), 9, 10
 #: A clock jump is declared when a frame's NIS passes this quantile and,
 #: its common mean removed, stays below it.
 JUMP_QUANTILE = 1.0 - 1e-6
+#: The inertial velocity's sigma in the filter never goes below this, m/s.
+VELOCITY_FLOOR_MPS = 1e-3
 #: A common offset is told from one bad range with two ranges or more.
 JUMP_MIN_RANGES = 2
 
@@ -80,6 +83,22 @@ class EkfConfig:
     ins_bias_tau_s: float = 300.0
     #: priors of the first fix's clock drift, m/s (1 ppm is 300 m/s)
     drift_prior_mps: float = 30.0
+
+    @classmethod
+    def for_sensors(cls, clock: ClockConfig, inertial: InertialConfig) -> EkfConfig:
+        """The filter's models of the leader's oscillator and inertial sensor, as configured.
+
+        The velocity's weight never exceeds that of :data:`VELOCITY_FLOOR_MPS`: an exact
+        sensor (the default) would otherwise make the covariance singular.
+        """
+        h0, hm2 = clock.allan
+        return cls(
+            h0=h0,
+            h_minus2=hm2,
+            ins_sigma_mps=max(inertial.velocity_sigma_mps, VELOCITY_FLOOR_MPS),
+            ins_bias_sigma_mps=inertial.bias_sigma_mps,
+            ins_bias_tau_s=inertial.bias_tau_s,
+        )
 
     def __post_init__(self) -> None:
         for name in ("accel_psd", "ins_sigma_mps", "ins_bias_tau_s", "drift_prior_mps"):
@@ -283,9 +302,3 @@ class Ekf:
     @property
     def position_cov(self) -> F64:
         return self.p[:, P_, P_]
-
-    def nees(self, true_position: ArrayLike) -> F64:
-        """Position NEES (B,): (p - truth)' P^-1 (p - truth), chi-square with 3 dof."""
-        e = self.x[:, P_] - np.asarray(true_position, dtype=float)
-        solved = np.linalg.solve(self.p[:, P_, P_], e[..., None])[..., 0]
-        return np.asarray(np.einsum("bi,bi->b", e, solved), dtype=float)

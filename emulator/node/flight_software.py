@@ -51,6 +51,8 @@ F64 = NDArray[np.float64]
 
 #: A range's weight never exceeds that of this sigma, m (members stating k = 0).
 RANGE_SIGMA_FLOOR_M = 0.01
+#: The methods that solve with the baro's height (the EKF starts from wls_baro's fix).
+HEIGHT_METHODS = ("wls_baro", "ekf")
 #: A clock line (bias and rate) needs this many members.
 MIN_LINE_FIT = 2
 
@@ -58,6 +60,17 @@ MIN_LINE_FIT = 2
 def _range_sigmas(ranges: list[RangeMeasurement]) -> F64:
     """Each range's sigma: its member's stated accuracy, never below the floor."""
     return np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
+
+
+def _with_status(hf: HeightFix, flags: int) -> tuple[HeightFix, int]:
+    """A height-aided fix and its FixStatus: ``flags`` and what the solve itself says."""
+    finite = bool(np.all(np.isfinite(hf.position)))
+    status = (
+        flags
+        | (0 if hf.converged else int(FixStatus.NOT_CONVERGED))
+        | (0 if finite else int(FixStatus.DEGENERATE))
+    )
+    return hf, status
 
 
 def _epoch_of(ranges: list[RangeMeasurement]) -> Instant:
@@ -247,8 +260,9 @@ class FlightSoftware:
     ) -> tuple[HeightFix, int]:
         """Height-aided least squares, tested and (on an alarm) one member excluded.
 
-        The status flags: INTEGRITY when the test failed and no exclusion passed,
-        EXCLUDED when one member was left out (emulator.fix.integrity).
+        The fix and its FixStatus: INTEGRITY when the test failed and no exclusion
+        passed, EXCLUDED when one member was left out (emulator.fix.integrity),
+        NOT_CONVERGED, DEGENERATE for a position that is not finite.
         """
         dof = len(rho) + 1 - (4 if with_bias else 3)
         common: dict[str, Any] = {
@@ -257,10 +271,10 @@ class FlightSoftware:
             "start": start,
             "with_bias": with_bias,
         }
-        if not self.integrity or dof < 1:
-            return height_aided(anchors, rho, height, **common), 0
-        check = raim(anchors, rho, height, false_alarm=self.false_alarm, **common)
         flags = 0
+        if not self.integrity or dof < 1:
+            return _with_status(height_aided(anchors, rho, height, **common), flags)
+        check = raim(anchors, rho, height, false_alarm=self.false_alarm, **common)
         if bool(check.unresolved):
             flags |= int(FixStatus.INTEGRITY)
             log.warning(
@@ -271,7 +285,7 @@ class FlightSoftware:
         elif int(check.excluded) >= 0:
             flags |= int(FixStatus.EXCLUDED)
             log.info("integrity: member at index %d excluded", int(check.excluded))
-        return check.fix, flags
+        return _with_status(check.fix, flags)
 
     def _height_aided(
         self,
@@ -293,13 +307,7 @@ class FlightSoftware:
         cf = solve_fix(anchors, rho, method="closed_form")
         fallback = anchors.mean(axis=0) if prior is None else prior
         start = start_at_height(cf.position, cf.bias, height, fallback)
-        hf, flags = self._snapshot_with_height(anchors, rho, height, sigma, start, with_bias=True)
-        finite = bool(np.all(np.isfinite(hf.position)))
-        status = (
-            flags
-            | (0 if hf.converged else int(FixStatus.NOT_CONVERGED))
-            | (0 if finite else int(FixStatus.DEGENERATE))
-        )
+        hf, status = self._snapshot_with_height(anchors, rho, height, sigma, start, with_bias=True)
         res = rho - np.linalg.norm(anchors - hf.position, axis=-1) - hf.bias
         return _fix(
             hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro", hf.covariance
@@ -445,15 +453,7 @@ class FlightSoftware:
             return out
         measured = [m for m, _ in ranges]
         epoch = _epoch_of(measured)
-        if (
-            len(ranges) < MIN_RANGES - 1
-            or self.baro is None
-            or self.method
-            not in (
-                "wls_baro",
-                "ekf",
-            )
-        ):
+        if len(ranges) < MIN_RANGES - 1 or self.baro is None or self.method not in HEIGHT_METHODS:
             return FixOutput(frame, epoch, None, heard)
         if self.method == "ekf" and self.ekf is not None:
             out = self._ekf_frame(frame, ranges, one_way=False, clock=clock)
@@ -471,13 +471,7 @@ class FlightSoftware:
             start = np.append(self._history[-1][1] - moved[n], 0.0)
         else:  # the members' centre, at the baro's height (the baro pulls it in)
             start = np.append(anchors.mean(axis=0), 0.0)
-        hf, flags = self._snapshot_with_height(anchors, r, height, sigma, start, with_bias=False)
-        finite = bool(np.all(np.isfinite(hf.position)))
-        status = (
-            flags
-            | (0 if hf.converged else int(FixStatus.NOT_CONVERGED))
-            | (0 if finite else int(FixStatus.DEGENERATE))
-        )
+        hf, status = self._snapshot_with_height(anchors, r, height, sigma, start, with_bias=False)
         res = r - np.linalg.norm(anchors - hf.position, axis=-1)
         bias = 0.0 if clock is None else clock.at(epoch)
         fix = _fix(hf.position, bias, status, res, sigma, anchors, "wls_baro", hf.covariance)
@@ -512,7 +506,7 @@ class FlightSoftware:
             prior = self._history[-1][1] - moved[heard]
         if self.estimator is not None:
             fix = self._plugin(frame, epoch, anchors, rho, prior, ranges)
-        elif self.method in ("wls_baro", "ekf"):
+        elif self.method in HEIGHT_METHODS:
             fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
         else:
             sigma = _range_sigmas(ranges)

@@ -53,10 +53,6 @@ log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
-#: The filter's weight of the inertial velocity never exceeds that of this sigma, m/s
-#: (an exact sensor, the default, would otherwise make its covariance singular).
-EKF_VELOCITY_FLOOR_MPS = 1e-3
-
 #: The scenario's fault kinds that act on the leader's clock.
 LEADER_CLOCK_FAULTS = ("clock_step", "clock_ppm", "clock_ramp")
 
@@ -123,7 +119,6 @@ class LeaderNode(TdmaNode):
         )
         self.baro = Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s)
         ins = sc.sensors.inertial
-        h0, hm2 = sc.leader_clock.allan
         self.fsw = FlightSoftware(
             InertialSensor(
                 self.track.position,
@@ -139,13 +134,7 @@ class LeaderNode(TdmaNode):
             bias_rate=config.bias_rate,
             baro=self._read_baro,
             baro_sigma_m=sc.sensors.baro.sigma_m,
-            ekf=EkfConfig(
-                h0=h0,
-                h_minus2=hm2,
-                ins_sigma_mps=max(ins.velocity_sigma_mps, EKF_VELOCITY_FLOOR_MPS),
-                ins_bias_sigma_mps=ins.bias_sigma_mps,
-                ins_bias_tau_s=ins.bias_tau_s,
-            ),
+            ekf=EkfConfig.for_sensors(sc.leader_clock, ins),
             integrity=sc.fix.integrity,
             false_alarm=sc.fix.false_alarm,
         )

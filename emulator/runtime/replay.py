@@ -100,18 +100,16 @@ def _member_frames(
     records: list[tuple[float, bytes]], members: frozenset[int]
 ) -> list[tuple[float, bytes]]:
     """The members' beacons and truth, each at the instant it was sent."""
-    dialect = load_dialect()
+    decoder = Decoder(load_dialect())
     out = []
     for _, raw in records:
-        for ev in Decoder(dialect).decode(raw):
+        for ev in decoder.decode(raw):
             if ev.sysid not in members:
                 continue
             if isinstance(ev, Beacon):
                 out.append((ev.t_tx_ps / PS_PER_S, raw))
             elif isinstance(ev, Truth):
                 out.append((ev.t_ps / PS_PER_S, raw))
-            else:
-                continue
     return out
 
 

@@ -131,16 +131,8 @@ class Setup:
         if not self.baro_sigma_m > 0.0:
             raise ValueError(f"baro_sigma_m: expected > 0, got {self.baro_sigma_m}")
 
-    def ekf(self, frame_s: float) -> EkfConfig:
-        h0, hm2 = self.clock.allan
-        c = self.inertial
-        return EkfConfig(
-            h0=h0,
-            h_minus2=hm2,
-            ins_sigma_mps=max(c.velocity_sigma_mps, 1e-3),
-            ins_bias_sigma_mps=c.bias_sigma_mps,
-            ins_bias_tau_s=c.bias_tau_s,
-        )
+    def ekf(self) -> EkfConfig:
+        return EkfConfig.for_sensors(self.clock, self.inertial)
 
 
 @dataclass(frozen=True)
@@ -201,19 +193,6 @@ def draw(truth: FlightTruth, setup: Setup, k: float, model: ErrorModel, k_index:
     )
 
 
-def concat(draws: Sequence[Draws]) -> Draws:
-    """Draws of one truth stacked along the draw axis (one filter run for many k)."""
-    first = draws[0]
-    return replace(
-        first,
-        k=np.concatenate([d.k for d in draws]),
-        anchors=np.concatenate([d.anchors for d in draws]),
-        bias_m=np.concatenate([d.bias_m for d in draws]),
-        baro_m=np.concatenate([d.baro_m for d in draws]),
-        velocity=np.concatenate([d.velocity for d in draws]),
-    )
-
-
 @dataclass(frozen=True)
 class Estimate:
     """Positions (B, T, 3) ECEF and their covariance (B, T, 3, 3) of one configuration."""
@@ -224,20 +203,24 @@ class Estimate:
     nis_dof: F64 | None = None  # (B, T) its degrees of freedom
 
 
+def _starts(anchors: F64, rho: F64, baro: F64, *, one_way: bool) -> list[F64]:
+    """Least squares starts for epochs (N, n): the closed form moved to the baro's height
+    and the members' centre (one-way); the members' centre (two-way)."""
+    centre = anchors.mean(axis=1)
+    if not one_way:
+        return [np.concatenate([centre, np.zeros((len(rho), 1))], axis=-1)]
+    cf = solve_fix(anchors, rho, method="closed_form")
+    return [
+        start_at_height(cf.position, cf.bias, baro, centre),
+        centre_start(anchors, rho, baro, with_bias=True),
+    ]
+
+
 def _height_snapshot(
     anchors: F64, rho: F64, baro: F64, sigma: F64, sigma_h: float, *, one_way: bool
 ) -> HeightFix:
-    """Height-aided least squares of epochs (N, n): from the closed form at the baro's
-    height and from the members' centre (one-way), the members' centre (two-way); per
+    """Height-aided least squares of epochs (N, n) from each of :func:`_starts`; per
     epoch the solution of least cost."""
-    if one_way:
-        cf = solve_fix(anchors, rho, method="closed_form")
-        starts = [
-            start_at_height(cf.position, cf.bias, baro, anchors.mean(axis=1)),
-            centre_start(anchors, rho, baro, with_bias=True),
-        ]
-    else:
-        starts = [np.concatenate([anchors.mean(axis=1), np.zeros((len(rho), 1))], axis=-1)]
     return best_of(
         [
             height_aided(
@@ -249,7 +232,7 @@ def _height_snapshot(
                 start=st,
                 with_bias=one_way,
             )
-            for st in starts
+            for st in _starts(anchors, rho, baro, one_way=one_way)
         ]
     )
 
@@ -291,8 +274,7 @@ def _filter(
 ) -> Estimate:
     b_n, t_n, n = d.anchors.shape[:3]
     t = d.truth.t_s
-    frame_s = float(t[1] - t[0]) if t_n > 1 else 0.1
-    cfg = setup.ekf(frame_s)
+    cfg = setup.ekf()
     pos, bias, cov = _first_fix(d, config, setup)
     ekf = Ekf.start(cfg, pos, bias, cov, d.velocity[:, 0], t[0])
     one_way = config.ranging == "one_way"
@@ -499,17 +481,12 @@ def _raim(
     r = rho.reshape(-1, n)
     sigma = np.repeat(d.sigma, t_n)[:, None] * np.ones(n)
     one_way = config.ranging == "one_way"
-    if one_way:
-        cf = solve_fix(a, r, method="closed_form")
-        start = start_at_height(cf.position, cf.bias, d.baro_m.reshape(-1), a.mean(axis=1))
-        more = [centre_start(a, r, d.baro_m.reshape(-1), with_bias=True)]
-    else:
-        start = np.concatenate([a.mean(axis=1), np.zeros((len(r), 1))], axis=-1)
-        more = []
+    baro = d.baro_m.reshape(-1)
+    start, *more = _starts(a, r, baro, one_way=one_way)
     res = raim(
         a,
         r,
-        d.baro_m.reshape(-1),
+        baro,
         sigma_range_m=sigma,
         sigma_height_m=setup.baro_sigma_m if config.baro else math.inf,
         start=start,
