@@ -5,9 +5,10 @@ forwards the UAVs' MAVLink to the GCS and to every client that spoke to it,
 and routes what a GCS or client sends to the UAV named by ``target_system``
 (0: all). Answers come back from the UAV to the ground and go out like any
 UAV traffic. The GCS stream carries what a GCS shows (HEARTBEAT,
-GLOBAL_POSITION_INT, TELEMETRIC_FIX, command and parameter answers), never
+GLOBAL_POSITION_INT, TELEMETRIC_FIX, command and parameter answers), not
 the ranging link's own RANGING_BEACON (its times and positions would let a
-listener forge beacons live) nor the simulation-only SIM_TRUTH. Only the
+listener forge beacons live) nor the simulation-only SIM_TRUTH, unless
+``forward_ranging`` asks for them (a third-party recording to replay). Only the
 leader's fixes and truth for frames of this run are joined; anything else
 is counted in ``rejected``. It ends at the run's end
 in sim time, or when every expected frame has its row. No I/O: rows wait in
@@ -61,6 +62,8 @@ class GroundConfig:
     deadline_s: float = 1.0
     #: the scenario's fault windows: dicts with index, kind, start_s, end_s
     windows: tuple[dict[str, Any], ...] = ()
+    #: forward RANGING_BEACON and SIM_TRUTH to the GCS outputs too (a replayable recording)
+    forward_ranging: bool = False
 
     def frames_due(self, now_s: float) -> int:
         """Frames of the run whose fix was due by sim time ``now_s`` (end plus deadline)."""
@@ -127,16 +130,14 @@ class GroundNode:
             self._tlog.append((now_s, raw))
             if isinstance(ev, Truth | FixReport):
                 self._join(ev, now_s)
-                if isinstance(ev, Truth):
-                    continue  # simulation only: never forwarded
-            if isinstance(ev, Beacon):
-                continue  # the ranging link's own traffic: not for the GCS
+            if isinstance(ev, Truth | Beacon) and not self.config.forward_ranging:
+                continue  # simulation only, and the ranging link's own: not for the GCS
             if isinstance(ev, Other):
                 self.runtime_faults.answered(ev.sysid, ev.msg, now_s)
             forward.append(raw)
         if forward:
             stream = b"".join(forward)
-            for dest in (self.peers.gcs, *sorted(self.clients)):
+            for dest in (*self.peers.outputs, *sorted(self.clients)):
                 self._out.append((dest, stream))
         if self.rows_made >= self.config.expected_frames:
             self.done = True
@@ -186,7 +187,7 @@ class GroundNode:
         target = getattr(ev.msg, "target_system", None) if isinstance(ev, Other) else None
         if target is None:
             return
-        if addr != self.peers.gcs:
+        if addr not in self.peers.outputs:
             self.clients.add(addr)
         sysids = self.config.sysids
         targets = sysids if target == 0 else ((target,) if target in sysids else ())

@@ -19,8 +19,10 @@ __all__ = [
     "FTP_OPCODE_NAK",
     "HEARTBEAT_BASE_MODE",
     "MAVLINK_MSG_ID_AUTOPILOT_VERSION",
+    "MAV_CMD_GET_MESSAGE_INTERVAL",
     "MAV_CMD_INJECT_FAILURE",
     "MAV_CMD_REQUEST_MESSAGE",
+    "MAV_CMD_SET_MESSAGE_INTERVAL",
     "MAV_COMP_ID_ONBOARD_COMPUTER",
     "MAV_COMP_ID_TELEMETRY_RADIO",
     "MAV_PARAM_TYPE_REAL32",
@@ -55,12 +57,16 @@ FAILURE_TYPES = {
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
+MAV_CMD_GET_MESSAGE_INTERVAL = 510
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 MAVLINK_MSG_ID_AUTOPILOT_VERSION = 148
 #: HEARTBEAT of every UAV: MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | AUTO_ENABLED | SAFETY_ARMED
 HEARTBEAT_BASE_MODE = 1 | 4 | 128
-#: HEARTBEAT.custom_mode: flying its place in the formation (the one mode here)
-CUSTOM_MODE_FORMATION = 1
+#: HEARTBEAT.custom_mode: flying its place in the formation on a planned track (the one
+#: mode here). 10 is the number of ArduPlane's AUTO, which pymavlink and MAVProxy read
+#: from any fixed-wing HEARTBEAT, so they show "AUTO" (1 would be ArduPlane's CIRCLE)
+CUSTOM_MODE_FORMATION = 10
 #: MAVLink FTP: the NAK opcode and "file not found" (no parameter file here: a GCS
 #: that asks for one falls back to PARAM_REQUEST_LIST at once, not after a timeout)
 FTP_OPCODE_NAK = 129

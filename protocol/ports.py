@@ -2,6 +2,17 @@
 
 UAV sysid N listens on B + 10 N, the ground on B + 100; the default base is
 14600 (UAVs 14610..14650, ground 14700), clear of a GCS's usual 14550.
+
+Several runs on one host, like SITL's ``-I``/``--instance``: instance I moves
+the base by 1000 I and the ground's default GCS output to 14550 + I, so
+instances 0..49 never share a port (each takes B..B+100 and up to B+10 N for
+sysids N < 100; the GCS outputs stay below 14600).
+
+| instance | UAV N | ground | default GCS output |
+|---|---|---|---|
+| 0 | 14600 + 10 N | 14700 | 127.0.0.1:14550 |
+| 1 | 15600 + 10 N | 15700 | 127.0.0.1:14551 |
+| I | 14600 + 1000 I + 10 N | 14700 + 1000 I | 127.0.0.1:14550 + I |
 """
 
 from __future__ import annotations
@@ -12,9 +23,12 @@ from dataclasses import dataclass
 __all__ = [
     "DEFAULT_BASE_PORT",
     "DEFAULT_GCS",
+    "MAX_INSTANCE",
     "Address",
     "Peers",
+    "default_gcs",
     "ground_port",
+    "instance_base_port",
     "uav_port",
     "validate_base_port",
 ]
@@ -24,6 +38,19 @@ UAV_STRIDE = 10
 GROUND_OFFSET = 100
 MAX_SYSID = 255
 MAX_PORT = 65535
+#: instance I moves the base port by this much
+INSTANCE_STRIDE = 1000
+#: the highest instance: 50 runs side by side, GCS outputs 14550..14599
+MAX_INSTANCE = 49
+#: MAVLink's customary GCS port, instance 0's default output
+GCS_PORT = 14550
+
+
+def instance_base_port(base_port: int, instance: int) -> int:
+    """The base port of ``instance`` given instance 0's."""
+    if not 0 <= instance <= MAX_INSTANCE:
+        raise ValueError(f"--instance {instance}: expected 0..{MAX_INSTANCE}")
+    return base_port + INSTANCE_STRIDE * instance
 
 
 def uav_port(base_port: int, sysid: int) -> int:
@@ -49,18 +76,34 @@ def validate_base_port(base_port: int, sysids: tuple[int, ...]) -> None:
 #: A UDP address: an IP literal (or, before resolution, a host name) and a port.
 Address = tuple[str, int]
 
-#: Where a GCS listens by default (MAVLink's customary port).
-DEFAULT_GCS: Address = ("127.0.0.1", 14550)
 LOOPBACK = "127.0.0.1"
+#: Where a GCS listens by default (MAVLink's customary port).
+DEFAULT_GCS: Address = (LOOPBACK, GCS_PORT)
+
+
+def default_gcs(instance: int = 0) -> Address:
+    """The ground's GCS output when none is given: 127.0.0.1:14550 + instance."""
+    instance_base_port(DEFAULT_BASE_PORT, instance)  # validates the instance
+    return LOOPBACK, GCS_PORT + instance
 
 
 @dataclass(frozen=True)
 class Peers:
-    """The resolved addresses a node sends to: every UAV by sysid, the ground, the GCS."""
+    """The resolved addresses a node sends to: every UAV by sysid, the ground, the GCS
+    outputs (the ground forwards the UAVs' MAVLink to each, like SITL's ``--out``)."""
 
     uavs: Mapping[int, Address]
     ground: Address
-    gcs: Address = DEFAULT_GCS
+    outputs: tuple[Address, ...] = (DEFAULT_GCS,)
+
+    def __post_init__(self) -> None:
+        if not self.outputs:
+            raise ValueError("expected at least one GCS output")
+
+    @property
+    def gcs(self) -> Address:
+        """The first GCS output."""
+        return self.outputs[0]
 
     def uav(self, sysid: int) -> Address:
         try:
@@ -76,8 +119,8 @@ class Peers:
         *,
         uav_host: str = LOOPBACK,
         ground_host: str = LOOPBACK,
-        gcs: Address = DEFAULT_GCS,
+        gcs: Sequence[Address] = (DEFAULT_GCS,),
     ) -> Peers:
         """The port plan's addresses; ``uav_host`` may hold ``{sysid}`` (compose)."""
         uavs = {s: (uav_host.format(sysid=s), uav_port(base_port, s)) for s in sysids}
-        return cls(uavs, (ground_host, ground_port(base_port)), gcs)
+        return cls(uavs, (ground_host, ground_port(base_port)), tuple(gcs))

@@ -220,3 +220,54 @@ def test_a_gcs_sees_healthy_vehicles(
     raw = Encoder(dialect, 2).encode([beats[0]])
     hb = dialect.MAVLink(None).parse_buffer(raw)[0]
     assert (hb.base_mode, hb.custom_mode) == (HEARTBEAT_BASE_MODE, CUSTOM_MODE_FORMATION)
+    from pymavlink import mavutil
+
+    assert mavutil.mode_string_v10(hb) == "AUTO"  # what MAVProxy and mavutil show
+    status = gcs.answers("SYS_STATUS", 2)[-1]
+    # no fence, and no breach: a tool reading the health bit alone sees it healthy
+    assert status.onboard_control_sensors_health & (1 << 20)  # type: ignore[attr-defined]
+    assert not status.onboard_control_sensors_present & (1 << 20)  # type: ignore[attr-defined]
+
+
+def test_a_gcs_sets_and_reads_message_intervals(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    """SET_MESSAGE_INTERVAL changes a stream in whole frames, -1 stops it, 0 restores it;
+    GET and the MESSAGE_INTERVAL answer report the interval granted; the TDMA payload
+    and streams a UAV does not send are DENIED."""
+    run, gcs = with_gcs(paper, flight, dialect, duration=6.0)
+    run.net.run(until_s=0.5)
+
+    def command(sysid: int, cmd: int, msg_id: float, interval: float = 0.0) -> tuple[int, int]:
+        gcs.got.clear()
+        gcs.send(run.peers.ground, dialect.MAVLink_command_long_message(
+            sysid, 1, cmd, 0, msg_id, interval, 0, 0, 0, 0, 0))  # fmt: skip
+        run.net.deliver()
+        (ack,) = gcs.answers("COMMAND_ACK", sysid)
+        got = gcs.answers("MESSAGE_INTERVAL", sysid)
+        return ack.result, got[0].interval_us if got else None  # type: ignore[attr-defined,return-value]
+
+    def counted(seconds: float) -> dict[tuple[int, str], int]:
+        gcs.got.clear()
+        run.net.run(until_s=run.net.now_s + seconds)
+        out: dict[tuple[int, str], int] = {}
+        for _, ev in gcs.got:
+            if isinstance(ev, Other):
+                key = (ev.sysid, ev.msg.get_type())
+                out[key] = out.get(key, 0) + 1
+        return out
+
+    assert command(2, 511, 30, 100_000) == (0, 100_000)  # ATTITUDE at 10 Hz
+    assert command(2, 511, 74, -1) == (0, -1)  # VFR_HUD off
+    assert command(1, 511, 24, 480_000) == (0, 500_000)  # GPS_RAW_INT: 5 frames granted
+    assert command(2, 510, 33) == (0, 100_000)  # GLOBAL_POSITION_INT: every slot
+    assert command(2, 511, 33, 1_000_000) == (2, None)  # the TDMA payload: DENIED
+    assert command(2, 511, 999, 1_000_000) == (2, None)  # not streamed: DENIED
+    assert command(2, 510, 999) == (2, None)
+    n = counted(2.0)
+    assert n[(2, "ATTITUDE")] == 20 and (2, "VFR_HUD") not in n
+    assert n[(3, "ATTITUDE")] == 2 and n[(3, "VFR_HUD")] == 2  # the others unchanged
+    assert 3 <= n[(1, "GPS_RAW_INT")] <= 4  # 2 Hz (the fixes lag their frames)
+    assert command(2, 511, 30, 0) == (0, 1_000_000)  # the default again
+    assert command(2, 510, 74) == (0, -1)
+    assert counted(2.0)[(2, "ATTITUDE")] == 2

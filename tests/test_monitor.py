@@ -9,7 +9,7 @@ import pytest
 
 from ground.monitor import GroundMonitor, lost_slots
 from ground.node import GroundConfig, GroundNode
-from protocol.codec import Decoder, Encoder, FixReport, Heartbeat, Other, Truth
+from protocol.codec import Beacon, Decoder, Encoder, FixReport, Heartbeat, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.status import FixStatus
@@ -94,7 +94,7 @@ def test_fix_report_for_a_frame_without_fix() -> None:
 
 
 def ground(dialect: Dialect, expected: int = 2) -> tuple[GroundNode, Peers]:
-    peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=("127.0.0.1", 30099))
+    peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=[("127.0.0.1", 30099)])
     cfg = GroundConfig(1, (1, 2, 3, 4, 5), 4, expected, 0, 10.0, 0, "closed_form", grace_s=0.5)
     return GroundNode(cfg, dialect, peers), peers
 
@@ -128,6 +128,26 @@ def test_ground_forwards_uav_traffic_less_truth_and_ends_on_sim_time(dialect: Di
     assert not node.done
     node.handle_timer(10.5)
     assert node.done
+
+
+def test_ground_forwards_to_every_output_and_ranging_only_when_asked(dialect: Dialect) -> None:
+    outputs = [("127.0.0.1", 30099), ("127.0.0.1", 30098)]
+    peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=outputs)
+    beacon = Beacon(2, 0, 1, 5_000_000, (1.0, 2.0, 3.0), 0.5)
+    data = Encoder(dialect, 2).encode([Heartbeat(2), beacon, truth(0)])
+    for forward, expected in ((False, [Heartbeat]), (True, [Heartbeat, Beacon, Truth])):
+        cfg = GroundConfig(
+            1, (1, 2, 3, 4, 5), 4, 2, 0, 10.0, 0, "closed_form", forward_ranging=forward
+        )
+        node = GroundNode(cfg, dialect, peers)
+        node.receive_datagram(data, peers.uav(2), 0.0)
+        out = node.datagrams_to_send()
+        assert [a for a, _ in out] == outputs
+        assert all([type(e) for e in Decoder(dialect).decode(d)] == expected for _, d in out)
+    # a command from the second output is the GCS's, not a new client's
+    cmd = dialect.MAVLink_command_long_message(3, 1, 420, 0, 1, 0, 0, 0, 0, 0, 0)
+    node.receive_datagram(Encoder(dialect, 255).encode([Other(255, cmd)]), outputs[1], 0.0)
+    assert node.clients == set()
 
 
 def test_ground_is_done_when_every_frame_has_its_row(dialect: Dialect) -> None:

@@ -52,6 +52,28 @@ def test_one_declaration_gives_every_flag() -> None:
     flags = {s for a in p._actions for s in a.option_strings}
     for flag in ("--duration", "--start", "--base-port", "--no-align", "--no-progress", "--gcs"):
         assert flag in flags
+    assert {"--out", "--instance", "--forward-ranging"} <= flags
+
+
+def test_several_outputs_and_an_instance_move_the_plan(tmp_path: Path) -> None:
+    opts = parse(UpOptions, ["--out", "127.0.0.1:14550", "--gcs", "10.0.0.2:14551"])
+    assert isinstance(opts, UpOptions)
+    assert opts.outputs == (("127.0.0.1", 14550), ("10.0.0.2", 14551))
+    sc = opts.load_scenario()
+    assert opts.peers(sc).outputs == opts.outputs
+    # instance 2: every port moves by 2000, the default GCS output by 2
+    two = parse(UpOptions, ["--instance", "2"])
+    assert isinstance(two, UpOptions)
+    peers = two.peers(two.load_scenario())
+    assert peers.uav(3) == ("127.0.0.1", 16630) and peers.ground == ("127.0.0.1", 16700)
+    assert peers.outputs == (("127.0.0.1", 14552),)
+    # what `tsitl up` writes, a child reads back: both outputs, the instance
+    path = write_options(
+        UpOptions(out=("127.0.0.1:1", "127.0.0.1:2"), instance=3), tmp_path / "r.toml"
+    )
+    child = parse(UavOptions, ["--config", str(path), "--sysid", "2"])
+    assert isinstance(child, UavOptions)
+    assert child.outputs == (("127.0.0.1", 1), ("127.0.0.1", 2)) and child.ports_base == 17600
 
 
 @pytest.mark.parametrize(
@@ -60,7 +82,9 @@ def test_one_declaration_gives_every_flag() -> None:
         (["--speedup", "0"], "--speedup 0.0: expected a finite number > 0"),
         (["--speedup", "inf"], "--speedup inf: expected a finite number > 0"),
         (["--seed", "-3"], "--seed -3: expected an integer >= 0"),
-        (["--gcs", "127.0.0.1:99999"], "--gcs: expected HOST:PORT"),
+        (["--out", "127.0.0.1:99999"], "--out: expected HOST:PORT"),
+        (["--gcs", "127.0.0.1:1", "--out", "nohost"], "--out: expected HOST:PORT"),
+        (["--instance", "50"], "--instance 50: expected 0..49"),
         (["--duration", "-1"], "--duration -1.0: expected a finite number > 0"),
     ],
 )

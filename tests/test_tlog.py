@@ -12,7 +12,7 @@ from emulator.cli import main
 from ground.tlog import TlogWriter, read_tlog
 from protocol import dialect as dialects
 from protocol.codec import Decoder, Encoder, FixReport, Heartbeat
-from protocol.dialect import Dialect
+from protocol.dialect import Dialect, load_dialect
 
 
 def fix(frame: int) -> FixReport:
@@ -113,6 +113,24 @@ def test_replay_names_what_is_missing(tmp_path: Path, capsys: pytest.CaptureFixt
     (tmp_path / "r" / "flight.tlog").unlink()
     assert main(["replay", str(tmp_path / "r"), "--run-dir", str(tmp_path / "x")]) == 2
     assert "no flight.tlog" in capsys.readouterr().err
+    # a GCS's recording without the ranging traffic: it says why and what would record it
+    gcs_only = tmp_path / "gcs.tlog"
+    with TlogWriter(gcs_only) as w:
+        w.write([(0.1, Encoder(load_dialect(), 2).encode([Heartbeat(2)]))])
+    argv = [
+        "replay",
+        str(tmp_path / "r"),
+        "--tlog",
+        str(gcs_only),
+        "--run-dir",
+        str(tmp_path / "y"),
+    ]
+    assert main(argv) == 2
+    assert "no member RANGING_BEACON" in (err := capsys.readouterr().err)
+    assert "--forward-ranging" in err
+    argv[3] = str(tmp_path / "absent.tlog")
+    assert main(argv) == 2
+    assert "--tlog" in capsys.readouterr().err and not (tmp_path / "y").exists()
 
 
 @pytest.mark.slow

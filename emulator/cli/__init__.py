@@ -254,7 +254,8 @@ def _run_parsers(sub: Any) -> None:
     )
     p.add_argument("--sysid", type=int, required=True, help="the UAV to address")
     p.add_argument("--via", choices=("ground", "direct"), default="ground")
-    p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT)
+    p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="instance 0's base")
+    p.add_argument("--instance", type=int, default=0, help="the run instance (0..49)")
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the answer")
     p.add_argument("--signing-key", type=Path, default=None, help="sign with this key file")
@@ -276,7 +277,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         args.source, method=args.method, scenario=args.scenario, run_dir=args.run_dir,
         overwrite=args.overwrite, command="tsitl replay " + " ".join(args.argv),
     )  # fmt: skip
-    summary = replay(args.source, opts)
+    summary = replay(args.source, opts, tlog=args.tlog)
     _print_summary(summary)
     print(f"replay: {summary['replay_sim_s_per_wall_s']:.0f} sim seconds per wall second")
     recorded = args.source / "summary.json"
@@ -330,6 +331,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", type=Path, default=None, help="default: the run's scenario")
     p.add_argument("--run-dir", type=Path, default=None, help="default: a fresh runs/<time>")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --run-dir")
+    p.add_argument(
+        "--tlog",
+        type=Path,
+        default=None,
+        help="another recording of the run, e.g. a GCS's with --forward-ranging "
+        "(default: SOURCE/flight.tlog)",
+    )
     p = _sub(sub, "report", "one self-contained HTML page of a run", _cmd_report)
     p.add_argument("run_dir", type=Path, help="the run directory")
     p.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/report.html")

@@ -23,7 +23,7 @@ from protocol.mav import (
     MAV_PARAM_TYPE_REAL32,
     MAV_RESULTS,
 )
-from protocol.ports import ground_port, uav_port
+from protocol.ports import ground_port, instance_base_port, uav_port
 from protocol.signing import Signing, load_key, timestamp_10us
 
 __all__ = ["run_fault"]
@@ -64,8 +64,9 @@ def _set_result(args: argparse.Namespace, name: str, echoed: float) -> int:
 
 
 def run_fault(args: argparse.Namespace) -> int:
-    direct = uav_port(args.base_port, args.sysid)
-    port = ground_port(args.base_port) if args.via == "ground" else direct
+    base = instance_base_port(args.base_port, args.instance)
+    direct = uav_port(base, args.sysid)
+    port = ground_port(base) if args.via == "ground" else direct
     dialect = load_dialect()
     msgs, answer = _messages(dialect, args)
     signing = None

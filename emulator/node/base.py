@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import logging
 from abc import ABC, abstractmethod
+from typing import Any
 
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import CommandHandler
 from emulator.node.config import NodeConfig, schedule_of
+from emulator.node.vehicle import STATUS_MESSAGES, MessageRates
 from emulator.truth.trajectory import FormationFlight
 from protocol.codec import Decoder, Encoder, Event, Other
 from protocol.dialect import Dialect
@@ -60,6 +62,11 @@ class TdmaNode(ABC):
         self._out: list[tuple[Address, bytes]] = []
         self._next_frame = self.frames.start  # next frame to transmit in
         self._joined = False
+        #: the streams a GCS sees and may set: the status messages once a second
+        per_second = round(1.0 / self.tdma.frame_s)
+        self.rates = MessageRates(
+            self.tdma.frame_s, {**dict.fromkeys(STATUS_MESSAGES, per_second), **self._streams()}
+        )
         #: sim span the device models tabulate: the run with a second either side
         self.span_s = (
             self.frames.start * self.tdma.frame_s - 1.0,
@@ -75,7 +82,12 @@ class TdmaNode(ABC):
     def commands(self) -> CommandHandler:
         if self._commands is None:
             self._commands = CommandHandler(
-                self._dialect, self.config.sysid, self.faults, self.clock, self.navigation
+                self._dialect,
+                self.config.sysid,
+                self.faults,
+                self.clock,
+                self.navigation,
+                self.rates,
             )
         return self._commands
 
@@ -152,6 +164,20 @@ class TdmaNode(ABC):
     def _heartbeat_due(self, frame: int) -> bool:
         """HEARTBEAT in the first frame of every second."""
         return frame % round(1.0 / self.tdma.frame_s) == 0
+
+    def _streams(self) -> dict[int, int]:
+        """The role's own streams a GCS may set: message id -> default interval in frames."""
+        return {}
+
+    def _status_due(self, frame: int) -> bool:
+        """Whether any of ATTITUDE, VFR_HUD and SYS_STATUS goes in ``frame``."""
+        return self.rates.any_due(STATUS_MESSAGES, frame)
+
+    def _due_status(self, frame: int, messages: list[Any]) -> list[Event]:
+        """The status ``messages`` whose stream is due in ``frame``, as events."""
+        return [
+            Other(self.config.sysid, x) for x in messages if self.rates.due(x.get_msgId(), frame)
+        ]
 
     def _busy(self) -> bool:
         return self._next_frame < self.frames.stop

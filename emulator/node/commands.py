@@ -15,9 +15,12 @@ MAV_CMD_INJECT_FAILURE (420), param1 = FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL
 
 Other units or types are answered MAV_RESULT_DENIED; other commands
 MAV_RESULT_UNSUPPORTED, but MAV_CMD_REQUEST_MESSAGE for AUTOPILOT_VERSION
-(answered with it). A MAVLink FTP request gets a NAK at once (no files here),
-so a GCS asking for the parameter file falls back to PARAM_REQUEST_LIST
-without waiting for a timeout.
+(answered with it) and MAV_CMD_SET_MESSAGE_INTERVAL /
+MAV_CMD_GET_MESSAGE_INTERVAL (the UAV's :class:`~emulator.node.vehicle.MessageRates`:
+ACCEPTED and MESSAGE_INTERVAL with the interval granted, or DENIED for a
+message it does not stream or whose rate is fixed). A MAVLink FTP request
+gets a NAK at once (no files here), so a GCS asking for the parameter file
+falls back to PARAM_REQUEST_LIST without waiting for a timeout.
 
 Parameters (MAV_PARAM_TYPE_REAL32), see README:
 
@@ -40,14 +43,17 @@ from typing import Any
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import SUPPORTED_FAILURE_TYPES, RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
+from emulator.node.vehicle import MessageRates
 from protocol.codec import param_name
 from protocol.dialect import Dialect
 from protocol.mav import (
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
     FTP_ERR_FILE_NOT_FOUND,
     FTP_OPCODE_NAK,
+    MAV_CMD_GET_MESSAGE_INTERVAL,
     MAV_CMD_INJECT_FAILURE,
     MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_PARAM_TYPE_REAL32,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -79,11 +85,13 @@ class CommandHandler:
         faults: RuntimeFaults,
         clock: ClockModel,
         navigation: MemberNavigation | None,
+        rates: MessageRates,
     ) -> None:
         self.sysid = sysid
         self.faults = faults
         self.clock = clock
         self.navigation = navigation  # a member's; None on the leader
+        self.rates = rates
         self._m = dialect
 
     def names(self) -> list[str]:
@@ -143,7 +151,24 @@ class CommandHandler:
             if round(msg.param1) == MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 return [self._ack(msg.command, MAV_RESULT_ACCEPTED), self._autopilot_version()]
             return [self._ack(msg.command, MAV_RESULT_UNSUPPORTED)]
+        if msg.command in (MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_GET_MESSAGE_INTERVAL):
+            return self._interval(msg)
         return [self._ack(msg.command, self._command(msg))]
+
+    def _interval(self, msg: Any) -> list[Any]:
+        """SET_MESSAGE_INTERVAL (param1 the id, param2 µs) or GET: the ACK, then the
+        interval now in force as MESSAGE_INTERVAL."""
+        msg_id = round(msg.param1) if math.isfinite(msg.param1) else -1
+        if msg.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            ok = self.rates.set(msg_id, float(msg.param2))
+            log.info("uav %d: message %d interval %g us %s", self.sysid, msg_id, msg.param2,
+                     "set" if ok else "denied")  # fmt: skip
+        else:
+            ok = self.rates.interval_us(msg_id) != 0
+        if not ok:
+            return [self._ack(msg.command, MAV_RESULT_DENIED)]
+        interval = self._m.MAVLink_message_interval_message(msg_id, self.rates.interval_us(msg_id))
+        return [self._ack(msg.command, MAV_RESULT_ACCEPTED), interval]
 
     def _autopilot_version(self) -> Any:
         """AUTOPILOT_VERSION: MAVLink 2 and parameters as floats; version 0.1.0; no vendor."""

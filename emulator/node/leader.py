@@ -27,7 +27,7 @@ from emulator.node.config import NodeConfig
 from emulator.node.flight_software import FixOutput, FlightSoftware
 from emulator.node.radio import LeaderRadio, RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
-from emulator.node.vehicle import gps_raw, status_messages
+from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
 from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import (
@@ -194,16 +194,21 @@ class LeaderNode(TdmaNode):
         # shell calls once the queue is empty, so a busy leader loses nothing
         self._solve_ready(None)
 
+    def _streams(self) -> dict[int, int]:
+        return {MSG_GPS_RAW_INT: 1}  # with every fix
+
     def _transmit(self, frame: int) -> None:
         sysid = self.config.sysid
         events: list[Event] = []
         if self._heartbeat_due(frame):  # once a second: what a GCS shows of the vehicle
+            events.append(Heartbeat(sysid))
+        if self._status_due(frame):
             t_true = self.clock.true_of(Instant(self._send_time_ps(frame))).seconds
             t = np.array([t_true, t_true - self.tdma.frame_s])
             p, v = self.track.position(t[:1])[0], self.track.velocity(t)
             boot = round(self._send_time_ps(frame) / PS_PER_S * 1000.0)
             extras = status_messages(self._dialect, boot, p, v[0], v[1], self.tdma.frame_s)
-            events += [Heartbeat(sysid), *(Other(sysid, x) for x in extras)]
+            events += self._due_status(frame, extras)
         fix = self.last_fix
         if fix is not None and fix.fix is not None:
             lat, lon, alt = ecef2geodetic(fix.fix.position)
@@ -363,7 +368,8 @@ class LeaderNode(TdmaNode):
             sysid, out.frame, true_t.ps, true_t.frac, as_vec3(p_true), as_vec3(v_true), bias_m
         )
         events: list[Event] = [report, truth]
-        if out.fix is not None and np.all(np.isfinite(out.fix.position)):
+        gps_due = self.rates.due(MSG_GPS_RAW_INT, out.frame)
+        if gps_due and out.fix is not None and np.all(np.isfinite(out.fix.position)):
             # GPS_RAW_INT: the telemetric fix for tools that want "GPS" (its quality included)
             gps = gps_raw(
                 self._dialect, epoch.ps // 1_000_000, out.fix.position, v_true, report.status,

@@ -20,7 +20,7 @@ from emulator.node.vehicle import status_messages
 from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from emulator.truth.scenario import ClockConfig
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
-from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Other, Truth, as_vec3
+from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.dialect import Dialect
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
@@ -143,12 +143,14 @@ class MemberNode(TdmaNode):
         # the telemetry link: HEARTBEAT and position, for the ground and any GCS
         events: list[Event] = []
         if self._heartbeat_due(frame):  # once a second: what a GCS shows of the vehicle
+            events.append(Heartbeat(sysid))
+        if self._status_due(frame):
             k = frame - self.frames.start
             v_before = self._truth_v[k - 1] if k > 0 else v_true
             extras = status_messages(
                 self._dialect, boot_ms, p_true, v_true, v_before, self.tdma.frame_s
             )
-            events += [Heartbeat(sysid), *(Other(sysid, x) for x in extras)]
+            events += self._due_status(frame, extras)
         events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ecef2nedv(v_true, lat, lon)))
         rx = self._leader_rx.pop(frame, None)
         if lost:

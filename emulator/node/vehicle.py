@@ -9,6 +9,13 @@ v_acc the estimator's 1-sigma in mm; satellites 0 (there are none).
 HEARTBEAT says fixed wing, a defined custom mode (``protocol.mav``:
 CUSTOM_MODE_FORMATION, base mode CUSTOM_MODE_ENABLED | AUTO_ENABLED |
 SAFETY_ARMED), active.
+
+A GCS may change these streams with MAV_CMD_SET_MESSAGE_INTERVAL and read
+them with MAV_CMD_GET_MESSAGE_INTERVAL (:class:`MessageRates`): a message
+goes in the UAV's slot, so an interval is a whole number of frames (10 Hz at
+most with the paper's 100 ms frame), and the one granted is what
+MESSAGE_INTERVAL reports. HEARTBEAT (1 Hz) and GLOBAL_POSITION_INT (every
+slot: it is the TDMA payload) keep their rates.
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from protocol.dialect import Dialect
 from protocol.status import usable
 
-__all__ = ["gps_raw", "status_messages"]
+__all__ = ["STATUS_MESSAGES", "MessageRates", "gps_raw", "status_messages"]
 
 F64 = NDArray[np.float64]
 
@@ -34,6 +41,66 @@ UINT16_UNKNOWN = 65535
 GPS_FIX_TYPE_NO_FIX, GPS_FIX_TYPE_3D_FIX = 1, 3
 #: SYS_STATUS sensor bits: 3D gyro 1, accel 2, absolute pressure 8, GPS 32
 _SENSORS = 1 | 2 | 8 | 32
+#: MAV_SYS_STATUS_GEOFENCE: none here, but healthy (not breached), as ArduPilot reports
+#: it; tools that read the health bit alone would otherwise announce a fence breach
+_GEOFENCE = 1 << 20
+
+#: message ids of the streams a GCS may set
+MSG_SYS_STATUS, MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_VFR_HUD = 1, 24, 30, 74
+#: HEARTBEAT and GLOBAL_POSITION_INT: fixed
+MSG_HEARTBEAT, MSG_GLOBAL_POSITION_INT = 0, 33
+#: sent together once a second by default, from the flight state
+STATUS_MESSAGES = (MSG_ATTITUDE, MSG_VFR_HUD, MSG_SYS_STATUS)
+
+
+class MessageRates:
+    """Which of a UAV's streams go in which frame: every ``n`` frames, or never.
+
+    ``defaults`` maps a message id to its default interval in frames; other
+    ids are not streamed by this UAV. :meth:`set` takes a
+    SET_MESSAGE_INTERVAL request (µs; 0 the default, -1 off) and returns
+    whether it was granted; :meth:`interval_us` is what MESSAGE_INTERVAL
+    reports (-1 off, 0 not streamed).
+    """
+
+    def __init__(self, frame_s: float, defaults: dict[int, int]) -> None:
+        self.frame_us = round(frame_s * 1e6)
+        self._defaults = dict(defaults)
+        self._every: dict[int, int | None] = dict(defaults)
+        self._fixed = {
+            MSG_HEARTBEAT: round(1e6 / self.frame_us),
+            MSG_GLOBAL_POSITION_INT: 1,
+        }
+
+    def due(self, msg_id: int, frame: int) -> bool:
+        n = self._every.get(msg_id)
+        return n is not None and frame % n == 0
+
+    def any_due(self, msg_ids: tuple[int, ...], frame: int) -> bool:
+        return any(self.due(i, frame) for i in msg_ids)
+
+    def interval_us(self, msg_id: int) -> int:
+        if msg_id in self._fixed:
+            return self._fixed[msg_id] * self.frame_us
+        if msg_id not in self._every:
+            return 0
+        n = self._every[msg_id]
+        return -1 if n is None else n * self.frame_us
+
+    def set(self, msg_id: int, interval_us: float) -> bool:
+        """Grant a request if this UAV streams ``msg_id`` and may change it."""
+        if msg_id in self._fixed:
+            # the fixed rates: only a request for what they are is granted
+            return interval_us in (0, self.interval_us(msg_id))
+        if msg_id not in self._defaults or not math.isfinite(interval_us):
+            return False
+        if interval_us == 0:
+            self._every[msg_id] = self._defaults[msg_id]
+        elif interval_us < 0:
+            self._every[msg_id] = None
+        else:
+            self._every[msg_id] = max(1, round(interval_us / self.frame_us))
+        return True
 
 
 def _ned(p: F64, v: F64) -> tuple[float, float, float, float, float, float]:
@@ -59,7 +126,7 @@ def status_messages(
         m.MAVLink_attitude_message(boot_ms, roll, pitch, heading, 0.0, 0.0, turn),
         m.MAVLink_vfr_hud_message(speed_h, speed_h, round(heading_deg) % 360, 50, alt, -vd),
         m.MAVLink_sys_status_message(
-            _SENSORS, _SENSORS, _SENSORS, 100, 24000, -1, 100, 0, 0, 0, 0, 0, 0
+            _SENSORS, _SENSORS, _SENSORS | _GEOFENCE, 100, 24000, -1, 100, 0, 0, 0, 0, 0, 0
         ),
     ]
 

@@ -1,9 +1,10 @@
 """Processes: `tsitl uav`, `tsitl ground`, and `tsitl up`, which starts them all.
 
-Ports (all moved by one ``--base-port B``, default 14600): UAV sysid N
-listens on UDP B + 10 N (14610..14650), the ground on B + 100 (14700); see
-:mod:`protocol.ports`. The ground forwards the UAVs' MAVLink to a GCS at
-``--gcs`` (default 127.0.0.1:14550).
+Ports (all moved by one ``--base-port B``, default 14600, and by
+``--instance I``, 1000 I): UAV sysid N listens on UDP B + 10 N
+(14610..14650), the ground on B + 100 (14700); see :mod:`protocol.ports`.
+The ground forwards the UAVs' MAVLink to every ``--out HOST:PORT`` (default
+127.0.0.1:14550 + I).
 
 `tsitl up` writes the run's options once, to RUN_DIR/run.toml, and starts
 every child with ``--config RUN_DIR/run.toml``: one declaration of each
@@ -50,7 +51,8 @@ def resolve(peers: Peers) -> Peers:
     def one(addr: Address) -> Address:
         return socket.gethostbyname(addr[0]), addr[1]
 
-    return Peers({s: one(a) for s, a in peers.uavs.items()}, one(peers.ground), one(peers.gcs))
+    uavs = {s: one(a) for s, a in peers.uavs.items()}
+    return Peers(uavs, one(peers.ground), tuple(one(a) for a in peers.outputs))
 
 
 def _bind(opts: RunOptions, port: int, who: str) -> socket.socket:
@@ -61,7 +63,7 @@ def _bind(opts: RunOptions, port: int, who: str) -> socket.socket:
         raise OSError(
             exc.errno,
             f"cannot bind UDP {opts.bind}:{port} for {who}: {exc.strerror}; "
-            f"--base-port moves every port of the run (now {opts.base_port})",
+            f"--base-port or --instance moves every port of the run (now base {opts.ports_base})",
         ) from None
 
 
@@ -88,7 +90,7 @@ async def _uav_main(opts: UavOptions) -> int:
     dialect = load_dialect()
     config = opts.node_config(scenario, opts.sysid)
     flight = FormationFlight(scenario)
-    port = uav_port(opts.base_port, opts.sysid)
+    port = uav_port(opts.ports_base, opts.sysid)
     # bound before it says it is ready: nothing sent to it after the start is lost
     sock = _bind(opts, port, f"uav {opts.sysid}")
     signing = opts.signing(scenario, timestamp_10us(time.time()))
@@ -124,6 +126,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     scenario = opts.load_scenario()
     dialect = load_dialect()  # before the clock starts
     gconf = opts.ground_config(scenario, FormationFlight(scenario))
+    gconf = dataclasses.replace(gconf, forward_ranging=opts.forward_ranging)
     record = opts.record(scenario)
     earlier = None if opts.run_dir is None else unfinished_run(opts.run_dir / "metrics.sqlite")
     resume = earlier is not None and earlier.same_run(record) and not opts.overwrite
@@ -132,7 +135,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         run_dir = opts.run_dir  # a restarted ground: reopen the run, keep every row
     else:
         run_dir = claim(opts.run_dir, overwrite=opts.overwrite, results_only=True)
-    sock = _bind(opts, ground_port(opts.base_port), "the ground")
+    sock = _bind(opts, ground_port(opts.ports_base), "the ground")
     signing = opts.signing(scenario, timestamp_10us(time.time()))
     node = GroundNode(gconf, dialect, opts.peers(scenario), signing)
     epoch = await _epoch(opts, "ground", scenario, gconf)

@@ -44,6 +44,8 @@ from protocol.ports import (
     MAX_SYSID,
     Address,
     Peers,
+    default_gcs,
+    instance_base_port,
     validate_base_port,
 )
 from protocol.signing import Signing, load_key
@@ -74,8 +76,10 @@ DEADLINE_FRAMES = 3
 GROUND_GRACE_S = 1.0
 
 
-def opt(default: Any, help: str, *, flag: str | None = None) -> Any:
-    """A field that is also a command-line flag (``--name`` from the field name)."""
+def opt(default: Any, help: str, *, flag: str | tuple[str, ...] | None = None) -> Any:
+    """A field that is also a command-line flag (``--name`` from the field name, or
+    ``flag``: one or several spellings, the first the main one). A ``tuple[str, ...]``
+    field's flag may be given several times."""
     return field(default=default, metadata={"help": help, "flag": flag})
 
 
@@ -199,8 +203,21 @@ class RunOptions(FlightOptions):
     """What every process of one run over UDP shares."""
 
     speedup: float = opt(1.0, "sim seconds per wall second")
-    base_port: int = opt(DEFAULT_BASE_PORT, "UAV N listens on B+10N, the ground on B+100")
-    gcs: str = opt("127.0.0.1:14550", "where the ground forwards MAVLink, HOST:PORT")
+    base_port: int = opt(
+        DEFAULT_BASE_PORT, "instance 0's base port B: UAV N listens on B+10N, the ground on B+100"
+    )
+    instance: int = opt(0, "run instance I (0..49): every port moves by 1000 I, the GCS by I")
+    out: tuple[str, ...] = opt(
+        (),
+        "a GCS output HOST:PORT the ground forwards MAVLink to; repeat for several "
+        "(default: 127.0.0.1:14550 + instance)",
+        flag=("--out", "--gcs"),
+    )
+    forward_ranging: bool = opt(
+        False,
+        "also forward RANGING_BEACON and SIM_TRUTH to the GCS outputs, so a third-party "
+        "recorder's tlog can be replayed (off: a listener could forge beacons)",
+    )
     bind: str = opt("127.0.0.1", "address the processes bind")
     uav_host: str = opt("127.0.0.1", "UAV address; may hold {sysid} (compose)")
     ground_host: str = opt("127.0.0.1", "the ground's address")
@@ -213,10 +230,24 @@ class RunOptions(FlightOptions):
             raise ValueError(f"--speedup {self.speedup}: expected a finite number > 0")
         if not 1 <= self.base_port <= MAX_PORT:
             raise ValueError(f"--base-port {self.base_port}: expected 1..{MAX_PORT}")
-        try:
-            parse_address(self.gcs)
-        except ValueError as exc:
-            raise ValueError(f"--gcs: {exc}") from None
+        instance_base_port(self.base_port, self.instance)  # validates --instance
+        for text in self.out:
+            try:
+                parse_address(text)
+            except ValueError as exc:
+                raise ValueError(f"--out: {exc}") from None
+
+    @property
+    def ports_base(self) -> int:
+        """The base port of this run's instance: every port of the plan counts from it."""
+        return instance_base_port(self.base_port, self.instance)
+
+    @property
+    def outputs(self) -> tuple[Address, ...]:
+        """Where the ground forwards MAVLink: each ``--out``, or the instance's default."""
+        if not self.out:
+            return (default_gcs(self.instance),)
+        return tuple(parse_address(text) for text in self.out)
 
     @property
     def sim_per_wall(self) -> float:
@@ -224,17 +255,17 @@ class RunOptions(FlightOptions):
 
     def load_scenario(self) -> Scenario:
         scenario = load_scenario(self.scenario)
-        validate_base_port(self.base_port, scenario.sysids)
+        validate_base_port(self.ports_base, scenario.sysids)
         return scenario
 
     def peers(self, scenario: Scenario) -> Peers:
         """The run's addresses by the port plan (host names not yet resolved)."""
         return Peers.plan(
             scenario.sysids,
-            self.base_port,
+            self.ports_base,
             uav_host=self.uav_host,
             ground_host=self.ground_host,
-            gcs=parse_address(self.gcs),
+            gcs=self.outputs,
         )
 
     def timebase(self, epoch_wall_s: float | None = None) -> Timebase:
@@ -261,7 +292,7 @@ class RunOptions(FlightOptions):
             "model": self.model,
             "method": self.method,
             "align": self.align,
-            "base_port": self.base_port,
+            "base_port": self.ports_base,
             "signing_key_sha256": None if key is None else hashlib.sha256(key).hexdigest(),
         }
 
@@ -350,8 +381,9 @@ def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any]
 # -- flags and files, from the declarations above -----------------------------------
 
 
-def _flag(f: dataclasses.Field[Any]) -> str:
-    return str(f.metadata.get("flag") or "--" + f.name.replace("_", "-"))
+def _flags(f: dataclasses.Field[Any]) -> tuple[str, ...]:
+    flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+    return (flag,) if isinstance(flag, str) else tuple(flag)
 
 
 def _base_type(tp: Any) -> Any:
@@ -373,9 +405,11 @@ def add_flags(parser: argparse.ArgumentParser, cls: type[FlightOptions]) -> None
             kw["action"] = argparse.BooleanOptionalAction
         elif get_origin(tp) is Literal:
             kw["choices"] = get_args(tp)
+        elif get_origin(tp) is tuple:
+            kw["action"], kw["type"] = "append", get_args(tp)[0]
         else:
             kw["type"] = tp
-        parser.add_argument(_flag(f), **kw)
+        parser.add_argument(*_flags(f), **kw)
 
 
 def from_args(cls: type[OptionsT], args: argparse.Namespace) -> OptionsT:

@@ -8,6 +8,11 @@ those recorded member frames at the instants they were sent (their own
 timestamps), then writes a new run directory: metrics, summary, plots, its
 own tlog. No sockets, as fast as the CPU allows.
 
+Any tlog of the run will do (``tlog=``): one a GCS recorded on its output
+port, MAVProxy's ``--logfile`` for instance, holds the members' beacons and
+truth when the ground forwarded them (``tsitl up --forward-ranging``); its
+wall-clock stamps do not matter, each frame is sent at its own timestamp.
+
 With the recording's method the replay's digest is the recording's: the
 leader's radio, clock and sensors come from the same seed, and the members'
 reports are the recorded ones. Another method is how to compare estimators
@@ -113,11 +118,15 @@ def _member_frames(
     return out
 
 
-def replay(source: Path, opts: SimulateOptions) -> dict[str, Any]:
-    """Replay ``source``'s flight.tlog through the leader of ``opts``; the new run's summary."""
-    tlog = source / "flight.tlog"
-    if not tlog.exists():
-        raise ValueError(f"{source}: no flight.tlog to replay")
+def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dict[str, Any]:
+    """Replay ``tlog`` (default ``source``'s flight.tlog) through the leader of ``opts``;
+    the new run's summary."""
+    if tlog is None:
+        tlog = source / "flight.tlog"
+        if not tlog.exists():
+            raise ValueError(f"{source}: no flight.tlog to replay")
+    elif not tlog.is_file():
+        raise ValueError(f"--tlog {tlog}: no such file")
     t0 = time.perf_counter()
     scenario = opts.load_scenario()
     flight = FormationFlight(scenario)
@@ -126,7 +135,10 @@ def replay(source: Path, opts: SimulateOptions) -> dict[str, Any]:
     members = frozenset(m.sysid for m in scenario.members)
     frames = _member_frames(list(read_tlog(tlog)), members)
     if not frames:
-        raise ValueError(f"{tlog}: no member beacons to replay")
+        raise ValueError(
+            f"{tlog}: no member RANGING_BEACON or SIM_TRUTH to replay (a GCS's recording "
+            "holds them only when the ground forwards them: tsitl up --forward-ranging)"
+        )
     net = InMemoryNetwork()
     leader = scenario.leader.sysid
     node = make_node(opts.node_config(scenario, leader), flight, dialect, peers, None)
@@ -144,7 +156,7 @@ def replay(source: Path, opts: SimulateOptions) -> dict[str, Any]:
     wall = time.perf_counter() - t0
     flown = float(summary.get("frames", 0)) * scenario.tdma.frame_ms / 1000.0
     summary["replay_sim_s_per_wall_s"] = flown / wall if wall > 0 else float("inf")
-    summary["replayed_from"] = str(source)
+    summary["replayed_from"] = str(tlog)
     write_summary(summary, run_dir / "summary.json")
     log.info("replayed %s: %.0f sim s in %.1f wall s", source, flown, wall)
     return summary

@@ -1,0 +1,96 @@
+"""MAVProxy, driven the way a user types at it: one process, commands on its stdin.
+
+MAVProxy has no API for this; its console is read line by line from stdout
+(``--non-interactive`` would stop it reading stdin). Used by the slow tests
+and by bench/bench_gcs.py; every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+__all__ = ["MavProxy", "mavproxy_command"]
+
+
+def mavproxy_command() -> list[str]:
+    """``mavproxy.py`` of this interpreter's environment."""
+    script = Path(sys.executable).with_name("mavproxy.py")
+    if not script.exists():
+        raise FileNotFoundError(f"{script}: MAVProxy is not installed here (the test extra)")
+    return [sys.executable, str(script)]
+
+
+class MavProxy:
+    """A MAVProxy listening on ``port`` (udpin), optionally recording ``logfile``."""
+
+    def __init__(self, port: int, workdir: Path, logfile: Path | None = None) -> None:
+        cmd = [*mavproxy_command(), "--master", f"udpin:127.0.0.1:{port}", "--nowait"]
+        cmd += ["--dialect", "telemetric", "--source-system", "255"]
+        cmd += ["--no-state"] if logfile is None else ["--logfile", str(logfile)]
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"}
+        self.proc = subprocess.Popen(
+            cmd,
+            cwd=workdir,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        self.lines: list[tuple[float, str]] = []
+        self._queue: queue.Queue[tuple[float, str]] = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self._queue.put((time.monotonic(), line.rstrip()))
+
+    def send(self, command: str) -> float:
+        """Type ``command``; the time it was sent."""
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+        return time.monotonic()
+
+    def expect(self, pattern: str, timeout: float) -> tuple[float, re.Match[str]]:
+        """The first line from now matching ``pattern``, and when it came."""
+        deadline = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                t, line = self._queue.get(timeout=min(left, 0.2))
+            except queue.Empty:
+                continue
+            self.lines.append((t, line))
+            if (m := rx.search(line)) is not None:
+                return t, m
+        tail = "\n".join(line for _, line in self.lines[-20:])
+        raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout} s; its last lines:\n{tail}")
+
+    def seen(self, pattern: str) -> list[str]:
+        """Lines read so far that match ``pattern``."""
+        rx = re.compile(pattern)
+        return [line for _, line in self.lines if rx.search(line)]
+
+    def close(self) -> None:
+        """Exit MAVProxy (it flushes its log), killing it if it will not."""
+        if self.proc.poll() is None:
+            try:
+                self.send("exit")
+                assert self.proc.stdin is not None
+                self.proc.stdin.close()
+            except (BrokenPipeError, OSError):
+                pass
+            try:
+                self.proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10.0)

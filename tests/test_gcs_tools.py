@@ -1,0 +1,128 @@
+"""Real third-party ground stations over UDP: MAVProxy and MAVSDK see what a user would."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from emulator.cli import main
+from tests.conftest import free_base_port, free_udp_port, gcs_port
+from tests.mavproxy_driver import MavProxy
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+
+SIM_JAM_LOSS = 0.25
+
+
+def summary(run_dir: Path) -> dict[str, Any]:
+    return dict(json.loads((run_dir / "summary.json").read_text()))
+
+
+def wait_param(conn: Any, sysid: int, name: str, value: float, timeout: float) -> None:
+    """Until a PARAM_VALUE ``name`` = ``value`` from ``sysid`` comes on a mavutil connection."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if msg is None or msg.get_srcSystem() != sysid or msg.param_id != name:
+            continue
+        if msg.param_value == value:
+            return
+    raise AssertionError(f"no PARAM_VALUE {name} = {value} from sysid {sysid} in {timeout} s")
+
+
+def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
+    tmp_path: Path,
+) -> None:
+    """MAVProxy on one GCS output, pymavlink's mavutil on a second (``--out`` twice):
+    MAVProxy detects vehicles 1-5 in mode AUTO with no fence alarm, fetches sysid 3's
+    parameters through PARAM_REQUEST_LIST after the FTP NAK, sets SIM_JAM_LOSS (the
+    answer reaches both outputs), counts no lost packet, and its own tlog, recorded with
+    --forward-ranging, replays to the digest of the run's flight.tlog."""
+    from pymavlink import mavutil
+
+    base = free_base_port()
+    second = free_udp_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{second}", source_system=254)
+    mp = MavProxy(gcs_port(base), tmp_path, logfile=tmp_path / "mavproxy.tlog")
+    run_dir = tmp_path / "run"
+    argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
+    argv += ["--out", f"127.0.0.1:{gcs_port(base)}", "--out", f"127.0.0.1:{second}"]
+    argv += ["--forward-ranging", "--duration", "30", "--speedup", "1"]
+    result: list[int] = []
+    thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
+    thread.start()
+    try:
+        found: set[int] = set()
+        while found != {1, 2, 3, 4, 5}:
+            _, m = mp.expect(r"Detected vehicle (\d+):1 on link", timeout=60.0)
+            found.add(int(m.group(1)))
+        mp.send("vehicle 3")
+        mp.expect(r"Set vehicle 3", timeout=10.0)
+        sent = mp.send("param fetch")
+        got, _ = mp.expect(r"Received 5 parameters", timeout=15.0)
+        fetch_s = got - sent
+        assert mp.seen(r"Requested parameter list")  # the FTP NAK came at once: the list
+        mp.send(f"param set SIM_JAM_LOSS {SIM_JAM_LOSS}")
+        wait_param(conn, 3, "SIM_JAM_LOSS", SIM_JAM_LOSS, 10.0)  # on the second output
+        time.sleep(1.0)
+        mp.send("param set SIM_JAM_LOSS 0")
+        wait_param(conn, 3, "SIM_JAM_LOSS", 0.0, 10.0)
+        time.sleep(2.0)
+        mp.send("link")
+        _, m = mp.expect(r"link 1 OK \((\d+) packets.*?, (\d+) lost, ([\d.]+)% loss", 10.0)
+        packets, lost, loss = int(m.group(1)), int(m.group(2)), float(m.group(3))
+        print(f"MAVProxy: param fetch {fetch_s * 1000:.0f} ms, {packets} packets, {loss}% loss")
+        assert packets > 200 and lost == 0 and loss == 0.0  # ~60 a second
+        assert mp.seen(r"Mode AUTO") and not mp.seen(r"fence breach")
+        thread.join(timeout=120.0)
+    finally:
+        mp.close()
+        conn.close()
+    assert result == [0]
+    kinds = [(w["kind"], w["sysids"]) for w in summary(run_dir)["fault_windows"]]
+    assert (f"runtime SIM_JAM_LOSS {SIM_JAM_LOSS:g}", [3]) in kinds
+    # MAVProxy's recording and the ground's replay to one digest
+    assert main(["replay", str(run_dir), "--run-dir", str(tmp_path / "own")]) == 0
+    mine = ["replay", str(run_dir), "--tlog", str(tmp_path / "mavproxy.tlog")]
+    assert main([*mine, "--run-dir", str(tmp_path / "theirs")]) == 0
+    theirs, own = summary(tmp_path / "theirs"), summary(tmp_path / "own")
+    assert theirs["frames"] == own["frames"] == 300
+    assert theirs["digest"] == own["digest"]
+
+
+def test_mavsdk_discovers_five_systems_near_sliac(tmp_path: Path) -> None:
+    """MAVSDK (its own C++ core) finds the five systems and reads each one's position:
+    the paper's start near Sliač at 1850 m."""
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.telemetry import Telemetry
+
+    base = free_base_port()
+    argv = ["up", "--run-dir", str(tmp_path / "run"), "--base-port", str(base), "--no-progress"]
+    argv += ["--out", f"127.0.0.1:{gcs_port(base)}", "--duration", "20", "--speedup", "1"]
+    result: list[int] = []
+    thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
+    gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    assert int(gcs.add_any_connection(f"udpin://127.0.0.1:{gcs_port(base)}")) == 0  # SUCCESS
+    thread.start()
+    positions: dict[int, Any] = {}
+    try:
+        deadline = time.time() + 60.0
+        while time.time() < deadline and len(gcs.get_systems() or []) < 5:
+            time.sleep(0.2)
+        systems = {s.get_system_id(): s for s in gcs.get_systems()}
+        assert sorted(systems) == [1, 2, 3, 4, 5]
+        telemetry = {sysid: Telemetry(system) for sysid, system in systems.items()}
+        time.sleep(2.0)  # the plugins keep what comes from now: a few GLOBAL_POSITION_INT
+        positions = {sysid: t.position() for sysid, t in telemetry.items()}
+    finally:
+        thread.join(timeout=120.0)
+        gcs.destroy()
+    assert result == [0]
+    for sysid, p in positions.items():
+        assert 48.5 < p.latitude_deg < 48.75 and 19.0 < p.longitude_deg < 20.0, sysid
+        assert p.absolute_altitude_m == pytest.approx(1850.0, abs=60.0), sysid
