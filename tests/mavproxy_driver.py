@@ -73,7 +73,7 @@ class MavProxy:
             if (m := rx.search(line)) is not None:
                 return t, m
         tail = "\n".join(line for _, line in self.lines[-20:])
-        raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout} s; its last lines:\n{tail}")
+        raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout} s; last:\n{tail}")
 
     def seen(self, pattern: str) -> list[str]:
         """Lines read so far that match ``pattern``."""
