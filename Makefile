@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation clean
+.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs clean
 
 $(STAMP): pyproject.toml Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -46,6 +46,11 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_fix.py
 	$(BIN)/python bench/bench_flight.py --speedup 25,30
 	$(BIN)/python bench/bench_navigation.py
+	$(BIN)/python bench/bench_gcs.py
+
+# MAVProxy on a 90 s run: parameter fetch times, link loss, replay of its tlog (~2 minutes)
+bench-gcs: $(STAMP)
+	$(BIN)/python bench/bench_gcs.py
 
 # the navigation study alone (about 10 minutes on 2 cores): docs/NAVIGATION.md
 bench-navigation: $(STAMP)

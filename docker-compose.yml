@@ -13,27 +13,27 @@ x-tsitl: &tsitl
 services:
   uav1:
     <<: *tsitl
-    command: uav --sysid 1 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 1 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14610/udp"]
   uav2:
     <<: *tsitl
-    command: uav --sysid 2 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 2 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14620/udp"]
   uav3:
     <<: *tsitl
-    command: uav --sysid 3 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 3 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14630/udp"]
   uav4:
     <<: *tsitl
-    command: uav --sysid 4 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 4 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14640/udp"]
   uav5:
     <<: *tsitl
-    command: uav --sysid 5 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 5 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14650/udp"]
   ground:
     <<: *tsitl
-    command: ground --run-dir runs/compose --no-progress --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --gcs host.docker.internal:14550 --sync-dir /sync
+    command: ground --run-dir runs/compose --no-progress --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14700/udp"]
     extra_hosts: ["host.docker.internal:host-gateway"]
   sync:

@@ -16,6 +16,8 @@ __all__ = [
     "FAILURE_TYPE_OK",
     "FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL",
     "FTP_ERR_FILE_NOT_FOUND",
+    "FTP_OPCODES_END_SESSION",
+    "FTP_OPCODE_ACK",
     "FTP_OPCODE_NAK",
     "HEARTBEAT_BASE_MODE",
     "MAVLINK_MSG_ID_AUTOPILOT_VERSION",
@@ -69,7 +71,9 @@ HEARTBEAT_BASE_MODE = 1 | 4 | 128
 CUSTOM_MODE_FORMATION = 10
 #: MAVLink FTP: the NAK opcode and "file not found" (no parameter file here: a GCS
 #: that asks for one falls back to PARAM_REQUEST_LIST at once, not after a timeout)
-FTP_OPCODE_NAK = 129
+FTP_OPCODE_ACK, FTP_OPCODE_NAK = 128, 129
+#: TerminateSession, ResetSessions: answered ACK (there is no session to end)
+FTP_OPCODES_END_SESSION = (1, 2)
 FTP_ERR_FILE_NOT_FOUND = 10
 MAV_RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 MAV_PARAM_TYPE_REAL32 = 9

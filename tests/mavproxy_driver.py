@@ -18,6 +18,9 @@ from pathlib import Path
 
 __all__ = ["MavProxy", "mavproxy_command"]
 
+#: seconds MAVProxy gets to write what it has received before it is told to exit
+LOG_CATCH_UP_S = 2.0
+
 
 def mavproxy_command() -> list[str]:
     """``mavproxy.py`` of this interpreter's environment."""
@@ -33,8 +36,12 @@ class MavProxy:
     def __init__(self, port: int, workdir: Path, logfile: Path | None = None) -> None:
         cmd = [*mavproxy_command(), "--master", f"udpin:127.0.0.1:{port}", "--nowait"]
         cmd += ["--dialect", "telemetric", "--source-system", "255"]
-        cmd += ["--no-state"] if logfile is None else ["--logfile", str(logfile)]
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1"}
+        if logfile is None:
+            cmd += ["--no-state"]
+        else:  # flushlogs: otherwise the log's last buffered kilobytes are lost at exit
+            cmd += ["--logfile", str(logfile), "--cmd", "set flushlogs 1"]
+        # HOME: MAVProxy runs ~/.mavproxy/mavinit.scr; a user's own must not change a test
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "MAVLINK20": "1", "HOME": str(workdir)}
         self.proc = subprocess.Popen(
             cmd,
             cwd=workdir,
@@ -60,8 +67,11 @@ class MavProxy:
         self.proc.stdin.flush()
         return time.monotonic()
 
-    def expect(self, pattern: str, timeout: float) -> tuple[float, re.Match[str]]:
-        """The first line from now matching ``pattern``, and when it came."""
+    def expect(
+        self, pattern: str, timeout: float, after: float = 0.0
+    ) -> tuple[float, re.Match[str]]:
+        """The first unread line matching ``pattern`` printed at ``after`` or later (a
+        monotonic time, such as :meth:`send`'s), and when it came."""
         deadline = time.monotonic() + timeout
         rx = re.compile(pattern)
         while (left := deadline - time.monotonic()) > 0:
@@ -70,7 +80,7 @@ class MavProxy:
             except queue.Empty:
                 continue
             self.lines.append((t, line))
-            if (m := rx.search(line)) is not None:
+            if t >= after and (m := rx.search(line)) is not None:
                 return t, m
         tail = "\n".join(line for _, line in self.lines[-20:])
         raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout} s; last:\n{tail}")
@@ -81,8 +91,10 @@ class MavProxy:
         return [line for _, line in self.lines if rx.search(line)]
 
     def close(self) -> None:
-        """Exit MAVProxy (it flushes its log), killing it if it will not."""
+        """Exit MAVProxy, killing it if it will not. Its log is written by a thread of
+        its own, behind what it has received: it gets a moment to catch up first."""
         if self.proc.poll() is None:
+            time.sleep(LOG_CATCH_UP_S)
             try:
                 self.send("exit")
                 assert self.proc.stdin is not None

@@ -63,8 +63,11 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
             found.add(int(m.group(1)))
         mp.send("vehicle 3")
         mp.expect(r"Set vehicle 3", timeout=10.0)
+        # MAVProxy fetches by itself on selecting a vehicle, and pymavlink sends one
+        # PARAM_REQUEST_LIST a link in 2 s at most: a fetch sooner waits for a retry
+        time.sleep(4.0)
         sent = mp.send("param fetch")
-        got, _ = mp.expect(r"Received 5 parameters", timeout=15.0)
+        got, _ = mp.expect(r"Received 5 parameters", timeout=15.0, after=sent)
         fetch_s = got - sent
         assert mp.seen(r"Requested parameter list")  # the FTP NAK came at once: the list
         mp.send(f"param set SIM_JAM_LOSS {SIM_JAM_LOSS}")

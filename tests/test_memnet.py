@@ -216,6 +216,12 @@ def test_a_gcs_sees_healthy_vehicles(
     payload = bytes(nak.payload)  # type: ignore[attr-defined]
     assert payload[3] == 129 and payload[5] == 4 and payload[12] == 10  # NAK, FileNotFound
     assert int.from_bytes(payload[0:2], "little") == 8
+    # ending the session MAVProxy opened: ACKed (there is none to end), not refused
+    end = dialect.MAVLink_file_transfer_protocol_message(0, 2, 1, [8, 0, 0, 1] + [0] * 247)
+    gcs.send(run.peers.ground, end)
+    run.net.deliver()
+    ack = bytes(gcs.answers("FILE_TRANSFER_PROTOCOL", 2)[-1].payload)  # type: ignore[attr-defined]
+    assert (ack[3], ack[4], ack[5]) == (128, 0, 1)  # ACK, no data, to TerminateSession
     # the heartbeat's mode, as a GCS decodes it
     raw = Encoder(dialect, 2).encode([beats[0]])
     hb = dialect.MAVLink(None).parse_buffer(raw)[0]

@@ -49,7 +49,9 @@ from protocol.dialect import Dialect
 from protocol.mav import (
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
     FTP_ERR_FILE_NOT_FOUND,
+    FTP_OPCODE_ACK,
     FTP_OPCODE_NAK,
+    FTP_OPCODES_END_SESSION,
     MAV_CMD_GET_MESSAGE_INTERVAL,
     MAV_CMD_INJECT_FAILURE,
     MAV_CMD_REQUEST_MESSAGE,
@@ -179,16 +181,21 @@ class CommandHandler:
         )
 
     def _ftp(self, msg: Any) -> list[Any]:
-        """MAVLink FTP: a NAK at once (there is no file system here)."""
+        """MAVLink FTP: there is no file system here. Ending a session (TerminateSession,
+        ResetSessions) is ACKed, as there is none to end; anything else gets a NAK,
+        file not found, at once."""
         request = bytes(msg.payload)
         seq = int.from_bytes(request[0:2], "little")
         reply = bytearray(251)
         reply[0:2] = ((seq + 1) % 65536).to_bytes(2, "little")
         reply[2] = request[2]  # session
-        reply[3] = FTP_OPCODE_NAK
-        reply[4] = 1  # size: one error byte
         reply[5] = request[3]  # the opcode answered
-        reply[12] = FTP_ERR_FILE_NOT_FOUND
+        if request[3] in FTP_OPCODES_END_SESSION:
+            reply[3] = FTP_OPCODE_ACK
+        else:
+            reply[3] = FTP_OPCODE_NAK
+            reply[4] = 1  # size: one error byte
+            reply[12] = FTP_ERR_FILE_NOT_FOUND
         return [
             self._m.MAVLink_file_transfer_protocol_message(
                 0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)
