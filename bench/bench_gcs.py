@@ -28,9 +28,8 @@ from typing import Any
 from emulator.cli import main as tsitl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' MAVProxy driver
-from tests.conftest import free_base_port, gcs_port  # noqa: E402
-from tests.mavproxy_driver import MavProxy  # noqa: E402
-
+from tests.conftest import free_base_port, gcs_port
+from tests.mavproxy_driver import MavProxy
 
 #: pymavlink's own minimum gap between two PARAM_REQUEST_LIST on one link (2 s), after
 #: MAVProxy's own fetch when a vehicle is selected, and a margin

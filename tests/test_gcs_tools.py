@@ -23,16 +23,37 @@ def summary(run_dir: Path) -> dict[str, Any]:
     return dict(json.loads((run_dir / "summary.json").read_text()))
 
 
-def wait_param(conn: Any, sysid: int, name: str, value: float, timeout: float) -> None:
-    """Until a PARAM_VALUE ``name`` = ``value`` from ``sysid`` comes on a mavutil connection."""
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-        if msg is None or msg.get_srcSystem() != sysid or msg.param_id != name:
-            continue
-        if msg.param_value == value:
-            return
-    raise AssertionError(f"no PARAM_VALUE {name} = {value} from sysid {sysid} in {timeout} s")
+class Listener:
+    """pymavlink's mavutil on a GCS output, read all along by a thread (a socket left
+    unread fills and drops what comes next), keeping the PARAM_VALUEs."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=254)
+        self.params: list[tuple[int, str, float]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            msg = self.conn.recv_match(blocking=True, timeout=0.2)
+            if msg is not None and msg.get_type() == "PARAM_VALUE":
+                self.params.append((msg.get_srcSystem(), msg.param_id, float(msg.param_value)))
+
+    def wait_param(self, sysid: int, name: str, value: float, timeout: float) -> None:
+        """Until PARAM_VALUE ``name`` = ``value`` has come from ``sysid``."""
+        deadline = time.time() + timeout
+        while (sysid, name, value) not in self.params:
+            if time.time() > deadline:
+                raise AssertionError(f"no PARAM_VALUE {name} = {value} from {sysid} in {timeout} s")
+            time.sleep(0.05)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.conn.close()
 
 
 def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
@@ -43,11 +64,9 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
     parameters through PARAM_REQUEST_LIST after the FTP NAK, sets SIM_JAM_LOSS (the
     answer reaches both outputs), counts no lost packet, and its own tlog, recorded with
     --forward-ranging, replays to the digest of the run's flight.tlog."""
-    from pymavlink import mavutil
-
     base = free_base_port()
     second = free_udp_port()
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{second}", source_system=254)
+    listener = Listener(second)
     mp = MavProxy(gcs_port(base), tmp_path, logfile=tmp_path / "mavproxy.tlog")
     run_dir = tmp_path / "run"
     argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
@@ -71,10 +90,10 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
         fetch_s = got - sent
         assert mp.seen(r"Requested parameter list")  # the FTP NAK came at once: the list
         mp.send(f"param set SIM_JAM_LOSS {SIM_JAM_LOSS}")
-        wait_param(conn, 3, "SIM_JAM_LOSS", SIM_JAM_LOSS, 10.0)  # on the second output
+        listener.wait_param(3, "SIM_JAM_LOSS", SIM_JAM_LOSS, 10.0)  # on the second output
         time.sleep(1.0)
         mp.send("param set SIM_JAM_LOSS 0")
-        wait_param(conn, 3, "SIM_JAM_LOSS", 0.0, 10.0)
+        listener.wait_param(3, "SIM_JAM_LOSS", 0.0, 10.0)
         time.sleep(2.0)
         mp.send("link")
         _, m = mp.expect(r"link 1 OK \((\d+) packets.*?, (\d+) lost, ([\d.]+)% loss", 10.0)
@@ -85,17 +104,22 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
         thread.join(timeout=120.0)
     finally:
         mp.close()
-        conn.close()
+        listener.close()
     assert result == [0]
+    assert listener.conn.mav_loss == 0 and listener.conn.mav_count > 1000
     kinds = [(w["kind"], w["sysids"]) for w in summary(run_dir)["fault_windows"]]
     assert (f"runtime SIM_JAM_LOSS {SIM_JAM_LOSS:g}", [3]) in kinds
-    # MAVProxy's recording and the ground's replay to one digest
+    assert_replays_alike(run_dir, tmp_path / "mavproxy.tlog", tmp_path, frames=300)
+
+
+def assert_replays_alike(run_dir: Path, tlog: Path, tmp_path: Path, frames: int) -> None:
+    """A GCS's recording of the run and the ground's own replay to one digest."""
     assert main(["replay", str(run_dir), "--run-dir", str(tmp_path / "own")]) == 0
-    mine = ["replay", str(run_dir), "--tlog", str(tmp_path / "mavproxy.tlog")]
-    assert main([*mine, "--run-dir", str(tmp_path / "theirs")]) == 0
-    theirs, own = summary(tmp_path / "theirs"), summary(tmp_path / "own")
-    assert theirs["frames"] == own["frames"] == 300
-    assert theirs["digest"] == own["digest"]
+    theirs = ["replay", str(run_dir), "--tlog", str(tlog), "--run-dir", str(tmp_path / "theirs")]
+    assert main(theirs) == 0
+    got, own = summary(tmp_path / "theirs"), summary(tmp_path / "own")
+    assert got["frames"] == own["frames"] == frames
+    assert got["digest"] == own["digest"]
 
 
 def test_mavsdk_discovers_five_systems_near_sliac(tmp_path: Path) -> None:
