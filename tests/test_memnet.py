@@ -204,6 +204,10 @@ def test_a_gcs_sees_healthy_vehicles(
     assert len(gps) >= 20 and all(g.fix_type == 3 for g in gps[5:])  # type: ignore[attr-defined]
     assert all(g.satellites_visible == 0 for g in gps)  # type: ignore[attr-defined]
     assert 47.0e7 < gps[-1].lat < 49.0e7  # type: ignore[attr-defined]
+    # the DOPs as eph / epv; the covariance as h_acc / v_acc (mm): defined, not "unknown"
+    last = gps[-1]
+    assert 0 < last.eph < 65535 and 0 < last.epv < 65535  # type: ignore[attr-defined]
+    assert last.h_acc > 0 and last.v_acc > 0  # type: ignore[attr-defined]
     unknown = dialect.MAVLink_command_long_message(2, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0)
     request = dialect.MAVLink_command_long_message(2, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
     ftp = dialect.MAVLink_file_transfer_protocol_message(0, 2, 1, [7, 0, 0, 4] + [0] * 247)

@@ -373,7 +373,8 @@ class LeaderNode(TdmaNode):
             # GPS_RAW_INT: the telemetric fix for tools that want "GPS" (its quality included)
             gps = gps_raw(
                 self._dialect, epoch.ps // 1_000_000, out.fix.position, v_true, report.status,
-                report.members_used, report.hdop, report.sigma_h_m, report.sigma_v_m,
+                report.members_used, report.hdop, report.vdop, report.sigma_h_m,
+                report.sigma_v_m,
             )  # fmt: skip
             events.append(Other(sysid, gps))
         self._send(self.peers.ground, events)

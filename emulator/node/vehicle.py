@@ -4,8 +4,9 @@ Once a second (with HEARTBEAT) every UAV sends ATTITUDE (heading from the
 velocity, pitch from the climb, bank from the turn: tan(roll) = v psi' / g
 for a coordinated turn), VFR_HUD and SYS_STATUS; the leader sends
 GPS_RAW_INT with every fix, carrying the telemetric fix's quality: fix type
-3D for a usable fix, 0 (no fix) otherwise; eph the HDOP x 100, h_acc and
-v_acc the estimator's 1-sigma in mm; satellites 0 (there are none).
+3D for a usable fix, 1 (no fix) otherwise; eph and epv the HDOP and VDOP x
+100 (MAVLink's definition of them), h_acc and v_acc the estimator's 1-sigma
+from its covariance, in mm; satellites 0 (there are none).
 HEARTBEAT says fixed wing, a defined custom mode (``protocol.mav``:
 CUSTOM_MODE_FORMATION, base mode CUSTOM_MODE_ENABLED | AUTO_ENABLED |
 SAFETY_ARMED), active.
@@ -139,6 +140,7 @@ def gps_raw(
     status: int,
     members_used: int,
     hdop: float,
+    vdop: float,
     sigma_h_m: float,
     sigma_v_m: float,
 ) -> Any:
@@ -159,7 +161,7 @@ def gps_raw(
         round(lon * 1e7),
         round(alt * 1000.0),
         u16(hdop * 100.0),
-        UINT16_UNKNOWN,
+        u16(vdop * 100.0),
         u16(math.hypot(vn, ve) * 100.0),
         u16((math.degrees(math.atan2(ve, vn)) % 360.0) * 100.0),
         0,
