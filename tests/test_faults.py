@@ -12,6 +12,7 @@ from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import CommandHandler
+from emulator.node.vehicle import MessageRates
 from emulator.runtime.options import GroundOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.config import ConfigError
@@ -191,7 +192,8 @@ def test_command_handler_answers_and_denies(dialect: Dialect) -> None:
     m = dialect
     link = RuntimeFaults()
     clock = ClockModel(ClockConfig())
-    h = CommandHandler(dialect, 3, link, clock, MemberNavigation(0.0, "fixed", 0, 3))
+    rates = MessageRates(0.1, {})
+    h = CommandHandler(dialect, 3, link, clock, MemberNavigation(0.0, "fixed", 0, 3), rates)
     ack = h.handle(m.MAVLink_command_long_message(3, 1, 420, 0, 105, 1, 0, 0, 0, 0, 0), 1.0)
     assert ack[0].get_type() == "COMMAND_ACK" and ack[0].result == 0 and link.failure == 1
     denied = h.handle(m.MAVLink_command_long_message(3, 1, 420, 0, 999, 1, 0, 0, 0, 0, 0), 1.0)

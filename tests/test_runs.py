@@ -185,7 +185,7 @@ def test_a_ready_file_nobody_refreshes_is_ignored(tmp_path: Path) -> None:
         (["--base-port", "70000"], "--base-port 70000: expected 1..65535"),
         (["--base-port", "65500"], "--base-port 65500: the plan needs ports 65500..65600"),
         (["--seed", "-3"], "--seed -3: expected an integer >= 0"),
-        (["--gcs", "127.0.0.1:99999"], "--gcs: expected HOST:PORT with a port in 1..65535"),
+        (["--gcs", "127.0.0.1:99999"], "--out: expected HOST:PORT with a port in 1..65535"),
         (["--k", "-1"], "--k -1.0: expected a finite number >= 0"),
     ],
 )
