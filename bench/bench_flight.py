@@ -21,26 +21,21 @@ import time
 from pathlib import Path
 
 from emulator.cli import main as tsitl
+from emulator.runtime.profiling import top_functions
 
 
-def run(speedup: float, base_port: int) -> dict[str, object]:
+def run(
+    speedup: float, base_port: int, profile: Path | None = None, duration: float | None = None
+) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
+        argv = ["up", "--speedup", str(speedup), "--run-dir", str(run_dir)]
+        argv += ["--base-port", str(base_port), "--out", f"127.0.0.1:{base_port + 99}"]
+        argv += ["--no-progress"]
+        argv += [] if profile is None else ["--profile-dir", str(profile)]
+        argv += [] if duration is None else ["--duration", str(duration)]
         t0 = time.perf_counter()
-        code = tsitl(
-            [
-                "up",
-                "--speedup",
-                str(speedup),
-                "--run-dir",
-                str(run_dir),
-                "--base-port",
-                str(base_port),
-                "--gcs",
-                f"127.0.0.1:{base_port + 99}",
-                "--no-progress",
-            ]
-        )
+        code = tsitl(argv)
         wall = time.perf_counter() - t0
         summary = json.loads((run_dir / "summary.json").read_text())
         cpu = {}
@@ -54,8 +49,19 @@ def run(speedup: float, base_port: int) -> dict[str, object]:
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--speedup", default="25", help="comma-separated speedups")
+    parser.add_argument(
+        "--profile",
+        type=Path,
+        default=None,
+        help="profile every process into this folder (at the first speedup) and print "
+        "each role's top functions by own time; cProfile slows Python about twofold",
+    )
+    parser.add_argument("--duration", type=float, default=None, help="sim s (default: all)")
+    parser.add_argument("--top", type=int, default=12, help="functions shown per role")
     args = parser.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python {sys.version.split()[0]}")
+    if args.profile is not None:
+        return profile_roles(float(args.speedup.split(",")[0]), args.profile, args)
     for i, sp in enumerate(float(v) for v in args.speedup.split(",")):
         r = run(sp, 19600 + 400 * i)
         s = r["summary"]
@@ -78,6 +84,21 @@ def main() -> int:
         print("  cpu s: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()))
         verdict = "met" if r["wall_s"] <= 60.0 and s["lost_slots"] == 0 else "NOT met"
         print(f"  target <= 60 s wall with zero lost slots: {verdict}")
+    return 0
+
+
+def profile_roles(speedup: float, folder: Path, args: argparse.Namespace) -> int:
+    """One run under cProfile; the top functions of every role."""
+    r = run(speedup, 19600, profile=folder, duration=args.duration)
+    s = r["summary"]
+    assert isinstance(s, dict)
+    print(f"speedup {speedup:g} under cProfile: lost slots {s['lost_slots']}, profiles in {folder}")
+    for role in ("uav1", "uav2", "ground"):
+        total, rows = top_functions(folder / f"{role}.prof", args.top)
+        print(f"\n{role}: {total:.1f} s profiled; top {len(rows)} by own time")
+        print(f"  {'own s':>7} {'cum s':>7} {'calls':>9}  function")
+        for f in rows:
+            print(f"  {f.own_s:7.2f} {f.cumulative_s:7.2f} {f.calls:9d}  {f.where}")
     return 0
 
 

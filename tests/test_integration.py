@@ -211,7 +211,7 @@ def test_up_reports_a_dead_child(tmp_path: Path, capsys: pytest.CaptureFixture[s
     err = capsys.readouterr().err
     assert "uav3 exited with code 1" in err
     assert f"cannot bind UDP 127.0.0.1:{uav_port(base, 3)} for uav 3: Address already in use" in err
-    assert "--base-port moves every port of the run" in err
+    assert "--base-port or --instance moves every port of the run" in err
 
 
 def _start_up(run_dir: Path) -> tuple[subprocess.Popen[bytes], int]:

@@ -112,3 +112,22 @@ def test_parse_address() -> None:
     assert parse_address("uav3:14630") == ("uav3", 14630)
     with pytest.raises(ValueError, match="expected HOST:PORT"):
         parse_address("14630")
+
+
+def test_a_profiled_process_writes_its_profile_and_its_top_functions(tmp_path: Path) -> None:
+    from emulator.runtime.profiling import profiled, top_functions
+
+    def busy() -> int:
+        return sum(i * i for i in range(200_000))
+
+    with profiled(tmp_path / "prof", "uav3"):
+        busy()
+    total, rows = top_functions(tmp_path / "prof" / "uav3.prof", n=5)
+    assert total > 0.0 and len(rows) == 5
+    assert any("busy" in r.where or "genexpr" in r.where for r in rows)
+    assert rows == sorted(rows, key=lambda r: r.own_s, reverse=True)
+    with profiled(None, "nothing"):  # no folder: no profile
+        busy()
+    assert sorted(p.name for p in (tmp_path / "prof").iterdir()) == ["uav3.prof"]
+    opts = parse(UavOptions, ["--sysid", "2", "--profile-dir", str(tmp_path / "p")])
+    assert isinstance(opts, UavOptions) and opts.profile_dir == tmp_path / "p"

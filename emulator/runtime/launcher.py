@@ -27,6 +27,7 @@ from typing import Any
 from emulator.node import make_node
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
+from emulator.runtime.profiling import profiled
 from emulator.runtime.rundir import claim
 from emulator.runtime.shell import bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
@@ -119,7 +120,8 @@ async def _uav_main(opts: UavOptions) -> int:
 def run_uav(opts: UavOptions) -> int:
     """One UAV process until its last frame (or a signal)."""
     die_with_parent()
-    return asyncio.run(_uav_main(opts))
+    with profiled(opts.profile_dir, f"uav{opts.sysid}"):
+        return asyncio.run(_uav_main(opts))
 
 
 async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
@@ -167,7 +169,8 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
 def run_ground(opts: GroundOptions) -> dict[str, Any]:
     """The ground process until the run ends (or a signal); returns the summary."""
     die_with_parent()
-    return asyncio.run(_ground_main(opts))
+    with profiled(opts.profile_dir, "ground"):
+        return asyncio.run(_ground_main(opts))
 
 
 def up(opts: UpOptions, *, verbose: bool = False) -> int:

@@ -222,6 +222,9 @@ class RunOptions(FlightOptions):
     uav_host: str = opt("127.0.0.1", "UAV address; may hold {sysid} (compose)")
     ground_host: str = opt("127.0.0.1", "the ground's address")
     epoch: float | None = opt(None, "wall time (Unix s) of sim time --start")
+    profile_dir: Path | None = opt(
+        None, "run every process under cProfile, writing DIR/<role>.prof (uav1.., ground)"
+    )
     sync_dir: Path | None = opt(None, "start handshake directory (written by `tsitl up`)")
 
     def __post_init__(self) -> None:
