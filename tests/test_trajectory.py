@@ -181,3 +181,25 @@ def test_hermite_track_matches_the_model(flight: FormationFlight) -> None:
     # the leader's radio and inertial sensor read this table: nanometres off the model
     assert np.abs(track.position(t) - p).max() < 1e-8
     assert np.abs(track.velocity(t) - v).max() < 1e-5
+
+
+def test_the_geodetic_table_reports_what_pymap3d_does(paper: Scenario) -> None:
+    """GLOBAL_POSITION_INT's coordinates from the member's table: exact at a tabulated
+    point, within 1 mm (its resolution) for navigation errors up to 100 m, exact beyond."""
+    from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
+
+    flight = FormationFlight(paper)
+    st = flight.states(np.arange(0.0, 1125.0, 0.5))
+    p, v = st.position[:, 2], st.velocity[:, 2]
+    table = GeodeticTrack(p, v)
+    rng = np.random.default_rng(5)
+    lat_m = 111_200.0
+    for i in rng.integers(0, len(p), 100):
+        assert table.position(int(i)) == pytest.approx(ecef2geodetic(p[i]), abs=1e-12)
+        for scale in (3.0, 25.0, 400.0):  # 400 m: beyond the first-order range
+            off = rng.uniform(-1.0, 1.0, 3) * scale
+            got, want = table.position(int(i), off), ecef2geodetic(p[i] + off)
+            assert abs(got[0] - want[0]) * lat_m < 1e-3 and abs(got[2] - want[2]) < 1e-3
+            assert abs(got[1] - want[1]) * lat_m * np.cos(np.radians(want[0])) < 1e-3
+        want_v = ecef2nedv(v[i], *ecef2geodetic(p[i])[:2])
+        assert table.velocity_ned(int(i)) == pytest.approx(want_v, abs=1e-9)

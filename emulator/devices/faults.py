@@ -51,6 +51,8 @@ class RuntimeFaults:
         """(lost, garbage, delay_s) for ``sysid``'s beacon of ``frame``."""
         if self.failure == FAILURE_TYPE_OFF:
             return True, False, 0.0
+        if self.idle:  # nothing to draw: the draws are keyed by frame, none is skipped
+            return False, False, 0.0
         rng = runtime_link_rng(seed, frame, sysid)
         lost = float(rng.random()) < self.loss
         if self.failure == FAILURE_TYPE_INTERMITTENT:

@@ -157,7 +157,8 @@ class LeaderNode(TdmaNode):
         #: the first frame this leader transmits in (a restarted one joins later)
         self._first_beacon = self.frames.start
         self._to_solve = self.frames.start
-        self._last_velocity = np.zeros(3)
+        #: the last usable fix as GLOBAL_POSITION_INT reports it: (lat, lon, alt), NED velocity
+        self._last_geo: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     # -- TdmaNode hooks -----------------------------------------------------------
 
@@ -209,11 +210,9 @@ class LeaderNode(TdmaNode):
             boot = round(self._send_time_ps(frame) / PS_PER_S * 1000.0)
             extras = status_messages(self._dialect, boot, p, v[0], v[1], self.tdma.frame_s)
             events += self._due_status(frame, extras)
-        fix = self.last_fix
-        if fix is not None and fix.fix is not None:
-            lat, lon, alt = ecef2geodetic(fix.fix.position)
+        if self._last_geo is not None:  # the last usable fix, converted once when made
+            (lat, lon, alt), ned = self._last_geo
             boot_ms = round(self._send_time_ps(frame) / PS_PER_S * 1000.0)
-            ned = ecef2nedv(self._last_velocity, lat, lon)
             events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
         if events:
             self._send(self.peers.ground, events)
@@ -336,7 +335,13 @@ class LeaderNode(TdmaNode):
         true_t = self.clock.true_of(epoch)
         t = np.array([true_t.seconds])
         p_true, v_true = self.track.position(t)[0], self.track.velocity(t)[0]
-        self._last_velocity = v_true  # the inertial velocity, exact by default
+        geo = None
+        if out.fix is not None and np.all(np.isfinite(out.fix.position)):
+            lat, lon, alt = ecef2geodetic(out.fix.position)
+            # the velocity with it: the inertial one, exact by default
+            geo = (lat, lon, alt), ecef2nedv(v_true, lat, lon)
+            if not suspect:
+                self._last_geo = geo
         if out.fix is None:
             report = FixReport.unavailable(sysid, out.frame, epoch.ps, out.members_heard)
             if suspect:
@@ -369,12 +374,11 @@ class LeaderNode(TdmaNode):
         )
         events: list[Event] = [report, truth]
         gps_due = self.rates.due(MSG_GPS_RAW_INT, out.frame)
-        if gps_due and out.fix is not None and np.all(np.isfinite(out.fix.position)):
+        if gps_due and geo is not None:
             # GPS_RAW_INT: the telemetric fix for tools that want "GPS" (its quality included)
             gps = gps_raw(
-                self._dialect, epoch.ps // 1_000_000, out.fix.position, v_true, report.status,
-                report.members_used, report.hdop, report.vdop, report.sigma_h_m,
-                report.sigma_v_m,
+                self._dialect, epoch.ps // 1_000_000, *geo, report.status, report.members_used,
+                report.hdop, report.vdop, report.sigma_h_m, report.sigma_v_m,
             )  # fmt: skip
             events.append(Other(sysid, gps))
         self._send(self.peers.ground, events)

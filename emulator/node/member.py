@@ -17,7 +17,7 @@ from emulator.devices.navigation import MemberNavigation
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.vehicle import status_messages
-from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
+from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
 from emulator.truth.scenario import ClockConfig
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
@@ -73,6 +73,8 @@ class MemberNode(TdmaNode):
         states = flight.states(t_send)
         self._truth_p = states.position[:, self.index]
         self._truth_v = states.velocity[:, self.index]
+        #: what GLOBAL_POSITION_INT reports of them, tabulated (no conversion a frame)
+        self._geo = GeodeticTrack(self._truth_p, self._truth_v)
         #: two-way ranging: when this member's clock read the leader's beacon, by frame
         self._leader_rx: dict[int, Instant] = {}
         #: this member's truth for the leader's beacons, made at the first one
@@ -138,20 +140,25 @@ class MemberNode(TdmaNode):
         reported = p_true + self._navigation.error(frame)
         for f in self._false_position:  # a false position, offset and ramp
             reported = reported + f.position_offset_m(t_s)
-        lat, lon, alt = ecef2geodetic(reported)
+        k = frame - self.frames.start
+        if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
+            lat, lon, alt = self._geo.position(k, reported - self._truth_p[k])
+            ned = self._geo.velocity_ned(k)
+        else:
+            lat, lon, alt = ecef2geodetic(reported)
+            ned = ecef2nedv(v_true, lat, lon)
         boot_ms = round(t_s * 1000.0)
         # the telemetry link: HEARTBEAT and position, for the ground and any GCS
         events: list[Event] = []
         if self._heartbeat_due(frame):  # once a second: what a GCS shows of the vehicle
             events.append(Heartbeat(sysid))
         if self._status_due(frame):
-            k = frame - self.frames.start
             v_before = self._truth_v[k - 1] if k > 0 else v_true
             extras = status_messages(
                 self._dialect, boot_ms, p_true, v_true, v_before, self.tdma.frame_s
             )
             events += self._due_status(frame, extras)
-        events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ecef2nedv(v_true, lat, lon)))
+        events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
         rx = self._leader_rx.pop(frame, None)
         if lost:
             # a runtime link fault silences the ranging link only: the vehicle stays

@@ -135,8 +135,8 @@ def status_messages(
 def gps_raw(
     m: Dialect,
     time_us: int,
-    position: F64,
-    velocity: F64,
+    geodetic: tuple[float, float, float],
+    ned: tuple[float, float, float],
     status: int,
     members_used: int,
     hdop: float,
@@ -144,8 +144,10 @@ def gps_raw(
     sigma_h_m: float,
     sigma_v_m: float,
 ) -> Any:
-    """GPS_RAW_INT carrying the leader's telemetric fix (see the module's docstring)."""
-    lat, lon, alt, vn, ve, _ = _ned(position, velocity)
+    """GPS_RAW_INT carrying the leader's telemetric fix at ``geodetic`` (lat, lon deg,
+    height m) moving at ``ned`` m/s (see the module's docstring)."""
+    lat, lon, alt = geodetic
+    vn, ve, _ = ned
     ok = bool(usable(status, members_used))
 
     def u16(x: float) -> int:

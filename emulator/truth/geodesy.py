@@ -18,6 +18,7 @@ __all__ = [
     "WGS84_B_M",
     "WGS84_E2",
     "WGS84_F",
+    "GeodeticTrack",
     "ecef2enu_error",
     "ecef2geodetic",
     "ecef2geodetic_rad",
@@ -116,3 +117,47 @@ def ecef2local_en(p: F64, lat0_deg: float, lon0_deg: float, h0_m: float) -> F64:
     """East and north (..., 2) m of ECEF points ``p`` (..., 3) from a geodetic origin."""
     e, n, _ = pymap3d.ecef2enu(p[..., 0], p[..., 1], p[..., 2], lat0_deg, lon0_deg, h0_m)
     return np.stack([np.asarray(e), np.asarray(n)], axis=-1)
+
+
+#: offsets up to this size are taken to first order by :class:`GeodeticTrack` (the
+#: second-order term, |d|^2 / 2R, stays below 1 mm); larger ones are converted exactly
+LINEAR_OFFSET_M = 100.0
+
+
+class GeodeticTrack:
+    """A track's geodetic coordinates and ECEF velocity as NED, tabulated in one call.
+
+    For what a UAV reports in GLOBAL_POSITION_INT each frame (1e-7 degree and
+    millimetre resolution): :meth:`position` of tabulated point ``i`` moved by
+    a small ECEF offset (a navigation error) to first order, through the
+    point's meridian and prime-vertical radii, so a frame costs no geodetic
+    conversion; an offset over :data:`LINEAR_OFFSET_M` is converted exactly.
+    """
+
+    def __init__(self, p: F64, v: F64) -> None:
+        phi, lam, h = ecef2geodetic_rad(p)
+        self._lat, self._lon, self._alt = np.degrees(phi), np.degrees(lam), h
+        m, n = radii_of_curvature(phi)
+        self._m_h, self._n_h_cos = m + h, (n + h) * np.cos(phi)
+        self._rot = np.stack(enu_basis(phi, lam), axis=-2)  # (F, 3 rows e n u, 3)
+        e, n_, u = (np.einsum("fk,fk->f", self._rot[:, i], v) for i in range(3))
+        self._ned = np.stack([n_, e, -u], axis=-1)
+        self._p = p
+
+    def position(self, i: int, offset: F64 | None = None) -> tuple[float, float, float]:
+        """Latitude, longitude (deg), height (m) of point ``i`` moved by ``offset`` (3,) m."""
+        if offset is None or not offset.any():
+            return float(self._lat[i]), float(self._lon[i]), float(self._alt[i])
+        if float(np.abs(offset).max()) > LINEAR_OFFSET_M:
+            return ecef2geodetic(self._p[i] + offset)
+        e, n, u = (self._rot[i] @ offset).tolist()
+        return (
+            float(self._lat[i] + np.degrees(n / self._m_h[i])),
+            float(self._lon[i] + np.degrees(e / self._n_h_cos[i])),
+            float(self._alt[i] + u),
+        )
+
+    def velocity_ned(self, i: int) -> tuple[float, float, float]:
+        """The tabulated velocity ``i`` as north, east, down, m/s."""
+        n, e, d = self._ned[i].tolist()
+        return n, e, d
