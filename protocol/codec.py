@@ -177,6 +177,8 @@ Event = Beacon | Truth | FixReport | Heartbeat | GlobalPosition | Other
 _MAV_TYPE_FIXED_WING = 1
 #: float32's largest finite magnitude, rounded down: beyond it a figure is sent as inf
 _F32_MAX = 3.0e38
+#: MAVLink 2: its start byte, and a frame's bytes besides its payload (header 10, CRC 2)
+_STX_V2, _MIN_FRAME = 0xFD, 12
 #: sequence numbers are mod 256: a jump back of less than half is a reordering, not a gap
 _SEQ_HALF = 128
 _MAV_AUTOPILOT_GENERIC = 0
@@ -435,6 +437,8 @@ class Decoder:
     def __init__(self, dialect: Dialect, *, signing: Signing | None = None) -> None:
         self._m = dialect
         self.stats = DecoderStats()
+        #: the fast path's parser: decode() keeps no state between unsigned frames
+        self._fast = dialect.MAVLink(None)
         #: one signing state for every datagram: it remembers each stream's last timestamp
         self._signing: Any = None
         if signing is not None:
@@ -447,9 +451,30 @@ class Decoder:
         """Events of one datagram; [] (and a count) for anything malformed."""
         return [ev for ev, _ in self.decode_raw(datagram)]
 
+    def _frames(self, datagram: bytes) -> list[Any] | None:
+        """The messages of a datagram of whole, valid, unsigned MAVLink 2 frames, each
+        decoded by pymavlink on its own (its byte-wise parser is most of the cost);
+        None for anything else, which the robust parser then reads."""
+        out = []
+        at, size, decode = 0, len(datagram), self._fast.decode
+        while at < size:
+            if size - at < _MIN_FRAME or datagram[at] != _STX_V2 or datagram[at + 2] != 0:
+                return None
+            end = at + _MIN_FRAME + datagram[at + 1]
+            if end > size:
+                return None
+            try:
+                out.append(decode(bytearray(datagram[at:end])))
+            except self._m.MAVError:
+                return None
+            at = end
+        return out
+
     def decode_raw(self, datagram: bytes) -> list[tuple[Event, bytes]]:
         """Events of one datagram, each with its MAVLink frame's bytes."""
         self.stats.datagrams += 1
+        if self._signing is None and (fast := self._frames(datagram)) is not None:
+            return self._events(fast, 0)
         # a fresh parser per datagram: a truncated frame cannot eat the next one
         mav = self._m.MAVLink(None)
         mav.robust_parsing = True
@@ -469,6 +494,11 @@ class Decoder:
             self.stats.rejected["unsigned"] += self._signing.reject_count - unsigned - forged
             if self._signing.badsig_count != bad_sig:
                 self._signing.stream_timestamps = _accepted_streams(streams, msgs)
+        return self._events(msgs, mav.buf_len())
+
+    def _events(self, msgs: list[Any], left_over: int) -> list[tuple[Event, bytes]]:
+        """The parsed messages of one datagram as events, checked and counted;
+        ``left_over`` the bytes of a cut-off tail."""
         out: list[tuple[Event, bytes]] = []
         bad = False
         for msg in msgs:
@@ -490,7 +520,7 @@ class Decoder:
                 (int(msg.get_srcSystem()), int(msg.get_srcComponent())), int(msg.get_seq())
             )
             out.append((ev, bytes(msg.get_msgbuf())))
-        if bad or not out or mav.buf_len() > 0:  # bad frames, nothing, or a cut-off tail
+        if bad or not out or left_over > 0:  # bad frames, nothing, or a cut-off tail
             self.stats.malformed += 1
         self.stats.frames += len(out)
         return out

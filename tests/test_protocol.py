@@ -163,3 +163,36 @@ def test_the_gcs_stream_has_no_sequence_gaps_by_pymavlink_count() -> None:
     assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(forwarded))
     radio = seqs[(3, MAV_COMP_ID_TELEMETRY_RADIO)]
     assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(radio))
+
+
+class _RobustOnly(Decoder):
+    """The decoder without its fast path: pymavlink's robust parser for every datagram."""
+
+    def _frames(self, datagram: bytes) -> None:
+        return None
+
+
+@given(
+    cuts=st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255)), max_size=3),
+    trim=st.integers(0, 20),
+)
+def test_the_fast_path_decodes_what_the_robust_parser_does(
+    cuts: list[tuple[int, int]], trim: int
+) -> None:
+    """Whole frames split by their lengths and decoded one by one give the events and
+    the counts pymavlink's robust parser gives, for intact and for damaged datagrams."""
+    m = dialect.load_dialect()
+    beacon = Beacon(2, 7, 1, 123_456_789, (3979461.0, 1418527.0, 4764761.0), 0.5)
+    truth = Truth(2, 7, 5, 0.25, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0), 0.0)
+    data = bytearray(Encoder(m, 2).encode([Heartbeat(2), beacon, truth]))
+    for at, value in cuts:
+        data[at % len(data)] = value
+    damaged = bytes(data[: len(data) - trim])
+    fast, robust = Decoder(m), _RobustOnly(m)
+    got, want = fast.decode_raw(damaged), robust.decode_raw(damaged)
+    assert got == want
+    assert (fast.stats.malformed, fast.stats.frames, fast.stats.rejected) == (
+        robust.stats.malformed,
+        robust.stats.frames,
+        robust.stats.rejected,
+    )
