@@ -8,10 +8,6 @@ import logging
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
@@ -20,6 +16,17 @@ from ground.monitor import FixRow, lost_slots
 __all__ = ["SummaryError", "check_invariants", "digest", "plot_run", "summarise", "write_summary"]
 
 log = logging.getLogger(__name__)
+
+
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend, imported when a plot is drawn: at the
+    top it cost every UAV process 0.3 s of start-up."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def digest(rows: list[FixRow]) -> str:
@@ -172,6 +179,7 @@ def _units(limit_m: float) -> tuple[float, str]:
 def _plot_error(ok: list[FixRow], path: Path) -> Path:
     """East, north, up error on a linear axis clipped at the steady level, the points
     beyond it marked at the edge; below, the first 10 s at full scale (the start-up)."""
+    plt = _pyplot()
     fig, (ax, ax0) = plt.subplots(2, 1, figsize=(10, 6.5), height_ratios=(2, 1))
     if ok:
         t = np.array([r.t_s for r in ok])
@@ -212,6 +220,7 @@ def _plot_error(ok: list[FixRow], path: Path) -> Path:
 
 def _plot_tracks(ok: list[FixRow], path: Path) -> Path:
     """The track in local east/north (equal aspect), and the fix minus truth, zoomed."""
+    plt = _pyplot()
     fig, (ax, ax_err) = plt.subplots(1, 2, figsize=(12, 5.5), width_ratios=(3, 2))
     if ok:
         truth = np.array([(r.true_x_m, r.true_y_m, r.true_z_m) for r in ok])
@@ -261,6 +270,7 @@ def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
 
 def _plot_consistency(ok: list[FixRow], path: Path) -> Path:
     """Horizontal and vertical error against the fix's own 1- and 3-sigma, over time."""
+    plt = _pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     rows = [r for r in ok if np.isfinite(r.sigma_h_m)]
     if rows:

@@ -20,6 +20,7 @@ import hashlib
 import importlib.util
 import logging
 import os
+import py_compile
 import shutil
 import sys
 import tempfile
@@ -95,15 +96,24 @@ def generate(out_dir: Path) -> Path:
 
 
 def _module_path() -> Path:
+    """The generated module, made if missing, with its bytecode beside it.
+
+    The module is 1.8 MB of Python: compiling it costs every process about
+    0.6 s of CPU. Its bytecode is written once, explicitly (py_compile writes
+    even where PYTHONDONTWRITEBYTECODE is set, and the import then reads it).
+    """
     out = cache_dir() / f"mavlink-{_key()}"
     path = out / f"{_MODULE}.py"
-    if path.exists():
+    pyc = Path(importlib.util.cache_from_source(str(path)))
+    if path.exists() and pyc.exists():
         return path
     out.mkdir(parents=True, exist_ok=True)
     with open(out / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not path.exists():
             generate(out)
+        if not pyc.exists():
+            py_compile.compile(str(path), cfile=str(pyc), doraise=True)
     return path
 
 

@@ -16,7 +16,6 @@ from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from emulator.devices.clock import ClockModel
 from emulator.devices.streams import Salt, clock_rng, inertial_noise_rng
@@ -44,6 +43,8 @@ def gauss_markov(
     a = math.exp(-dt_s / tau_s)
     x0 = sigma * w[:, :1]
     drive = sigma * math.sqrt(1.0 - a * a) * w[:, 1:]
+    from scipy import signal  # only with a bias: its import is 0.3 s of start-up
+
     rest = signal.lfilter([1.0], [1.0, -a], drive, axis=1, zi=a * x0)[0]
     return np.concatenate([x0, rest], axis=1)
 

@@ -42,8 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
+from emulator.fix.integrity import chi2_ppf_of
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 from emulator.truth.scenario import ClockConfig, InertialConfig
 from protocol.units import C_MPS
@@ -286,8 +286,8 @@ class Ekf:
         mean = np.sum(w * nu0, axis=1) / np.maximum(np.sum(w, axis=1), 1e-300)
         nis = np.sum(w * nu0**2, axis=1)
         nis_rest = np.sum(w * (nu0 - mean[:, None] * present) ** 2, axis=1)
-        big = stats.chi2.ppf(JUMP_QUANTILE, np.maximum(m, 1))
-        rest = stats.chi2.ppf(JUMP_QUANTILE, np.maximum(m - 1, 1))
+        big = chi2_ppf_of(JUMP_QUANTILE, np.maximum(m, 1))
+        rest = chi2_ppf_of(JUMP_QUANTILE, np.maximum(m - 1, 1))
         jumped = (m >= JUMP_MIN_RANGES) & (nis > big) & (nis_rest < rest)
         self.x[:, B_] = np.where(jumped, self.x[:, B_] + mean, self.x[:, B_])
         self.p[:, B_, B_] = np.where(jumped, self.p[:, B_, B_] + mean**2, self.p[:, B_, B_])

@@ -21,17 +21,49 @@ Batched over leading epoch axes, like :func:`emulator.fix.height.height_aided`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from emulator.fix.height import HeightFix, best_of, height_aided, select
 from emulator.truth.geodesy import ecef2geodetic_rad
 
-__all__ = ["DEFAULT_FALSE_ALARM", "Integrity", "raim"]
+__all__ = [
+    "DEFAULT_FALSE_ALARM",
+    "Integrity",
+    "chi2_isf",
+    "chi2_ppf",
+    "chi2_ppf_of",
+    "raim",
+]
+
+
+@functools.lru_cache(maxsize=1024)
+def chi2_isf(p: float, dof: int) -> float:
+    """The chi-square threshold exceeded with probability ``p`` at ``dof`` degrees of
+    freedom. Cached: a leader asks it every frame, and scipy.stats costs tens of
+    microseconds a call (and 0.2 s to import, done here when first needed)."""
+    from scipy import stats
+
+    return float(stats.chi2.isf(p, dof))
+
+
+@functools.lru_cache(maxsize=1024)
+def chi2_ppf(q: float, dof: int) -> float:
+    """The chi-square quantile ``q`` at ``dof`` degrees of freedom (cached)."""
+    from scipy import stats
+
+    return float(stats.chi2.ppf(q, dof))
+
+
+def chi2_ppf_of(q: float, dofs: NDArray[np.int64]) -> F64:
+    """:func:`chi2_ppf` of each of ``dofs`` (integers >= 1)."""
+    table = np.array([chi2_ppf(q, k) if k > 0 else np.nan for k in range(int(dofs.max()) + 1)])
+    return np.asarray(table[dofs], dtype=float)
+
 
 F64 = NDArray[np.float64]
 
@@ -112,13 +144,13 @@ def raim(
 
     full = best_of([solve(sig, s) for s in (start, *more_starts)])
     t_full = _statistic(full, a, r, hb, w, wh, with_bias)
-    threshold = float(stats.chi2.isf(false_alarm, dof))
+    threshold = chi2_isf(false_alarm, dof)
     alarm = t_full > threshold
     excluded = np.full(alarm.shape, -1, dtype=np.int64)
     unresolved = alarm.copy()
     fix = full
     if np.any(alarm) and dof >= MIN_DOF_EXCLUSION:
-        sub_threshold = float(stats.chi2.isf(false_alarm, dof - 1))
+        sub_threshold = chi2_isf(false_alarm, dof - 1)
         start_full = np.concatenate([full.position, full.bias[..., None]], axis=-1)
         subsets: list[tuple[HeightFix, F64]] = []
         for j in range(n):

@@ -29,13 +29,12 @@ from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from emulator.devices.inertial import InertialSensor
 from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
 from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
 from emulator.fix.height import HeightFix, height_aided, start_at_height
-from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, raim
+from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, chi2_isf, raim
 from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
 from emulator.node.radio import RangeMeasurement
 from protocol.codec import as_vec3
@@ -352,7 +351,7 @@ class FlightSoftware:
         sigma = _range_sigmas([m for m, _ in order])
         anchors = np.array([m.position for m, _ in order], dtype=float)
         z = np.array([r for _, r in order])
-        gate = float(stats.chi2.isf(self.false_alarm, 1)) if self.integrity else None
+        gate = chi2_isf(self.false_alarm, 1) if self.integrity else None
         ekf.predict(order[0][0].t_rx.seconds)
         if one_way and len(order) >= JUMP_MIN_RANGES:
             ekf.clock_jump(anchors[None], z[None], sigma[None], np.ones((1, len(z)), dtype=bool))
@@ -408,7 +407,7 @@ class FlightSoftware:
             if (
                 not self.integrity
                 or dof < MIN_DOF_EXCLUSION
-                or stat <= stats.chi2.isf(self.false_alarm, dof)
+                or stat <= chi2_isf(self.false_alarm, dof)
             ):
                 return ClockLine(epoch, float(coef[0]), float(coef[1])), out
             worst = int(np.flatnonzero(keep)[np.argmax(np.abs(res))])
