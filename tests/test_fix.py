@@ -250,3 +250,23 @@ def test_scalar_epoch_shapes() -> None:
     assert fix.bias.shape == ()
     assert fix.covariance.shape == (4, 4)
     assert np.linalg.norm(fix.position - leader[0]) < 1e-6
+
+
+def test_equal_sigmas_give_sigma_times_the_dops() -> None:
+    """sigma_hv_m by the DOPs (equal range sigmas) is the Cramér-Rao bound rotated to
+    east/north/up, the general path, to 1e-9."""
+    from emulator.fix.dop import crb
+    from emulator.truth.geodesy import enu_rotation
+
+    rng = np.random.default_rng(3)
+    centre = np.array([3979461.0, 1418527.0, 4764761.0])
+    anchors = centre + rng.normal(0.0, 2000.0, (50, 5, 3))
+    truth = centre + rng.normal(0.0, 300.0, (50, 3))
+    ranges = np.linalg.norm(anchors - truth[:, None], axis=-1) + 20.0
+    fix = solve_fix(anchors, ranges, method="wls", sigma_m=0.7)
+    h, v = fix.sigma_hv_m()
+    rot = enu_rotation(fix.position)
+    cov = crb(anchors, fix.position, 0.7)[..., :3, :3]
+    enu = np.einsum("...ij,...jk,...lk->...il", rot, cov, rot)
+    np.testing.assert_allclose(h, np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), rtol=1e-9)
+    np.testing.assert_allclose(v, np.sqrt(enu[..., 2, 2]), rtol=1e-9)

@@ -191,7 +191,7 @@ def test_the_geodetic_table_reports_what_pymap3d_does(paper: Scenario) -> None:
     flight = FormationFlight(paper)
     st = flight.states(np.arange(0.0, 1125.0, 0.5))
     p, v = st.position[:, 2], st.velocity[:, 2]
-    table = GeodeticTrack(p, v)
+    table = GeodeticTrack(p)
     rng = np.random.default_rng(5)
     lat_m = 111_200.0
     for i in rng.integers(0, len(p), 100):
@@ -202,4 +202,4 @@ def test_the_geodetic_table_reports_what_pymap3d_does(paper: Scenario) -> None:
             assert abs(got[0] - want[0]) * lat_m < 1e-3 and abs(got[2] - want[2]) < 1e-3
             assert abs(got[1] - want[1]) * lat_m * np.cos(np.radians(want[0])) < 1e-3
         want_v = ecef2nedv(v[i], *ecef2geodetic(p[i])[:2])
-        assert table.velocity_ned(int(i)) == pytest.approx(want_v, abs=1e-9)
+        assert table.ned(int(i), v[i]) == pytest.approx(want_v, abs=1e-9)

@@ -105,7 +105,15 @@ class Fix:
         return crb(self.anchors, self.position, self.sigma_m)
 
     def sigma_hv_m(self) -> tuple[F64, F64]:
-        """Horizontal and vertical 1-sigma (...) m from :attr:`covariance`, at the fix."""
+        """Horizontal and vertical 1-sigma (...) m from :attr:`covariance`, at the fix.
+
+        With the bound of equal range sigmas, the covariance is sigma^2 Q, Q the DOP
+        matrix: then sigma HDOP and sigma VDOP, without a second inverse.
+        """
+        s = self.sigma_m
+        if self.given_covariance is None and s.size and bool(np.all(s == s.flat[0])):
+            d = self.dop
+            return s.flat[0] * np.asarray(d.hdop), s.flat[0] * np.asarray(d.vdop)
         rot = enu_rotation(self.position)
         enu = np.einsum("...ij,...jk,...lk->...il", rot, self.covariance[..., :3, :3], rot)
         with np.errstate(invalid="ignore"):

@@ -28,7 +28,7 @@ from emulator.node.flight_software import FixOutput, FlightSoftware
 from emulator.node.radio import LeaderRadio, RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
 from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
-from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
+from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import (
     Beacon,
@@ -159,6 +159,11 @@ class LeaderNode(TdmaNode):
         self._to_solve = self.frames.start
         #: the last usable fix as GLOBAL_POSITION_INT reports it: (lat, lon, alt), NED velocity
         self._last_geo: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+        #: the leader's truth at each frame's end: the fixes' geodetic conversion, to first
+        #: order from it (what GLOBAL_POSITION_INT and GPS_RAW_INT report)
+        t_end = np.array([self.tdma.frame_end_ps(f) for f in self.frames]) / PS_PER_S
+        self._geo_p = self.track.position(t_end)
+        self._geo = GeodeticTrack(self._geo_p)
 
     # -- TdmaNode hooks -----------------------------------------------------------
 
@@ -337,9 +342,10 @@ class LeaderNode(TdmaNode):
         p_true, v_true = self.track.position(t)[0], self.track.velocity(t)[0]
         geo = None
         if out.fix is not None and np.all(np.isfinite(out.fix.position)):
-            lat, lon, alt = ecef2geodetic(out.fix.position)
+            k = min(max(out.frame - self.frames.start, 0), len(self._geo) - 1)
+            offset = out.fix.position - self._geo_p[k]
             # the velocity with it: the inertial one, exact by default
-            geo = (lat, lon, alt), ecef2nedv(v_true, lat, lon)
+            geo = self._geo.position(k, offset), self._geo.ned(k, v_true)
             if not suspect:
                 self._last_geo = geo
         if out.fix is None:

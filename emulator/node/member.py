@@ -74,7 +74,7 @@ class MemberNode(TdmaNode):
         self._truth_p = states.position[:, self.index]
         self._truth_v = states.velocity[:, self.index]
         #: what GLOBAL_POSITION_INT reports of them, tabulated (no conversion a frame)
-        self._geo = GeodeticTrack(self._truth_p, self._truth_v)
+        self._geo = GeodeticTrack(self._truth_p)
         #: two-way ranging: when this member's clock read the leader's beacon, by frame
         self._leader_rx: dict[int, Instant] = {}
         #: this member's truth for the leader's beacons, made at the first one
@@ -143,7 +143,7 @@ class MemberNode(TdmaNode):
         k = frame - self.frames.start
         if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
             lat, lon, alt = self._geo.position(k, reported - self._truth_p[k])
-            ned = self._geo.velocity_ned(k)
+            ned = self._geo.ned(k, v_true)
         else:
             lat, lon, alt = ecef2geodetic(reported)
             ned = ecef2nedv(v_true, lat, lon)

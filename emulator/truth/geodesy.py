@@ -125,30 +125,33 @@ LINEAR_OFFSET_M = 100.0
 
 
 class GeodeticTrack:
-    """A track's geodetic coordinates and ECEF velocity as NED, tabulated in one call.
+    """A track's geodetic coordinates and local frames, tabulated in one call.
 
-    For what a UAV reports in GLOBAL_POSITION_INT each frame (1e-7 degree and
+    For what a UAV reports each frame (GLOBAL_POSITION_INT: 1e-7 degree and
     millimetre resolution): :meth:`position` of tabulated point ``i`` moved by
-    a small ECEF offset (a navigation error) to first order, through the
-    point's meridian and prime-vertical radii, so a frame costs no geodetic
-    conversion; an offset over :data:`LINEAR_OFFSET_M` is converted exactly.
+    a small ECEF offset (a navigation or fix error, the motion since the
+    tabulated instant) to first order, through the point's meridian and
+    prime-vertical radii, so a frame costs no geodetic conversion; an offset
+    over :data:`LINEAR_OFFSET_M` is converted exactly. :meth:`ned` turns a
+    velocity into north, east, down at the tabulated point.
     """
 
-    def __init__(self, p: F64, v: F64) -> None:
+    def __init__(self, p: F64) -> None:
         phi, lam, h = ecef2geodetic_rad(p)
         self._lat, self._lon, self._alt = np.degrees(phi), np.degrees(lam), h
         m, n = radii_of_curvature(phi)
         self._m_h, self._n_h_cos = m + h, (n + h) * np.cos(phi)
         self._rot = np.stack(enu_basis(phi, lam), axis=-2)  # (F, 3 rows e n u, 3)
-        e, n_, u = (np.einsum("fk,fk->f", self._rot[:, i], v) for i in range(3))
-        self._ned = np.stack([n_, e, -u], axis=-1)
         self._p = p
+
+    def __len__(self) -> int:
+        return len(self._p)
 
     def position(self, i: int, offset: F64 | None = None) -> tuple[float, float, float]:
         """Latitude, longitude (deg), height (m) of point ``i`` moved by ``offset`` (3,) m."""
         if offset is None or not offset.any():
             return float(self._lat[i]), float(self._lon[i]), float(self._alt[i])
-        if float(np.abs(offset).max()) > LINEAR_OFFSET_M:
+        if not float(np.abs(offset).max()) <= LINEAR_OFFSET_M:  # large, or not finite
             return ecef2geodetic(self._p[i] + offset)
         e, n, u = (self._rot[i] @ offset).tolist()
         return (
@@ -157,7 +160,7 @@ class GeodeticTrack:
             float(self._alt[i] + u),
         )
 
-    def velocity_ned(self, i: int) -> tuple[float, float, float]:
-        """The tabulated velocity ``i`` as north, east, down, m/s."""
-        n, e, d = self._ned[i].tolist()
-        return n, e, d
+    def ned(self, i: int, v: F64) -> tuple[float, float, float]:
+        """The ECEF vector ``v`` (3,) as north, east, down at tabulated point ``i``."""
+        e, n, u = (self._rot[i] @ v).tolist()
+        return n, e, -u
