@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -122,34 +124,60 @@ def assert_replays_alike(run_dir: Path, tlog: Path, tmp_path: Path, frames: int)
     assert got["digest"] == own["digest"]
 
 
-def test_mavsdk_discovers_five_systems_near_sliac(tmp_path: Path) -> None:
-    """MAVSDK (its own C++ core) finds the five systems and reads each one's position:
-    the paper's start near Sliač at 1850 m."""
+@contextmanager
+def flying_with_mavsdk(run_dir: Path, duration: str, speedup: str) -> Iterator[dict[int, Any]]:
+    """A run with MAVSDK (its own C++ core) as the GCS: its systems by sysid once it has
+    found all five; the run must end with exit 0."""
     from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.telemetry import Telemetry
 
     base = free_base_port()
-    argv = ["up", "--run-dir", str(tmp_path / "run"), "--base-port", str(base), "--no-progress"]
-    argv += ["--out", f"127.0.0.1:{gcs_port(base)}", "--duration", "20", "--speedup", "1"]
+    argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
+    argv += ["--out", f"127.0.0.1:{gcs_port(base)}", "--duration", duration, "--speedup", speedup]
     result: list[int] = []
     thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
     gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     assert int(gcs.add_any_connection(f"udpin://127.0.0.1:{gcs_port(base)}")) == 0  # SUCCESS
     thread.start()
-    positions: dict[int, Any] = {}
     try:
         deadline = time.time() + 60.0
         while time.time() < deadline and len(gcs.get_systems() or []) < 5:
             time.sleep(0.2)
         systems = {s.get_system_id(): s for s in gcs.get_systems()}
         assert sorted(systems) == [1, 2, 3, 4, 5]
-        telemetry = {sysid: Telemetry(system) for sysid, system in systems.items()}
-        time.sleep(2.0)  # the plugins keep what comes from now: a few GLOBAL_POSITION_INT
-        positions = {sysid: t.position() for sysid, t in telemetry.items()}
+        yield systems
     finally:
         thread.join(timeout=120.0)
         gcs.destroy()
     assert result == [0]
+
+
+def test_mavsdk_discovers_five_systems_near_sliac(tmp_path: Path) -> None:
+    """MAVSDK finds the five systems and reads each one's position: the paper's start
+    near Sliač at 1850 m."""
+    from mavsdk.plugins.telemetry import Telemetry
+
+    with flying_with_mavsdk(tmp_path / "run", "20", "1") as systems:
+        telemetry = {sysid: Telemetry(system) for sysid, system in systems.items()}
+        time.sleep(2.0)  # the plugins keep what comes from now: a few GLOBAL_POSITION_INT
+        positions = {sysid: t.position() for sysid, t in telemetry.items()}
     for sysid, p in positions.items():
         assert 48.5 < p.latitude_deg < 48.75 and 19.0 < p.longitude_deg < 20.0, sysid
         assert p.absolute_altitude_m == pytest.approx(1850.0, abs=60.0), sysid
+
+
+def test_mavsdk_injects_and_clears_a_link_failure(tmp_path: Path) -> None:
+    """MAVSDK's Failure plugin silences member 3's link and clears it; MAVSDK keeps the
+    OFF member connected (its HEARTBEAT goes on)."""
+    from mavsdk.plugins.failure import Failure, FailureType, FailureUnit
+
+    with flying_with_mavsdk(tmp_path / "run", "30", "2") as systems:
+        member = systems[3]
+        failure = Failure(member)
+        failure.inject(FailureUnit.SYSTEM_MAVLINK_SIGNAL, FailureType.OFF, 0)  # raises if not
+        time.sleep(4.0)  # longer than MAVSDK's heartbeat timeout
+        assert member.is_connected()  # the telemetry link stayed up
+        failure.inject(FailureUnit.SYSTEM_MAVLINK_SIGNAL, FailureType.OK, 0)
+    [window] = [
+        w for w in summary(tmp_path / "run")["fault_windows"] if w["kind"] == "runtime link off"
+    ]
+    assert window["sysids"] == [3] and 3.5 < window["end_s"] - window["start_s"] < 20.0

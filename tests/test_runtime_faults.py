@@ -111,36 +111,3 @@ def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert ("runtime SIM_JAM_LOSS 1", [3]) in kinds and kinds.count(("runtime link off", [4])) == 6
     assert all(0.0 <= w["start_s"] <= w["end_s"] <= 60.0 for w in runtime)
     assert 0.5 < summary["availability"] < 1.0
-
-
-def test_mavsdk_injects_and_clears_a_link_failure(tmp_path: Path) -> None:
-    """MAVSDK (the native binding) keeps the OFF member connected and can clear it."""
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    from mavsdk.plugins.failure import Failure, FailureType, FailureUnit
-
-    base = free_base_port()
-    run_dir = tmp_path / "mavsdk"
-    argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
-    argv += ["--gcs", f"127.0.0.1:{gcs_port(base)}", "--duration", "30", "--speedup", "2"]
-    result: list[int] = []
-    thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
-    gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    assert int(gcs.add_any_connection(f"udpin://127.0.0.1:{gcs_port(base)}")) == 0  # SUCCESS
-    thread.start()
-    try:
-        deadline = time.time() + 60.0
-        while time.time() < deadline and len(gcs.get_systems() or []) < 5:
-            time.sleep(0.2)
-        member = next(s for s in gcs.get_systems() if s.get_system_id() == 3)
-        failure = Failure(member)
-        failure.inject(FailureUnit.SYSTEM_MAVLINK_SIGNAL, FailureType.OFF, 0)  # raises if not
-        time.sleep(4.0)  # longer than MAVSDK's heartbeat timeout
-        assert member.is_connected()  # the telemetry link stayed up
-        failure.inject(FailureUnit.SYSTEM_MAVLINK_SIGNAL, FailureType.OK, 0)
-    finally:
-        thread.join(timeout=120.0)
-        gcs.destroy()
-    assert result == [0]
-    summary = json.loads((run_dir / "summary.json").read_text())
-    [window] = [w for w in summary["fault_windows"] if w["kind"] == "runtime link off"]
-    assert window["sysids"] == [3] and 3.5 < window["end_s"] - window["start_s"] < 20.0
