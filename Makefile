@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs clean
+.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign clean
 
 $(STAMP): pyproject.toml Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,11 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_flight.py --speedup 25,30
 	$(BIN)/python bench/bench_navigation.py
 	$(BIN)/python bench/bench_gcs.py
+	$(BIN)/python bench/bench_campaign.py
+
+# a campaign on one Dask worker and on every core: the speed-up (about a minute)
+bench-campaign: $(STAMP)
+	$(BIN)/python bench/bench_campaign.py
 
 # MAVProxy on a 90 s run: parameter fetch times, link loss, replay of its tlog (~2 minutes)
 bench-gcs: $(STAMP)

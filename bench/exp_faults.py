@@ -1,18 +1,22 @@
 """The fault experiment of docs/FAULTS.md: fix error against jammer distance and clock drift.
 
-Run with ``.venv/bin/python bench/exp_faults.py [--out docs]``. Every point is
-one in-process run (`tsitl simulate`) of 30 s of the paper's straight leg
-(300 frames), k = 0, ideal member clocks. Prints a table per experiment and
-writes the plots ``OUT/img/fault_jammer.png`` and ``OUT/img/fault_ppm.png``.
+Run with ``.venv/bin/python bench/exp_faults.py [--out docs] [--workers N]``.
+Every point is one cell of a campaign (`emulator.study.campaign`, on a local
+Dask cluster): 30 s of the paper's straight leg (300 frames) in memory,
+k = 0, an ideal leader clock but for the fault. Prints a table per
+experiment and writes the plots ``OUT/img/fault_jammer.png`` and
+``OUT/img/fault_ppm.png``; the campaign's own table goes to
+``OUT/../runs/exp-faults`` (or ``--campaign DIR``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
-import tempfile
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -20,69 +24,70 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pymap3d
-from emulator.trajectory import FormationFlight
 
 from emulator.devices.channel import RadioChannel
-from emulator.runtime.options import GroundOptions
-from emulator.runtime.simulate import simulate
-from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
+from emulator.study.campaign import Grid, run_campaign
+from emulator.truth.scenario import DEFAULT_SCENARIO, FaultConfig, load_scenario
+from emulator.truth.trajectory import FormationFlight
 from protocol.units import C_MPS
 
-IDEAL = ("offset_s = 2.5e-6", "offset_s = 0.0"), ("drift = 1.0e-11", "drift = 0.0")
+#: the leader's clock without its offset and drift: only the fault moves it
+IDEAL_CLOCK = {"leader_clock": {"offset_s": 0.0, "drift": 0.0}}
+DISTANCES_KM = (0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+PPMS = (1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0)
 
 
-def run(tmp: Path, name: str, faults: str, *, bias_rate: str = "estimate") -> dict[str, object]:
-    text = DEFAULT_SCENARIO.read_text()
-    for old, new in IDEAL:
-        text = text.replace(old, new)
-    text = text.replace('bias_rate = "estimate"', f'bias_rate = "{bias_rate}"')
-    path = tmp / f"{name}.toml"
-    path.write_text(text + "\n" + faults)
-    return simulate(GroundOptions(scenario=path, duration_s=30.0, run_dir=tmp / name))
+def _variant(faults: list[dict[str, Any]], bias_rate: str = "estimate") -> str:
+    overlay = {**IDEAL_CLOCK, "fix": {"bias_rate": bias_rate}, "faults": faults}
+    return json.dumps(overlay, sort_keys=True)
 
 
-def jammer(tmp: Path) -> list[tuple[float, float, dict[str, object]]]:
+def variants() -> tuple[list[tuple[str, str]], dict[str, float]]:
+    """The campaign's variants (a jammer north of the leader at each distance; a clock
+    ppm with and without the bias-rate correction), and each jammer's SINR, dB."""
     sc = load_scenario()
     flight = FormationFlight(sc)
     mid = flight.states([15.0])
     lat, lon, h = mid.geodetic[0, 0]
     link = RadioChannel((), sc.radio, 0, sc.tdma.frame_ms / 1000.0)
-    out = []
-    for d_km in (0.3, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
+    out, sinr = [], {}
+    for d_km in DISTANCES_KM:
         x, y, z = pymap3d.enu2ecef(0.0, d_km * 1e3, 0.0, lat, lon, h)  # north of the leader at 15 s
-        fault = (
-            f'[[faults]]\nkind = "jammer"\nposition_ecef_km = [{x / 1e3}, {y / 1e3}, {z / 1e3}]\n'
-            "power_dbm = 40.0\nbandwidth_mhz = 20.0\n"
+        km = [float(x) / 1e3, float(y) / 1e3, float(z) / 1e3]
+        jammer = {
+            "kind": "jammer",
+            "position_ecef_km": km,
+            "power_dbm": 40.0,
+            "bandwidth_mhz": 20.0,
+        }
+        f = FaultConfig("jammer", position_ecef_km=(km[0], km[1], km[2]), power_dbm=40.0)
+        # the farthest member, ZP_4
+        sinr[f"jam{d_km:g}"] = float(
+            link.sinr_db(f, mid.position[0, 4], mid.position[0, 0], np.array(km) * 1e3)
         )
-        from emulator.scenario import FaultConfig
-
-        f = FaultConfig("jammer", position_ecef_km=(x / 1e3, y / 1e3, z / 1e3), power_dbm=40.0)
-        sinr = link.sinr_db(
-            f, mid.position[0, 4], mid.position[0, 0], np.array([x, y, z])
-        )  # the farthest member, ZP_4
-        out.append((d_km, sinr, run(tmp, f"jam{d_km:g}", fault)))
-    return out
-
-
-def ppm(tmp: Path) -> list[tuple[float, str, dict[str, object]]]:
-    out = []
-    for value in (1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0):
-        fault = f'[[faults]]\nkind = "clock_ppm"\nstart_s = 0.0\nppm = {value}\n'
+        out.append((f"jam{d_km:g}", _variant([jammer])))
+    for value in PPMS:
         for mode in ("estimate", "off"):
-            out.append((value, mode, run(tmp, f"ppm{value:g}{mode}", fault, bias_rate=mode)))
-    return out
+            fault = {"kind": "clock_ppm", "start_s": 0.0, "ppm": value}
+            out.append((f"ppm{value:g}{mode}", _variant([fault], bias_rate=mode)))
+    return out, sinr
 
 
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", type=Path, default=Path("docs"))
+    parser.add_argument("--campaign", type=Path, default=Path("runs/exp-faults"))
+    parser.add_argument("--workers", type=int, default=None, help="default: the cores")
     args = parser.parse_args()
     img = args.out / "img"
     img.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as t:
-        tmp = Path(t)
-        jam = jammer(tmp)
-        drift = ppm(tmp)
+    named, sinr = variants()
+    grid = Grid(DEFAULT_SCENARIO, (("duration_s", 30.0),), (), tuple(named))
+    result = run_campaign(grid, args.campaign, workers=args.workers)
+    print(f"campaign: {result['cells']} cells, {result['ran']} run now, {result['wall_s']:.1f} s")
+    rows = {c.variant: r for c, r in zip(grid.cells(), _rows(args.campaign, grid), strict=True)}
+    jam = [(d, sinr[f"jam{d:g}"], rows[f"jam{d:g}"]) for d in DISTANCES_KM]
+    drift = [(v, m, rows[f"ppm{v:g}{m}"]) for v in PPMS for m in ("estimate", "off")]
     print("jammer 40 dBm EIRP, 20 MHz, north of the leader; SINR of ZP_4's link at 15 s")
     print(f"{'km':>6}{'SINR dB':>9}{'avail':>8}{'mean m':>12}{'rms m':>12}")
     for d, sinr, s in jam:
@@ -134,6 +139,10 @@ def main() -> int:
     plt.close(fig)
     print(f"\nplots -> {img}/fault_jammer.png, fault_ppm.png")
     return 0
+
+
+def _rows(out: Path, grid: Grid) -> list[dict[str, Any]]:
+    return [json.loads((out / "cells" / f"{c.key}.json").read_text()) for c in grid.cells()]
 
 
 def _f(v: object) -> str:

@@ -46,6 +46,7 @@ class GroundService:
         progress: bool = False,
         batch_rows: int = 500,
         resume_at_s: float | None = None,
+        plots: bool = True,
     ) -> None:
         """``resume_at_s``: reopen the unfinished run in ``run_dir`` at that sim time.
 
@@ -53,6 +54,7 @@ class GroundService:
         could not see (from the last stored frame to the frames ended at
         ``resume_at_s``) as missed, and ends the run as if it had not stopped.
         """
+        self.plots = plots
         self.node = node
         self.run_dir = run_dir
         self.store = FixStore(run_dir / "metrics.sqlite", batch_rows=batch_rows)
@@ -167,7 +169,8 @@ class GroundService:
         self.store.write_run(done)
         self.store.close()
         write_summary(summary, self.run_dir / "summary.json")
-        plot_run(rows, self.run_dir)
+        if self.plots:
+            plot_run(rows, self.run_dir)
         return summary
 
     def _table(self) -> Table:

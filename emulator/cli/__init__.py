@@ -161,6 +161,18 @@ def _cmd_fault(args: argparse.Namespace) -> int:
     return run_fault(args)
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from emulator.cli.study import campaign
+
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers {args.workers}: expected an integer >= 1")
+    out = args.out or Path("runs") / f"campaign-{args.grid.stem}"
+    return campaign(
+        args.grid, out, scheduler=args.scheduler, workers=args.workers,
+        dry_run=args.dry_run, progress=args.progress,
+    )  # fmt: skip
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from emulator.cli.study import demo
 
@@ -229,6 +241,18 @@ def _study_parsers(sub: Any) -> None:
     p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
     p.add_argument("--plot", type=Path, default=None, help="output PNG path")
     p.add_argument("--json", type=Path, default=None, help="output JSON path")
+
+    p = _sub(sub, "campaign", "a grid of in-memory runs on Dask, one table", _cmd_campaign)
+    p.add_argument("grid", type=Path, help="the grid file (TOML; see docs/CAMPAIGNS.md)")
+    p.add_argument("--out", type=Path, default=None, help="default: runs/campaign-<grid name>")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="an existing Dask cluster, tcp://HOST:8786 (default: a local cluster, embedded)",
+    )
+    p.add_argument("--workers", type=int, default=None, help="local workers (default: cores)")
+    p.add_argument("--dry-run", action="store_true", help="list the cells, run nothing")
+    p.add_argument("--no-progress", dest="progress", action="store_false")
 
     p = _sub(sub, "demo", "the main job: run the paper's flight end to end", _cmd_demo)
     p.add_argument("--scenario", type=Path, default=None, help="scenario TOML (default: paper)")

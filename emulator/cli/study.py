@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
@@ -342,3 +343,42 @@ def demo(
         plots=run_dir / "sweep",
         command=f"tsitl sweep --k {','.join(f'{k:g}' for k in DEMO_KS)} --draws {DEMO_DRAWS}",
     )
+
+
+def campaign(
+    grid_path: Path,
+    out: Path,
+    *,
+    scheduler: str | None,
+    workers: int | None,
+    dry_run: bool,
+    progress: bool,
+) -> int:
+    """`tsitl campaign`: the grid's cells on Dask, the table written; prints what was done."""
+    from emulator.study.campaign import cells_table, load_grid, run_campaign
+
+    grid = load_grid(grid_path)
+    cells = grid.cells()
+    if dry_run:
+        for row in cells_table(cells):
+            print(" ".join(f"{k}={v}" for k, v in row.items()))
+        print(f"{len(cells)} cells")
+        return 0
+    where = scheduler or f"a local Dask cluster of {workers or os.cpu_count()} workers"
+    print(f"tsitl campaign: {len(cells)} cells of {grid_path} on {where}, into {out}", flush=True)
+    with Progress(
+        TextColumn("campaign"), BarColumn(), TextColumn("{task.completed}/{task.total} cells"),
+        TimeRemainingColumn(), console=Console(stderr=True), disable=not progress,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("cells", total=len(cells))
+
+        def on_row(row: dict[str, object], done: int, total: int) -> None:
+            bar.update(task, completed=done)
+
+        result = run_campaign(grid, out, scheduler=scheduler, workers=workers, on_row=on_row)
+    print(
+        f"{result['cells']} cells: {result['ran']} run now, {result['resumed']} kept from "
+        f"before; {result['wall_s']:.1f} s wall, {result['cpu_s']:.1f} cell CPU s"
+    )
+    print(f"-> {out}/results.parquet, results.csv, campaign.png")
+    return 0

@@ -44,12 +44,15 @@ def build_network(
     return net, ground
 
 
-def simulate(opts: SimulateOptions, flight: FormationFlight | None = None) -> dict[str, Any]:
-    """One run of `tsitl up` in memory; writes RUN_DIR like the ground process does."""
+def simulate(
+    opts: SimulateOptions, flight: FormationFlight | None = None, *, plots: bool = True
+) -> dict[str, Any]:
+    """One run of `tsitl up` in memory; writes RUN_DIR like the ground process does
+    (``plots=False``: without its figures, as a campaign's cells)."""
     net, ground = build_network(opts, flight)
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     record = opts.record(opts.load_scenario())
-    with GroundService(ground, run_dir, record) as service:
+    with GroundService(ground, run_dir, record, plots=plots) as service:
         while net.step():
             service.pump(net.now_s)
         return service.finish()
