@@ -349,10 +349,10 @@ def _numeric_axis(rows: Sequence[Mapping[str, Any]]) -> str | None:
 def _plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     """RMS error (median over the other axes, the spread as a band) against the first
     numeric axis that varies, a line per method and variant; a bar chart without one."""
-    from emulator.study.figures import save_figure
-    from ground.report import _pyplot
+    import matplotlib.pyplot as plt
 
-    plt = _pyplot()
+    from emulator.study.figures import save_figure  # it chose the Agg backend
+
     fig, ax = plt.subplots(figsize=(8, 4.5))
     x_name = _numeric_axis(rows)
     groups: dict[str, list[Mapping[str, Any]]] = {}
