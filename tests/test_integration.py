@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -332,6 +333,20 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     assert all(a for t, a in rows if t > 25.0)  # it came back, restarted, at the current frame
 
 
+def _stored(db_path: Path) -> list[Any]:
+    """The rows the ground has committed so far."""
+    with sqlite3.connect(db_path) as db:
+        return db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
+
+
+def _frames_down(rows: list[Any], after: int) -> list[int]:
+    """Frames after ``after`` without a usable fix: missing rows (a leader back after
+    their deadline) or unavailable ones (back within it)."""
+    have = {r[0]: r[2] for r in rows}
+    top = max(have, default=after)
+    return [f for f in range(after + 1, top + 1) if not have.get(f, 0)]
+
+
 def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     tmp_path: Path,
 ) -> None:
@@ -360,16 +375,19 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
         time.sleep(0.1)
     time.sleep(3.0)
     db_path = run_dir / "metrics.sqlite"
+    killed_at = max((r[0] for r in _stored(db_path)), default=0)
     os.kill(pid_of("--sysid\x001"), signal.SIGKILL)  # the leader
-    # wait until the store shows the leader back and its fix under 1 cm again
-    # (frames before, a gap, frames after), then kill the ground
+
+    def leader_down(rows: list[Any]) -> list[int]:
+        return _frames_down(rows, killed_at)
+
+    # wait until the store shows the leader down and back with its fix under 1 cm again,
+    # then kill the ground
     deadline, before = time.time() + 30.0, []
     while time.time() < deadline:
-        with sqlite3.connect(db_path) as db:  # what the ground has committed so far
-            before = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
-        frames = [r[0] for r in before]
-        gap = next((b for a, b in itertools.pairwise(frames) if b != a + 1), None)
-        if gap is not None and any(r[0] >= gap and r[2] and r[17] < 0.01 for r in before):
+        before = _stored(db_path)
+        down = leader_down(before)
+        if down and any(r[0] > down[-1] and r[2] and r[17] < 0.01 for r in before):
             break
         time.sleep(0.2)
     os.kill(pid_of("ground\x00"), signal.SIGKILL)
@@ -379,18 +397,19 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["complete"] is True and summary["store_integrity_ok"] is True
     assert summary["duplicate_rows"] == 0 and summary["frames_missed_by_ground"] > 0
+    after = _stored(db_path)
     with sqlite3.connect(db_path) as db:
-        after = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
         missed = db.execute("SELECT first_frame, last_frame FROM missed").fetchall()
     assert after[: len(before)] == before  # nothing committed was rewritten
     assert len(missed) == 1
-    # the leader's gap is lost slots; the ground's gap is "missed", not lost
+    # the ground's gap is "missed", rows it never saw; the leader's outage lost slots
     frames = [r[0] for r in after]
     gaps = [(a, b) for a, b in itertools.pairwise(frames) if b != a + 1]
-    assert len(gaps) == 2 and gaps[1] == (missed[0][0] - 1, missed[0][1] + 1)
+    assert (missed[0][0] - 1, missed[0][1] + 1) in gaps
+    assert summary["lost_slots"] >= len(leader_down(before))
     # after its restart the leader relearns its clock: back under 1 cm within 100 frames
     err_by_frame = {r[0]: (r[2], r[17]) for r in after}  # available, err_m
-    back = gaps[0][1]
+    back = leader_down(before)[-1] + 1
     recovered = next(
         f for f in frames if f >= back and err_by_frame[f][0] and err_by_frame[f][1] < 0.01
     )
