@@ -270,3 +270,16 @@ def test_equal_sigmas_give_sigma_times_the_dops() -> None:
     enu = np.einsum("...ij,...jk,...lk->...il", rot, cov, rot)
     np.testing.assert_allclose(h, np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), rtol=1e-9)
     np.testing.assert_allclose(v, np.sqrt(enu[..., 2, 2]), rtol=1e-9)
+
+
+def test_the_structure_of_arrays_distances_are_the_same_numbers() -> None:
+    """The residuals from the (n, 3, M) form: the same operations, bit for bit."""
+    from emulator.fix.solve import _distances, _distances_soa, _soa
+
+    rng = np.random.default_rng(11)
+    for shape in ((7,), (3, 5), ()):
+        a = rng.normal(0.0, 1e3, (*shape, 5, 3)) + 4e6
+        p = rng.normal(0.0, 1e3, (*shape, 3)) + 4e6
+        want = _distances(p, a)
+        got = _distances_soa(p, _soa(a)).reshape(want.shape)
+        assert np.array_equal(got, want)

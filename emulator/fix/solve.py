@@ -128,9 +128,20 @@ def _distances(p: F64, a: F64) -> F64:
     return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz))
 
 
+def _distances_soa(p: F64, a_t: F64) -> F64:
+    """:func:`_distances` (M, n) of p (..., 3) from anchors in the (n, 3, M) form: the
+    same operations, element for element, on contiguous rows."""
+    p_t = p.reshape(-1, 3).T
+    dx = a_t[:, 0] - p_t[0]
+    dy = a_t[:, 1] - p_t[1]
+    dz = a_t[:, 2] - p_t[2]
+    return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz).T)
+
+
 def _validate(
     anchors: ArrayLike, pseudoranges: ArrayLike, prior: ArrayLike | None, sigma_m: ArrayLike
-) -> tuple[F64, F64, F64 | None, F64]:
+) -> tuple[F64, F64, F64 | None, F64, F64]:
+    """The inputs as arrays, checked, and the anchors in the (n, 3, M) form of :func:`_soa`."""
     a = np.asarray(anchors, dtype=float)
     r = np.asarray(pseudoranges, dtype=float)
     if a.ndim < _ANCHOR_NDIM or a.shape[-1] != _XYZ:
@@ -156,16 +167,33 @@ def _validate(
     s = np.broadcast_to(np.asarray(sigma_m, dtype=float), r.shape)
     if not np.all(s > 0.0):
         raise ValueError(f"sigma_m must be positive, got min {float(s.min())}")
+    a_t = _soa(a)
+    _check_apart(a_t, a.shape[:-2])
+    return a, r, p, s, a_t
+
+
+def _soa(a: F64) -> F64:
+    """Anchors (..., n, 3) as one contiguous (n, 3, M) array over the M epochs: the
+    structure-of-arrays form the n = 4 solver works in, and the fast one for the
+    per-anchor checks and residuals (no strided access, no small-axis reductions)."""
+    n = a.shape[-2]
+    return np.ascontiguousarray(np.moveaxis(a.reshape(-1, n, 3), 0, -1))
+
+
+def _check_apart(a_t: F64, batch: tuple[int, ...]) -> None:
+    """ValueError naming the first pair of anchors (and epoch) closer than COINCIDENT_M."""
+    n = a_t.shape[0]
     for i in range(n - 1):
-        gap = _distances(a[..., i, :], a[..., i + 1 :, :])
-        close = gap < COINCIDENT_M
+        dx = a_t[i + 1 :, 0] - a_t[i, 0]
+        dy = a_t[i + 1 :, 1] - a_t[i, 1]
+        dz = a_t[i + 1 :, 2] - a_t[i, 2]
+        close = dx * dx + dy * dy + dz * dz < COINCIDENT_M * COINCIDENT_M  # (n - i - 1, M)
         if np.any(close):
-            where = np.argwhere(close)[0]
-            j = i + 1 + int(where[-1])
-            epoch = tuple(int(k) for k in where[:-1])
+            m = int(np.argmax(close.any(axis=0)))  # the first epoch, then the first anchor
+            j = i + 1 + int(np.argmax(close[:, m]))
+            epoch = tuple(int(k) for k in np.unravel_index(m, batch)) if batch else ()
             at = f" in epoch {epoch}" if epoch else ""
             raise ValueError(f"anchors {i} and {j} coincide{at} (closer than {COINCIDENT_M} m)")
-    return a, r, p, s
 
 
 def _choose(
@@ -253,7 +281,7 @@ def solve_fix(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    a, r, p_prior, s = _validate(anchors, pseudoranges, prior, sigma_m)
+    a, r, p_prior, s, a_t = _validate(anchors, pseudoranges, prior, sigma_m)
     if method == "paper":
         y, finite, complex_roots = paper_roots(a, r, centre=centre)
         chosen, other, status = _choose(y, finite, a[..., :4, :], r[..., :4], None, "paper")
@@ -265,6 +293,7 @@ def solve_fix(
             None if p_prior is None else p_prior.reshape(-1, 3),
             NEGATIVE_RANGE_M,
             AMBIGUITY_M,
+            a_t=a_t,
         )
         chosen, other = chosen.reshape(*batch, 4), other.reshape(*batch, 4)
         physical, complex_roots = physical.reshape(*batch, 2), complex_roots.reshape(batch)
@@ -282,7 +311,7 @@ def solve_fix(
     bad = ~np.all(np.isfinite(chosen), axis=-1)
     status |= np.where(bad, int(FixStatus.DEGENERATE), 0)
     pos, bias = chosen[..., :3], chosen[..., 3]
-    res = r - _distances(pos, a) - bias[..., None]
+    res = r - _distances_soa(pos, a_t).reshape(r.shape) - bias[..., None]
     return Fix(
         position=pos,
         bias=bias,
