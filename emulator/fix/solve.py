@@ -131,7 +131,7 @@ def _distances(p: F64, a: F64) -> F64:
 def _distances_soa(p: F64, a_t: F64) -> F64:
     """:func:`_distances` (M, n) of p (..., 3) from anchors in the (n, 3, M) form: the
     same operations, element for element, on contiguous rows."""
-    p_t = p.reshape(-1, 3).T
+    p_t = np.ascontiguousarray(p.reshape(-1, 3).T)  # a (3, M) copy: rows read in order
     dx = a_t[:, 0] - p_t[0]
     dy = a_t[:, 1] - p_t[1]
     dz = a_t[:, 2] - p_t[2]
