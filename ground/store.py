@@ -8,6 +8,7 @@ no clock. WAL mode: a reader can open the file while the run goes on.
 from __future__ import annotations
 
 import dataclasses
+import operator
 import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -20,6 +21,8 @@ from protocol.status import FixStatus
 __all__ = ["FixStore", "RunRecord", "unfinished_run"]
 
 _COLUMNS = [f.name for f in dataclasses.fields(FixRow)]
+#: a row's values in column order (its fields are scalars: no deep copy as astuple makes)
+_VALUES = operator.attrgetter(*_COLUMNS)
 _TYPES = {"bool": "INTEGER", "int": "INTEGER", "float": "REAL"}
 
 
@@ -133,7 +136,7 @@ class FixStore:
 
     def add(self, rows: Iterable[FixRow], now_s: float) -> int:
         """Insert rows at sim time ``now_s``; commits when a batch is full. Returns the count."""
-        values = [dataclasses.astuple(r) for r in rows]
+        values = [_VALUES(r) for r in rows]
         if self._last_commit_s is None:
             self._last_commit_s = now_s
         if values:
