@@ -52,10 +52,7 @@ def fly(tmp: Path, duration: float, fetches: int) -> dict[str, Any]:
     end = time.monotonic() + duration - 3.0  # `link` while the run is still live
     times: list[float] = []
     try:
-        found: set[int] = set()
-        while found != {1, 2, 3, 4, 5}:
-            _, m = mp.expect(r"Detected vehicle (\d+):1 on link", timeout=60.0)
-            found.add(int(m.group(1)))
+        mp.wait_for_vehicles({1, 2, 3, 4, 5}, timeout=60.0)
         for i in range(fetches):
             for sysid in (1, 2, 3, 4, 5):
                 mp.send(f"vehicle {sysid}")
@@ -70,9 +67,7 @@ def fly(tmp: Path, duration: float, fetches: int) -> dict[str, Any]:
                 times.append(got - sent)
             print(f"  fetch round {i + 1}/{fetches}: {times[-5:]}", flush=True)
         time.sleep(max(1.0, end - time.monotonic()))
-        mp.send("link")
-        _, m = mp.expect(r"link 1 OK \((\d+) packets.*?, (\d+) lost, ([\d.]+)% loss", 10.0)
-        link = (int(m.group(1)), int(m.group(2)), float(m.group(3)))
+        link = mp.link()
         thread.join(timeout=duration + 120.0)
     finally:
         mp.close()

@@ -26,6 +26,7 @@ __all__ = [
     "MAX_INSTANCE",
     "Address",
     "Peers",
+    "check_instance",
     "default_gcs",
     "ground_port",
     "instance_base_port",
@@ -46,11 +47,16 @@ MAX_INSTANCE = 49
 GCS_PORT = 14550
 
 
-def instance_base_port(base_port: int, instance: int) -> int:
-    """The base port of ``instance`` given instance 0's."""
+def check_instance(instance: int) -> int:
+    """``instance``, or ValueError naming the flag unless it is 0..MAX_INSTANCE."""
     if not 0 <= instance <= MAX_INSTANCE:
         raise ValueError(f"--instance {instance}: expected 0..{MAX_INSTANCE}")
-    return base_port + INSTANCE_STRIDE * instance
+    return instance
+
+
+def instance_base_port(base_port: int, instance: int) -> int:
+    """The base port of ``instance`` given instance 0's."""
+    return base_port + INSTANCE_STRIDE * check_instance(instance)
 
 
 def uav_port(base_port: int, sysid: int) -> int:
@@ -83,8 +89,7 @@ DEFAULT_GCS: Address = (LOOPBACK, GCS_PORT)
 
 def default_gcs(instance: int = 0) -> Address:
     """The ground's GCS output when none is given: 127.0.0.1:14550 + instance."""
-    instance_base_port(DEFAULT_BASE_PORT, instance)  # validates the instance
-    return LOOPBACK, GCS_PORT + instance
+    return LOOPBACK, GCS_PORT + check_instance(instance)
 
 
 @dataclass(frozen=True)

@@ -85,6 +85,20 @@ class MavProxy:
         tail = "\n".join(line for _, line in self.lines[-20:])
         raise AssertionError(f"MAVProxy printed no {pattern!r} in {timeout} s; last:\n{tail}")
 
+    def wait_for_vehicles(self, sysids: set[int], timeout: float) -> None:
+        """Until MAVProxy has printed "Detected vehicle N:1" for each of ``sysids``."""
+        found: set[int] = set()
+        while not sysids <= found:
+            _, m = self.expect(r"Detected vehicle (\d+):1 on link", timeout)
+            found.add(int(m.group(1)))
+
+    def link(self) -> tuple[int, int, float]:
+        """MAVProxy's ``link`` of link 1: packets, lost, loss in percent."""
+        sent = self.send("link")
+        pattern = r"link 1 OK \((\d+) packets.*?, (\d+) lost, ([\d.]+)% loss"
+        _, m = self.expect(pattern, 10.0, after=sent)
+        return int(m.group(1)), int(m.group(2)), float(m.group(3))
+
     def seen(self, pattern: str) -> list[str]:
         """Lines read so far that match ``pattern``."""
         rx = re.compile(pattern)

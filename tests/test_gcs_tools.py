@@ -78,10 +78,7 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
     thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
     thread.start()
     try:
-        found: set[int] = set()
-        while found != {1, 2, 3, 4, 5}:
-            _, m = mp.expect(r"Detected vehicle (\d+):1 on link", timeout=60.0)
-            found.add(int(m.group(1)))
+        mp.wait_for_vehicles({1, 2, 3, 4, 5}, timeout=60.0)
         mp.send("vehicle 3")
         mp.expect(r"Set vehicle 3", timeout=10.0)
         # MAVProxy fetches by itself on selecting a vehicle, and pymavlink sends one
@@ -97,9 +94,7 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
         mp.send("param set SIM_JAM_LOSS 0")
         listener.wait_param(3, "SIM_JAM_LOSS", 0.0, 10.0)
         time.sleep(2.0)
-        mp.send("link")
-        _, m = mp.expect(r"link 1 OK \((\d+) packets.*?, (\d+) lost, ([\d.]+)% loss", 10.0)
-        packets, lost, loss = int(m.group(1)), int(m.group(2)), float(m.group(3))
+        packets, lost, loss = mp.link()
         print(f"MAVProxy: param fetch {fetch_s * 1000:.0f} ms, {packets} packets, {loss}% loss")
         assert packets > 200 and lost == 0 and loss == 0.0  # ~60 a second
         assert mp.seen(r"Mode AUTO") and not mp.seen(r"fence breach")

@@ -56,9 +56,10 @@ def test_one_declaration_gives_every_flag() -> None:
 
 
 def test_several_outputs_and_an_instance_move_the_plan(tmp_path: Path) -> None:
-    opts = parse(UpOptions, ["--out", "127.0.0.1:14550", "--gcs", "10.0.0.2:14551"])
+    # parsed only, nothing is sent: a second loopback address stands for another host
+    opts = parse(UpOptions, ["--out", "127.0.0.1:14550", "--gcs", "127.0.0.2:14551"])
     assert isinstance(opts, UpOptions)
-    assert opts.outputs == (("127.0.0.1", 14550), ("10.0.0.2", 14551))
+    assert opts.outputs == (("127.0.0.1", 14550), ("127.0.0.2", 14551))
     sc = opts.load_scenario()
     assert opts.peers(sc).outputs == opts.outputs
     # instance 2: every port moves by 2000, the default GCS output by 2

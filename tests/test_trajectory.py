@@ -198,7 +198,7 @@ def test_the_geodetic_table_reports_what_pymap3d_does(paper: Scenario) -> None:
         assert table.position(int(i)) == pytest.approx(ecef2geodetic(p[i]), abs=1e-12)
         for scale in (3.0, 25.0, 400.0):  # 400 m: beyond the first-order range
             off = rng.uniform(-1.0, 1.0, 3) * scale
-            got, want = table.position(int(i), off), ecef2geodetic(p[i] + off)
+            got, want = table.position(int(i), p[i] + off), ecef2geodetic(p[i] + off)
             assert abs(got[0] - want[0]) * lat_m < 1e-3 and abs(got[2] - want[2]) < 1e-3
             assert abs(got[1] - want[1]) * lat_m * np.cos(np.radians(want[0])) < 1e-3
         want_v = ecef2nedv(v[i], *ecef2geodetic(p[i])[:2])

@@ -224,18 +224,12 @@ def _chunk(
 
 
 def fix4(
-    anchors: F64,
-    rho: F64,
-    prior: F64 | None,
-    negative_range_m: float,
-    ambiguity_m: float,
-    *,
-    a_t: F64 | None = None,
+    a_t: F64, rho: F64, prior: F64 | None, negative_range_m: float, ambiguity_m: float
 ) -> tuple[F64, F64, NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
     """The n = 4 closed-form fix, root chosen and polished, in one pass.
 
-    anchors (N, 4, 3), rho (N, 4), prior (N, 3) or None; ``a_t`` the anchors as
-    one contiguous (4, 3, N) array, if the caller has it. Returns chosen
+    a_t: the anchors as one contiguous (4, 3, N) array (``solve_fix`` has them so, it
+    checks them in that form); rho (N, 4), prior (N, 3) or None. Returns chosen
     (N, 4) and other (N, 4) as (x, y, z, b), the ambiguous mask (N,), the
     physical masks of both roots (N, 2) and the complex-roots mask (N,).
 
@@ -245,9 +239,7 @@ def fix4(
     and their distances to that reference differ by less than
     ``ambiguity_m``, the choice is flagged ambiguous.
     """
-    num = anchors.shape[0]
-    if a_t is None:  # the caller may have it already (solve_fix checks the anchors in it)
-        a_t = np.ascontiguousarray(np.moveaxis(anchors, 0, -1))  # (4, 3, N)
+    num = a_t.shape[-1]
     r_t = np.ascontiguousarray(rho.T)  # (4, N)
     p_t = None if prior is None else np.ascontiguousarray(prior.T)
     chosen = np.empty((4, num))

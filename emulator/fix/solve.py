@@ -288,12 +288,11 @@ def solve_fix(
     elif a.shape[-2] == MIN_RANGES:
         batch = a.shape[:-2]
         chosen, other, ambiguous, physical, complex_roots = fix4(
-            a.reshape(-1, 4, 3),
+            a_t,
             r.reshape(-1, 4),
             None if p_prior is None else p_prior.reshape(-1, 3),
             NEGATIVE_RANGE_M,
             AMBIGUITY_M,
-            a_t=a_t,
         )
         chosen, other = chosen.reshape(*batch, 4), other.reshape(*batch, 4)
         physical, complex_roots = physical.reshape(*batch, 2), complex_roots.reshape(batch)

@@ -18,7 +18,7 @@ from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import CommandHandler
 from emulator.node.config import NodeConfig, schedule_of
-from emulator.node.vehicle import STATUS_MESSAGES, MessageRates
+from emulator.node.vehicle import MSG_HEARTBEAT, STATUS_MESSAGES, MessageRates
 from emulator.truth.trajectory import FormationFlight
 from protocol.codec import Decoder, Encoder, Event, Other
 from protocol.dialect import Dialect
@@ -62,7 +62,7 @@ class TdmaNode(ABC):
         self._out: list[tuple[Address, bytes]] = []
         self._next_frame = self.frames.start  # next frame to transmit in
         self._joined = False
-        #: the streams a GCS sees and may set: the status messages once a second
+        #: the streams a GCS sees (and may set, but HEARTBEAT's): status once a second
         per_second = round(1.0 / self.tdma.frame_s)
         self.rates = MessageRates(
             self.tdma.frame_s, {**dict.fromkeys(STATUS_MESSAGES, per_second), **self._streams()}
@@ -162,8 +162,8 @@ class TdmaNode(ABC):
             self.skipped += 1
 
     def _heartbeat_due(self, frame: int) -> bool:
-        """HEARTBEAT in the first frame of every second."""
-        return frame % round(1.0 / self.tdma.frame_s) == 0
+        """HEARTBEAT in the first frame of every second (its rate is fixed)."""
+        return self.rates.due(MSG_HEARTBEAT, frame)
 
     def _streams(self) -> dict[int, int]:
         """The role's own streams a GCS may set: message id -> default interval in frames."""

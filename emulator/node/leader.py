@@ -162,8 +162,7 @@ class LeaderNode(TdmaNode):
         #: the leader's truth at each frame's end: the fixes' geodetic conversion, to first
         #: order from it (what GLOBAL_POSITION_INT and GPS_RAW_INT report)
         t_end = np.array([self.tdma.frame_end_ps(f) for f in self.frames]) / PS_PER_S
-        self._geo_p = self.track.position(t_end)
-        self._geo = GeodeticTrack(self._geo_p)
+        self._geo = GeodeticTrack(self.track.position(t_end))
 
     # -- TdmaNode hooks -----------------------------------------------------------
 
@@ -343,9 +342,8 @@ class LeaderNode(TdmaNode):
         geo = None
         if out.fix is not None and np.all(np.isfinite(out.fix.position)):
             k = min(max(out.frame - self.frames.start, 0), len(self._geo) - 1)
-            offset = out.fix.position - self._geo_p[k]
             # the velocity with it: the inertial one, exact by default
-            geo = self._geo.position(k, offset), self._geo.ned(k, v_true)
+            geo = self._geo.position(k, out.fix.position), self._geo.ned(k, v_true)
             if not suspect:
                 self._last_geo = geo
         if out.fix is None:

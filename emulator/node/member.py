@@ -142,7 +142,7 @@ class MemberNode(TdmaNode):
             reported = reported + f.position_offset_m(t_s)
         k = frame - self.frames.start
         if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
-            lat, lon, alt = self._geo.position(k, reported - self._truth_p[k])
+            lat, lon, alt = self._geo.position(k, reported)
             ned = self._geo.ned(k, v_true)
         else:
             lat, lon, alt = ecef2geodetic(reported)

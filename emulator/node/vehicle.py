@@ -31,7 +31,7 @@ from emulator.truth.geodesy import ecef2geodetic, ecef2nedv
 from protocol.dialect import Dialect
 from protocol.status import usable
 
-__all__ = ["STATUS_MESSAGES", "MessageRates", "gps_raw", "status_messages"]
+__all__ = ["MSG_HEARTBEAT", "STATUS_MESSAGES", "MessageRates", "gps_raw", "status_messages"]
 
 F64 = NDArray[np.float64]
 
@@ -74,7 +74,7 @@ class MessageRates:
         }
 
     def due(self, msg_id: int, frame: int) -> bool:
-        n = self._every.get(msg_id)
+        n = self._fixed.get(msg_id) or self._every.get(msg_id)
         return n is not None and frame % n == 0
 
     def any_due(self, msg_ids: tuple[int, ...], frame: int) -> bool:
@@ -104,19 +104,14 @@ class MessageRates:
         return True
 
 
-def _ned(p: F64, v: F64) -> tuple[float, float, float, float, float, float]:
-    lat, lon, alt = ecef2geodetic(p)
-    vn, ve, vd = ecef2nedv(v, lat, lon)
-    return lat, lon, alt, vn, ve, vd
-
-
 def status_messages(
     m: Dialect, boot_ms: int, p: F64, v: F64, v_before: F64, dt_s: float
 ) -> list[Any]:
     """ATTITUDE, VFR_HUD and SYS_STATUS of a UAV at position ``p`` with velocity ``v``
     (ECEF), ``v_before`` its velocity ``dt_s`` earlier (for the turn rate)."""
-    _, _, alt, vn, ve, vd = _ned(p, v)
-    _, _, _, vn0, ve0, _ = _ned(p, v_before)
+    lat, lon, alt = ecef2geodetic(p)  # once: both velocities turn at the same place
+    vn, ve, vd = ecef2nedv(v, lat, lon)
+    vn0, ve0, _ = ecef2nedv(v_before, lat, lon)
     speed_h = math.hypot(vn, ve)
     heading = math.atan2(ve, vn)
     turn = math.remainder(heading - math.atan2(ve0, vn0), 2.0 * math.pi) / dt_s if dt_s > 0 else 0.0

@@ -44,6 +44,7 @@ from protocol.ports import (
     MAX_SYSID,
     Address,
     Peers,
+    check_instance,
     default_gcs,
     instance_base_port,
     validate_base_port,
@@ -233,7 +234,7 @@ class RunOptions(FlightOptions):
             raise ValueError(f"--speedup {self.speedup}: expected a finite number > 0")
         if not 1 <= self.base_port <= MAX_PORT:
             raise ValueError(f"--base-port {self.base_port}: expected 1..{MAX_PORT}")
-        instance_base_port(self.base_port, self.instance)  # validates --instance
+        check_instance(self.instance)
         for text in self.out:
             try:
                 parse_address(text)

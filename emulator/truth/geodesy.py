@@ -128,9 +128,9 @@ class GeodeticTrack:
     """A track's geodetic coordinates and local frames, tabulated in one call.
 
     For what a UAV reports each frame (GLOBAL_POSITION_INT: 1e-7 degree and
-    millimetre resolution): :meth:`position` of tabulated point ``i`` moved by
-    a small ECEF offset (a navigation or fix error, the motion since the
-    tabulated instant) to first order, through the point's meridian and
+    millimetre resolution): :meth:`position` of a point a small ECEF offset
+    from tabulated point ``i`` (a navigation or fix error, the motion since the
+    tabulated instant), to first order in the offset, through the point's meridian and
     prime-vertical radii, so a frame costs no geodetic conversion; an offset
     over :data:`LINEAR_OFFSET_M` is converted exactly. :meth:`ned` turns a
     velocity into north, east, down at the tabulated point.
@@ -147,12 +147,13 @@ class GeodeticTrack:
     def __len__(self) -> int:
         return len(self._p)
 
-    def position(self, i: int, offset: F64 | None = None) -> tuple[float, float, float]:
-        """Latitude, longitude (deg), height (m) of point ``i`` moved by ``offset`` (3,) m."""
-        if offset is None or not offset.any():
+    def position(self, i: int, p: F64 | None = None) -> tuple[float, float, float]:
+        """Latitude, longitude (deg), height (m) of ECEF ``p`` (3,) m near tabulated
+        point ``i`` (default: that point itself)."""
+        if p is None or not (offset := p - self._p[i]).any():
             return float(self._lat[i]), float(self._lon[i]), float(self._alt[i])
         if not float(np.abs(offset).max()) <= LINEAR_OFFSET_M:  # large, or not finite
-            return ecef2geodetic(self._p[i] + offset)
+            return ecef2geodetic(p)
         e, n, u = (self._rot[i] @ offset).tolist()
         return (
             float(self._lat[i] + np.degrees(n / self._m_h[i])),
