@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import json
 import sqlite3
 import subprocess
@@ -347,6 +346,19 @@ def _frames_down(rows: list[Any], after: int) -> list[int]:
     return [f for f in range(after + 1, top + 1) if not have.get(f, 0)]
 
 
+def _assert_missed_is_the_grounds_gap(
+    frames: list[int], missed: tuple[int, int], counted: int
+) -> None:
+    """The restarted ground records every frame ended by then as missed; a fix sent
+    at its frame's end that arrives after the restart still gets its row. So the
+    frames without a row are the start of that range, the rest and on are stored."""
+    first, last = missed
+    unseen = sorted(set(range(first, last + 1)) - set(frames))
+    assert unseen and counted == len(unseen)
+    assert first - 1 in frames and unseen == list(range(first, first + len(unseen)))
+    assert all(f in frames for f in range(unseen[-1] + 1, last + 2))
+
+
 def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     tmp_path: Path,
 ) -> None:
@@ -404,8 +416,7 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     assert len(missed) == 1
     # the ground's gap is "missed", rows it never saw; the leader's outage lost slots
     frames = [r[0] for r in after]
-    gaps = [(a, b) for a, b in itertools.pairwise(frames) if b != a + 1]
-    assert (missed[0][0] - 1, missed[0][1] + 1) in gaps
+    _assert_missed_is_the_grounds_gap(frames, missed[0], summary["frames_missed_by_ground"])
     assert summary["lost_slots"] >= len(leader_down(before))
     # after its restart the leader relearns its clock: back under 1 cm within 100 frames
     err_by_frame = {r[0]: (r[2], r[17]) for r in after}  # available, err_m
