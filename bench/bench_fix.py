@@ -87,6 +87,23 @@ def main() -> int:
     big_r = np.tile(rho_p, (reps, 1))[:n_fix]
     t_paper_geom = best_of(lambda: solve_fix(big_a, big_r, method="closed_form"))
 
+    # the leader's call: one epoch of the paper's flight at a time, with its prior;
+    # (4, 3) takes the one-epoch path, (1, 4, 3) the batch path with a batch of one
+    n_one = 5_000
+    step = max(1, len(lead) // n_one)
+    one = [(mem[i], rho_p[i] + 300.0, lead[i] + 3.0) for i in range(0, step * n_one, step)]
+    sig = np.full(4, 0.5)
+
+    def singles(batched: bool) -> None:
+        for a, r, p in one:
+            if batched:
+                solve_fix(a[None], r[None], prior=p[None], method="closed_form", sigma_m=sig)
+            else:
+                solve_fix(a, r, prior=p, method="closed_form", sigma_m=sig)
+
+    t_one = best_of(lambda: singles(False)) / len(one)
+    t_one_batch = best_of(lambda: singles(True)) / len(one)
+
     rate_cf = n_fix / t_cf
     rows = [
         ("closed_form n=4 (random geometry, prior)", rate_cf, n_fix),
@@ -100,6 +117,19 @@ def main() -> int:
     for name, rate, batch in rows:
         print(f"{name:<44}{rate:>14,.0f}{rate * t_sp:>10,.0f}{batch:>10,}")
     print(f"target >= 1,000,000 closed-form fixes/s: {'met' if rate_cf >= 1e6 else 'NOT met'}")
+    print(
+        f"target >= 1,500,000 closed-form fixes/s (issue 12): {rate_cf:,.0f}, "
+        f"{'met' if rate_cf >= 1.5e6 else 'NOT met'}"
+    )
+    gain = t_one_batch / t_one
+    print(
+        f"one epoch (the leader's call, paper flight, prior, sigma): {t_one * 1e6:.1f} us; "
+        f"as a batch of one {t_one_batch * 1e6:.1f} us"
+    )
+    print(
+        f"target one-epoch path >= 10x the batch of one: {gain:.1f}x, "
+        f"{'met' if gain >= 10 else 'NOT met'}"
+    )
     ratio = rate_cf * t_sp
     verdict = "met" if ratio >= 1000 else "NOT met"
     print(f"target >= 1000x scipy (closed_form n=4): {ratio:,.0f}x, {verdict}")

@@ -159,7 +159,8 @@ def _roots(a: F64, rho: F64) -> _Roots:
     pivot = np.argmax(np.abs(np.stack(null)), axis=0)
     yp = [np.choose(pivot, [free[j][k] for j in range(4)]) for k in range(4)]
     norm = np.sqrt(null[0] ** 2 + null[1] ** 2 + null[2] ** 2 + null[3] ** 2)
-    n = [c / norm for c in null]
+    with np.errstate(divide="ignore", invalid="ignore"):  # collinear anchors: no null line
+        n = [c / norm for c in null]
     # mean of the squared equations: |p|^2 - b^2 + <|a|^2> - <r^2> = 0 along y = yp + t n
     qa = n[0] * n[0] + n[1] * n[1] + n[2] * n[2] - n[3] * n[3]
     qb = 2.0 * (yp[0] * n[0] + yp[1] * n[1] + yp[2] * n[2] - yp[3] * n[3])

@@ -10,6 +10,7 @@ Units: metres; positions ECEF.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -19,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.closed_form4 import fix4
 from emulator.fix.dop import Dop, crb, dop
+from emulator.fix.single import check_one, fix4_one, residuals_one
 from emulator.fix.solvers import (
     EARTH_RADIUS_PAPER_M,
     closed_form_roots,
@@ -281,6 +283,10 @@ def solve_fix(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "closed_form":
+        a = np.asarray(anchors, dtype=float)
+        if a.shape == (MIN_RANGES, _XYZ):  # one epoch of four: the scalar path
+            return _solve_one4(a, pseudoranges, prior, sigma_m)
     a, r, p_prior, s, a_t = _validate(anchors, pseudoranges, prior, sigma_m)
     if method == "paper":
         y, finite, complex_roots = paper_roots(a, r, centre=centre)
@@ -324,4 +330,56 @@ def solve_fix(
         method=method,
         anchors=a,
         sigma_m=s,
+    )
+
+
+def _solve_one4(
+    a: F64, pseudoranges: ArrayLike, prior: ArrayLike | None, sigma_m: ArrayLike
+) -> Fix:
+    """:func:`solve_fix` of one epoch of four anchors, closed form, in Python floats
+    (:mod:`emulator.fix.single`): the batch path's answer without its per-array cost."""
+    r = np.asarray(pseudoranges, dtype=float)
+    if r.shape != (MIN_RANGES,):
+        raise ValueError(
+            f"pseudoranges must have shape (4,) to match anchors (4, 3), got {r.shape}"
+        )
+    p: list[float] | None = None
+    if prior is not None:
+        pa = np.asarray(prior, dtype=float)
+        if pa.shape != (_XYZ,):
+            raise ValueError(f"prior must have shape (3,), got {pa.shape}")
+        p = pa.tolist()
+    s = np.asarray(sigma_m, dtype=float)
+    if s.shape not in ((), (MIN_RANGES,)):
+        s = np.broadcast_to(s, r.shape)  # raises, naming both shapes
+    sig = [float(s)] * MIN_RANGES if s.ndim == 0 else s.tolist()
+    if not min(sig) > 0.0:
+        raise ValueError(f"sigma_m must be positive, got min {min(sig)}")
+    al, rl = a.tolist(), r.tolist()
+    check_one(al, rl, p, COINCIDENT_M)
+    one = fix4_one(al, rl, p, NEGATIVE_RANGE_M, AMBIGUITY_M)
+    status = int(FixStatus.AMBIGUOUS) if one.ambiguous else 0
+    if not (one.physical[0] or one.physical[1]):
+        status |= int(FixStatus.DEGENERATE)
+    if one.complex_roots:
+        status |= int(FixStatus.COMPLEX_ROOTS)
+    y, o = one.chosen, one.other
+    if not all(math.isfinite(v) for v in y):
+        status |= int(FixStatus.DEGENERATE)
+    res = residuals_one(al, rl, y)
+    sq = [e * e for e in res]
+    chi = [e / si for e, si in zip(res, sig, strict=True)]
+    return Fix(
+        position=np.array(y[:3]),
+        bias=np.asarray(y[3]),
+        status=np.asarray(status, dtype=np.int64),
+        residual_rms_m=np.asarray(math.sqrt((sq[0] + sq[1] + sq[2] + sq[3]) / 4.0)),
+        chi2=np.asarray(sum(c * c for c in chi)),
+        alt_position=np.array(o[:3]),
+        alt_bias=np.asarray(o[3]),
+        root_separation_m=np.asarray(math.dist(y[:3], o[:3])),
+        iterations=np.asarray(0, dtype=np.int64),
+        method="closed_form",
+        anchors=a,
+        sigma_m=np.array(sig) if s.ndim == 0 else s,
     )

@@ -1,0 +1,113 @@
+"""The one-epoch closed form (emulator/fix/single.py) is the batch path to the last bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from emulator import FormationFlight
+from emulator.fix import Fix, solve_fix
+from protocol.status import FixStatus
+
+CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])
+
+
+def _batch_of_one(
+    a: np.ndarray, rho: np.ndarray, prior: np.ndarray | None, sigma: float | np.ndarray
+) -> Fix:
+    """The batch path for one epoch (a leading axis of length one)."""
+    p = None if prior is None else prior[None]
+    s = sigma if np.ndim(sigma) == 0 else np.asarray(sigma)[None]
+    return solve_fix(a[None], rho[None], prior=p, method="closed_form", sigma_m=s)
+
+
+def _assert_same(one: Fix, batch: Fix) -> None:
+    np.testing.assert_array_equal(one.position, batch.position[0])
+    np.testing.assert_array_equal(one.alt_position, batch.alt_position[0])
+    assert one.bias == batch.bias[0] and one.alt_bias == batch.alt_bias[0]
+    assert one.status == batch.status[0]
+    assert one.position.shape == (3,) and one.bias.shape == ()
+    np.testing.assert_allclose(one.residual_rms_m, batch.residual_rms_m[0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(one.chi2, batch.chi2[0], rtol=1e-12, atol=1e-24)
+    np.testing.assert_allclose(one.root_separation_m, batch.root_separation_m[0], rtol=1e-12)
+    np.testing.assert_array_equal(one.sigma_m, batch.sigma_m[0])
+    np.testing.assert_allclose(one.dop.vdop, batch.dop.vdop[0], rtol=1e-9)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    spread=st.sampled_from([50.0, 900.0, 2e4]),
+    flat=st.booleans(),
+    noise=st.sampled_from([0.0, 0.3, 30.0, 3000.0]),
+    with_prior=st.booleans(),
+)
+def test_one_epoch_equals_the_batch_bit_for_bit(
+    seed: int, spread: float, flat: bool, noise: float, with_prior: bool
+) -> None:
+    rng = np.random.default_rng(seed)
+    a = CENTRE + rng.normal(0.0, spread, (4, 3))
+    if flat:  # the paper's case: four anchors at one height, centimetres out of plane
+        a[:, 2] = a[0, 2] + rng.normal(0.0, 0.05, 4)
+    p = CENTRE + rng.normal(0.0, 300.0, 3)
+    rho = np.linalg.norm(a - p, axis=1) + 123.0 + rng.normal(0.0, noise, 4) if noise else None
+    if rho is None:
+        rho = np.linalg.norm(a - p, axis=1) + 123.0
+    prior = p + rng.normal(0.0, 5.0, 3) if with_prior else None
+    one = solve_fix(a, rho, prior=prior, method="closed_form", sigma_m=0.3)
+    _assert_same(one, _batch_of_one(a, rho, prior, 0.3))
+
+
+def test_the_paper_flight_one_epoch_at_a_time_is_the_batch(flight: FormationFlight) -> None:
+    """The paper's flight once a second, exact ranges: equal, and exact."""
+    pos = flight.states(flight.times(1.0)).position  # (T, 5, 3): leader first
+    anchors, leader = pos[:, 1:], pos[:, 0]
+    rho = np.linalg.norm(anchors - leader[:, None], axis=-1) + 300.0
+    sigma = np.full(4, 0.5)
+    batch = solve_fix(anchors, rho, prior=leader + 3.0, method="closed_form", sigma_m=sigma)
+    for i in range(len(rho)):
+        one = solve_fix(
+            anchors[i], rho[i], prior=leader[i] + 3.0, method="closed_form", sigma_m=sigma
+        )
+        np.testing.assert_array_equal(one.position, batch.position[i])
+        assert one.bias == batch.bias[i] and one.status == batch.status[i]
+    assert float(np.max(np.abs(batch.position - leader))) < 1e-6
+
+
+def test_degenerate_and_bad_input_are_as_the_batch_says() -> None:
+    a = CENTRE + np.array(
+        [[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [0.0, 100.0, 0.0], [0.0, 0.0, 100.0]]
+    )
+    # collinear anchors: no fix, flagged, no exception
+    line = CENTRE + np.outer(np.arange(4.0), [100.0, 0.0, 0.0])
+    rho = np.linalg.norm(line - CENTRE - 50.0, axis=1)
+    one = solve_fix(line, rho, method="closed_form")
+    batch = _batch_of_one(line, rho, None, 1.0)
+    assert one.status == batch.status[0] and one.status & FixStatus.DEGENERATE
+    # each bad value named as the batch names it
+    cases: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, float, str]] = [
+        (
+            np.where(np.arange(12).reshape(4, 3) == 7, np.nan, a),
+            np.ones(4),
+            None,
+            1.0,
+            r"anchors .* index \(.*2, 1\)",
+        ),
+        (a, np.array([1.0, np.inf, 1.0, 1.0]), None, 1.0, r"pseudoranges .* index \((0, )?1,?\)"),
+        (a, np.ones(4), np.array([np.nan, 0.0, 0.0]), 1.0, "prior contains NaN"),
+        (np.vstack([a[:3], a[2:3] + 1e-4]), np.ones(4), None, 1.0, "anchors 2 and 3 coincide"),
+        (a, np.ones(4), None, 0.0, "sigma_m must be positive"),
+    ]
+    for anchors, r, prior, sigma, message in cases:
+        for batched in (False, True):
+            with pytest.raises(ValueError, match=message):
+                if batched:
+                    _batch_of_one(anchors, r, prior, sigma)
+                else:
+                    solve_fix(anchors, r, prior=prior, method="closed_form", sigma_m=sigma)
+    with pytest.raises(ValueError, match=r"pseudoranges must have shape \(4,\) .* got \(3,\)"):
+        solve_fix(a, np.ones(3), method="closed_form")
+    with pytest.raises(ValueError, match=r"prior must have shape \(3,\), got \(2,\)"):
+        solve_fix(a, np.ones(4), prior=np.zeros(2), method="closed_form")
