@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from emulator import FormationFlight
-from emulator.fix import Fix, solve_fix
+from emulator.fix import Fix, dop, solve_fix
+from emulator.fix.solvers import line_of_sight_matrix
 from protocol.status import FixStatus
 
 CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])
@@ -33,7 +34,18 @@ def _assert_same(one: Fix, batch: Fix) -> None:
     np.testing.assert_allclose(one.chi2, batch.chi2[0], rtol=1e-12, atol=1e-24)
     np.testing.assert_allclose(one.root_separation_m, batch.root_separation_m[0], rtol=1e-12)
     np.testing.assert_array_equal(one.sigma_m, batch.sigma_m[0])
-    np.testing.assert_allclose(one.dop.vdop, batch.dop.vdop[0], rtol=1e-9)
+    rtol = _dop_rtol(one)
+    if rtol < 1e-3:  # beyond, H^T H is singular to rounding and no DOP means anything
+        np.testing.assert_allclose(one.dop.vdop, batch.dop.vdop[0], rtol=rtol)
+
+
+def _dop_rtol(fix_or_info: Fix | np.ndarray) -> float:
+    """How far two correct DOPs may differ: an inverse's rounding grows with the
+    condition number of H^T H (kappa eps), and VDOP here runs to 1e6."""
+    if isinstance(fix_or_info, Fix):
+        h = line_of_sight_matrix(fix_or_info.position, fix_or_info.anchors)
+        fix_or_info = h.T @ h
+    return 1e-12 + 100.0 * float(np.linalg.cond(fix_or_info)) * np.finfo(float).eps
 
 
 @settings(max_examples=300, deadline=None)
@@ -111,3 +123,28 @@ def test_degenerate_and_bad_input_are_as_the_batch_says() -> None:
         solve_fix(a, np.ones(3), method="closed_form")
     with pytest.raises(ValueError, match=r"prior must have shape \(3,\), got \(2,\)"):
         solve_fix(a, np.ones(4), prior=np.zeros(2), method="closed_form")
+
+
+DOPS = ("gdop", "pdop", "hdop", "vdop", "tdop", "edop", "ndop")
+
+
+def test_one_epoch_dop_is_the_batch_dop() -> None:
+    """The one-epoch DOP (4x4 products) against the batch's einsum, near-flat geometry
+    (VDOP in the thousands) included, n = 4 to 6; a singular one gives the same inf/NaN."""
+    rng = np.random.default_rng(7)
+    for i in range(300):
+        a = CENTRE + rng.normal(0.0, 100.0 + 100.0 * i, (4 + i % 3, 3))
+        if i % 2:
+            a[:, 2] = a[0, 2] + rng.normal(0.0, 0.05, len(a))
+        p = CENTRE + rng.normal(0.0, 100.0, 3)
+        one, batch = dop(a, p), dop(a[None], p[None])
+        h = line_of_sight_matrix(p, a)
+        rtol = _dop_rtol(h.T @ h)
+        for name in DOPS:
+            np.testing.assert_allclose(getattr(one, name), getattr(batch, name)[0], rtol=rtol)
+    line = CENTRE + np.outer(np.arange(4.0), [100.0, 0.0, 0.0])
+    p = CENTRE + np.array([0.0, 0.0, 50.0])
+    one, batch = dop(line, p), dop(line[None], p[None])
+    for name in DOPS:
+        np.testing.assert_array_equal(getattr(one, name), getattr(batch, name)[0])
+    assert not np.isfinite(one.vdop)

@@ -6,17 +6,23 @@ the clock bias), vectorised over leading epoch axes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.solvers import line_of_sight_matrix
-from emulator.truth.geodesy import enu_rotation
+from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M, enu_rotation
 
 __all__ = ["Dop", "crb", "dop", "safe_inv"]
 
 F64 = NDArray[np.float64]
+
+#: anchors (n, 3): one epoch
+_ONE_EPOCH = 2
+_INV_A2 = 1.0 / WGS84_A_M**2
+_INV_B2 = 1.0 / WGS84_B_M**2
 
 #: A determinant below this is a singular matrix (doubles underflow near 1e-308).
 SINGULAR_DET = 1e-300
@@ -70,6 +76,8 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
     """
     a = np.asarray(anchors, dtype=float)
     p = np.asarray(position, dtype=float)
+    if a.ndim == _ONE_EPOCH and p.shape == (3,):
+        return _dop_one(a, p)
     h = line_of_sight_matrix(p, a)
     q = safe_inv(np.einsum("...ki,...kj->...ij", h, h))
     rot = enu_rotation(p)
@@ -79,6 +87,31 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
     # a numerically singular geometry can round a variance below zero: NaN there
     with np.errstate(invalid="ignore"):
         return _dop(e, n, u, t)
+
+
+def _dop_one(a: F64, p: F64) -> Dop:
+    """:func:`dop` of one epoch with 4x4 and 3x3 products (no batch einsum): the
+    leader's call once a frame, about five times faster than the batch path."""
+    diff = p - a
+    h = np.empty((a.shape[0], 4))
+    h[:, :3] = diff / np.sqrt((diff * diff).sum(axis=1))[:, None]
+    h[:, 3] = 1.0
+    info = h.T @ h
+    det = float(np.linalg.det(info))
+    if not (math.isfinite(det) and abs(det) >= SINGULAR_DET):
+        q = np.full((4, 4), np.inf)
+    else:
+        q = np.linalg.inv(info)
+    x, y, z = p.tolist()
+    ux, uy, uz = x * _INV_A2, y * _INV_A2, z * _INV_B2
+    nu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / nu, uy / nu, uz / nu
+    ne = math.hypot(x, y)
+    ex, ey = -y / ne, x / ne
+    rot = np.array([[ex, ey, 0.0], [-uz * ey, uz * ex, ux * ey - uy * ex], [ux, uy, uz]])
+    with np.errstate(invalid="ignore"):  # a singular geometry: inf and NaN, as the batch's
+        q_enu = rot @ q[:3, :3] @ rot.T
+        return _dop(q_enu[0, 0], q_enu[1, 1], q_enu[2, 2], q[3, 3])
 
 
 def _dop(e: F64, n: F64, u: F64, t: F64) -> Dop:

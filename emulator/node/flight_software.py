@@ -162,6 +162,7 @@ class FlightSoftware:
         self.align = align
         self.bias_rate = bias_rate
         self._history: list[tuple[Instant, F64, float]] = []  # epoch, position, bias
+        self._rate: float | None = None  # _bias_rate of this history, once computed
 
     #: fixes in the bias-rate line; a line needs two, its scatter three
     HISTORY = 50
@@ -181,6 +182,11 @@ class FlightSoftware:
         receptions, would add metres to the ranges. Exact fixes have no scatter:
         their slope always counts.
         """
+        if self._rate is None:
+            self._rate = self._fit_rate()
+        return self._rate
+
+    def _fit_rate(self) -> float:
         if not self.bias_rate or len(self._history) < self.MIN_LINE:
             return 0.0
         t_ref = self._history[-1][0]
@@ -218,6 +224,7 @@ class FlightSoftware:
                 del h[:-1]
         h.append((epoch, position, bias))
         del h[: -self.HISTORY]
+        self._rate = None
 
     def _plugin(
         self,
