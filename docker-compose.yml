@@ -14,27 +14,27 @@ services:
   uav1:
     <<: *tsitl
     command: uav --sysid 1 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
-    expose: ["14610/udp"]
+    expose: ["14601/udp"]
   uav2:
     <<: *tsitl
     command: uav --sysid 2 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
-    expose: ["14620/udp"]
+    expose: ["14602/udp"]
   uav3:
     <<: *tsitl
     command: uav --sysid 3 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
-    expose: ["14630/udp"]
+    expose: ["14603/udp"]
   uav4:
     <<: *tsitl
     command: uav --sysid 4 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
-    expose: ["14640/udp"]
+    expose: ["14604/udp"]
   uav5:
     <<: *tsitl
     command: uav --sysid 5 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
-    expose: ["14650/udp"]
+    expose: ["14605/udp"]
   ground:
     <<: *tsitl
     command: ground --run-dir runs/compose --no-progress --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
-    expose: ["14700/udp"]
+    expose: ["14900/udp", "14901/udp"]
     extra_hosts: ["host.docker.internal:host-gateway"]
   sync:
     <<: *tsitl

@@ -1,18 +1,21 @@
 """The port plan of a run: one base port B moves every UDP port.
 
-UAV sysid N listens on B + 10 N, the ground on B + 100; the default base is
-14600 (UAVs 14610..14650, ground 14700), clear of a GCS's usual 14550.
+UAV sysid N listens on B + N, the ground on B + 300 and the lockstep clock
+(in the ground's process) on B + 301; the default base is 14600 (UAVs
+14601..14855 for sysids 1..255, ground 14900, clock 14901), clear of a GCS's
+usual 14550. Every sysid MAVLink allows has its port, so formations of any
+size fit the plan.
 
 Several runs on one host, like SITL's ``-I``/``--instance``: instance I moves
 the base by 1000 I and the ground's default GCS output to 14550 + I, so
-instances 0..49 never share a port (each takes B..B+100 and up to B+10 N for
-sysids N < 100; the GCS outputs stay below 14600).
+instances 0..49 never share a port (each takes B+1..B+301; the GCS outputs
+stay below 14600).
 
-| instance | UAV N | ground | default GCS output |
-|---|---|---|---|
-| 0 | 14600 + 10 N | 14700 | 127.0.0.1:14550 |
-| 1 | 15600 + 10 N | 15700 | 127.0.0.1:14551 |
-| I | 14600 + 1000 I + 10 N | 14700 + 1000 I | 127.0.0.1:14550 + I |
+| instance | UAV N | ground | clock | default GCS output |
+|---|---|---|---|---|
+| 0 | 14600 + N | 14900 | 14901 | 127.0.0.1:14550 |
+| 1 | 15600 + N | 15900 | 15901 | 127.0.0.1:14551 |
+| I | 14600 + 1000 I + N | 14900 + 1000 I | 14901 + 1000 I | 127.0.0.1:14550 + I |
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ __all__ = [
     "Address",
     "Peers",
     "check_instance",
+    "clock_port",
     "default_gcs",
     "ground_port",
     "instance_base_port",
@@ -35,8 +39,9 @@ __all__ = [
 ]
 
 DEFAULT_BASE_PORT = 14600
-UAV_STRIDE = 10
-GROUND_OFFSET = 100
+UAV_STRIDE = 1
+GROUND_OFFSET = 300
+CLOCK_OFFSET = 301
 MAX_SYSID = 255
 MAX_PORT = 65535
 #: instance I moves the base port by this much
@@ -69,9 +74,14 @@ def ground_port(base_port: int) -> int:
     return base_port + GROUND_OFFSET
 
 
+def clock_port(base_port: int) -> int:
+    """The UDP port of the lockstep clock (the ground's process)."""
+    return base_port + CLOCK_OFFSET
+
+
 def validate_base_port(base_port: int, sysids: tuple[int, ...]) -> None:
     """Raise ValueError unless every port of the plan is a valid UDP port."""
-    top = max(uav_port(base_port, max(sysids, default=0)), ground_port(base_port))
+    top = max(uav_port(base_port, max(sysids, default=0)), clock_port(base_port))
     if base_port < 1 or top > MAX_PORT:
         raise ValueError(
             f"--base-port {base_port}: the plan needs ports {base_port}..{top}, "
@@ -100,6 +110,8 @@ class Peers:
     uavs: Mapping[int, Address]
     ground: Address
     outputs: tuple[Address, ...] = (DEFAULT_GCS,)
+    #: the lockstep clock (a run paced by the wall clock has no use for it)
+    clock: Address | None = None
 
     def __post_init__(self) -> None:
         if not self.outputs:
@@ -128,4 +140,5 @@ class Peers:
     ) -> Peers:
         """The port plan's addresses; ``uav_host`` may hold ``{sysid}`` (compose)."""
         uavs = {s: (uav_host.format(sysid=s), uav_port(base_port, s)) for s in sysids}
-        return cls(uavs, (ground_host, ground_port(base_port)), tuple(gcs))
+        clock = (ground_host, clock_port(base_port))
+        return cls(uavs, (ground_host, ground_port(base_port)), tuple(gcs), clock)

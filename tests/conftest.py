@@ -8,7 +8,7 @@ import pytest
 from emulator.truth.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect, load_dialect
-from protocol.ports import ground_port, uav_port
+from protocol.ports import clock_port, ground_port, uav_port
 
 #: UAV sysids of the paper's scenario (the port plan needs their ports and the ground's)
 PAPER_SYSIDS = (1, 2, 3, 4, 5)
@@ -37,16 +37,17 @@ def free_udp_port() -> int:
 
 
 def free_base_port(sysids: tuple[int, ...] = PAPER_SYSIDS, tries: int = 50) -> int:
-    """A base port whose whole plan (UAVs, ground, and B+99 for a GCS) is free now.
+    """A base port whose whole plan (UAVs, ground, clock, and one for a GCS) is free now.
 
     Asks the OS for a free port and checks that every port of the plan
     binds; two checkouts testing at once get different bases.
     """
     for _ in range(tries):
         base = free_udp_port() - ground_port(0)
-        if base < 1024 or ground_port(base) + 1 > 65535:
+        if base < 1024 or clock_port(base) > 65535:
             continue
-        ports = [uav_port(base, s) for s in sysids] + [ground_port(base), gcs_port(base)]
+        ports = [uav_port(base, s) for s in sysids]
+        ports += [ground_port(base), clock_port(base), gcs_port(base)]
         with ExitStack() as stack:
             try:
                 for p in ports:

@@ -1,8 +1,8 @@
 """Processes: `tsitl uav`, `tsitl ground`, and `tsitl up`, which starts them all.
 
 Ports (all moved by one ``--base-port B``, default 14600, and by
-``--instance I``, 1000 I): UAV sysid N listens on UDP B + 10 N
-(14610..14650), the ground on B + 100 (14700); see :mod:`protocol.ports`.
+``--instance I``, 1000 I): UAV sysid N listens on UDP B + N
+(14601..14605), the ground on B + 300 (14900); see :mod:`protocol.ports`.
 The ground forwards the UAVs' MAVLink to every ``--out HOST:PORT`` (default
 127.0.0.1:14550 + I).
 
@@ -26,6 +26,7 @@ from typing import Any
 
 from emulator.node import make_node
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
+from emulator.runtime.lockstep import serve_clock, serve_lockstep
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
 from emulator.runtime.profiling import profiled
 from emulator.runtime.rundir import claim
@@ -38,7 +39,7 @@ from ground.node import GroundConfig, GroundNode
 from ground.service import GroundService
 from ground.store import unfinished_run
 from protocol.dialect import load_dialect
-from protocol.ports import Address, Peers, ground_port, uav_port
+from protocol.ports import Address, Peers, clock_port, ground_port, uav_port
 from protocol.signing import timestamp_10us
 
 __all__ = ["resolve", "run_ground", "run_uav", "up"]
@@ -53,7 +54,8 @@ def resolve(peers: Peers) -> Peers:
         return socket.gethostbyname(addr[0]), addr[1]
 
     uavs = {s: one(a) for s, a in peers.uavs.items()}
-    return Peers(uavs, one(peers.ground), tuple(one(a) for a in peers.outputs))
+    clock = None if peers.clock is None else one(peers.clock)
+    return Peers(uavs, one(peers.ground), tuple(one(a) for a in peers.outputs), clock)
 
 
 def _bind(opts: RunOptions, port: int, who: str) -> socket.socket:
@@ -103,7 +105,11 @@ async def _uav_main(opts: UavOptions) -> int:
     _install_signals(stop)
     role = "leader" if config.is_leader else "member"
     log.info("uav %d (%s) on %s:%d, frames %s", opts.sysid, role, opts.bind, port, node.frames)
-    stats = await serve(node, sock=sock, timebase=opts.timebase(epoch), shutdown=stop)
+    if opts.is_lockstep(scenario):
+        me = 1 + sorted(scenario.sysids).index(opts.sysid)
+        stats = await serve_lockstep(node, sock=sock, me=me, peers=node.peers, shutdown=stop)
+    else:
+        stats = await serve(node, sock=sock, timebase=opts.timebase(epoch), shutdown=stop)
     extra = ""
     if config.is_leader:
         extra = f", fixes {node.fixes}, late beacons {node.late}"  # type: ignore[union-attr]
@@ -138,6 +144,10 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     else:
         run_dir = claim(opts.run_dir, overwrite=opts.overwrite, results_only=True)
     sock = _bind(opts, ground_port(opts.ports_base), "the ground")
+    lockstep = opts.is_lockstep(scenario)
+    clock_sock = (
+        _bind(opts, clock_port(opts.ports_base), "the lockstep clock") if lockstep else None
+    )
     signing = opts.signing(scenario, timestamp_10us(time.time()))
     node = GroundNode(gconf, dialect, opts.peers(scenario), signing)
     epoch = await _epoch(opts, "ground", scenario, gconf)
@@ -153,6 +163,18 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         resume_at_s=timebase.sim(time.time()) if resume else None,
     )
     with service:
+        if clock_sock is not None:
+            try:
+                window = scenario.tdma.frame_ms / 1000.0
+                await asyncio.gather(
+                    serve_clock(clock_sock, node.peers, window, shutdown=stop),
+                    serve_lockstep(
+                        node, sock=sock, me=0, peers=node.peers, shutdown=stop, on_idle=service.pump
+                    ),
+                )
+            finally:
+                summary = service.finish(gconf.end_s + gconf.grace_s)
+            return summary
         try:
             await serve(
                 node,
@@ -188,9 +210,17 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     flight = FormationFlight(scenario)
     frames = opts.node_config(scenario, scenario.leader.sysid).frames(flight)
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
+    if opts.is_lockstep(scenario):
+        if opts.restart_on_failure:
+            raise ValueError(
+                f"{opts.scenario}: [run] lockstep and --restart-on-failure: a restarted process "
+                "joins at the wall clock's frame, and a lockstep run has no wall clock"
+            )
+        pace = "in lockstep (as fast as the processes go)"
+    else:
+        pace = f"at speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up)"
     print(
-        f"tsitl up: {scenario.name}, {len(frames)} frames ({sim_s:.1f} s of flight) at "
-        f"speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up), "
+        f"tsitl up: {scenario.name}, {len(frames)} frames ({sim_s:.1f} s of flight) {pace}, "
         f"run dir {run_dir}",
         flush=True,
     )

@@ -159,7 +159,8 @@ class FlightOptions:
             align=fix.align if self.align is None else self.align,
             bias_rate=fix.bias_rate == "estimate",
             fix_deadline_s=max(
-                DEADLINE_FRAMES * scenario.tdma.frame_ms / 1000.0, WALL_LAG_S * self.sim_per_wall
+                DEADLINE_FRAMES * scenario.tdma.frame_ms / 1000.0,
+                0.0 if self._paced_by_messages(scenario) else WALL_LAG_S * self.sim_per_wall,
             ),
         )
 
@@ -170,9 +171,15 @@ class FlightOptions:
             scenario,
             flight,
             leader,
-            grace_s=GROUND_GRACE_S * self.sim_per_wall,
+            grace_s=0.0
+            if self._paced_by_messages(scenario)
+            else GROUND_GRACE_S * self.sim_per_wall,
             speedup=self.sim_per_wall,
         )
+
+    def _paced_by_messages(self, scenario: Scenario) -> bool:
+        """No wall clock to lag behind: in memory, or in lockstep over UDP."""
+        return False
 
     def record(self, scenario: Scenario) -> RunRecord:
         """What made this run, for the store's run table."""
@@ -205,7 +212,7 @@ class RunOptions(FlightOptions):
 
     speedup: float = opt(1.0, "sim seconds per wall second")
     base_port: int = opt(
-        DEFAULT_BASE_PORT, "instance 0's base port B: UAV N listens on B+10N, the ground on B+100"
+        DEFAULT_BASE_PORT, "instance 0's base port B: UAV N listens on B+N, the ground on B+300"
     )
     instance: int = opt(0, "run instance I (0..49): every port moves by 1000 I, the GCS by I")
     out: tuple[str, ...] = opt(
@@ -227,6 +234,11 @@ class RunOptions(FlightOptions):
         None, "run every process under cProfile, writing DIR/<role>.prof (uav1.., ground)"
     )
     sync_dir: Path | None = opt(None, "start handshake directory (written by `tsitl up`)")
+    lockstep: bool | None = opt(
+        None,
+        "advance sim time by the clock's grants, as fast as the processes go, never losing "
+        "a slot; --speedup is then unused (default: the scenario's [run] lockstep)",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -256,6 +268,13 @@ class RunOptions(FlightOptions):
     @property
     def sim_per_wall(self) -> float:
         return self.speedup
+
+    def _paced_by_messages(self, scenario: Scenario) -> bool:
+        return self.is_lockstep(scenario)
+
+    def is_lockstep(self, scenario: Scenario) -> bool:
+        """--lockstep, else the scenario's ``[run] lockstep``."""
+        return scenario.run.lockstep if self.lockstep is None else self.lockstep
 
     def load_scenario(self) -> Scenario:
         scenario = load_scenario(self.scenario)
@@ -298,6 +317,7 @@ class RunOptions(FlightOptions):
             "align": self.align,
             "base_port": self.ports_base,
             "signing_key_sha256": None if key is None else hashlib.sha256(key).hexdigest(),
+            "lockstep": self.is_lockstep(scenario),
         }
 
 

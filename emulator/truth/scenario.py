@@ -463,6 +463,14 @@ class SecurityConfig:
 
 
 @dataclass(frozen=True)
+class RunConfig:
+    """How the processes of a run over UDP keep time (docs/LOCKSTEP.md)."""
+
+    #: sim time advanced by the lockstep clock's grants, not by the wall clock
+    lockstep: bool = False
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     flight: FlightConfig
@@ -479,6 +487,7 @@ class Scenario:
     security: SecurityConfig = field(default_factory=SecurityConfig)
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     ranging: RangingConfig = field(default_factory=RangingConfig)
+    run: RunConfig = field(default_factory=RunConfig)
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:

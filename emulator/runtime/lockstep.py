@@ -1,0 +1,335 @@
+"""The lockstep shell: a node driven by the clock's grants, not by the wall clock.
+
+:mod:`protocol.lockstep` has the protocol and the clock's state machine; this
+module is the asyncio around them. :func:`serve_lockstep` replaces
+:func:`emulator.runtime.shell.serve` for one node: on a grant it fires the
+node's timers up to the granted sim time, each at its own time and in order,
+as the in-memory network does; datagrams are handed to the node at the
+current sim time; after each of those it reports its counts to the clock.
+:func:`serve_clock` runs the clock on its own socket (in the ground's
+process). Nothing here reads the wall clock for sim time: wall time only
+paces the resends of a report or a grant a datagram may have lost, and the
+silence after which a process gives up on a clock that is gone.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import socket
+import time
+from collections.abc import Callable, Mapping
+from typing import cast
+
+from emulator.runtime.shell import Node, ShellStats, _Endpoint
+from protocol import lockstep
+from protocol.lockstep import Finish, Grant, LockstepClock, Report
+from protocol.ports import Address, Peers
+
+__all__ = ["LockstepError", "participants", "serve_clock", "serve_lockstep"]
+
+log = logging.getLogger(__name__)
+
+#: A report with no answer is sent again after this (wall s): a datagram lost.
+RESEND_S = 0.25
+#: A process that hears nothing from the clock for this long gives up (wall s).
+SILENCE_S = 60.0
+#: The clock logs who it waits for when a step takes longer than this (wall s).
+STALL_S = 10.0
+#: A node whose timer does not move when fired is a bug: stop after this many.
+MAX_TIMER_CALLS = 10_000
+
+
+class LockstepError(RuntimeError):
+    """The clock went silent, or a node's timers did not advance."""
+
+
+def participants(peers: Peers) -> dict[int, Address]:
+    """Every process of the run by its index: 0 the ground, then the UAVs by sysid."""
+    out = {0: peers.ground}
+    for i, sysid in enumerate(sorted(peers.uavs), start=1):
+        out[i] = peers.uavs[sysid]
+    return out
+
+
+class _Participant:
+    """One node under the clock's grants; the callbacks of :func:`serve_lockstep`."""
+
+    def __init__(
+        self,
+        node: Node,
+        me: int,
+        peers: Mapping[int, Address],
+        clock: Address,
+        on_idle: Callable[[float], None] | None,
+    ) -> None:
+        self.node = node
+        self.me = me
+        self.clock = clock
+        self.on_idle = on_idle
+        n = len(peers)
+        # by port: a datagram's source is the sender's socket, whatever address it has
+        self.index = {addr[1]: i for i, addr in peers.items()}
+        self.sent = [0] * n
+        self.received = [0] * n
+        self.seq = 0
+        self.step = -1
+        self.now_s = -math.inf
+        self.stats = ShellStats()
+        self.finished = asyncio.Event()
+        self.failed: LockstepError | None = None
+        self.loop = asyncio.get_running_loop()
+        self.transport: asyncio.DatagramTransport | None = None
+        self.last_heard = time.monotonic()
+        self._report_pending = False
+        self._resend: asyncio.TimerHandle | None = None
+
+    def flush(self) -> None:
+        assert self.transport is not None
+        for addr, data in self.node.datagrams_to_send():
+            try:
+                self.transport.sendto(data, addr)
+            except OSError as exc:
+                self.stats.send_errors += 1
+                log.debug("send to %s failed: %s", addr, exc)
+                continue
+            self.stats.sent += 1
+            i = self.index.get(addr[1])
+            if i is not None:
+                self.sent[i] += 1
+
+    def report(self) -> None:
+        self._report_pending = False
+        assert self.transport is not None
+        self.seq += 1
+        t = None if self.node.done else self.node.next_timer()
+        msg = Report(
+            self.me,
+            self.seq,
+            self.step,
+            self.node.done,
+            lockstep.NO_TIMER if t is None else t,
+            tuple(self.sent),
+            tuple(self.received),
+        )
+        self._send_control(msg)
+        if self._resend is not None:
+            self._resend.cancel()
+        self._resend = self.loop.call_later(RESEND_S, self._resend_report)
+
+    def _send_control(self, msg: Report) -> None:
+        assert self.transport is not None
+        try:
+            self.transport.sendto(lockstep.encode(msg), self.clock)
+        except OSError as exc:  # the clock not bound yet: the resend tries again
+            log.debug("report to the clock %s failed: %s", self.clock, exc)
+
+    def _resend_report(self) -> None:
+        self._resend = None
+        if self.finished.is_set():
+            return
+        if time.monotonic() - self.last_heard > SILENCE_S:
+            self.failed = LockstepError(
+                f"no word from the lockstep clock at {self.clock[0]}:{self.clock[1]} "
+                f"for {SILENCE_S:.0f} s (step {self.step})"
+            )
+            self.finished.set()
+            return
+        self.report()
+
+    def report_soon(self) -> None:
+        """One report after this burst of datagrams (not one per datagram)."""
+        if not self._report_pending:
+            self._report_pending = True
+            self.loop.call_soon(self.report)
+
+    def on_datagram(self, data: bytes, addr: Address) -> None:
+        if lockstep.is_control(data):
+            self.on_control(data, addr)
+            return
+        self.stats.received += 1
+        i = self.index.get(addr[1])
+        if i is not None:
+            self.received[i] += 1
+        try:
+            self.node.receive_datagram(data, addr, self.now_s)
+        finally:
+            self.after_call()
+            self.report_soon()
+
+    def on_control(self, data: bytes, addr: Address) -> None:
+        try:
+            msg = lockstep.decode(data)
+        except ValueError as exc:
+            log.warning("from %s:%d: %s", addr[0], addr[1], exc)
+            return
+        self.last_heard = time.monotonic()
+        if isinstance(msg, Finish):
+            self.finished.set()
+        elif isinstance(msg, Grant):
+            if msg.step == self.step + 1:
+                self.run_step(msg)
+            elif msg.step <= self.step:
+                self.report()  # the clock missed this step's report: tell it again
+
+    def run_step(self, grant: Grant) -> None:
+        """Every timer up to the grant, each at its own time, then the report."""
+        try:
+            for _ in range(MAX_TIMER_CALLS):
+                t = self.node.next_timer()
+                if t is None or t > grant.until_s or self.node.done:
+                    break
+                self.now_s = max(self.now_s, t)
+                self.stats.timer_calls += 1
+                self.node.handle_timer(self.now_s)
+                self.flush()
+                if self.node.next_timer() == t:
+                    raise LockstepError(f"a timer at sim {t} s did not move when fired")
+            self.now_s = max(self.now_s, grant.until_s)
+        finally:
+            self.step = grant.step
+            self.after_call()
+            self.report()
+
+    def after_call(self) -> None:
+        self.flush()
+        if self.on_idle is not None:
+            self.on_idle(self.now_s)
+
+    def close(self) -> None:
+        if self._resend is not None:
+            self._resend.cancel()
+        if self.transport is not None:
+            self.flush()
+            self.transport.close()
+
+
+async def serve_lockstep(
+    node: Node,
+    *,
+    sock: socket.socket,
+    me: int,
+    peers: Peers,
+    shutdown: asyncio.Event | None = None,
+    on_idle: Callable[[float], None] | None = None,
+) -> ShellStats:
+    """Run ``node`` under the lockstep clock at ``peers.clock`` until it finishes the run.
+
+    ``me``: this process's index in :func:`participants`. ``on_idle`` gets the
+    sim time after every call of the node (the ground's store hangs there).
+    Raises :class:`LockstepError` if the clock falls silent for ``SILENCE_S``.
+    """
+    if peers.clock is None:
+        raise ValueError("lockstep needs the clock's address (Peers.clock)")
+    shell = _Participant(node, me, participants(peers), peers.clock, on_idle)
+    transport, _ = await shell.loop.create_datagram_endpoint(
+        lambda: _Endpoint(shell.on_datagram), sock=sock
+    )
+    shell.transport = transport
+    stop = shutdown or asyncio.Event()
+    try:
+        shell.report()  # here, with my first timer: the clock starts when all are
+        stopper = asyncio.ensure_future(stop.wait())
+        done_wait = asyncio.ensure_future(shell.finished.wait())
+        await asyncio.wait({stopper, done_wait}, return_when=asyncio.FIRST_COMPLETED)
+        for fut in (stopper, done_wait):
+            fut.cancel()
+    finally:
+        shell.close()
+    if shell.failed is not None:
+        raise shell.failed
+    return shell.stats
+
+
+class _ClockEndpoint(asyncio.DatagramProtocol):
+    """The clock's socket: reports in, grants out to every process's address."""
+
+    def __init__(self, clock: LockstepClock, addresses: Mapping[int, Address]) -> None:
+        self.clock = clock
+        self.addresses = dict(addresses)
+        self.transport: asyncio.DatagramTransport | None = None
+        self.finished = asyncio.Event()
+        self.steps = 0
+        self.reports = 0
+        self.last_step_wall = time.monotonic()
+        self.warned_at = 0.0
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.DatagramTransport, transport)
+
+    def _send(self, msg: Grant | Finish, to: list[Address]) -> None:
+        assert self.transport is not None
+        data = lockstep.encode(msg)
+        for addr in to:
+            try:
+                self.transport.sendto(data, addr)
+            except OSError as exc:  # a process not bound yet, or gone: its resend asks
+                log.debug("grant to %s failed: %s", addr, exc)
+
+    def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
+        try:
+            msg = lockstep.decode(data)
+            if not isinstance(msg, Report):
+                raise ValueError(f"the clock takes reports, got {type(msg).__name__}")
+            out = self.clock.report(msg)
+        except ValueError as exc:
+            log.warning("lockstep clock, from %s:%s: %s", addr[0], addr[1], exc)
+            return
+        self.reports += 1
+        if out is None:
+            behind = self.clock.current()
+            if behind is not None and msg.step < self.clock.step:
+                self._send(behind, [self.addresses[msg.who]])  # it missed the grant
+            elif self.clock.finished:
+                self._send(Finish(self.clock.step), [self.addresses[msg.who]])
+            self._check_stall()
+            return
+        self.steps += 1
+        self.last_step_wall = time.monotonic()
+        self._send(out, list(self.addresses.values()))
+        if isinstance(out, Finish):
+            self.finished.set()
+
+    def _check_stall(self) -> None:
+        now = time.monotonic()
+        if now - self.last_step_wall > STALL_S and now - self.warned_at > STALL_S:
+            self.warned_at = now
+            why = "; ".join(self.clock.waiting_for()[:4])
+            log.warning(
+                "lockstep: step %d waits %.0f s: %s",
+                self.clock.step,
+                now - self.last_step_wall,
+                why,
+            )
+
+    def error_received(self, exc: Exception) -> None:
+        log.debug("lockstep clock: %s", exc)
+
+
+async def serve_clock(
+    sock: socket.socket, peers: Peers, window_s: float, shutdown: asyncio.Event | None = None
+) -> LockstepClock:
+    """The lockstep clock of the run on ``sock`` until every process is done.
+
+    Grants go to each process's address in :func:`participants`; a Finish goes
+    out again to any process that reports after the end (its Finish was lost).
+    """
+    addresses = participants(peers)
+    clock = LockstepClock(len(addresses), window_s)
+    loop = asyncio.get_running_loop()
+    endpoint = _ClockEndpoint(clock, addresses)
+    transport, _ = await loop.create_datagram_endpoint(lambda: endpoint, sock=sock)
+    stop = shutdown or asyncio.Event()
+    try:
+        stopper = asyncio.ensure_future(stop.wait())
+        done_wait = asyncio.ensure_future(endpoint.finished.wait())
+        await asyncio.wait({stopper, done_wait}, return_when=asyncio.FIRST_COMPLETED)
+        for fut in (stopper, done_wait):
+            fut.cancel()
+        # linger a moment: a process whose Finish was lost reports again and hears it
+        await asyncio.sleep(2 * RESEND_S)
+    finally:
+        transport.close()
+    log.info("lockstep clock: %d steps, %d reports", endpoint.steps, endpoint.reports)
+    return clock
