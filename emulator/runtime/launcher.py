@@ -107,7 +107,9 @@ async def _uav_main(opts: UavOptions) -> int:
     log.info("uav %d (%s) on %s:%d, frames %s", opts.sysid, role, opts.bind, port, node.frames)
     if opts.is_lockstep(scenario):
         me = 1 + sorted(scenario.sysids).index(opts.sysid)
-        stats = await serve_lockstep(node, sock=sock, me=me, peers=node.peers, shutdown=stop)
+        stats = await serve_lockstep(
+            node, sock=sock, me=me, peers=node.peers, shutdown=stop, start_s=opts.start_s
+        )
     else:
         stats = await serve(node, sock=sock, timebase=opts.timebase(epoch), shutdown=stop)
     extra = ""
@@ -169,7 +171,13 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
                 await asyncio.gather(
                     serve_clock(clock_sock, node.peers, window, shutdown=stop),
                     serve_lockstep(
-                        node, sock=sock, me=0, peers=node.peers, shutdown=stop, on_idle=service.pump
+                        node,
+                        sock=sock,
+                        me=0,
+                        peers=node.peers,
+                        shutdown=stop,
+                        on_idle=service.pump,
+                        start_s=opts.start_s,
                     ),
                 )
             finally:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import socket
 import time
 from collections.abc import Callable, Mapping
@@ -27,7 +26,7 @@ from protocol import lockstep
 from protocol.lockstep import Finish, Grant, LockstepClock, Report
 from protocol.ports import Address, Peers
 
-__all__ = ["LockstepError", "participants", "serve_clock", "serve_lockstep"]
+__all__ = ["LockstepError", "LockstepNode", "participants", "serve_clock", "serve_lockstep"]
 
 log = logging.getLogger(__name__)
 
@@ -53,8 +52,80 @@ def participants(peers: Peers) -> dict[int, Address]:
     return out
 
 
+class LockstepNode:
+    """A node under the clock's grants, sans-I/O: what the shell and the tests drive.
+
+    Counts the datagrams to and from every process of the run (by port: a
+    datagram's source is the sender's socket), fires the node's timers on a
+    grant and makes the reports. ``peers``: :func:`participants`. ``start_s``: the
+    sim time of what arrives before the first grant (the run's first frame).
+    """
+
+    def __init__(
+        self, node: Node, me: int, peers: Mapping[int, Address], start_s: float = 0.0
+    ) -> None:
+        self.node = node
+        self.me = me
+        n = len(peers)
+        self.index = {addr[1]: i for i, addr in peers.items()}
+        self.sent = [0] * n
+        self.received = [0] * n
+        self.seq = 0
+        self.step = -1
+        self.now_s = start_s
+        self.timer_calls = 0
+
+    def datagrams_to_send(self) -> list[tuple[Address, bytes]]:
+        """The node's output, counted (the shell sends every one of them)."""
+        out = self.node.datagrams_to_send()
+        for addr, _ in out:
+            i = self.index.get(addr[1])
+            if i is not None:
+                self.sent[i] += 1
+        return out
+
+    def receive_datagram(self, data: bytes, addr: Address) -> None:
+        i = self.index.get(addr[1])
+        if i is not None:
+            self.received[i] += 1
+        self.node.receive_datagram(data, addr, self.now_s)
+
+    def run_step(self, grant: Grant) -> list[tuple[Address, bytes]]:
+        """Every timer up to the grant, each at its own time and in order (as the
+        in-memory network fires them); returns what they sent, counted."""
+        out: list[tuple[Address, bytes]] = []
+        try:
+            for _ in range(MAX_TIMER_CALLS):
+                t = self.node.next_timer()
+                if t is None or t > grant.until_s or self.node.done:
+                    break
+                self.now_s = max(self.now_s, t)
+                self.timer_calls += 1
+                self.node.handle_timer(self.now_s)
+                out += self.datagrams_to_send()
+                if not self.node.done and self.node.next_timer() == t:
+                    raise LockstepError(f"a timer at sim {t} s did not move when fired")
+            self.now_s = max(self.now_s, grant.until_s)
+        finally:
+            self.step = grant.step
+        return out
+
+    def report(self) -> Report:
+        self.seq += 1
+        t = None if self.node.done else self.node.next_timer()
+        return Report(
+            self.me,
+            self.seq,
+            self.step,
+            self.node.done,
+            lockstep.NO_TIMER if t is None else t,
+            tuple(self.sent),
+            tuple(self.received),
+        )
+
+
 class _Participant:
-    """One node under the clock's grants; the callbacks of :func:`serve_lockstep`."""
+    """The asyncio around one :class:`LockstepNode`: the callbacks of :func:`serve_lockstep`."""
 
     def __init__(
         self,
@@ -63,19 +134,11 @@ class _Participant:
         peers: Mapping[int, Address],
         clock: Address,
         on_idle: Callable[[float], None] | None,
+        start_s: float,
     ) -> None:
-        self.node = node
-        self.me = me
+        self.core = LockstepNode(node, me, peers, start_s)
         self.clock = clock
         self.on_idle = on_idle
-        n = len(peers)
-        # by port: a datagram's source is the sender's socket, whatever address it has
-        self.index = {addr[1]: i for i, addr in peers.items()}
-        self.sent = [0] * n
-        self.received = [0] * n
-        self.seq = 0
-        self.step = -1
-        self.now_s = -math.inf
         self.stats = ShellStats()
         self.finished = asyncio.Event()
         self.failed: LockstepError | None = None
@@ -85,45 +148,26 @@ class _Participant:
         self._report_pending = False
         self._resend: asyncio.TimerHandle | None = None
 
-    def flush(self) -> None:
+    def send(self, out: list[tuple[Address, bytes]]) -> None:
         assert self.transport is not None
-        for addr, data in self.node.datagrams_to_send():
+        for addr, data in out:
             try:
                 self.transport.sendto(data, addr)
+                self.stats.sent += 1
             except OSError as exc:
                 self.stats.send_errors += 1
                 log.debug("send to %s failed: %s", addr, exc)
-                continue
-            self.stats.sent += 1
-            i = self.index.get(addr[1])
-            if i is not None:
-                self.sent[i] += 1
 
     def report(self) -> None:
         self._report_pending = False
         assert self.transport is not None
-        self.seq += 1
-        t = None if self.node.done else self.node.next_timer()
-        msg = Report(
-            self.me,
-            self.seq,
-            self.step,
-            self.node.done,
-            lockstep.NO_TIMER if t is None else t,
-            tuple(self.sent),
-            tuple(self.received),
-        )
-        self._send_control(msg)
+        try:
+            self.transport.sendto(lockstep.encode(self.core.report()), self.clock)
+        except OSError as exc:  # the clock not bound yet: the resend tries again
+            log.debug("report to the clock %s failed: %s", self.clock, exc)
         if self._resend is not None:
             self._resend.cancel()
         self._resend = self.loop.call_later(RESEND_S, self._resend_report)
-
-    def _send_control(self, msg: Report) -> None:
-        assert self.transport is not None
-        try:
-            self.transport.sendto(lockstep.encode(msg), self.clock)
-        except OSError as exc:  # the clock not bound yet: the resend tries again
-            log.debug("report to the clock %s failed: %s", self.clock, exc)
 
     def _resend_report(self) -> None:
         self._resend = None
@@ -132,7 +176,7 @@ class _Participant:
         if time.monotonic() - self.last_heard > SILENCE_S:
             self.failed = LockstepError(
                 f"no word from the lockstep clock at {self.clock[0]}:{self.clock[1]} "
-                f"for {SILENCE_S:.0f} s (step {self.step})"
+                f"for {SILENCE_S:.0f} s (step {self.core.step})"
             )
             self.finished.set()
             return
@@ -149,11 +193,8 @@ class _Participant:
             self.on_control(data, addr)
             return
         self.stats.received += 1
-        i = self.index.get(addr[1])
-        if i is not None:
-            self.received[i] += 1
         try:
-            self.node.receive_datagram(data, addr, self.now_s)
+            self.core.receive_datagram(data, addr)
         finally:
             self.after_call()
             self.report_soon()
@@ -168,40 +209,25 @@ class _Participant:
         if isinstance(msg, Finish):
             self.finished.set()
         elif isinstance(msg, Grant):
-            if msg.step == self.step + 1:
-                self.run_step(msg)
-            elif msg.step <= self.step:
+            if msg.step == self.core.step + 1:
+                try:
+                    self.send(self.core.run_step(msg))
+                finally:
+                    self.after_call()
+                    self.report()
+            elif msg.step <= self.core.step:
                 self.report()  # the clock missed this step's report: tell it again
 
-    def run_step(self, grant: Grant) -> None:
-        """Every timer up to the grant, each at its own time, then the report."""
-        try:
-            for _ in range(MAX_TIMER_CALLS):
-                t = self.node.next_timer()
-                if t is None or t > grant.until_s or self.node.done:
-                    break
-                self.now_s = max(self.now_s, t)
-                self.stats.timer_calls += 1
-                self.node.handle_timer(self.now_s)
-                self.flush()
-                if self.node.next_timer() == t:
-                    raise LockstepError(f"a timer at sim {t} s did not move when fired")
-            self.now_s = max(self.now_s, grant.until_s)
-        finally:
-            self.step = grant.step
-            self.after_call()
-            self.report()
-
     def after_call(self) -> None:
-        self.flush()
+        self.send(self.core.datagrams_to_send())
         if self.on_idle is not None:
-            self.on_idle(self.now_s)
+            self.on_idle(self.core.now_s)
 
     def close(self) -> None:
         if self._resend is not None:
             self._resend.cancel()
         if self.transport is not None:
-            self.flush()
+            self.send(self.core.datagrams_to_send())
             self.transport.close()
 
 
@@ -213,16 +239,18 @@ async def serve_lockstep(
     peers: Peers,
     shutdown: asyncio.Event | None = None,
     on_idle: Callable[[float], None] | None = None,
+    start_s: float = 0.0,
 ) -> ShellStats:
     """Run ``node`` under the lockstep clock at ``peers.clock`` until it finishes the run.
 
     ``me``: this process's index in :func:`participants`. ``on_idle`` gets the
-    sim time after every call of the node (the ground's store hangs there).
+    sim time after every call of the node (the ground's store hangs there);
+    ``start_s``: the sim time of the run's first frame.
     Raises :class:`LockstepError` if the clock falls silent for ``SILENCE_S``.
     """
     if peers.clock is None:
         raise ValueError("lockstep needs the clock's address (Peers.clock)")
-    shell = _Participant(node, me, participants(peers), peers.clock, on_idle)
+    shell = _Participant(node, me, participants(peers), peers.clock, on_idle, start_s)
     transport, _ = await shell.loop.create_datagram_endpoint(
         lambda: _Endpoint(shell.on_datagram), sock=sock
     )
@@ -239,6 +267,7 @@ async def serve_lockstep(
         shell.close()
     if shell.failed is not None:
         raise shell.failed
+    shell.stats.timer_calls = shell.core.timer_calls
     return shell.stats
 
 
