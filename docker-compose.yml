@@ -1,6 +1,8 @@
 # The paper's formation as six containers on one network; peers by service name.
 # `docker compose up` runs the whole flight at --speedup 25 with a shared start:
 # every service waits for the others through the `sync` volume (tsitl --sync-dir).
+# `TSITL_PACE=--lockstep docker compose up` runs it in lockstep instead: the
+# ground's clock (port 14901) grants sim time, nothing is lost (docs/LOCKSTEP.md).
 # Validated here with `docker-compose config` (tests/test_compose.py).
 x-tsitl: &tsitl
   build: .
@@ -13,27 +15,27 @@ x-tsitl: &tsitl
 services:
   uav1:
     <<: *tsitl
-    command: uav --sysid 1 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 1 ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14601/udp"]
   uav2:
     <<: *tsitl
-    command: uav --sysid 2 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 2 ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14602/udp"]
   uav3:
     <<: *tsitl
-    command: uav --sysid 3 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 3 ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14603/udp"]
   uav4:
     <<: *tsitl
-    command: uav --sysid 4 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 4 ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14604/udp"]
   uav5:
     <<: *tsitl
-    command: uav --sysid 5 --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
+    command: uav --sysid 5 ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14605/udp"]
   ground:
     <<: *tsitl
-    command: ground --run-dir runs/compose --no-progress --speedup 25 --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
+    command: ground --run-dir runs/compose --no-progress ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync
     expose: ["14900/udp", "14901/udp"]
     extra_hosts: ["host.docker.internal:host-gateway"]
   sync:

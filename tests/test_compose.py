@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from emulator.runtime.options import SimulateOptions
+from emulator.runtime.simulate import simulate
 from emulator.runtime.sync import release, reset
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -41,6 +43,15 @@ def test_compose_file_is_valid() -> None:
     # peers are addressed by service name, on one network
     assert flat.count("--uav-host uav{sysid} --ground-host ground") == 6
     assert flat.count("formation: null") == 7
+    assert flat.count("--speedup 25 ") == 6
+    # TSITL_PACE=--lockstep: every process in lockstep, the clock's port exposed
+    env = {**os.environ, "TSITL_PACE": "--lockstep"}
+    locked = subprocess.run(
+        [exe, "config"], cwd=ROOT, capture_output=True, text=True, timeout=60, check=False, env=env
+    )
+    assert locked.returncode == 0, locked.stderr
+    assert locked.stdout.count("--lockstep") == 6 and "--speedup" not in locked.stdout
+    assert "14901/udp" in locked.stdout
 
 
 def _ip(*args: str) -> None:
@@ -49,7 +60,8 @@ def _ip(*args: str) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(300)
-def test_six_processes_in_six_network_namespaces(tmp_path: Path) -> None:  # noqa: PLR0915 - one end-to-end run, step by step
+@pytest.mark.parametrize("lockstep", [False, True], ids=["paced", "lockstep"])
+def test_six_processes_in_six_network_namespaces(tmp_path: Path, lockstep: bool) -> None:  # noqa: PLR0915 - one end-to-end run, step by step
     if os.geteuid() != 0 or shutil.which("ip") is None:
         pytest.skip("network namespaces need root and iproute2")
     tag = f"{os.getpid() % 10000}"
@@ -79,6 +91,8 @@ def test_six_processes_in_six_network_namespaces(tmp_path: Path) -> None:  # noq
         common = ["--duration", "10", "--speedup", "10", "--sync-dir", str(sync)]
         common += ["--uav-host", "10.213.0.{sysid}", "--ground-host", "10.213.0.100"]
         common += ["--gcs", "127.0.0.1:14550"]  # the ground namespace's own loopback
+        if lockstep:  # the clock in the ground's namespace, its grants over the bridge
+            common += ["--lockstep"]
         exe = [sys.executable, "-m", "emulator.cli"]
         for n in range(1, 6):
             cmd = ["ip", "netns", "exec", names[n - 1], *exe, "uav", "--sysid", str(n)]
@@ -105,6 +119,9 @@ def test_six_processes_in_six_network_namespaces(tmp_path: Path) -> None:  # noq
         assert summary["lost_slots"] == 0
         assert summary["availability"] == 1.0
         assert summary["bias_error_rms_m"] <= 0.01
+        if lockstep:  # the same run as in memory, to the digest
+            mem = simulate(SimulateOptions(duration_s=10.0, run_dir=tmp_path / "mem"), plots=False)
+            assert summary["digest"] == mem["digest"]
     finally:
         for p in procs:
             if p.poll() is None:

@@ -14,6 +14,8 @@ from typing import Any
 import pytest
 
 from emulator.cli import main
+from emulator.runtime.options import SimulateOptions
+from emulator.runtime.simulate import simulate
 from emulator.truth.scenario import DEFAULT_SCENARIO
 from protocol.ports import uav_port
 from tests.conftest import free_base_port, gcs_port
@@ -464,3 +466,32 @@ def test_under_load_a_run_is_the_quiet_one_or_says_what_it_lost(tmp_path: Path) 
         # not silent either: all its member slots are in lost_slots
         missing = len(quiet_rows) - len(rows)
         assert loaded["complete"] is True and loaded["lost_slots"] >= 4 * missing
+
+
+def test_lockstep_under_load_loses_nothing_and_gives_the_paced_digest(tmp_path: Path) -> None:
+    """--lockstep with two busy loops on both cores, three times: the in-memory digest
+    (the paced run's), no slot lost, every frame solved; a run too fast to be paced."""
+    import multiprocessing
+
+    args = ["--start", "100", "--duration", "60", "--k", "0.5", "--model", "white"]
+    expected = simulate(
+        SimulateOptions(
+            start_s=100.0, duration_s=60.0, k=0.5, model="white", run_dir=tmp_path / "mem"
+        ),
+        plots=False,
+    )
+    for n in range(3):
+        stop_at = time.time() + 120.0
+        loops = [multiprocessing.Process(target=_busy_loop, args=(stop_at,)) for _ in range(2)]
+        for p in loops:
+            p.start()
+        try:
+            # speedup 1000 would lose nearly every slot paced; lockstep ignores it
+            s = up(tmp_path, f"lockstep{n}", *args, "--lockstep", "--speedup", "1000")
+        finally:
+            for p in loops:
+                p.terminate()
+                p.join()
+        assert s["digest"] == expected["digest"]
+        assert s["lost_slots"] == 0 and s["availability"] == expected["availability"]
+        assert s["frames"] == expected["frames"] == 600 and s["complete"] is True
