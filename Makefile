@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign clean
+.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight clean
 
 $(STAMP): pyproject.toml Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -44,12 +44,15 @@ test: lint typecheck pytest
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_fix.py
-	$(BIN)/python bench/bench_flight.py --speedup 25,30
+	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep
 	$(BIN)/python bench/bench_navigation.py
 	$(BIN)/python bench/bench_gcs.py
 	$(BIN)/python bench/bench_campaign.py
 
 # a campaign on one Dask worker and on every core: the speed-up (about a minute)
+bench-flight: $(STAMP)
+	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep
+
 bench-campaign: $(STAMP)
 	$(BIN)/python bench/bench_campaign.py
 

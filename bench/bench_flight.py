@@ -1,11 +1,16 @@
 """Benchmark of the networked emulator: the whole paper flight over UDP on loopback.
 
 Run with ``make bench-flight`` (or ``.venv/bin/python bench/bench_flight.py
-[--speedup 25,30]``). For each speedup it runs `tsitl up` over the whole
-flight (11,250 frames, 1125 s of sim time) and prints the wall time, the lost
-slots, the fix latency after each frame's last slot (median and p99, wall
-ms) and the CPU time of every process. Asserts nothing. Target (issue 4):
-the whole flight in at most 60 s of wall time with zero lost slots.
+[--speedup 25,40,75] [--lockstep] [--busy 3]``). For each speedup it runs
+`tsitl up` over the whole flight (11,250 frames, 1125 s of sim time) and
+prints the wall time, the lost slots, the fix latency after each frame's last
+slot (median and p99, wall ms) and the CPU time of every process; with
+``--lockstep`` the same flight in lockstep, alone and then ``--busy`` times
+with two busy loops on both cores. Asserts nothing; prints every target with
+its figure. Targets (issue 12): speedup 75 paced in at most 15 s with no
+slot lost and the demo's digest; the fix latency p99 at most 2 ms at speedup
+25; lockstep in at most 12 s, and under load no slot lost and the same digest
+every time.
 """
 
 from __future__ import annotations
@@ -25,13 +30,18 @@ from emulator.runtime.profiling import top_functions
 
 
 def run(
-    speedup: float, base_port: int, profile: Path | None = None, duration: float | None = None
+    speedup: float,
+    base_port: int,
+    profile: Path | None = None,
+    duration: float | None = None,
+    *,
+    lockstep: bool = False,
 ) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
         argv = ["up", "--speedup", str(speedup), "--run-dir", str(run_dir)]
-        argv += ["--base-port", str(base_port), "--out", f"127.0.0.1:{base_port + 99}"]
-        argv += ["--no-progress"]
+        argv += ["--base-port", str(base_port), "--out", f"127.0.0.1:{base_port + 299}"]
+        argv += ["--no-progress"] + (["--lockstep"] if lockstep else [])
         argv += [] if profile is None else ["--profile-dir", str(profile)]
         argv += [] if duration is None else ["--duration", str(duration)]
         t0 = time.perf_counter()
@@ -46,9 +56,43 @@ def run(
         return {"code": code, "wall_s": wall, "summary": summary, "cpu_s": cpu}
 
 
+def _busy_loop(stop_at: float) -> None:
+    while time.time() < stop_at:
+        pass
+
+
+def _show(title: str, r: dict[str, object]) -> dict[str, object]:
+    s = r["summary"]
+    assert isinstance(s, dict)
+    print(
+        f"\n{title}: exit {r['code']}, wall {r['wall_s']:.1f} s in all "
+        f"(the ground's part: {s['wall_s']:.1f} s)"
+    )
+    print(
+        f"  frames {s['frames']}, fixes {s['fixes']}, lost slots {s['lost_slots']}, "
+        f"availability {s['availability']}"
+    )
+    med = s.get("fix_latency_median_ms", float("nan"))
+    p99 = s.get("fix_latency_p99_ms", float("nan"))
+    print(f"  fix latency after the last slot: median {med:.2f} ms, p99 {p99:.2f} ms (wall)")
+    err = f"error mean {s['error_mean_m']:.3g} m, rms {s['error_rms_m']:.3g} m"
+    print(f"  {err}; digest {s['digest'][:16]}")
+    cpu = r["cpu_s"]
+    assert isinstance(cpu, dict)
+    total = sum(cpu.values())
+    print("  cpu s: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()) + f"; all {total:.1f}")
+    return s
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--speedup", default="25", help="comma-separated speedups")
+    parser.add_argument("--speedup", default="25,40,75", help="comma-separated speedups")
+    parser.add_argument("--lockstep", action="store_true", help="also fly it in lockstep")
+    parser.add_argument("--busy", type=int, default=3, help="lockstep runs under two busy loops")
     parser.add_argument(
         "--profile",
         type=Path,
@@ -62,28 +106,55 @@ def main() -> int:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python {sys.version.split()[0]}")
     if args.profile is not None:
         return profile_roles(float(args.speedup.split(",")[0]), args.profile, args)
-    for i, sp in enumerate(float(v) for v in args.speedup.split(",")):
-        r = run(sp, 19600 + 400 * i)
-        s = r["summary"]
-        assert isinstance(s, dict)
-        print(
-            f"\nspeedup {sp:g}: exit {r['code']}, wall {r['wall_s']:.1f} s in all "
-            f"(the ground's part: {s['wall_s']:.1f} s)"
-        )
-        print(
-            f"  frames {s['frames']}, fixes {s['fixes']}, lost slots {s['lost_slots']}, "
-            f"availability {s['availability']}"
-        )
-        med = s.get("fix_latency_median_ms", float("nan"))
-        p99 = s.get("fix_latency_p99_ms", float("nan"))
-        print(f"  fix latency after the last slot: median {med:.2f} ms, p99 {p99:.2f} ms (wall)")
-        err = f"error mean {s['error_mean_m']:.3g} m, rms {s['error_rms_m']:.3g} m"
-        print(f"  {err}; digest {s['digest'][:16]}")
-        cpu = r["cpu_s"]
-        assert isinstance(cpu, dict)
-        print("  cpu s: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()))
-        verdict = "met" if r["wall_s"] <= 60.0 and s["lost_slots"] == 0 else "NOT met"
-        print(f"  target <= 60 s wall with zero lost slots: {verdict}")
+    digests: dict[str, str] = {}
+    port = iter(range(19600, 60000, 400))
+    for sp in (float(v) for v in args.speedup.split(",") if v):
+        r = run(sp, next(port), duration=args.duration)
+        s = _show(f"speedup {sp:g}", r)
+        digests[f"speedup {sp:g}"] = s["digest"]
+        lossless = s["lost_slots"] == 0
+        if sp == 25:
+            p99 = s.get("fix_latency_p99_ms", float("nan"))
+            print(
+                f"  target fix latency p99 <= 2 ms at speedup 25: {p99:.2f} ms, "
+                f"{_verdict(p99 <= 2.0)}"
+            )
+        if sp >= 75:
+            wall = float(r["wall_s"])  # type: ignore[arg-type]
+            ok = wall <= 15.0 and lossless and s["digest"] == digests.get("speedup 25", s["digest"])
+            print(
+                f"  target speedup >= 75 in <= 15 s, 0 lost, the demo's digest: "
+                f"{wall:.1f} s, {s['lost_slots']} lost, {_verdict(ok)}"
+            )
+    if not args.lockstep:
+        return 0
+    r = run(1.0, next(port), duration=args.duration, lockstep=True)
+    s = _show("lockstep", r)
+    wall = float(r["wall_s"])  # type: ignore[arg-type]
+    print(f"  target lockstep whole flight <= 12 s: {wall:.1f} s, {_verdict(wall <= 12.0)}")
+    reference = digests.get("speedup 25", s["digest"])
+    same = [s["digest"] == reference]
+    lost = [s["lost_slots"]]
+    import multiprocessing
+
+    for n in range(args.busy):
+        stop_at = time.time() + 600.0
+        loops = [multiprocessing.Process(target=_busy_loop, args=(stop_at,)) for _ in range(2)]
+        for p in loops:
+            p.start()
+        try:
+            r = run(1.0, next(port), duration=args.duration, lockstep=True)
+        finally:
+            for p in loops:
+                p.terminate()
+                p.join()
+        s = _show(f"lockstep under two busy loops, run {n + 1}", r)
+        same.append(s["digest"] == reference)
+        lost.append(s["lost_slots"])
+    print(
+        f"\ntarget lockstep under load: 0 lost slots and the paced digest every time: "
+        f"lost {lost}, same digest {same}, {_verdict(all(same) and not any(lost))}"
+    )
     return 0
 
 
