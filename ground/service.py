@@ -73,6 +73,8 @@ class GroundService:
         self._last_refresh = 0.0
         self._live: Live | None = None
         self._now_s = 0.0
+        #: the process's CPU when the run began: the summary counts the flight's apart
+        self._cpu_at_start = time.process_time()
 
     def _resume(self, now_s: float) -> None:
         earlier = self.store.run()
@@ -160,6 +162,7 @@ class GroundService:
         summary["duplicate_rows"] = self.store.duplicates
         summary["store_integrity_ok"] = self.store.integrity_ok()
         summary["ground_cpu_s"] = time.process_time()
+        summary["ground_cpu_flying_s"] = time.process_time() - self._cpu_at_start
         summary["rejected"] = dict(self.node.rejected + self.node.decoder.stats.rejected)
         summary["run_dir"] = str(self.run_dir)
         summary["tlog_frames"] = self.tlog.records

@@ -12,7 +12,7 @@ from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
 from emulator.truth.scenario import ClockConfig
 from protocol.codec import Beacon, GlobalPosition, Heartbeat, Other, Truth
 from protocol.dialect import Dialect
-from protocol.ports import Peers
+from protocol.ports import Peers, ground_port, uav_port
 from protocol.status import FixStatus
 from protocol.units import C_MPS
 from tests.helpers import fly
@@ -44,7 +44,8 @@ def test_member_sends_its_slot_to_the_leader_and_the_ground_by_address(
     assert t_first == pytest.approx(2 * 0.020 + 0.001)  # slot 2 of frame 0, after the guard
     member.handle_timer(t_first or 0.0)
     out = member.datagrams_to_send()
-    assert [addr for addr, _ in out] == [("127.0.0.1", 20010), ("127.0.0.1", 20100)]
+    to = [("127.0.0.1", uav_port(20000, 1)), ("127.0.0.1", ground_port(20000))]
+    assert [addr for addr, _ in out] == to == [("127.0.0.1", 20001), ("127.0.0.1", 20300)]
     events = Decoder(dialect).decode(out[0][1])
     kinds = [type(e) for e in events]
     # frame 0: the once-a-second HEARTBEAT, ATTITUDE, VFR_HUD, SYS_STATUS too

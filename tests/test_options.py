@@ -66,7 +66,8 @@ def test_several_outputs_and_an_instance_move_the_plan(tmp_path: Path) -> None:
     two = parse(UpOptions, ["--instance", "2"])
     assert isinstance(two, UpOptions)
     peers = two.peers(two.load_scenario())
-    assert peers.uav(3) == ("127.0.0.1", 16630) and peers.ground == ("127.0.0.1", 16700)
+    assert peers.uav(3) == ("127.0.0.1", 16603) and peers.ground == ("127.0.0.1", 16900)
+    assert peers.clock == ("127.0.0.1", 16901)
     assert peers.outputs == (("127.0.0.1", 14552),)
     # what `tsitl up` writes, a child reads back: both outputs, the instance
     path = write_options(

@@ -183,7 +183,7 @@ def test_a_ready_file_nobody_refreshes_is_ignored(tmp_path: Path) -> None:
         (["--speedup", "0"], "--speedup 0.0: expected a finite number > 0"),
         (["--speedup", "inf"], "--speedup inf: expected a finite number > 0"),
         (["--base-port", "70000"], "--base-port 70000: expected 1..65535"),
-        (["--base-port", "65500"], "--base-port 65500: the plan needs ports 65500..65600"),
+        (["--base-port", "65500"], "--base-port 65500: the plan needs ports 65500..65801"),
         (["--seed", "-3"], "--seed -3: expected an integer >= 0"),
         (["--gcs", "127.0.0.1:99999"], "--out: expected HOST:PORT with a port in 1..65535"),
         (["--k", "-1"], "--k -1.0: expected a finite number >= 0"),

@@ -90,17 +90,17 @@ def test_member_too_close(tmp_path: Path) -> None:
     )
     err = error_of(tmp_path, text)
     assert err.key == "members[0].start_ecef_km"
-    assert re.search(r"is 100\.0 m from the leader; expected 300-1000 m", err.message)
+    assert re.search(r"is 100\.0 m from the leader; expected 300-20000 m", err.message)
 
 
 def test_member_too_far(tmp_path: Path) -> None:
     text = PAPER_TEXT.replace(
         "start_ecef_km = [3980.085, 1418.095, 4764.371]",
-        "start_ecef_km = [3980.561, 1418.527, 4764.761]",
+        "start_ecef_km = [4004.461, 1418.527, 4764.761]",
     )
     err = error_of(tmp_path, text)
     assert err.key == "members[3].start_ecef_km"
-    assert "1100.0 m from the leader" in err.message
+    assert "25000.0 m from the leader; expected 300-20000 m" in err.message
 
 
 def test_fewer_than_four_members(tmp_path: Path) -> None:

@@ -203,6 +203,7 @@ def test_over_udp_a_mavutil_gcs_with_the_key_commands(tmp_path: Path) -> None:
     from pymavlink import mavutil
 
     from emulator.cli import main
+    from protocol.ports import ground_port
     from tests.conftest import free_base_port, gcs_port
 
     key_file = tmp_path / "key.txt"
@@ -223,7 +224,8 @@ def test_over_udp_a_mavutil_gcs_with_the_key_commands(tmp_path: Path) -> None:
         hb = signed.recv_match(type="HEARTBEAT", blocking=True, timeout=10.0)
         assert hb is not None and hb.get_signed()  # the stream is signed
         # a client without the key, on its own port, straight to the ground: no answer
-        intruder = mavutil.mavlink_connection(f"udpout:127.0.0.1:{base + 100}", source_system=250)
+        ground = f"udpout:127.0.0.1:{ground_port(base)}"
+        intruder = mavutil.mavlink_connection(ground, source_system=250)
         intruder.mav.param_request_read_send(2, 1, b"SIM_NAV_K", -1)
         signed.mav.param_request_read_send(2, 1, b"SIM_NAV_K", -1)
         deadline, answers = time.time() + 10.0, []

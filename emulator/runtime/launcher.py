@@ -105,6 +105,7 @@ async def _uav_main(opts: UavOptions) -> int:
     _install_signals(stop)
     role = "leader" if config.is_leader else "member"
     log.info("uav %d (%s) on %s:%d, frames %s", opts.sysid, role, opts.bind, port, node.frames)
+    cpu_at_start = time.process_time()  # what the flight costs, without the imports and set-up
     if opts.is_lockstep(scenario):
         me = 1 + sorted(scenario.sysids).index(opts.sysid)
         stats = await serve_lockstep(
@@ -119,7 +120,7 @@ async def _uav_main(opts: UavOptions) -> int:
     print(
         f"uav {opts.sysid} ({role}): sent {stats.sent}, received {stats.received}, "
         f"malformed {node.decoder.stats.malformed}{extra}, timer calls {stats.timer_calls}, "
-        f"cpu {time.process_time():.2f} s",
+        f"cpu {time.process_time():.2f} s, {time.process_time() - cpu_at_start:.2f} s flying",
         file=sys.stderr,
     )
     return 0

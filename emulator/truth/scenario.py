@@ -21,7 +21,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.truth.config import ConfigError, load_toml
+from emulator.truth.config import ConfigError, build, read_extended, read_toml
+from emulator.truth.formation import FormationConfig, expand
 from protocol.ports import MAX_SYSID
 
 F64 = NDArray[np.float64]
@@ -63,7 +64,7 @@ SURFACE_RADIUS_KM = (6300.0, 6450.0)
 MAX_DRIFT = 1e-3
 #: Fault indices salt the channel's random streams below 100 (devices/streams.py).
 MAX_FAULTS = 99
-MAX_MEMBER_DISTANCE_M = 1000.0
+MAX_MEMBER_DISTANCE_M = 20000.0
 MIN_MEMBERS = 4
 
 
@@ -78,6 +79,9 @@ class UavConfig:
     end_ecef_km: tuple[float, float, float] | None = None
     #: The paper's WGS 84 coordinates of the Table 2 point [lat, lon] in degrees.
     end_latlon_deg: tuple[float, float] | None = None
+    #: (along-track, right-track, up) m from the leader, held all flight; without it,
+    #: the start point's horizontal offset at the leader's height (the paper's way)
+    offset_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= MAX_SYSID:
@@ -488,6 +492,8 @@ class Scenario:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     ranging: RangingConfig = field(default_factory=RangingConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    #: the pattern that made ``members`` (emulator/truth/formation.py), if one did
+    formation: FormationConfig | None = None
 
     def __post_init__(self) -> None:
         if len(self.members) < MIN_MEMBERS:
@@ -525,7 +531,8 @@ class Scenario:
         lead = self.leader.start_ecef_m
         for i, m in enumerate(self.members):
             d = float(np.linalg.norm(m.start_ecef_m - lead))
-            if not MIN_MEMBER_DISTANCE_M <= d <= MAX_MEMBER_DISTANCE_M:
+            # (a millimetre of slack: a generated member at exactly the limit rounds)
+            if not MIN_MEMBER_DISTANCE_M - 1e-3 <= d <= MAX_MEMBER_DISTANCE_M + 1e-3:
                 raise ConfigError(
                     "",
                     f"members[{i}].start_ecef_km",
@@ -546,7 +553,8 @@ class Scenario:
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load a scenario TOML file (default: the paper's flight)."""
     p = Path(DEFAULT_SCENARIO if path is None else path)
-    scenario = load_toml(Scenario, p)
+    table = expand(read_extended(p), str(p), own=read_toml(p))
+    scenario = build(Scenario, table, source=str(p))
     key = scenario.security.signing_key_file
     if key is not None and not Path(key).is_absolute():
         security = SecurityConfig(signing_key_file=str(p.resolve().parent / key))

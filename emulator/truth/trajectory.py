@@ -217,15 +217,19 @@ class FormationFlight:
         return np.asarray(bounds)
 
     def _formation_offsets(self, phi0: float, lam0: float, heading0: float) -> F64:
-        """Along-track and right-track offsets (n, 2) m of every UAV from the leader."""
+        """Along-track, right-track and up offsets (n, 3) m of every UAV from the leader:
+        a member's own ``offset_m``, else its start point's horizontal offset (up 0)."""
         p0 = self.scenario.leader.start_ecef_m
         east, north, _ = enu_basis(np.asarray(phi0), np.asarray(lam0))
         fwd = math.sin(heading0) * east + math.cos(heading0) * north
         right = math.cos(heading0) * east - math.sin(heading0) * north
-        out = np.zeros((len(self.sysids), 2))
+        out = np.zeros((len(self.sysids), 3))
         for i, uav in enumerate(self.scenario.uavs):
+            if uav.offset_m is not None and i > 0:
+                out[i] = uav.offset_m
+                continue
             d = uav.start_ecef_m - p0
-            out[i] = (float(d @ fwd), float(d @ right))
+            out[i, :2] = (float(d @ fwd), float(d @ right))
         return out
 
     # -- evaluation ---------------------------------------------------------------
@@ -289,7 +293,8 @@ class FormationFlight:
         mlat, mlon, _ = ecef2geodetic_rad(flat[:, 1:])
         pos = np.empty_like(flat)
         pos[:, 0] = leader
-        pos[:, 1:] = geodetic2ecef_rad(mlat, mlon, h[:, None])
+        up = self._offsets[1:, 2]
+        pos[:, 1:] = geodetic2ecef_rad(mlat, mlon, h[:, None] + up if up.any() else h[:, None])
         return pos, seg
 
     def states(self, t_s: F64 | list[float] | float) -> FlightTruth:
