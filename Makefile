@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight clean
+.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation clean
 
 $(STAMP): pyproject.toml Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -48,11 +48,17 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_navigation.py
 	$(BIN)/python bench/bench_gcs.py
 	$(BIN)/python bench/bench_campaign.py
+	$(BIN)/python bench/bench_formation.py
 
-# a campaign on one Dask worker and on every core: the speed-up (about a minute)
+# the whole paper flight paced at 25, 40 and 75, then in lockstep, alone and loaded
 bench-flight: $(STAMP)
 	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep
 
+# formations of 4..50 members: the cost curve (one process per UAV) and the fix against N
+bench-formation: $(STAMP)
+	$(BIN)/python bench/bench_formation.py
+
+# a campaign on one Dask worker and on every core: the speed-up (about a minute)
 bench-campaign: $(STAMP)
 	$(BIN)/python bench/bench_campaign.py
 

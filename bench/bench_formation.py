@@ -117,9 +117,10 @@ def main() -> int:
                 print(
                     f"{n:>3} {'lockstep' if lockstep else 'speedup 1':>9} {r['wall_s']:>7.1f} "
                     f"{r['flight_s']:>9.1f} {r['lost']:>5} {per['leader_cpu']:>18.3f} "
-                    f"{per['members_cpu']:>8.3f} {per['ground_cpu']:>7.3f} {sum(per.values()):>6.3f}"
+                    f"{per['members_cpu']:>8.3f} {per['ground_cpu']:>7.3f} "
+                    f"{sum(per.values()):>6.3f}"
                 )
-                if n == 50 and not lockstep:  # noqa: PLR2004 - the issue's N
+                if n == 50 and not lockstep:
                     realtime_50 = r
         if realtime_50 is not None:
             ok = realtime_50["lost"] == 0 and realtime_50["availability"] == 1.0
