@@ -129,3 +129,18 @@ def test_a_vee_has_two_directions_only(tmp_path: Path) -> None:
     st_ring = FormationFlight(ring).states([10.0])
     d_ring = dop(st_ring.position[0, 1:], st_ring.position[0, 0])
     assert float(d.hdop) > 1e5 and float(d_ring.hdop) < 10.0
+
+
+def test_a_scenario_anywhere_extends_a_shipped_one_by_name(tmp_path: Path) -> None:
+    """``extends = "paper.toml"`` from a folder without it: the shipped paper.toml."""
+    path = tmp_path / "ring.toml"
+    path.write_text(
+        'extends = "paper.toml"\nname = "ring"\n[formation]\npattern = "leader_centred"\n'
+        "members = 6\n"
+    )
+    sc = load_scenario(path)
+    assert sc.leader == load_scenario().leader and len(sc.members) == 6
+    missing = tmp_path / "missing.toml"
+    missing.write_text('extends = "no-such.toml"\nname = "x"\n')
+    with pytest.raises(ConfigError, match="no-such.toml"):
+        load_scenario(missing)

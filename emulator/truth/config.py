@@ -186,8 +186,11 @@ def read_toml(path: str | Path) -> dict[str, object]:
         raise ConfigError(str(p), "", f"not valid TOML: {exc}") from None
 
 
-#: A file that starts from another: ``extends = "paper.toml"`` (relative to the file).
+#: A file that starts from another: ``extends = "paper.toml"`` (relative to the file,
+#: else one of the shipped scenarios by name).
 EXTENDS = "extends"
+#: Where ``extends`` looks for a name not beside the file: the scenarios shipped.
+SHIPPED = Path(__file__).resolve().parent.parent / "scenarios"
 #: ... no deeper than this (a loop of files would never end).
 MAX_EXTENDS = 8
 
@@ -219,7 +222,10 @@ def read_extended(path: str | Path, depth: int = 0) -> dict[str, object]:
         raise ConfigError(str(p), EXTENDS, f"expected a file name, got {_describe(base)}")
     if depth >= MAX_EXTENDS:
         raise ConfigError(str(p), EXTENDS, f"more than {MAX_EXTENDS} files extend each other")
-    return _merge(read_extended(p.parent / base, depth + 1), data)
+    target = p.parent / base
+    if not target.exists() and (SHIPPED / base).exists():
+        target = SHIPPED / base  # a shipped scenario by its name, from a file anywhere
+    return _merge(read_extended(target, depth + 1), data)
 
 
 def load_toml(cls: type[T], path: str | Path) -> T:
