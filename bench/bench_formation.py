@@ -22,6 +22,8 @@ slots on 2 cores; the accuracy against N is a figure, not a target.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import platform
@@ -57,7 +59,8 @@ def fly(path: Path, port: int, duration: float, *, lockstep: bool) -> dict[str, 
         argv += ["--run-dir", str(run_dir), "--base-port", str(port), "--no-progress"]
         argv += ["--out", f"127.0.0.1:{port + 299}"] + (["--lockstep"] if lockstep else [])
         t0 = time.perf_counter()
-        code = tsitl(argv)
+        with contextlib.redirect_stdout(io.StringIO()):  # the table, not every run's lines
+            code = tsitl(argv)
         wall = time.perf_counter() - t0
         s = json.loads((run_dir / "summary.json").read_text())
         flying = {}

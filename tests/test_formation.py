@@ -142,5 +142,5 @@ def test_a_scenario_anywhere_extends_a_shipped_one_by_name(tmp_path: Path) -> No
     assert sc.leader == load_scenario().leader and len(sc.members) == 6
     missing = tmp_path / "missing.toml"
     missing.write_text('extends = "no-such.toml"\nname = "x"\n')
-    with pytest.raises(ConfigError, match="no-such.toml"):
+    with pytest.raises(ConfigError, match=r"no-such\.toml"):
         load_scenario(missing)
