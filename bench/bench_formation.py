@@ -25,9 +25,11 @@ import argparse
 import contextlib
 import io
 import json
+import math
 import os
 import platform
 import re
+import sqlite3
 import sys
 import tempfile
 import time
@@ -81,17 +83,19 @@ def fly(path: Path, port: int, duration: float, *, lockstep: bool) -> dict[str, 
 
 
 def accuracy(args: tuple[Path, str]) -> tuple[str, dict[str, object]]:
+    """One in-memory run: its summary, with the horizontal RMS of its usable fixes."""
     path, key = args
     with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
         opts = SimulateOptions(
-            scenario=path,
-            start_s=950.0,
-            duration_s=60.0,
-            k=0.5,
-            model="white",
-            run_dir=Path(tmp) / "run",
+            scenario=path, start_s=950.0, duration_s=60.0, k=0.5, model="white", run_dir=run_dir
         )
-        return key, simulate(opts, plots=False)
+        summary = simulate(opts, plots=False)
+        with sqlite3.connect(run_dir / "metrics.sqlite") as db:
+            en = db.execute("SELECT err_e_m, err_n_m FROM fixes WHERE available").fetchall()
+        h = [e * e + n * n for e, n in en]
+        summary["horizontal_rms_m"] = math.sqrt(sum(h) / len(h)) if h else None
+        return key, summary
 
 
 def main() -> int:
@@ -99,39 +103,43 @@ def main() -> int:
     parser.add_argument("--n", default="4,8,16,32,50", help="comma-separated member counts")
     parser.add_argument("--duration", type=float, default=20.0, help="sim s of each UDP run")
     parser.add_argument("--no-accuracy", action="store_true", help="the cost curve only")
+    parser.add_argument("--no-cost", action="store_true", help="the accuracy table only")
     args = parser.parse_args()
     ns = [int(v) for v in args.n.split(",")]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; python {sys.version.split()[0]}")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        print(f"\ncost: a ring of N with a baro, {args.duration:g} sim s, one process per UAV")
-        head = (
-            f"{'N':>3} {'pace':>9} {'wall s':>7} {'flight s':>9} {'lost':>5} "
-            f"{'cpu/sim-s: leader':>18} {'members':>8} {'ground':>7} {'all':>6}"
-        )
-        print(head)
-        port = iter(range(20000, 60000, 400))
-        realtime_50: dict[str, float] | None = None
-        for n in ns:
-            path = scenario(folder, "leader-centred-baro", "leader_centred", n)
-            for lockstep in (False, True):
-                r = fly(path, next(port), args.duration, lockstep=lockstep)
-                per = {k: r[k] / args.duration for k in ("leader_cpu", "members_cpu", "ground_cpu")}
-                print(
-                    f"{n:>3} {'lockstep' if lockstep else 'speedup 1':>9} {r['wall_s']:>7.1f} "
-                    f"{r['flight_s']:>9.1f} {r['lost']:>5} {per['leader_cpu']:>18.3f} "
-                    f"{per['members_cpu']:>8.3f} {per['ground_cpu']:>7.3f} "
-                    f"{sum(per.values()):>6.3f}"
-                )
-                if n == 50 and not lockstep:
-                    realtime_50 = r
-        if realtime_50 is not None:
-            ok = realtime_50["lost"] == 0 and realtime_50["availability"] == 1.0
-            print(
-                f"target N = 50 in real time at 10 Hz, 0 lost slots: "
-                f"{realtime_50['lost']} lost, availability {realtime_50['availability']}, "
-                f"{'met' if ok else 'NOT met'}"
+        if not args.no_cost:
+            print(f"\ncost: a ring of N with a baro, {args.duration:g} sim s, one process per UAV")
+            head = (
+                f"{'N':>3} {'pace':>9} {'wall s':>7} {'flight s':>9} {'lost':>5} "
+                f"{'cpu/sim-s: leader':>18} {'members':>8} {'ground':>7} {'all':>6}"
             )
+            print(head)
+            port = iter(range(20000, 60000, 400))
+            realtime_50: dict[str, float] | None = None
+            for n in ns:
+                path = scenario(folder, "leader-centred-baro", "leader_centred", n)
+                for lockstep in (False, True):
+                    r = fly(path, next(port), args.duration, lockstep=lockstep)
+                    per = {
+                        k: r[k] / args.duration for k in ("leader_cpu", "members_cpu", "ground_cpu")
+                    }
+                    print(
+                        f"{n:>3} {'lockstep' if lockstep else 'speedup 1':>9} {r['wall_s']:>7.1f} "
+                        f"{r['flight_s']:>9.1f} {r['lost']:>5} {per['leader_cpu']:>18.3f} "
+                        f"{per['members_cpu']:>8.3f} {per['ground_cpu']:>7.3f} "
+                        f"{sum(per.values()):>6.3f}"
+                    )
+                    if n == 50 and not lockstep:
+                        realtime_50 = r
+            if realtime_50 is not None:
+                ok = realtime_50["lost"] == 0 and realtime_50["availability"] == 1.0
+                print(
+                    f"target N = 50 in real time at 10 Hz, 0 lost slots: "
+                    f"{realtime_50['lost']} lost, availability {realtime_50['availability']}, "
+                    f"{'met' if ok else 'NOT met'}"
+                )
         if args.no_accuracy:
             return 0
         jobs = []
@@ -146,18 +154,22 @@ def main() -> int:
         with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             results = dict(pool.map(accuracy, jobs))
         print(
-            "\naccuracy: 950-1010 s of the paper's flight, k = 0.5 m white, 3D RMS m (availability)"
+            "\naccuracy: 950-1010 s of the paper's flight, k = 0.5 m white: horizontal RMS m / "
+            "3D RMS m (availability); the baro's 1 m sigma sets the vertical"
         )
-        print(f"{'ranging':<16}{'pattern':<16}" + "".join(f"{'N=' + str(n):>16}" for n in ns))
+        print(f"{'ranging':<16}{'pattern':<16}" + "".join(f"{'N=' + str(n):>22}" for n in ns))
         for mode in ("one-way + baro", "two-way + baro"):
             for pattern in ("leader_centred", "vee"):
                 cells = []
                 for n in ns:
                     s = results[f"{mode}|{pattern}|{n}"]
-                    rms = s["error_rms_m"]
-                    rms_text = "-" if rms is None else f"{float(rms):.3g}"  # type: ignore[arg-type]
-                    cells.append(f"{rms_text} ({float(s['availability']):.2f})")  # type: ignore[arg-type]
-                print(f"{mode:<16}{pattern:<16}" + "".join(f"{c:>16}" for c in cells))
+                    text = [
+                        "-" if s[k] is None else f"{float(s[k]):.3g}"  # type: ignore[arg-type]
+                        for k in ("horizontal_rms_m", "error_rms_m")
+                    ]
+                    avail = float(s["availability"])  # type: ignore[arg-type]
+                    cells.append(f"{text[0]} / {text[1]} ({avail:.2f})")
+                print(f"{mode:<16}{pattern:<16}" + "".join(f"{c:>22}" for c in cells))
     return 0
 
 
