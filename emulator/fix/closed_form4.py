@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M
 
-__all__ = ["closed_form4", "fix4", "newton4", "solve4"]
+__all__ = ["closed_form4", "det3", "differenced", "fix4", "line_quadratic", "newton4", "solve4"]
 
 F64 = NDArray[np.float64]
 Vec = tuple[F64, F64, F64]
@@ -34,13 +34,43 @@ _INV_A2 = 1.0 / WGS84_A_M**2
 _INV_B2 = 1.0 / WGS84_B_M**2
 
 
-def _det3(u: Vec, v: Vec, w: Vec) -> F64:
+def det3(u: Vec, v: Vec, w: Vec) -> F64:
     """u . (v x w) for 3-vectors given as component arrays."""
     return (
         u[0] * (v[1] * w[2] - v[2] * w[1])
         + u[1] * (v[2] * w[0] - v[0] * w[2])
         + u[2] * (v[0] * w[1] - v[1] * w[0])
     )
+
+
+def differenced(
+    ax: list[F64], ay: list[F64], az: list[F64], r: list[F64], a2: list[F64]
+) -> tuple[list[Vec], Vec]:
+    """The differenced squared range equations of centred data: columns (x, y, z, b)
+    and right-hand side of rows k = 0..2,
+    2 (a3 - ak) . p + 2 (rk - r3) b = rk^2 - r3^2 - |ak|^2 + |a3|^2."""
+    cols: list[Vec] = [
+        (2.0 * (ax[3] - ax[0]), 2.0 * (ax[3] - ax[1]), 2.0 * (ax[3] - ax[2])),
+        (2.0 * (ay[3] - ay[0]), 2.0 * (ay[3] - ay[1]), 2.0 * (ay[3] - ay[2])),
+        (2.0 * (az[3] - az[0]), 2.0 * (az[3] - az[1]), 2.0 * (az[3] - az[2])),
+        (2.0 * (r[0] - r[3]), 2.0 * (r[1] - r[3]), 2.0 * (r[2] - r[3])),
+    ]
+    q3 = r[3] * r[3] - a2[3]
+    rhs: Vec = (r[0] * r[0] - a2[0] - q3, r[1] * r[1] - a2[1] - q3, r[2] * r[2] - a2[2] - q3)
+    return cols, rhs
+
+
+def line_quadratic(
+    yp: list[F64], n: list[F64], a2: list[F64], r: list[F64]
+) -> tuple[F64, F64, F64]:
+    """Coefficients (a, b, c) of a t^2 + b t + c = 0: the mean of the squared equations,
+    |p|^2 - b^2 + <|a|^2> - <r^2> = 0, along the line y = yp + t n (centred data)."""
+    qa = n[0] * n[0] + n[1] * n[1] + n[2] * n[2] - n[3] * n[3]
+    qb = 2.0 * (yp[0] * n[0] + yp[1] * n[1] + yp[2] * n[2] - yp[3] * n[3])
+    mean_a2 = 0.25 * (a2[0] + a2[1] + a2[2] + a2[3])
+    mean_r2 = 0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
+    qc = yp[0] * yp[0] + yp[1] * yp[1] + yp[2] * yp[2] - yp[3] * yp[3] + mean_a2 - mean_r2
+    return qa, qb, qc
 
 
 def solve4(m: list[list[F64]], v: list[F64]) -> list[F64]:
@@ -131,15 +161,7 @@ def _roots(a: F64, rho: F64) -> _Roots:
     az = [a[i, 2] - cz for i in range(4)]
     r = [rho[i] - rm for i in range(4)]
     a2 = [ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i] for i in range(4)]
-    # rows k = 0..2: 2 (a3 - ak) . p + 2 (rk - r3) b = rk^2 - r3^2 - |ak|^2 + |a3|^2
-    cols: list[Vec] = [
-        (2.0 * (ax[3] - ax[0]), 2.0 * (ax[3] - ax[1]), 2.0 * (ax[3] - ax[2])),
-        (2.0 * (ay[3] - ay[0]), 2.0 * (ay[3] - ay[1]), 2.0 * (ay[3] - ay[2])),
-        (2.0 * (az[3] - az[0]), 2.0 * (az[3] - az[1]), 2.0 * (az[3] - az[2])),
-        (2.0 * (r[0] - r[3]), 2.0 * (r[1] - r[3]), 2.0 * (r[2] - r[3])),
-    ]
-    q3 = r[3] * r[3] - a2[3]
-    rhs: Vec = (r[0] * r[0] - a2[0] - q3, r[1] * r[1] - a2[1] - q3, r[2] * r[2] - a2[2] - q3)
+    cols, rhs = differenced(ax, ay, az, r, a2)
     # for each free unknown j: its determinant (the j-th null component) and,
     # by Cramer's rule, the other three unknowns with y_j = 0
     null: list[F64] = []
@@ -148,12 +170,12 @@ def _roots(a: F64, rho: F64) -> _Roots:
         for j in range(4):
             i0, i1, i2 = (k for k in range(4) if k != j)
             c0, c1, c2 = cols[i0], cols[i1], cols[i2]
-            det = _det3(c0, c1, c2)
+            det = det3(c0, c1, c2)
             inv = 1.0 / det
             comp = [np.zeros_like(det)] * 4
-            comp[i0] = _det3(rhs, c1, c2) * inv
-            comp[i1] = _det3(c0, rhs, c2) * inv
-            comp[i2] = _det3(c0, c1, rhs) * inv
+            comp[i0] = det3(rhs, c1, c2) * inv
+            comp[i1] = det3(c0, rhs, c2) * inv
+            comp[i2] = det3(c0, c1, rhs) * inv
             null.append(det if j % 2 == 0 else -det)
             free.append(comp)
     pivot = np.argmax(np.abs(np.stack(null)), axis=0)
@@ -162,11 +184,7 @@ def _roots(a: F64, rho: F64) -> _Roots:
     with np.errstate(divide="ignore", invalid="ignore"):  # collinear anchors: no null line
         n = [c / norm for c in null]
     # mean of the squared equations: |p|^2 - b^2 + <|a|^2> - <r^2> = 0 along y = yp + t n
-    qa = n[0] * n[0] + n[1] * n[1] + n[2] * n[2] - n[3] * n[3]
-    qb = 2.0 * (yp[0] * n[0] + yp[1] * n[1] + yp[2] * n[2] - yp[3] * n[3])
-    mean_a2 = 0.25 * (a2[0] + a2[1] + a2[2] + a2[3])
-    mean_r2 = 0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
-    qc = yp[0] * yp[0] + yp[1] * yp[1] + yp[2] * yp[2] - yp[3] * yp[3] + mean_a2 - mean_r2
+    qa, qb, qc = line_quadratic(yp, n, a2, r)
     disc = qb * qb - 4.0 * qa * qc
     complex_roots = disc < 0.0
     sq = np.sqrt(np.where(complex_roots, 0.0, disc))

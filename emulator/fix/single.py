@@ -16,8 +16,10 @@ Units: metres; positions ECEF.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, cast
 
+from emulator.fix.closed_form4 import det3, differenced, line_quadratic, solve4
 from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M
 
 __all__ = ["One4", "check_one", "fix4_one", "residuals_one"]
@@ -27,6 +29,17 @@ Vec4 = tuple[float, float, float, float]
 
 _INV_A2 = 1.0 / WGS84_A_M**2
 _INV_B2 = 1.0 / WGS84_B_M**2
+#: closed_form4's determinant and Laplace-expansion solve: pure arithmetic, so the
+#: same operations on floats as on arrays (one code for both paths)
+_det3 = cast(Callable[[Vec3, Vec3, Vec3], float], det3)
+_solve4 = cast(Callable[[list[list[float]], list[float]], list[float]], solve4)
+_Floats = list[float]
+_line_quadratic = cast(
+    Callable[[_Floats, _Floats, _Floats, _Floats], tuple[float, float, float]], line_quadratic
+)
+_differenced = cast(
+    Callable[[_Floats, _Floats, _Floats, _Floats, _Floats], tuple[list[Vec3], Vec3]], differenced
+)
 #: the three unknowns other than the free one, in order
 _OTHERS = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))
 
@@ -39,62 +52,6 @@ class One4(NamedTuple):
     ambiguous: bool
     physical: tuple[bool, bool]
     complex_roots: bool
-
-
-def _det3(u: Vec3, v: Vec3, w: Vec3) -> float:
-    return (
-        u[0] * (v[1] * w[2] - v[2] * w[1])
-        + u[1] * (v[2] * w[0] - v[0] * w[2])
-        + u[2] * (v[0] * w[1] - v[1] * w[0])
-    )
-
-
-def _solve4(m: list[list[float]], v: list[float]) -> list[float]:
-    """m x = v for a 4x4 m (rows), by the Laplace expansion of ``closed_form4.solve4``."""
-    (a00, a01, a02, a03), (a10, a11, a12, a13) = m[0], m[1]
-    (a20, a21, a22, a23), (a30, a31, a32, a33) = m[2], m[3]
-    s0 = a00 * a11 - a10 * a01
-    s1 = a00 * a12 - a10 * a02
-    s2 = a00 * a13 - a10 * a03
-    s3 = a01 * a12 - a11 * a02
-    s4 = a01 * a13 - a11 * a03
-    s5 = a02 * a13 - a12 * a03
-    c5 = a22 * a33 - a32 * a23
-    c4 = a21 * a33 - a31 * a23
-    c3 = a21 * a32 - a31 * a22
-    c2 = a20 * a33 - a30 * a23
-    c1 = a20 * a32 - a30 * a22
-    c0 = a20 * a31 - a30 * a21
-    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
-    if det == 0.0:
-        return [math.nan] * 4
-    inv_det = 1.0 / det
-    v0, v1, v2, v3 = v
-    x0 = (
-        (a11 * c5 - a12 * c4 + a13 * c3) * v0
-        + (-a01 * c5 + a02 * c4 - a03 * c3) * v1
-        + (a31 * s5 - a32 * s4 + a33 * s3) * v2
-        + (-a21 * s5 + a22 * s4 - a23 * s3) * v3
-    )
-    x1 = (
-        (-a10 * c5 + a12 * c2 - a13 * c1) * v0
-        + (a00 * c5 - a02 * c2 + a03 * c1) * v1
-        + (-a30 * s5 + a32 * s2 - a33 * s1) * v2
-        + (a20 * s5 - a22 * s2 + a23 * s1) * v3
-    )
-    x2 = (
-        (a10 * c4 - a11 * c2 + a13 * c0) * v0
-        + (-a00 * c4 + a01 * c2 - a03 * c0) * v1
-        + (a30 * s4 - a31 * s2 + a33 * s0) * v2
-        + (-a20 * s4 + a21 * s2 - a23 * s0) * v3
-    )
-    x3 = (
-        (-a10 * c3 + a11 * c1 - a12 * c0) * v0
-        + (a00 * c3 - a01 * c1 + a02 * c0) * v1
-        + (-a30 * s3 + a31 * s1 - a32 * s0) * v2
-        + (a20 * s3 - a21 * s1 + a22 * s0) * v3
-    )
-    return [x0 * inv_det, x1 * inv_det, x2 * inv_det, x3 * inv_det]
 
 
 def _norm3(dx: float, dy: float, dz: float) -> float:
@@ -126,7 +83,10 @@ def _newton(
         inv = 1.0 / d
         rows.append([dx * inv, dy * inv, dz * inv, 1.0])
         res.append(r[i] - d - b)
-    s0, s1, s2, s3 = _solve4(rows, res)
+    try:  # closed_form4's Laplace expansion: the same operations on floats as on arrays
+        s0, s1, s2, s3 = _solve4(rows, res)
+    except ZeroDivisionError:  # a singular system: the batch's step is not finite either
+        return y
     if not (math.isfinite(s0) and math.isfinite(s1) and math.isfinite(s2) and math.isfinite(s3)):
         return y
     return [y[0] + s0, y[1] + s1, y[2] + s2, y[3] + s3]
@@ -136,14 +96,7 @@ def _null_line(
     ax: list[float], ay: list[float], az: list[float], r: list[float], a2: list[float]
 ) -> tuple[list[float], list[float]]:
     """The differenced system's solutions y = yp + t n (``closed_form4._roots``)."""
-    cols: list[Vec3] = [
-        (2.0 * (ax[3] - ax[0]), 2.0 * (ax[3] - ax[1]), 2.0 * (ax[3] - ax[2])),
-        (2.0 * (ay[3] - ay[0]), 2.0 * (ay[3] - ay[1]), 2.0 * (ay[3] - ay[2])),
-        (2.0 * (az[3] - az[0]), 2.0 * (az[3] - az[1]), 2.0 * (az[3] - az[2])),
-        (2.0 * (r[0] - r[3]), 2.0 * (r[1] - r[3]), 2.0 * (r[2] - r[3])),
-    ]
-    q3 = r[3] * r[3] - a2[3]
-    rhs: Vec3 = (r[0] * r[0] - a2[0] - q3, r[1] * r[1] - a2[1] - q3, r[2] * r[2] - a2[2] - q3)
+    cols, rhs = _differenced(ax, ay, az, r, a2)
     # the free unknown: the one whose determinant (null component) is largest
     col0, col1, col2, col3 = cols
     null = [
@@ -193,11 +146,7 @@ def fix4_one(
         ax[3] * ax[3] + ay[3] * ay[3] + az[3] * az[3],
     ]
     yp, n = _null_line(ax, ay, az, r, a2)
-    qa = n[0] * n[0] + n[1] * n[1] + n[2] * n[2] - n[3] * n[3]
-    qb = 2.0 * (yp[0] * n[0] + yp[1] * n[1] + yp[2] * n[2] - yp[3] * n[3])
-    mean_a2 = 0.25 * (a2[0] + a2[1] + a2[2] + a2[3])
-    mean_r2 = 0.25 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
-    qc = yp[0] * yp[0] + yp[1] * yp[1] + yp[2] * yp[2] - yp[3] * yp[3] + mean_a2 - mean_r2
+    qa, qb, qc = _line_quadratic(yp, n, a2, r)
     disc = qb * qb - 4.0 * qa * qc
     complex_roots = disc < 0.0
     sq = 0.0 if complex_roots else math.nan if math.isnan(disc) else math.sqrt(disc)

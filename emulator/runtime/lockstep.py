@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import cast
 
-from emulator.runtime.shell import Node, ShellStats, _Endpoint
+from emulator.runtime.shell import Node, ShellStats, _Endpoint, first_of, send_all
 from protocol import lockstep
 from protocol.lockstep import Finish, Grant, LockstepClock, Report
 from protocol.ports import Address, Peers
@@ -150,13 +150,7 @@ class _Participant:
 
     def send(self, out: list[tuple[Address, bytes]]) -> None:
         assert self.transport is not None
-        for addr, data in out:
-            try:
-                self.transport.sendto(data, addr)
-                self.stats.sent += 1
-            except OSError as exc:
-                self.stats.send_errors += 1
-                log.debug("send to %s failed: %s", addr, exc)
+        send_all(self.transport, out, self.stats)
 
     def report(self) -> None:
         self._report_pending = False
@@ -258,11 +252,7 @@ async def serve_lockstep(
     stop = shutdown or asyncio.Event()
     try:
         shell.report()  # here, with my first timer: the clock starts when all are
-        stopper = asyncio.ensure_future(stop.wait())
-        done_wait = asyncio.ensure_future(shell.finished.wait())
-        await asyncio.wait({stopper, done_wait}, return_when=asyncio.FIRST_COMPLETED)
-        for fut in (stopper, done_wait):
-            fut.cancel()
+        await first_of(stop, shell.finished)
     finally:
         shell.close()
     if shell.failed is not None:
@@ -351,11 +341,7 @@ async def serve_clock(
     transport, _ = await loop.create_datagram_endpoint(lambda: endpoint, sock=sock)
     stop = shutdown or asyncio.Event()
     try:
-        stopper = asyncio.ensure_future(stop.wait())
-        done_wait = asyncio.ensure_future(endpoint.finished.wait())
-        await asyncio.wait({stopper, done_wait}, return_when=asyncio.FIRST_COMPLETED)
-        for fut in (stopper, done_wait):
-            fut.cancel()
+        await first_of(stop, endpoint.finished)
         # linger a moment: a process whose Finish was lost reports again and hears it
         await asyncio.sleep(2 * RESEND_S)
     finally:

@@ -23,7 +23,7 @@ from typing import Protocol
 from protocol.ports import Address
 from protocol.timebase import Timebase
 
-__all__ = ["IDLE_TICK_S", "Node", "ShellStats", "bind_udp", "serve"]
+__all__ = ["IDLE_TICK_S", "Node", "ShellStats", "bind_udp", "first_of", "send_all", "serve"]
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +69,29 @@ class _Endpoint(asyncio.DatagramProtocol):
         log.debug("udp error: %s", exc)
 
 
+def send_all(
+    transport: asyncio.DatagramTransport, out: list[tuple[Address, bytes]], stats: ShellStats
+) -> None:
+    """Send each (address, datagram), counting it; a send error is counted, never fatal."""
+    for addr, data in out:
+        try:
+            transport.sendto(data, addr)
+            stats.sent += 1
+        except OSError as exc:
+            stats.send_errors += 1
+            log.debug("send to %s failed: %s", addr, exc)
+
+
+async def first_of(*events: asyncio.Event) -> None:
+    """Wait until any of ``events`` is set (a shutdown, or the end of the run)."""
+    waits = [asyncio.ensure_future(e.wait()) for e in events]
+    try:
+        await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for fut in waits:
+            fut.cancel()
+
+
 def bind_udp(bind: Address) -> socket.socket:
     """A UDP socket bound to ``bind`` with a 4 MiB receive buffer."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -101,13 +124,7 @@ class _Shell:
 
     def flush(self) -> None:
         assert self.transport is not None
-        for addr, data in self.node.datagrams_to_send():
-            try:
-                self.transport.sendto(data, addr)
-                self.stats.sent += 1
-            except OSError as exc:
-                self.stats.send_errors += 1
-                log.debug("send to %s failed: %s", addr, exc)
+        send_all(self.transport, self.node.datagrams_to_send(), self.stats)
 
     def after_call(self) -> None:
         self.flush()
@@ -189,11 +206,7 @@ async def serve(
     stop = shutdown or asyncio.Event()
     try:
         shell.arm()
-        stopper = asyncio.ensure_future(stop.wait())
-        done_wait = asyncio.ensure_future(shell.finished.wait())
-        await asyncio.wait({stopper, done_wait}, return_when=asyncio.FIRST_COMPLETED)
-        for fut in (stopper, done_wait):
-            fut.cancel()
+        await first_of(stop, shell.finished)
     finally:
         shell.close()
     return shell.stats
