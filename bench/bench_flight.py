@@ -72,9 +72,12 @@ def _show(title: str, r: dict[str, object]) -> dict[str, object]:
         f"  frames {s['frames']}, fixes {s['fixes']}, lost slots {s['lost_slots']}, "
         f"availability {s['availability']}"
     )
-    med = s.get("fix_latency_median_ms", float("nan"))
-    p99 = s.get("fix_latency_p99_ms", float("nan"))
-    print(f"  fix latency after the last slot: median {med:.2f} ms, p99 {p99:.2f} ms (wall)")
+    if title.startswith("lockstep"):  # no wall clock in the run: its latency is sim time
+        print("  fix latency: none to measure (lockstep: sim time waits for the fix)")
+    else:
+        med = s.get("fix_latency_median_ms", float("nan"))
+        p99 = s.get("fix_latency_p99_ms", float("nan"))
+        print(f"  fix latency after the last slot: median {med:.2f} ms, p99 {p99:.2f} ms (wall)")
     err = f"error mean {s['error_mean_m']:.3g} m, rms {s['error_rms_m']:.3g} m"
     print(f"  {err}; digest {s['digest'][:16]}")
     cpu = r["cpu_s"]
