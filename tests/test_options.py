@@ -133,3 +133,27 @@ def test_a_profiled_process_writes_its_profile_and_its_top_functions(tmp_path: P
     assert sorted(p.name for p in (tmp_path / "prof").iterdir()) == ["uav3.prof"]
     opts = parse(UavOptions, ["--sysid", "2", "--profile-dir", str(tmp_path / "p")])
     assert isinstance(opts, UavOptions) and opts.profile_dir == tmp_path / "p"
+
+
+def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
+    """[run] lockstep in the scenario, --lockstep / --no-lockstep over it; the start
+    handshake compares it (a paced process cannot join a lockstep run)."""
+    from emulator.runtime.options import RunOptions
+    from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
+
+    locked = tmp_path / "locked.toml"
+    locked.write_text(f'extends = "{DEFAULT_SCENARIO}"\nname = "locked"\n[run]\nlockstep = true\n')
+    scenario = load_scenario(locked)
+    assert scenario.run.lockstep and not load_scenario().run.lockstep
+    assert RunOptions(scenario=locked).is_lockstep(scenario)
+    assert not RunOptions(scenario=locked, lockstep=False).is_lockstep(scenario)
+    paced, lockstep = RunOptions(), RunOptions(lockstep=True)
+    paper = load_scenario()
+    assert paced.fingerprint(paper)["lockstep"] is False
+    assert lockstep.fingerprint(paper)["lockstep"] is True
+    # no wall clock to lag behind: the fix deadline is three frames and the ground waits no grace
+    assert lockstep.node_config(paper, 1).fix_deadline_s == pytest.approx(0.3)
+    assert paced.node_config(paper, 1).fix_deadline_s == pytest.approx(1.0)
+    from emulator.truth.trajectory import FormationFlight
+
+    assert lockstep.ground_config(paper, FormationFlight(paper)).grace_s == 0.0

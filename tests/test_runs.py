@@ -187,6 +187,7 @@ def test_a_ready_file_nobody_refreshes_is_ignored(tmp_path: Path) -> None:
         (["--seed", "-3"], "--seed -3: expected an integer >= 0"),
         (["--gcs", "127.0.0.1:99999"], "--out: expected HOST:PORT with a port in 1..65535"),
         (["--k", "-1"], "--k -1.0: expected a finite number >= 0"),
+        (["--lockstep", "--restart-on-failure"], "--lockstep and --restart-on-failure: a"),
     ],
 )
 def test_every_bad_flag_is_refused_before_anything_starts(

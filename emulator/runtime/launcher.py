@@ -207,6 +207,12 @@ def run_ground(opts: GroundOptions) -> dict[str, Any]:
 def up(opts: UpOptions, *, verbose: bool = False) -> int:
     """Start the UAV processes and the ground, wait for them, report; returns the exit code."""
     scenario = opts.load_scenario()
+    if opts.is_lockstep(scenario) and opts.restart_on_failure:
+        where = "--lockstep" if opts.lockstep else f"{opts.scenario}: [run] lockstep"
+        raise ValueError(
+            f"{where} and --restart-on-failure: a restarted process joins at the wall "
+            "clock's frame, and a lockstep run has no wall clock; use one or the other"
+        )
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     logs = run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -220,11 +226,6 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     frames = opts.node_config(scenario, scenario.leader.sysid).frames(flight)
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
     if opts.is_lockstep(scenario):
-        if opts.restart_on_failure:
-            raise ValueError(
-                f"{opts.scenario}: [run] lockstep and --restart-on-failure: a restarted process "
-                "joins at the wall clock's frame, and a lockstep run has no wall clock"
-            )
         pace = "in lockstep (as fast as the processes go)"
     else:
         pace = f"at speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up)"
