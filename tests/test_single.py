@@ -148,3 +148,17 @@ def test_one_epoch_dop_is_the_batch_dop() -> None:
     for name in DOPS:
         np.testing.assert_array_equal(getattr(one, name), getattr(batch, name)[0])
     assert not np.isfinite(one.vdop)
+
+
+def test_safe_inv_of_one_matrix_is_the_stacks() -> None:
+    """One matrix takes safe_inv's short way: the stack's inverse exactly, and inf when
+    singular (or not finite), as the stack gives."""
+    from emulator.fix.dop import safe_inv
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        m = rng.normal(size=(4, 4))
+        np.testing.assert_array_equal(safe_inv(m), safe_inv(m[None])[0])
+    for bad in (np.zeros((4, 4)), np.full((4, 4), np.nan)):
+        np.testing.assert_array_equal(safe_inv(bad), safe_inv(bad[None])[0])
+        assert np.all(np.isinf(safe_inv(bad)))

@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M
+from emulator.truth.geodesy import INV_A2, INV_B2
 
 __all__ = ["closed_form4", "det3", "differenced", "fix4", "line_quadratic", "newton4", "solve4"]
 
@@ -30,8 +30,6 @@ F64 = NDArray[np.float64]
 Vec = tuple[F64, F64, F64]
 
 CHUNK = 4096
-_INV_A2 = 1.0 / WGS84_A_M**2
-_INV_B2 = 1.0 / WGS84_B_M**2
 
 
 def det3(u: Vec, v: Vec, w: Vec) -> F64:
@@ -214,7 +212,7 @@ def _chunk(
     phys2 = f2 & (rmin - y2[3] >= negative_range_m)
     # "the formation flies level": the root nearest the anchors' local
     # horizontal, with the ellipsoid normal (x/a^2, y/a^2, z/b^2) as up
-    ux, uy, uz = centre[0] * _INV_A2, centre[1] * _INV_A2, centre[2] * _INV_B2
+    ux, uy, uz = centre[0] * INV_A2, centre[1] * INV_A2, centre[2] * INV_B2
     inv = 1.0 / np.sqrt(ux * ux + uy * uy + uz * uz)
     ux, uy, uz = ux * inv, uy * inv, uz * inv
     k1 = np.abs(y1[0] * ux + y1[1] * uy + y1[2] * uz)

@@ -6,23 +6,20 @@ the clock bias), vectorised over leading epoch axes.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.solvers import line_of_sight_matrix
-from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M, enu_rotation
+from emulator.truth.geodesy import enu_rotation, enu_rotation_one
 
 __all__ = ["Dop", "crb", "dop", "safe_inv"]
 
 F64 = NDArray[np.float64]
 
-#: anchors (n, 3): one epoch
+#: anchors (n, 3), or a matrix (n, n): one epoch
 _ONE_EPOCH = 2
-_INV_A2 = 1.0 / WGS84_A_M**2
-_INV_B2 = 1.0 / WGS84_B_M**2
 
 #: A determinant below this is a singular matrix (doubles underflow near 1e-308).
 SINGULAR_DET = 1e-300
@@ -45,6 +42,9 @@ def safe_inv(m: F64) -> F64:
     """Inverse of a stack of square matrices; singular ones give inf, not an error."""
     with np.errstate(invalid="ignore", over="ignore"):
         det = np.linalg.det(m)
+    if m.ndim == _ONE_EPOCH:  # one matrix: no masks to build
+        singular = not (np.isfinite(det) and abs(det) >= SINGULAR_DET)
+        return np.full(m.shape, np.inf) if singular else np.asarray(np.linalg.inv(m))
     bad = ~np.isfinite(det) | (np.abs(det) < SINGULAR_DET)
     eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
     inv = np.asarray(np.linalg.inv(np.where(bad[..., None, None], eye, m)))
@@ -97,18 +97,8 @@ def _dop_one(a: F64, p: F64) -> Dop:
     h[:, :3] = diff / np.sqrt((diff * diff).sum(axis=1))[:, None]
     h[:, 3] = 1.0
     info = h.T @ h
-    det = float(np.linalg.det(info))
-    if not (math.isfinite(det) and abs(det) >= SINGULAR_DET):
-        q = np.full((4, 4), np.inf)
-    else:
-        q = np.linalg.inv(info)
-    x, y, z = p.tolist()
-    ux, uy, uz = x * _INV_A2, y * _INV_A2, z * _INV_B2
-    nu = math.sqrt(ux * ux + uy * uy + uz * uz)
-    ux, uy, uz = ux / nu, uy / nu, uz / nu
-    ne = math.hypot(x, y)
-    ex, ey = -y / ne, x / ne
-    rot = np.array([[ex, ey, 0.0], [-uz * ey, uz * ex, ux * ey - uy * ex], [ux, uy, uz]])
+    q = safe_inv(info)
+    rot = enu_rotation_one(p)
     with np.errstate(invalid="ignore"):  # a singular geometry: inf and NaN, as the batch's
         q_enu = rot @ q[:3, :3] @ rot.T
         return _dop(q_enu[0, 0], q_enu[1, 1], q_enu[2, 2], q[3, 3])

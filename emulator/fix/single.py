@@ -20,15 +20,13 @@ from collections.abc import Callable
 from typing import NamedTuple, cast
 
 from emulator.fix.closed_form4 import det3, differenced, line_quadratic, solve4
-from emulator.truth.geodesy import WGS84_A_M, WGS84_B_M
+from emulator.truth.geodesy import INV_A2, INV_B2
 
 __all__ = ["One4", "check_one", "fix4_one", "residuals_one"]
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
-_INV_A2 = 1.0 / WGS84_A_M**2
-_INV_B2 = 1.0 / WGS84_B_M**2
 #: closed_form4's determinant and Laplace-expansion solve: pure arithmetic, so the
 #: same operations on floats as on arrays (one code for both paths)
 _det3 = cast(Callable[[Vec3, Vec3, Vec3], float], det3)
@@ -77,7 +75,7 @@ def _newton(
     res: list[float] = []
     for i in range(4):
         dx, dy, dz = px - ax[i], py - ay[i], pz - az[i]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        d = _norm3(dx, dy, dz)
         if not 0.0 < d < math.inf:  # a row of inf or nan: the batch's step is not finite
             return y
         inv = 1.0 / d
@@ -161,7 +159,7 @@ def fix4_one(
     rmin = min(r[0], r[1], r[2], r[3])
     phys1 = f1 and rmin - r1[3] >= negative_range_m
     phys2 = f2 and rmin - r2[3] >= negative_range_m
-    ux, uy, uz = cx * _INV_A2, cy * _INV_A2, cz * _INV_B2
+    ux, uy, uz = cx * INV_A2, cy * INV_A2, cz * INV_B2
     inv_u = 1.0 / math.sqrt(ux * ux + uy * uy + uz * uz)
     ux, uy, uz = ux * inv_u, uy * inv_u, uz * inv_u
     k1 = abs(r1[0] * ux + r1[1] * uy + r1[2] * uz)
@@ -214,6 +212,5 @@ def residuals_one(anchors: list[list[float]], rho: list[float], y: Vec4) -> list
     px, py, pz, b = y
     out = []
     for (x, yy, z), r in zip(anchors, rho, strict=True):
-        dx, dy, dz = x - px, yy - py, z - pz
-        out.append(r - math.sqrt(dx * dx + dy * dy + dz * dz) - b)
+        out.append(r - _norm3(x - px, yy - py, z - pz) - b)
     return out

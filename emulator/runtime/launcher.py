@@ -26,7 +26,7 @@ from typing import Any
 
 from emulator.node import make_node
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
-from emulator.runtime.lockstep import serve_clock, serve_lockstep
+from emulator.runtime.lockstep import serve_clock, serve_lockstep, uav_index
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
 from emulator.runtime.profiling import profiled
 from emulator.runtime.rundir import claim
@@ -107,7 +107,7 @@ async def _uav_main(opts: UavOptions) -> int:
     log.info("uav %d (%s) on %s:%d, frames %s", opts.sysid, role, opts.bind, port, node.frames)
     cpu_at_start = time.process_time()  # what the flight costs, without the imports and set-up
     if opts.is_lockstep(scenario):
-        me = 1 + sorted(scenario.sysids).index(opts.sysid)
+        me = uav_index(node.peers, opts.sysid)
         stats = await serve_lockstep(
             node, sock=sock, me=me, peers=node.peers, shutdown=stop, start_s=opts.start_s
         )
@@ -166,11 +166,10 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         resume_at_s=timebase.sim(time.time()) if resume else None,
     )
     with service:
-        if clock_sock is not None:
-            try:
-                window = scenario.tdma.frame_ms / 1000.0
+        try:
+            if clock_sock is not None:  # lockstep: the clock beside the ground's own node
                 await asyncio.gather(
-                    serve_clock(clock_sock, node.peers, window, shutdown=stop),
+                    serve_clock(clock_sock, node.peers, gconf.frame_s, shutdown=stop),
                     serve_lockstep(
                         node,
                         sock=sock,
@@ -181,19 +180,18 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
                         start_s=opts.start_s,
                     ),
                 )
-            finally:
-                summary = service.finish(gconf.end_s + gconf.grace_s)
-            return summary
-        try:
-            await serve(
-                node,
-                sock=sock,
-                timebase=timebase,
-                shutdown=stop,
-                on_idle=lambda: service.pump(timebase.sim(time.time())),
-            )
+            else:
+                await serve(
+                    node,
+                    sock=sock,
+                    timebase=timebase,
+                    shutdown=stop,
+                    on_idle=lambda: service.pump(timebase.sim(time.time())),
+                )
         finally:
-            summary = service.finish(timebase.sim(time.time()))
+            # lockstep has no wall clock: its run ends where the ground's last timer is
+            end_s = gconf.end_s + gconf.grace_s if clock_sock else timebase.sim(time.time())
+            summary = service.finish(end_s)
     return summary
 
 

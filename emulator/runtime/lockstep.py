@@ -26,7 +26,14 @@ from protocol import lockstep
 from protocol.lockstep import Finish, Grant, LockstepClock, Report
 from protocol.ports import Address, Peers
 
-__all__ = ["LockstepError", "LockstepNode", "participants", "serve_clock", "serve_lockstep"]
+__all__ = [
+    "LockstepError",
+    "LockstepNode",
+    "participants",
+    "serve_clock",
+    "serve_lockstep",
+    "uav_index",
+]
 
 log = logging.getLogger(__name__)
 
@@ -47,9 +54,14 @@ class LockstepError(RuntimeError):
 def participants(peers: Peers) -> dict[int, Address]:
     """Every process of the run by its index: 0 the ground, then the UAVs by sysid."""
     out = {0: peers.ground}
-    for i, sysid in enumerate(sorted(peers.uavs), start=1):
-        out[i] = peers.uavs[sysid]
+    for sysid in sorted(peers.uavs):
+        out[uav_index(peers, sysid)] = peers.uavs[sysid]
     return out
+
+
+def uav_index(peers: Peers, sysid: int) -> int:
+    """UAV ``sysid``'s index in :func:`participants` (the ground is 0)."""
+    return 1 + sorted(peers.uavs).index(sysid)
 
 
 class LockstepNode:
@@ -297,11 +309,10 @@ class _ClockEndpoint(asyncio.DatagramProtocol):
             return
         self.reports += 1
         if out is None:
-            behind = self.clock.current()
-            if behind is not None and msg.step < self.clock.step:
-                self._send(behind, [self.addresses[msg.who]])  # it missed the grant
-            elif self.clock.finished:
-                self._send(Finish(self.clock.step), [self.addresses[msg.who]])
+            # it missed the last grant, or the finish: tell it again
+            again = self.clock.current()
+            if again is not None and (self.clock.finished or msg.step < self.clock.step):
+                self._send(again, [self.addresses[msg.who]])
             self._check_stall()
             return
         self.steps += 1

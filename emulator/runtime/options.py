@@ -178,7 +178,9 @@ class FlightOptions:
         )
 
     def _paced_by_messages(self, scenario: Scenario) -> bool:
-        """No wall clock to lag behind: in memory, or in lockstep over UDP."""
+        """No wall clock to lag behind (a lockstep run over UDP): the fix deadline is
+        the frames' alone and the ground waits no grace. In memory the deadline stays
+        that of a run at speedup 1 (its grace is dropped where the run is built)."""
         return False
 
     def record(self, scenario: Scenario) -> RunRecord:

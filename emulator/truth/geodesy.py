@@ -9,11 +9,15 @@ Units: metres; angles in degrees unless a name says ``_rad``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "INV_A2",
+    "INV_B2",
     "WGS84_A_M",
     "WGS84_B_M",
     "WGS84_E2",
@@ -26,6 +30,7 @@ __all__ = [
     "ecef2nedv",
     "enu_basis",
     "enu_rotation",
+    "enu_rotation_one",
     "geodetic2ecef_rad",
     "radii_of_curvature",
 ]
@@ -39,8 +44,9 @@ WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 #: WGS-84 semi-minor axis a (1 - f), m.
 WGS84_B_M = 6356752.314245179
 
-_INV_A2 = 1.0 / WGS84_A_M**2
-_INV_B2 = 1.0 / WGS84_B_M**2
+#: the ellipsoid normal's scale, (x/a^2, y/a^2, z/b^2): the up of every ENU frame here
+INV_A2 = 1.0 / WGS84_A_M**2
+INV_B2 = 1.0 / WGS84_B_M**2
 
 
 def radii_of_curvature(phi_rad: F64 | float) -> tuple[F64, F64]:
@@ -68,12 +74,24 @@ def enu_rotation(position: F64) -> F64:
     and far cheaper than a geodetic conversion for a rotation.
     """
     x, y, z = position[..., 0], position[..., 1], position[..., 2]
-    up = np.stack([x * _INV_A2, y * _INV_A2, z * _INV_B2], axis=-1)
+    up = np.stack([x * INV_A2, y * INV_A2, z * INV_B2], axis=-1)
     up /= np.linalg.norm(up, axis=-1, keepdims=True)
     east = np.stack([-y, x, np.zeros_like(x)], axis=-1)
     east /= np.linalg.norm(east, axis=-1, keepdims=True)
     north = np.cross(up, east)
     return np.stack([east, north, up], axis=-2)
+
+
+def enu_rotation_one(position: F64) -> F64:
+    """:func:`enu_rotation` of one point (3,) in float arithmetic: the same frame to
+    rounding, without the batch's stacks and norms (the leader's DOP once a frame)."""
+    x, y, z = position.tolist()
+    ux, uy, uz = x * INV_A2, y * INV_A2, z * INV_B2
+    nu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / nu, uy / nu, uz / nu
+    ne = math.hypot(x, y)
+    ex, ey = -y / ne, x / ne
+    return np.array([[ex, ey, 0.0], [-uz * ey, uz * ex, ux * ey - uy * ex], [ux, uy, uz]])
 
 
 def geodetic2ecef_rad(phi_rad: F64, lam_rad: F64, h_m: F64 | float) -> F64:
