@@ -91,7 +91,7 @@ def _row(fix: FixReport, truth: Truth) -> FixRow:
     if available:
         err = np.array(fix.position) - tp
         e, n, u = ecef2enu_error(err, tp)
-        err_m = float(np.linalg.norm(err))
+        err_m = math.sqrt(float(err[0] * err[0] + err[1] * err[1] + err[2] * err[2]))
         bias_err = fix.bias_m - truth.bias_m
     else:
         e = n = u = err_m = bias_err = nan

@@ -312,6 +312,34 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    import json
+
+    from emulator.runtime import verify
+
+    args.file = args.file or verify.REFERENCE_FILE
+    if args.duration is not None:  # no reference: this machine's digests, as JSON
+        print(json.dumps(verify.digests(args.duration, workers=args.workers), indent=2))
+        return 0
+    if args.write:
+        for ref in verify.write_references(args.file, workers=args.workers):
+            print(f"{ref.label:<32} {ref.digest[:16]}")
+        print(f"wrote {args.file}")
+        return 0
+    refs = [r for r in verify.load_references(args.file) if r.quick or not args.quick]
+    print(f"tsitl verify: {len(refs)} runs in memory against {args.file}", flush=True)
+    verdicts = verify.verify(refs, workers=args.workers, done=lambda v: print(v.line(), flush=True))
+    differ = [v for v in verdicts if not v.match]
+    if differ:
+        print(
+            f"{len(differ)} of {len(verdicts)} DIFFER: this machine computes other numbers than "
+            "the reference; see README, Troubleshooting"
+        )
+        return 1
+    print(f"all {len(verdicts)} MATCH")
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from ground.html import write_report
 
@@ -340,12 +368,29 @@ def _cmd_dialect(args: argparse.Namespace) -> int:
     return 0
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: what runs would record as their environment, then exit."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kw: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from emulator.runtime.environment import versions
+
+        for name, value in versions().items():
+            print(f"{name:<16} {value}")
+        parser.exit()
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tsitl",
         description="telemetric-sitl: a UAV formation positioning its leader without satellites",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
+    parser.add_argument(
+        "--version", action=_VersionAction, help="the versions of the numerical stack and the BLAS"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     _study_parsers(sub)
     _run_parsers(sub)
@@ -361,6 +406,24 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="another recording of the run, e.g. a GCS's with --forward-ranging "
         "(default: SOURCE/flight.tlog)",
+    )
+    p = _sub(
+        sub,
+        "verify",
+        "fly the shipped scenarios in memory against their reference digests",
+        _cmd_verify,
+    )
+    p.add_argument("--quick", action="store_true", help="the 60 s runs only (not the whole flight)")
+    p.add_argument("--write", action="store_true", help="fly them and write the reference file")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="print every shipped scenario's digest for this many sim s, as JSON (no reference)",
+    )
+    p.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    p.add_argument(
+        "--file", type=Path, default=None, help="the reference file (default: the shipped one)"
     )
     p = _sub(sub, "report", "one self-contained HTML page of a run", _cmd_report)
     p.add_argument("run_dir", type=Path, help="the run directory")

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.special import erfc
 
 from emulator.devices.streams import Salt, channel_rng
+from emulator.truth.portable import norm
 from emulator.truth.scenario import FaultConfig, RadioConfig
 from protocol.units import C_MPS, PS_PER_S
 
@@ -130,11 +131,11 @@ class RadioChannel:
     def sinr_db(self, fault: FaultConfig, p_member: F64, p_leader: F64, p_jammer: F64) -> float:
         r = self.radio
         f_hz = r.frequency_mhz * 1e6
-        signal = r.tx_power_dbm - float(fspl_db(float(np.linalg.norm(p_leader - p_member)), f_hz))
+        signal = r.tx_power_dbm - float(fspl_db(float(norm(p_leader - p_member)), f_hz))
         in_band = min(1.0, r.bandwidth_mhz / fault.bandwidth_mhz)
         assert fault.power_dbm is not None
         jam = fault.power_dbm + 10.0 * math.log10(in_band)
-        jam -= float(fspl_db(float(np.linalg.norm(p_leader - p_jammer)), f_hz))
+        jam -= float(fspl_db(float(norm(p_leader - p_jammer)), f_hz))
         noise_mw = 10.0 ** (self.noise_dbm / 10.0) + 10.0 ** (jam / 10.0)
         return signal - 10.0 * math.log10(noise_mw)
 

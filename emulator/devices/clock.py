@@ -55,12 +55,15 @@ class ClockModel:
         self._phase = np.zeros(n)
         self._freq = np.zeros(n)
         if h0 > 0.0 or hm2 > 0.0:
-            q1, q2, dt = h0 / 2.0, 2.0 * math.pi**2 * hm2, _STEP_S
-            cov = np.array(
-                [[q1 * dt + q2 * dt**3 / 3.0, q2 * dt**2 / 2.0], [q2 * dt**2 / 2.0, q2 * dt]]
-            )
-            chol = np.linalg.cholesky(cov + 1e-60 * np.eye(2))
-            w = clock_rng(self.seed, Salt.CLOCK_OSCILLATOR).standard_normal((n - 1, 2)) @ chol.T
+            q1, q2, dt = h0 / 2.0, 2.0 * math.pi * math.pi * hm2, _STEP_S
+            # the 2x2 Cholesky factor of the step's covariance, written out (no LAPACK)
+            c00 = q1 * dt + q2 * dt * dt * dt / 3.0 + 1e-60
+            c10 = q2 * dt * dt / 2.0
+            l00 = math.sqrt(c00)
+            l10 = c10 / l00
+            l11 = math.sqrt(max(q2 * dt + 1e-60 - l10 * l10, 0.0))
+            z = clock_rng(self.seed, Salt.CLOCK_OSCILLATOR).standard_normal((n - 1, 2))
+            w = np.stack([z[:, 0] * l00, z[:, 0] * l10 + z[:, 1] * l11], axis=-1)
             for k in range(1, n):
                 self._freq[k] = self._freq[k - 1] + w[k - 1, 1]
                 self._phase[k] = self._phase[k - 1] + self._freq[k - 1] * dt + w[k - 1, 0]

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.dop import safe_inv
 from emulator.truth.geodesy import enu_rotation
+from emulator.truth.portable import gram, norm, outer_sandwich
 
 __all__ = ["CONFIGURATIONS", "Configuration", "Ranging", "enu_sigma"]
 
@@ -67,7 +68,7 @@ def enu_sigma(
     a = np.asarray(anchors, dtype=float)
     p = np.asarray(position, dtype=float)
     diff = p[..., None, :] - a
-    los = diff / np.linalg.norm(diff, axis=-1, keepdims=True)  # (..., n, 3)
+    los = diff / norm(diff)[..., None]  # (..., n, 3)
     rot = enu_rotation(p)  # rows east, north, up
     rows = [los]
     if config.ranging == "one_way":
@@ -80,7 +81,7 @@ def enu_sigma(
         weights.append(np.full((*up.shape[:-1], 1), 1.0 / config.baro_sigma_m**2))
     h = np.concatenate(rows, axis=-2)
     w = np.concatenate(weights, axis=-1)
-    cov = safe_inv(np.einsum("...ki,...k,...kj->...ij", h, w, h))[..., :3, :3]
-    enu = np.einsum("...ij,...jk,...lk->...il", rot, cov, rot)
+    cov = safe_inv(gram(h, w))[..., :3, :3]
+    enu = outer_sandwich(rot, cov)
     with np.errstate(invalid="ignore"):
         return np.asarray(np.sqrt(np.diagonal(enu, axis1=-2, axis2=-1)))

@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.solvers import line_of_sight_matrix
 from emulator.truth.geodesy import enu_rotation, enu_rotation_one
+from emulator.truth.portable import gram, matmul, outer_sandwich, safe_inv
 
 __all__ = ["Dop", "crb", "dop", "safe_inv"]
 
@@ -20,9 +21,6 @@ F64 = NDArray[np.float64]
 
 #: anchors (n, 3), or a matrix (n, n): one epoch
 _ONE_EPOCH = 2
-
-#: A determinant below this is a singular matrix (doubles underflow near 1e-308).
-SINGULAR_DET = 1e-300
 
 
 @dataclass(frozen=True)
@@ -38,20 +36,6 @@ class Dop:
     ndop: F64
 
 
-def safe_inv(m: F64) -> F64:
-    """Inverse of a stack of square matrices; singular ones give inf, not an error."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        det = np.linalg.det(m)
-    if m.ndim == _ONE_EPOCH:  # one matrix: no masks to build
-        singular = not (np.isfinite(det) and abs(det) >= SINGULAR_DET)
-        return np.full(m.shape, np.inf) if singular else np.asarray(np.linalg.inv(m))
-    bad = ~np.isfinite(det) | (np.abs(det) < SINGULAR_DET)
-    eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
-    inv = np.asarray(np.linalg.inv(np.where(bad[..., None, None], eye, m)))
-    inv[bad] = np.inf
-    return inv
-
-
 def crb(anchors: ArrayLike, position: ArrayLike, sigma_m: ArrayLike) -> F64:
     """Cramér-Rao covariance (..., 4, 4) of (x, y, z, b), ECEF m^2.
 
@@ -63,7 +47,7 @@ def crb(anchors: ArrayLike, position: ArrayLike, sigma_m: ArrayLike) -> F64:
     a = np.asarray(anchors, dtype=float)
     h = line_of_sight_matrix(np.asarray(position, dtype=float), a)
     w = np.broadcast_to(1.0 / np.asarray(sigma_m, dtype=float) ** 2, a.shape[:-1])
-    info = np.einsum("...ki,...k,...kj->...ij", h, w, h)
+    info = gram(h, w)
     return safe_inv(info)
 
 
@@ -79,9 +63,9 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
     if a.ndim == _ONE_EPOCH and p.shape == (3,):
         return _dop_one(a, p)
     h = line_of_sight_matrix(p, a)
-    q = safe_inv(np.einsum("...ki,...kj->...ij", h, h))
+    q = safe_inv(gram(h))
     rot = enu_rotation(p)
-    q_enu = np.einsum("...ij,...jk,...lk->...il", rot, q[..., :3, :3], rot)
+    q_enu = outer_sandwich(rot, q[..., :3, :3])
     e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
     t = q[..., 3, 3]
     # a numerically singular geometry can round a variance below zero: NaN there
@@ -96,11 +80,10 @@ def _dop_one(a: F64, p: F64) -> Dop:
     h = np.empty((a.shape[0], 4))
     h[:, :3] = diff / np.sqrt((diff * diff).sum(axis=1))[:, None]
     h[:, 3] = 1.0
-    info = h.T @ h
-    q = safe_inv(info)
+    q = safe_inv(gram(h))
     rot = enu_rotation_one(p)
     with np.errstate(invalid="ignore"):  # a singular geometry: inf and NaN, as the batch's
-        q_enu = rot @ q[:3, :3] @ rot.T
+        q_enu = matmul(matmul(rot, q[:3, :3]), rot.T)
         return _dop(q_enu[0, 0], q_enu[1, 1], q_enu[2, 2], q[3, 3])
 
 

@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.integrity import chi2_ppf_of
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
+from emulator.truth.portable import dot, matvec, norm, outer_sandwich, quad_form
 from emulator.truth.scenario import ClockConfig, InertialConfig
 from protocol.units import C_MPS
 
@@ -185,30 +186,28 @@ class Ekf:
         if not np.any(dt > 0.0):
             return
         f, q = _transition(self.config, dt)
-        self.x = np.einsum("bij,bj->bi", f, self.x)
-        self.p = f @ self.p @ f.transpose(0, 2, 1) + q
+        self.x = matvec(f, self.x)
+        self.p = outer_sandwich(f, self.p) + q
         self.t_s = np.maximum(self.t_s, t)
 
     # -- measurements ----------------------------------------------------------------
 
     def _update(self, h: F64, innovation: F64, var: F64, use: B8) -> F64:
         """Scalar update with rows h (B, 11), innovation (B,), variance (B,); NIS (B,)."""
-        ph = np.einsum("bij,bj->bi", self.p, h)
-        s = np.einsum("bi,bi->b", h, ph) + var
+        ph = matvec(self.p, h)
+        s = dot(h, ph) + var
         nis = innovation**2 / s
         use = use & np.isfinite(innovation) & (s > 0.0)
         k = np.where(use[:, None], ph / np.where(s > 0.0, s, 1.0)[:, None], 0.0)
         self.x = self.x + k * np.where(use, innovation, 0.0)[:, None]
-        a = np.eye(N_STATE) - np.einsum("bi,bj->bij", k, h)
-        self.p = a @ self.p @ a.transpose(0, 2, 1) + var[:, None, None] * (
-            k[:, :, None] * k[:, None, :]
-        )
+        a = np.eye(N_STATE) - (k[:, :, None] * h[:, None, :])
+        self.p = outer_sandwich(a, self.p) + var[:, None, None] * (k[:, :, None] * k[:, None, :])
         return np.where(use, nis, np.nan)
 
     def range_rows(self, anchor: F64, one_way: bool) -> tuple[F64, F64]:
         """Predicted range (B,) and its row (B, 11) to anchors (B, 3)."""
         d = self.x[:, P_] - anchor
-        r = np.linalg.norm(d, axis=-1)
+        r = norm(d)
         h = np.zeros_like(self.x)
         h[:, P_] = d / r[:, None]
         if one_way:
@@ -237,7 +236,7 @@ class Ekf:
         var = np.broadcast_to(np.asarray(sigma_m, dtype=float) ** 2, nu.shape)
         ok = np.broadcast_to(np.asarray(use, dtype=bool), nu.shape)
         if gate is not None:
-            s = np.einsum("bi,bij,bj->b", h, self.p, h) + var
+            s = quad_form(h, self.p) + var
             ok = ok & (nu**2 / s <= gate)
         return self._update(h, nu, var, ok)
 
@@ -279,7 +278,7 @@ class Ekf:
         for i in range(rho.shape[1]):
             pred, h = self.range_rows(anchors[:, i], one_way=True)
             nu[:, i] = rho[:, i] - pred
-            s[:, i] = np.einsum("bi,bij,bj->b", h, self.p, h) + sigma[:, i] ** 2
+            s[:, i] = quad_form(h, self.p) + sigma[:, i] ** 2
         m = present.sum(axis=1)
         nu0 = np.where(present, nu, 0.0)
         w = np.where(present, 1.0 / s, 0.0)

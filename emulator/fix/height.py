@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.dop import safe_inv
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
+from emulator.truth.portable import at_b, at_v, gram, matvec, norm
 
 __all__ = ["HeightFix", "best_of", "centre_start", "height_aided", "select", "start_at_height"]
 
@@ -57,7 +58,7 @@ def _up_and_height(p: F64) -> tuple[F64, F64]:
 def _residuals(a: F64, rho: F64, height: F64, y: F64, centre: F64) -> tuple[F64, F64, F64]:
     """Range residuals (..., n), height residual (...), up (..., 3) at y."""
     d = y[..., None, :3] - a
-    pred = np.linalg.norm(d, axis=-1) + y[..., 3:4]
+    pred = norm(d) + y[..., 3:4]
     up, h = _up_and_height(y[..., :3] + centre)
     return rho - pred, height - h, up
 
@@ -83,7 +84,7 @@ def start_at_height(
     b = np.asarray(bias, dtype=float)
     back = np.asarray(fallback, dtype=float)
     with np.errstate(invalid="ignore"):
-        near = np.linalg.norm(p - back, axis=-1) <= max_offset_m
+        near = norm(p - back) <= max_offset_m
     ok = np.all(np.isfinite(p), axis=-1) & np.isfinite(b) & near
     p = np.where(ok[..., None], p, back)
     up, h = _up_and_height(p)
@@ -102,9 +103,7 @@ def centre_start(
     p = c + (np.asarray(height_m, dtype=float) - h)[..., None] * up
     b = np.zeros(p.shape[:-1])
     if with_bias:
-        b = np.mean(
-            np.asarray(rho, dtype=float) - np.linalg.norm(a - p[..., None, :], axis=-1), axis=-1
-        )
+        b = np.mean(np.asarray(rho, dtype=float) - norm(a - p[..., None, :]), axis=-1)
     return np.concatenate([p, b[..., None]], axis=-1)
 
 
@@ -164,7 +163,7 @@ def height_aided(
         converged[idx] = done
     h = _jacobian(a, y, up)[..., :n_state]
     wk = np.concatenate([w, wh[:, None]], axis=-1)
-    cov = safe_inv(np.einsum("...ki,...k,...kj->...ij", h, wk, h))
+    cov = safe_inv(gram(h, wk))
     if not with_bias:  # the bias was not estimated: pad its row and column with 0
         cov = np.pad(cov, [(0, 0), (0, 1), (0, 1)])
     y[:, :3] += centre
@@ -191,11 +190,11 @@ def _lm_step(
     wk = np.concatenate([w, wh[:, None]], axis=-1)
     rk = np.concatenate([res, res_h[:, None]], axis=-1)
     hw = h * wk[..., None]
-    normal = np.einsum("...ki,...kj->...ij", hw, h)
-    grad = np.einsum("...ki,...k->...i", hw, rk)
-    diag = np.einsum("...ii->...i", normal)
+    normal = at_b(hw, h)
+    grad = at_v(hw, rk)
+    diag = np.diagonal(normal, axis1=-2, axis2=-1)
     damped = normal + lam[:, None, None] * (diag[:, None, :] * np.eye(n_state))
-    step = np.einsum("...ij,...j->...i", safe_inv(damped), grad)
+    step = matvec(safe_inv(damped), grad)
     if n_state == 3:  # noqa: PLR2004 - no bias: its step is 0
         step = np.concatenate([step, np.zeros((step.shape[0], 1))], axis=-1)
     step = np.where(np.isfinite(step), step, 0.0)
@@ -240,7 +239,7 @@ def best_of(fixes: list[HeightFix]) -> HeightFix:
 def _jacobian(a: F64, y: F64, up: F64) -> F64:
     """Rows (..., n + 1, 4): the unit lines of sight and 1 for the bias; the up and 0."""
     d = y[..., None, :3] - a
-    los = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    los = d / norm(d)[..., None]
     ranges = np.concatenate([los, np.ones((*los.shape[:-1], 1))], axis=-1)
     height = np.concatenate([up, np.zeros((*up.shape[:-1], 1))], axis=-1)[..., None, :]
     return np.concatenate([ranges, height], axis=-2)

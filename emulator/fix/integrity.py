@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.height import HeightFix, best_of, height_aided, select
 from emulator.truth.geodesy import ecef2geodetic_rad
+from emulator.truth.portable import norm
 
 __all__ = [
     "DEFAULT_FALSE_ALARM",
@@ -90,7 +91,7 @@ class Integrity:
 def _statistic(
     fix: HeightFix, anchors: F64, rho: F64, height: F64, w: F64, wh: F64, with_bias: bool
 ) -> F64:
-    pred = np.linalg.norm(anchors - fix.position[..., None, :], axis=-1)
+    pred = norm(anchors - fix.position[..., None, :])
     if with_bias:
         pred = pred + fix.bias[..., None]
     h = ecef2geodetic_rad(fix.position)[2]

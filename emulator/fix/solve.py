@@ -29,6 +29,7 @@ from emulator.fix.solvers import (
     polish,
 )
 from emulator.truth.geodesy import enu_rotation
+from emulator.truth.portable import norm, outer_sandwich
 from emulator.truth.scenario import DEFAULT_METHOD, METHODS, Method
 from protocol.status import MIN_RANGES, FixStatus, usable
 
@@ -117,7 +118,7 @@ class Fix:
             d = self.dop
             return s.flat[0] * np.asarray(d.hdop), s.flat[0] * np.asarray(d.vdop)
         rot = enu_rotation(self.position)
-        enu = np.einsum("...ij,...jk,...lk->...il", rot, self.covariance[..., :3, :3], rot)
+        enu = outer_sandwich(rot, self.covariance[..., :3, :3])
         with np.errstate(invalid="ignore"):
             return np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), np.sqrt(enu[..., 2, 2])
 
@@ -219,7 +220,7 @@ def _choose(
     ambiguous = np.zeros(b.shape[:-1], dtype=bool)
     if rule == "paper":
         # eq. (33): the root whose norm is nearest the Earth's radius
-        key = np.abs(np.linalg.norm(p, axis=-1) - EARTH_RADIUS_PAPER_M)
+        key = np.abs(norm(p) - EARTH_RADIUS_PAPER_M)
         key = np.where(finite, key, np.inf)
     else:
         assert n > MIN_RANGES, "n = 4 closed-form roots are chosen in fix4"
@@ -229,7 +230,7 @@ def _choose(
         key = np.where(physical, resid, np.inf)
         tie = both & (np.abs(resid[..., 0] - resid[..., 1]) <= 1e-9 * (1.0 + resid.max()))
         if prior is not None:
-            near = np.linalg.norm(p - prior[..., None, :], axis=-1)
+            near = norm(p - prior[..., None, :])
             key = np.where(tie[..., None] & physical, near, key)
         else:
             ambiguous = tie
@@ -325,7 +326,7 @@ def solve_fix(
         chi2=np.sum((res / s) ** 2, axis=-1),
         alt_position=other[..., :3],
         alt_bias=other[..., 3],
-        root_separation_m=np.linalg.norm(chosen[..., :3] - other[..., :3], axis=-1),
+        root_separation_m=norm(chosen[..., :3] - other[..., :3]),
         iterations=iterations,
         method=method,
         anchors=a,

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.fix.closed_form4 import closed_form4
+from emulator.truth.portable import at_b, at_v, cross, dot, norm, solve, svd_tall
 
 __all__ = [
     "EARTH_RADIUS_PAPER_M",
@@ -42,7 +43,7 @@ EARTH_RADIUS_PAPER_M = 6372797.0
 
 def _det3(c0: F64, c1: F64, c2: F64) -> F64:
     """Determinant of the 3x3 matrices whose columns are c0, c1, c2 (..., 3)."""
-    return np.asarray(np.einsum("...i,...i->...", c0, np.cross(c1, c2)))
+    return dot(c0, cross(c1, c2))
 
 
 def _stable_quadratic(a: F64, b: F64, c: F64) -> tuple[F64, F64, NDArray[np.bool_]]:
@@ -97,20 +98,20 @@ def closed_form_roots(anchors: F64, rho: F64) -> tuple[F64, NDArray[np.bool_], N
     rho_mean = rho.mean(axis=-1, keepdims=True)
     a = anchors - centre
     r = rho - rho_mean
-    a2 = np.einsum("...i,...i->...", a, a)
+    a2 = dot(a, a)
     # differences against the mean: -2 ai . p + 2 ri b = ri^2 - <r^2> - |ai|^2 + <|a|^2>
     mat = np.concatenate([-2.0 * a, 2.0 * r[..., None]], axis=-1)  # (..., n, 4)
     rhs = r**2 - (r**2).mean(axis=-1, keepdims=True) - a2 + a2.mean(axis=-1, keepdims=True)
-    u, s, vt = np.linalg.svd(mat, full_matrices=False)
+    u, s, vt = svd_tall(mat)
     null = vt[..., 3, :]
-    coef = np.einsum("...ki,...k->...i", u[..., :3], rhs) / s[..., :3]
-    y_p = np.einsum("...k,...kj->...j", coef, vt[..., :3, :])
+    coef = at_v(u[..., :3], rhs) / s[..., :3]
+    y_p = at_v(vt[..., :3, :], coef)
     # mean of the squared equations (centred): |p|^2 - b^2 + <|a|^2> - <r^2> = 0
     pp, pb = y_p[..., :3], y_p[..., 3]
     npv, nb = null[..., :3], null[..., 3]
-    qa = np.einsum("...i,...i->...", npv, npv) - nb * nb
-    qb = 2.0 * (np.einsum("...i,...i->...", pp, npv) - pb * nb)
-    qc = np.einsum("...i,...i->...", pp, pp) - pb * pb + a2.mean(axis=-1) - (r**2).mean(axis=-1)
+    qa = dot(npv, npv) - nb * nb
+    qb = 2.0 * (dot(pp, npv) - pb * nb)
+    qc = dot(pp, pp) - pb * pb + a2.mean(axis=-1) - (r**2).mean(axis=-1)
     t1, t2, complex_roots = _stable_quadratic(qa, qb, qc)
     t = np.stack([t1, t2], axis=-1)  # (..., 2)
     finite = np.isfinite(t)
@@ -152,7 +153,7 @@ def paper_roots(
     d = rho[..., :4]
     shift = a.mean(axis=-2, keepdims=True) if centre else np.zeros_like(a[..., :1, :])
     a = a - shift
-    a2 = np.einsum("...i,...i->...", a, a)
+    a2 = dot(a, a)
     # eq. (17)-(19): 2 (a4 - ai) . p = (d_i^2 - d_4^2 - |ai|^2 + |a4|^2) - 2 (d_i - d_4) b
     mat = 2.0 * (a[..., 3:4, :] - a[..., :3, :])
     e = d[..., :3] ** 2 - d[..., 3:4] ** 2 - a2[..., :3] + a2[..., 3:4]
@@ -178,9 +179,9 @@ def _paper_quadratic(
     q = np.stack([_det3(f, c1, c2), _det3(c0, f, c2), _det3(c0, c1, f)], axis=-1) / det[..., None]
     # eq. (13): |p0 + q b - a1|^2 = (d1 - b)^2
     w = p0 - a[..., 0, :]
-    qa = np.einsum("...i,...i->...", q, q) - 1.0
-    qb = 2.0 * (np.einsum("...i,...i->...", q, w) + d[..., 0])
-    qc = np.einsum("...i,...i->...", w, w) - d[..., 0] ** 2
+    qa = dot(q, q) - 1.0
+    qb = 2.0 * (dot(q, w) + d[..., 0])
+    qc = dot(w, w) - d[..., 0] ** 2
     disc = qb * qb - 4.0 * qa * qc
     complex_roots = disc < 0.0
     sq = np.sqrt(np.where(complex_roots, 0.0, disc))
@@ -194,12 +195,12 @@ def _paper_quadratic(
 def line_of_sight_matrix(position: F64, anchors: F64) -> F64:
     """Jacobian H (..., n, 4) of rho_i = |p - a_i| + b with respect to (p, b)."""
     diff = position[..., None, :] - anchors
-    dist = np.linalg.norm(diff, axis=-1, keepdims=True)
+    dist = norm(diff)[..., None]
     return np.concatenate([diff / dist, np.ones_like(dist)], axis=-1)
 
 
 def _cost(a: F64, rho: F64, y: F64, weights: F64) -> F64:
-    pred = np.linalg.norm(y[..., None, :3] - a, axis=-1) + y[..., 3:4]
+    pred = norm(y[..., None, :3] - a) + y[..., 3:4]
     return np.asarray(np.sum(weights * (rho - pred) ** 2, axis=-1))
 
 
@@ -238,18 +239,15 @@ def gauss_newton(
         if not np.any(active):
             break
         h = line_of_sight_matrix(y[..., :3], a)
-        pred = np.linalg.norm(y[..., None, :3] - a, axis=-1) + y[..., 3:4]
+        pred = norm(y[..., None, :3] - a) + y[..., 3:4]
         res = rho - pred
         hw = h * weights[..., None]
-        normal = np.einsum("...ki,...kj->...ij", hw, h)
-        grad = np.einsum("...ki,...k->...i", hw, res)
-        diag = np.einsum("...ii->...i", normal)
+        normal = at_b(hw, h)
+        grad = at_v(hw, res)
+        diag = np.diagonal(normal, axis1=-2, axis2=-1)
         damped = normal + lam[..., None, None] * (diag[..., None, :] * eye)
         with np.errstate(invalid="ignore", over="ignore"):
-            try:
-                step = np.linalg.solve(damped, grad[..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                step = np.einsum("...ij,...j->...i", np.linalg.pinv(damped), grad)
+            step = solve(damped, grad)
         step = np.where(active[..., None] & np.isfinite(step), step, 0.0)
         trial = y + step
         new_cost = _cost(a, rho, trial, weights)

@@ -37,6 +37,7 @@ from emulator.fix.height import HeightFix, height_aided, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, chi2_isf, raim
 from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
 from emulator.node.radio import RangeMeasurement
+from emulator.truth.portable import dot, norm
 from protocol.codec import as_vec3
 from protocol.status import MIN_RANGES
 from protocol.timebase import Instant
@@ -70,6 +71,14 @@ def _with_status(hf: HeightFix, flags: int) -> tuple[HeightFix, int]:
         | (0 if finite else int(FixStatus.DEGENERATE))
     )
     return hf, status
+
+
+def _line_fit(t: F64, d: F64) -> tuple[float, float]:
+    """Least-squares line ``d = c0 + c1 t`` (intercept, slope), centred on the mean of ``t``."""
+    tc = t - t.mean()
+    denom = float(dot(tc, tc))
+    slope = float(dot(tc, d - d.mean())) / denom if denom > 0.0 else 0.0
+    return float(d.mean()) - slope * float(t.mean()), slope
 
 
 def _epoch_of(ranges: list[RangeMeasurement]) -> Instant:
@@ -193,13 +202,13 @@ class FlightSoftware:
         t = np.array([h[0].minus(t_ref) for h in self._history])
         b = np.array([h[2] for h in self._history])
         tc = t - t.mean()
-        denom = float(tc @ tc)
+        denom = float(dot(tc, tc))
         if denom <= 0:
             return 0.0
-        slope = float(tc @ (b - b.mean()) / denom)
+        slope = float(dot(tc, b - b.mean()) / denom)
         if len(b) >= self.MIN_SCATTER:
             resid = b - b.mean() - slope * tc
-            se = float(np.sqrt(resid @ resid / (len(b) - 2) / denom))
+            se = float(np.sqrt(dot(resid, resid) / (len(b) - 2) / denom))
             if abs(slope) < self.RATE_SIGNIFICANCE * se:
                 return 0.0
         return slope
@@ -257,7 +266,7 @@ class FlightSoftware:
         bias = float(out.bias_m)
         finite = bool(np.all(np.isfinite(position)) and np.isfinite(bias))
         status = int(out.status) | (0 if finite else int(FixStatus.DEGENERATE))
-        res = rho - np.linalg.norm(anchors - position, axis=-1) - bias
+        res = rho - norm(anchors - position) - bias
         cov = None if out.covariance is None else np.asarray(out.covariance, dtype=float)
         return _fix(position, bias, status, res, sigma, anchors, self.method, cov)
 
@@ -314,7 +323,7 @@ class FlightSoftware:
         fallback = anchors.mean(axis=0) if prior is None else prior
         start = start_at_height(cf.position, cf.bias, height, fallback)
         hf, status = self._snapshot_with_height(anchors, rho, height, sigma, start, with_bias=True)
-        res = rho - np.linalg.norm(anchors - hf.position, axis=-1) - hf.bias
+        res = rho - norm(anchors - hf.position) - hf.bias
         return _fix(
             hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro", hf.covariance
         )
@@ -375,7 +384,7 @@ class FlightSoftware:
         position = ekf.position[0].copy()
         bias = float(ekf.x[0, 9]) if one_way or clock is not None else 0.0
         cov = ekf.p[0][np.ix_([0, 1, 2, 9], [0, 1, 2, 9])]
-        res = z - np.linalg.norm(anchors - position, axis=-1) - (bias if one_way else 0.0)
+        res = z - norm(anchors - position) - (bias if one_way else 0.0)
         status = int(FixStatus.EXCLUDED) if gated else 0
         if gated:
             log.info("ekf: %d range(s) of frame %d failed the innovation gate", gated, frame)
@@ -406,9 +415,8 @@ class FlightSoftware:
             tk, dk = t[keep], d[keep]
             if len(dk) < MIN_LINE_FIT:
                 return ClockLine(epoch, float(dk.mean()) if len(dk) else float("nan"), 0.0), out
-            design = np.stack([np.ones_like(tk), tk], axis=-1)
-            coef, *_ = np.linalg.lstsq(design, dk, rcond=None)
-            res = dk - design @ coef
+            coef = _line_fit(tk, dk)
+            res = dk - (coef[0] + coef[1] * tk)
             dof = len(dk) - 2
             stat = float(np.sum((res / RANGE_SIGMA_FLOOR_M) ** 2))
             if (
@@ -478,7 +486,7 @@ class FlightSoftware:
         else:  # the members' centre, at the baro's height (the baro pulls it in)
             start = np.append(anchors.mean(axis=0), 0.0)
         hf, status = self._snapshot_with_height(anchors, r, height, sigma, start, with_bias=False)
-        res = r - np.linalg.norm(anchors - hf.position, axis=-1)
+        res = r - norm(anchors - hf.position)
         bias = 0.0 if clock is None else clock.at(epoch)
         fix = _fix(hf.position, bias, status, res, sigma, anchors, "wls_baro", hf.covariance)
         if fix.ok:

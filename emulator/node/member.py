@@ -18,6 +18,7 @@ from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.vehicle import status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
+from emulator.truth.portable import norm
 from emulator.truth.scenario import ClockConfig
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
@@ -125,7 +126,7 @@ class MemberNode(TdmaNode):
         for _ in range(2):  # light time, the member moving while the signal flies
             t = min(max(t_tx.plus(tau).seconds, 0.0), self.flight.duration_s)
             p_rx = self._track.position(np.array([t]))[0]
-            tau = float(np.linalg.norm(p_rx - p_tx)) / C_MPS
+            tau = float(norm(p_rx - p_tx)) / C_MPS
         self._leader_rx[beacon.frame] = self.clock.read(t_tx.plus(tau))
 
     def _transmit(self, frame: int) -> None:

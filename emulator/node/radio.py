@@ -20,6 +20,7 @@ from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.inertial import LeaderTruth
+from emulator.truth.portable import norm
 from protocol.codec import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS
@@ -78,9 +79,9 @@ class LeaderRadio:
         Each iteration shrinks the error by v/c ~ 3e-7: from the leader's 0.24 mm
         of motion while the signal flies, one leaves 7e-11 m.
         """
-        tau = np.linalg.norm(self.leader_position(t_tx_s) - p_tx, axis=-1) / C_MPS
+        tau = norm(self.leader_position(t_tx_s) - p_tx) / C_MPS
         for _ in range(iterations):
-            tau = np.linalg.norm(self.leader_position(t_tx_s + tau) - p_tx, axis=-1) / C_MPS
+            tau = norm(self.leader_position(t_tx_s + tau) - p_tx) / C_MPS
         return np.asarray(tau)
 
     def receive(self, pairs: list[tuple[Beacon, Truth]]) -> list[RangeMeasurement]:

@@ -43,6 +43,7 @@ import numpy as np
 
 from emulator.truth.config import ConfigError, build
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
+from emulator.truth.portable import dot
 
 __all__ = ["PATTERNS", "FormationConfig", "expand", "offsets"]
 
@@ -123,7 +124,7 @@ def _start_points(leader: dict[str, object], rel: np.ndarray, where: str) -> np.
     phi, lam, _ = ecef2geodetic_rad(p0)
     east, north, up = (np.asarray(v) for v in enu_basis(np.asarray(phi), np.asarray(lam)))
     d = p1 - p0
-    heading = math.atan2(float(d @ east), float(d @ north))
+    heading = math.atan2(float(dot(d, east)), float(dot(d, north)))
     fwd = math.sin(heading) * east + math.cos(heading) * north
     right = math.cos(heading) * east - math.sin(heading) * north
     pts = p0 + rel[:, :1] * fwd + rel[:, 1:2] * right + rel[:, 2:3] * up

@@ -15,6 +15,8 @@ import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
+from emulator.truth.portable import cross, matvec, norm
+
 __all__ = [
     "INV_A2",
     "INV_B2",
@@ -75,10 +77,10 @@ def enu_rotation(position: F64) -> F64:
     """
     x, y, z = position[..., 0], position[..., 1], position[..., 2]
     up = np.stack([x * INV_A2, y * INV_A2, z * INV_B2], axis=-1)
-    up /= np.linalg.norm(up, axis=-1, keepdims=True)
+    up /= norm(up)[..., None]
     east = np.stack([-y, x, np.zeros_like(x)], axis=-1)
-    east /= np.linalg.norm(east, axis=-1, keepdims=True)
-    north = np.cross(up, east)
+    east /= norm(east)[..., None]
+    north = cross(up, east)
     return np.stack([east, north, up], axis=-2)
 
 
@@ -172,7 +174,7 @@ class GeodeticTrack:
             return float(self._lat[i]), float(self._lon[i]), float(self._alt[i])
         if not float(np.abs(offset).max()) <= LINEAR_OFFSET_M:  # large, or not finite
             return ecef2geodetic(p)
-        e, n, u = (self._rot[i] @ offset).tolist()
+        e, n, u = matvec(self._rot[i], offset).tolist()
         return (
             float(self._lat[i] + np.degrees(n / self._m_h[i])),
             float(self._lon[i] + np.degrees(e / self._n_h_cos[i])),
@@ -181,5 +183,5 @@ class GeodeticTrack:
 
     def ned(self, i: int, v: F64) -> tuple[float, float, float]:
         """The ECEF vector ``v`` (3,) as north, east, down at tabulated point ``i``."""
-        e, n, u = (self._rot[i] @ v).tolist()
+        e, n, u = matvec(self._rot[i], v).tolist()
         return n, e, -u

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from emulator.truth.config import ConfigError, build, read_extended, read_toml
 from emulator.truth.formation import FormationConfig, expand
+from emulator.truth.portable import norm
 from protocol.ports import MAX_SYSID
 
 F64 = NDArray[np.float64]
@@ -49,11 +50,23 @@ __all__ = [
     "TurnConfig",
     "UavConfig",
     "load_scenario",
+    "shipped_scenarios",
 ]
 
 #: The seed paper's flight, shipped with the package.
 # a wheel installs unpacked, so the resource is a file on disk
 DEFAULT_SCENARIO = Path(str(importlib.resources.files("emulator.scenarios") / "paper.toml"))
+
+#: Files beside the scenarios that are not scenarios (the reference digests).
+NOT_SCENARIOS = frozenset({"digests.toml"})
+
+
+def shipped_scenarios() -> list[str]:
+    """The file names of the scenarios shipped with the package, sorted."""
+    return sorted(
+        p.name for p in DEFAULT_SCENARIO.parent.glob("*.toml") if p.name not in NOT_SCENARIOS
+    )
+
 
 MIN_MEMBER_DISTANCE_M = 300.0
 #: Heights a scenario may fly at, m (below the Dead Sea to above any UAV's ceiling).
@@ -530,7 +543,7 @@ class Scenario:
                     )
         lead = self.leader.start_ecef_m
         for i, m in enumerate(self.members):
-            d = float(np.linalg.norm(m.start_ecef_m - lead))
+            d = float(norm(m.start_ecef_m - lead))
             # (a millimetre of slack: a generated member at exactly the limit rounds)
             if not MIN_MEMBER_DISTANCE_M - 1e-3 <= d <= MAX_MEMBER_DISTANCE_M + 1e-3:
                 raise ConfigError(

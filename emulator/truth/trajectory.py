@@ -15,8 +15,13 @@ radius R in the local horizontal plane. The speed along the path is exactly
 ``speed_mps`` because ``s = speed * t`` is arc length. Turns roll in and out
 with a linear curvature ramp, so curvature is continuous and so are the
 velocities of the members, which keep their Table 1 offsets in the leader's
-along-track/right-track frame. The equations are integrated once with
-DOP853 (rtol 1e-13), and the dense output is evaluated for arrays of times.
+along-track/right-track frame. The equations are integrated once with the
+classical fourth-order Runge-Kutta method in equal steps (at most 250 m, and
+at most 1/100 of the turn radius), in Python floats, so the same bits come
+out on every machine (no BLAS inside, unlike scipy's integrators); the dense
+output is the cubic Hermite interpolant of the nodes, whose error,
+h^4 / (384 R^3), stays below 1e-7 m (tests/test_trajectory.py measures both
+against the exact geodesic and circle).
 
 The paper's own straight leg, eq. (1)-(2), is a straight line in ECEF; it is
 available as ``straight = "ecef_chord"`` and sags about 133 m below 1850 m
@@ -30,21 +35,22 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import pymap3d.vincenty
 from numpy.typing import NDArray
-from scipy.integrate import solve_ivp
-from scipy.optimize import root
 
 from emulator.truth.geodesy import (
     WGS84_A_M,
+    WGS84_E2,
     ecef2geodetic_rad,
     enu_basis,
     geodetic2ecef_rad,
     radii_of_curvature,
 )
+from emulator.truth.portable import dot, norm
 from emulator.truth.scenario import Scenario
 
 __all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "paper_turn_height_swing"]
@@ -53,10 +59,14 @@ log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
-_RTOL = 1e-13
+#: The longest integration step along the path, m, and the step as a fraction of a turn's radius
+_MAX_STEP_M = 250.0
+_STEP_PER_RADIUS = 0.01
 #: The shot to the straight leg's end point must land within this, m.
 _SHOT_TOL_M = 1e-6
-_ATOL = 1e-15
+#: Newton's iteration on the shot stops below this miss, m, or after this many steps
+_SHOT_STOP_M = 1e-8
+_SHOT_ITER = 30
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,58 @@ class FlightTruth:
     segment: NDArray[np.int64]
 
 
+class RungeKuttaPath:
+    """One piece of the leader's path integrated by classical RK4 in equal steps.
+
+    Nodes ``s_k = s0 + k h`` with their states and derivatives; between nodes
+    the cubic Hermite interpolant (Hairer, Norsett & Wanner, Solving Ordinary
+    Differential Equations I, sec. II.6). All arithmetic is in Python floats
+    (IEEE 754, no fused or reordered operations): the bits are the machine's
+    last concern.
+    """
+
+    def __init__(
+        self,
+        rhs: Callable[[float, list[float]], list[float]],
+        s0: float,
+        s1: float,
+        y0: list[float],
+        max_step_m: float,
+        dense: bool = True,
+    ) -> None:
+        n = max(1, math.ceil((s1 - s0) / max_step_m))
+        h = (s1 - s0) / n
+        y = list(y0)
+        f = rhs(s0, y)
+        ys, fs = [y], [f]
+        for k in range(n):
+            s = s0 + k * h
+            k1 = f
+            k2 = rhs(s + 0.5 * h, [y[j] + 0.5 * h * k1[j] for j in range(3)])
+            k3 = rhs(s + 0.5 * h, [y[j] + 0.5 * h * k2[j] for j in range(3)])
+            k4 = rhs(s + h, [y[j] + h * k3[j] for j in range(3)])
+            y = [y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]) for j in range(3)]
+            f = rhs(s0 + (k + 1) * h, y)
+            if dense:
+                ys.append(y)
+                fs.append(f)
+        self.s0, self.s1, self.step = s0, s1, h
+        self.end = y
+        self._y = np.array(ys)
+        self._f = np.array(fs)
+
+    def __call__(self, s: F64) -> F64:
+        """States (3, len(s)) at arc lengths ``s`` inside the piece."""
+        u = (np.asarray(s, dtype=float) - self.s0) / self.step
+        i = np.clip(np.floor(u).astype(np.int64), 0, len(self._y) - 2)
+        x = (u - i)[:, None]
+        x2, x3 = x * x, x * x * x
+        h10, h01, h11 = x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2
+        y, f, h = self._y, self._f, self.step
+        out = y[i] + (h01 * (y[i + 1] - y[i]) + h * (h10 * f[i] + h11 * f[i + 1]))
+        return np.asarray(out.T)
+
+
 @dataclass(frozen=True)
 class _Piece:
     """One integrated piece of the leader's path, valid for s in [s0, s1]."""
@@ -88,40 +150,36 @@ class _Piece:
     s0: float
     s1: float
     segment: int
-    sol: object  # scipy OdeSolution, callable on arrays of s
+    sol: RungeKuttaPath | None  # None: the ECEF chord
 
 
-def _make_rhs(h: float, kappa0: float, dkappa: float, s0: float):  # type: ignore[no-untyped-def]
+def _make_rhs(
+    h: float, kappa0: float, dkappa: float, s0: float
+) -> Callable[[float, list[float]], list[float]]:
     """Right-hand side with curvature kappa(s) = kappa0 + dkappa * (s - s0)."""
 
-    def rhs(s: float, y: F64) -> list[float]:
+    def rhs(s: float, y: list[float]) -> list[float]:
         phi, _lam, alpha = y
-        m, n = radii_of_curvature(phi)
+        sp = math.sin(phi)
+        w2 = 1.0 - WGS84_E2 * sp * sp
+        n = WGS84_A_M / math.sqrt(w2)
+        m = WGS84_A_M * (1.0 - WGS84_E2) / (w2 * math.sqrt(w2))
         kappa = kappa0 + dkappa * (s - s0)
         return [
-            math.cos(alpha) / (float(m) + h),
-            math.sin(alpha) / ((float(n) + h) * math.cos(phi)),
-            kappa + math.sin(alpha) * math.tan(phi) / (float(n) + h),
+            math.cos(alpha) / (m + h),
+            math.sin(alpha) / ((n + h) * math.cos(phi)),
+            kappa + math.sin(alpha) * math.tan(phi) / (n + h),
         ]
 
     return rhs
 
 
 def _integrate(
-    h: float, y0: F64, s0: float, s1: float, kappa0: float, dkappa: float, dense: bool
-) -> tuple[F64, object]:
-    sol = solve_ivp(
-        _make_rhs(h, kappa0, dkappa, s0),
-        (s0, s1),
-        y0,
-        method="DOP853",
-        rtol=_RTOL,
-        atol=_ATOL,
-        dense_output=dense,
-    )
-    if not sol.success:  # pragma: no cover - DOP853 on a smooth ODE
-        raise RuntimeError(f"trajectory integration failed: {sol.message}")
-    return np.asarray(sol.y[:, -1], dtype=float), sol.sol
+    h: float, y0: list[float], s0: float, s1: float, kappa0: float, dkappa: float, dense: bool
+) -> RungeKuttaPath:
+    kmax = max(abs(kappa0), abs(kappa0 + dkappa * (s1 - s0)))
+    step = _MAX_STEP_M if kmax == 0.0 else min(_MAX_STEP_M, _STEP_PER_RADIUS / kmax)
+    return RungeKuttaPath(_make_rhs(h, kappa0, dkappa, s0), s0, s1, y0, step, dense)
 
 
 class FormationFlight:
@@ -146,20 +204,22 @@ class FormationFlight:
         self._chord: tuple[F64, F64] | None = None
         if fl.straight == "geodesic":
             alpha0, length = self._shoot(float(phi0), float(lam0), float(phi1), float(lam1))
-            y0 = np.array([float(phi0), float(lam0), alpha0])
-            y_end, sol = _integrate(self.height, y0, 0.0, length, 0.0, 0.0, dense=True)
+            sol = _integrate(
+                self.height, [float(phi0), float(lam0), alpha0], 0.0, length, 0, 0, True
+            )
+            y_end = sol.end
             self._pieces = [_Piece(0.0, length, 0, sol)]
             heading0 = alpha0
         else:
             chord = p1 - p0
-            length = float(np.linalg.norm(chord))
+            length = float(norm(chord))
             self._chord = (p0, chord / length)
             east, north, _ = enu_basis(phi1, lam1)
-            alpha_end = math.atan2(float(chord @ east), float(chord @ north))
-            y_end = np.array([float(phi1), float(lam1), alpha_end])
+            alpha_end = math.atan2(float(dot(chord, east)), float(dot(chord, north)))
+            y_end = [float(phi1), float(lam1), alpha_end]
             self._pieces = [_Piece(0.0, length, 0, None)]
             e0, n0, _ = enu_basis(phi0, lam0)
-            heading0 = math.atan2(float(chord @ e0), float(chord @ n0))
+            heading0 = math.atan2(float(dot(chord, e0)), float(dot(chord, n0)))
         self._build_turns(y_end, length)
         self.duration_s = self._pieces[-1].s1 / self.speed
         self.segment_bounds_s = self._segment_bounds()
@@ -173,25 +233,37 @@ class FormationFlight:
         dist, az = pymap3d.vincenty.vdist(
             math.degrees(phi0), math.degrees(lam0), math.degrees(phi1), math.degrees(lam1)
         )
-        m1, n1 = radii_of_curvature(phi1)
+        m1, n1 = (float(r) for r in radii_of_curvature(phi1))
+        mh, nh = m1 + self.height, (n1 + self.height) * math.cos(phi1)
 
-        def miss(x: F64) -> F64:
-            y_end, _ = _integrate(self.height, np.array([phi0, lam0, x[0]]), 0.0, x[1], 0, 0, False)
-            return np.array(
-                [
-                    (y_end[0] - phi1) * (float(m1) + self.height),
-                    (y_end[1] - lam1) * (float(n1) + self.height) * math.cos(phi1),
-                ]
-            )
+        def miss(alpha: float, length: float) -> tuple[float, float]:
+            end = _integrate(self.height, [phi0, lam0, alpha], 0.0, length, 0, 0, False).end
+            return (end[0] - phi1) * mh, (end[1] - lam1) * nh
 
-        guess = np.array([math.radians(float(az)), float(dist) * (1.0 + self.height / WGS84_A_M)])
-        res = root(miss, guess, method="hybr", options={"xtol": 1e-14})
-        err = float(np.max(np.abs(miss(res.x))))
-        if err > _SHOT_TOL_M:
+        # Newton's method with a forward-difference Jacobian, in floats. The start is
+        # Vincenty's answer on the ellipsoid, rounded (1e-9 rad, 1 mm), so that every
+        # machine iterates from the same bits whatever its trigonometry's last bit.
+        x = [
+            round(math.radians(float(az)), 9),
+            round(float(dist) * (1.0 + self.height / WGS84_A_M), 3),
+        ]
+        da, dl = 1e-7, 1.0
+        err = math.inf
+        for _ in range(_SHOT_ITER):
+            f0 = miss(x[0], x[1])
+            err = max(abs(f0[0]), abs(f0[1]))
+            if err < _SHOT_STOP_M:
+                break
+            fa, fl = miss(x[0] + da, x[1]), miss(x[0], x[1] + dl)
+            j00, j10 = (fa[0] - f0[0]) / da, (fa[1] - f0[1]) / da
+            j01, j11 = (fl[0] - f0[0]) / dl, (fl[1] - f0[1]) / dl
+            det = j00 * j11 - j01 * j10
+            x = [x[0] - (j11 * f0[0] - j01 * f0[1]) / det, x[1] - (j00 * f0[1] - j10 * f0[0]) / det]
+        if not err <= _SHOT_TOL_M:
             raise RuntimeError(f"could not reach the straight leg's end point: miss {err:.3g} m")
-        return float(res.x[0]), float(res.x[1])
+        return x[0], x[1]
 
-    def _build_turns(self, y: F64, s: float) -> None:
+    def _build_turns(self, y: list[float], s: float) -> None:
         for index, turn in enumerate(self.scenario.turns, start=1):
             sign = 1.0 if turn.direction == "right" else -1.0
             kappa = sign / turn.radius_m
@@ -204,9 +276,9 @@ class FormationFlight:
             for part_len, k0, dk in parts:
                 if part_len <= 0.0:
                     continue
-                y_next, sol = _integrate(self.height, y, s, s + part_len, k0, dk, dense=True)
+                sol = _integrate(self.height, y, s, s + part_len, k0, dk, dense=True)
                 self._pieces.append(_Piece(s, s + part_len, index, sol))
-                y, s = y_next, s + part_len
+                y, s = sol.end, s + part_len
 
     def _segment_bounds(self) -> F64:
         bounds = [0.0]
@@ -229,7 +301,7 @@ class FormationFlight:
                 out[i] = uav.offset_m
                 continue
             d = uav.start_ecef_m - p0
-            out[i, :2] = (float(d @ fwd), float(d @ right))
+            out[i, :2] = (float(dot(d, fwd)), float(dot(d, right)))
         return out
 
     # -- evaluation ---------------------------------------------------------------
@@ -251,7 +323,7 @@ class FormationFlight:
                 pos = p0 + s[sel, None] * u
                 phi[sel], lam[sel], height[sel] = ecef2geodetic_rad(pos)
                 east, north, _ = enu_basis(phi[sel], lam[sel])
-                alpha[sel] = np.arctan2(east @ u, north @ u)
+                alpha[sel] = np.arctan2(dot(east, u), dot(north, u))
             else:
                 y = piece.sol(s[sel])
                 phi[sel], lam[sel], alpha[sel] = y[0], y[1], y[2]
