@@ -4,17 +4,32 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast test-slow tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation clean
+.PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation clean
 
-$(STAMP): pyproject.toml Makefile protocol/telemetric.xml
+# exact versions from the lock file (requirements.lock, made by `make lock`); pyproject
+# keeps the lower bounds, and test-latest / test-oldest run on the newest and the lowest
+$(STAMP): pyproject.toml requirements.lock Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/tsitl dialect --install >/dev/null   # pymavlink's tools decode the dialect by name
 	touch $(STAMP)
 
+# the demo flies in lockstep (no slot can be lost); `make demo PACE=25` paces it at 25x
+PACE ?=
 demo: $(STAMP)
-	$(BIN)/tsitl demo
+	$(BIN)/tsitl demo $(if $(PACE),--speedup $(PACE))
+
+# every shipped scenario in memory against emulator/scenarios/digests.toml
+verify: $(STAMP)
+	$(BIN)/tsitl verify
+
+# the lock file from pyproject's bounds: the newest versions that satisfy them today
+lock: $(STAMP)
+	$(BIN)/python -m pip install --quiet pip-tools
+	$(BIN)/pip-compile -q --extra test --strip-extras --no-emit-index-url \
+	  --no-emit-trusted-host --no-emit-find-links -o requirements.lock pyproject.toml
 
 lint: $(STAMP)
 	$(BIN)/ruff check emulator ground protocol tests bench docs/examples
@@ -30,9 +45,16 @@ tools:
 	    apt-get update -q >/dev/null && apt-get install -y -q docker-compose >/dev/null; \
 	  else echo "note: docker-compose missing; its test will be skipped"; fi; }
 
-# the fast suite: everything in memory (target: under 60 s on 2 cores)
+# pure modules, no processes, no sockets (target: under 15 s)
+UNIT := tests/test_portable.py tests/test_protocol.py tests/test_fix.py tests/test_single.py \
+	tests/test_clock.py tests/test_channel.py tests/test_layers.py tests/test_store.py \
+	tests/test_config.py tests/test_geometry.py
+test-unit: $(STAMP)
+	$(BIN)/python -m pytest -q -ra -n auto $(UNIT)
+
+# the fast suite: everything in memory, on every core (target: under 60 s on 2 cores)
 test-fast: $(STAMP) tools
-	$(BIN)/python -m pytest -q -ra -m "not slow"
+	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto
 
 # real processes and sockets
 test-slow: $(STAMP) tools
@@ -41,6 +63,26 @@ test-slow: $(STAMP) tools
 pytest: test-fast test-slow
 
 test: lint typecheck pytest
+
+# the fast suite and the reference digests on the newest versions pyproject allows
+LATEST := .venv-latest
+test-latest:
+	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
+	$(LATEST)/bin/tsitl --version
+	$(LATEST)/bin/python -m pytest -q -ra -m "not slow" -n auto -p no:cacheprovider
+	$(LATEST)/bin/tsitl verify --quick
+
+# the reference digests on the lowest numpy and scipy pyproject allows
+OLDEST := .venv-oldest
+OLDEST_PINS := numpy==1.26.0 scipy==1.11.0
+test-oldest:
+	test -x $(OLDEST)/bin/python || $(PYTHON) -m venv $(OLDEST)
+	$(OLDEST)/bin/python -m pip install --quiet --upgrade pip
+	$(OLDEST)/bin/python -m pip install --quiet -e . $(OLDEST_PINS)
+	$(OLDEST)/bin/tsitl --version
+	$(OLDEST)/bin/tsitl verify --quick
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_fix.py
@@ -71,4 +113,4 @@ bench-navigation: $(STAMP)
 	$(BIN)/python bench/bench_navigation.py --out runs/navigation
 
 clean:
-	rm -rf $(VENV) runs build *.egg-info
+	rm -rf $(VENV) $(LATEST) $(OLDEST) runs build *.egg-info

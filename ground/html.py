@@ -61,9 +61,13 @@ def write_report(run_dir: Path, out: Path | None = None) -> Path:
         "overflow:auto;font-size:12px}</style></head><body>",
         f"<h1>Run {html.escape(run_dir.name)}</h1>",
         f"<p>{html.escape(str(record.get('command', '')))}</p>",
-        "<h2>Summary</h2>",
-        _table([(k, _value(v)) for k, v in summary.items()]),
     ]
+    for warning in summary.get("warnings", []):
+        parts.append(
+            "<p class='warning' style='background:#fff3cd;border:1px solid #e0b400;"
+            f"padding:0.6em'><b>Warning.</b> {html.escape(warning)}</p>"
+        )
+    parts += ["<h2>Summary</h2>", _table([(k, _value(v)) for k, v in summary.items()])]
     if windows:
         keys = list(windows[0])
         head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)

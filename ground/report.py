@@ -13,7 +13,16 @@ import numpy as np
 from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
 from ground.monitor import FixRow, lost_slots
 
-__all__ = ["SummaryError", "check_invariants", "digest", "plot_run", "summarise", "write_summary"]
+__all__ = [
+    "SummaryError",
+    "check_invariants",
+    "digest",
+    "lost_slot_warnings",
+    "plot_run",
+    "summarise",
+    "unexplained_lost_slots",
+    "write_summary",
+]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +60,40 @@ def _window(rows: list[FixRow], frame_s: float, start_s: float, end_s: float) ->
         "error_p95_m": float(np.quantile(ok, 0.95)) if ok.size else None,
         "bias_error_rms_m": float(np.sqrt(np.mean(bias**2))) if bias.size else None,
     }
+
+
+def unexplained_lost_slots(
+    rows: list[FixRow], members: int, frame_s: float, windows: list[dict[str, Any]]
+) -> int:
+    """Member slots lost in frames that no fault window of the run covers.
+
+    The scenario's faults (jamming, a lost member, a link failure) drop beacons
+    on purpose, the same in every run of one seed; a slot lost outside every
+    window was lost by the host (a paced run that fell behind, a full socket
+    buffer). Frames without any row are not counted here (see ``lost_slots``).
+    """
+    spans = [(float(w["start_s"]), float(w["end_s"])) for w in windows]
+    lost = 0
+    for r in rows:
+        t = r.frame * frame_s
+        if not any(a <= t < b for a, b in spans):
+            lost += lost_slots(members, r.members_heard)
+    return lost
+
+
+def lost_slot_warnings(lost_unexplained: int, lost_total: int, slots: int) -> list[str]:
+    """What a newcomer must be told about a run that lost slots (none: an empty list)."""
+    if lost_unexplained <= 0:
+        return []
+    share = 100.0 * lost_unexplained / slots if slots else 0.0
+    return [
+        f"This run lost {lost_unexplained:,} of its {slots:,} member slots ({share:.2g} %) "
+        "that no fault of the scenario explains: this machine did not keep up with the pace "
+        f"({lost_total:,} lost in all). Those frames were solved from fewer ranges than "
+        "planned, so the digest is not comparable with other runs or with the reference "
+        "(tsitl verify). Fly it again in lockstep (--lockstep; make demo does), or at a lower "
+        "--speedup."
+    ]
 
 
 class SummaryError(RuntimeError):
@@ -123,6 +166,9 @@ def summarise(
     lost = sum(lost_slots(members, r.members_heard) for r in rows)
     lost += members * max(0, flown - unseen - seen)
     observed = flown - unseen
+    all_windows = list(windows or [])
+    unexplained = unexplained_lost_slots(rows, members, frame_s, all_windows)
+    unexplained += members * max(0, flown - unseen - seen)  # frames whose fix never came
 
     def stat(fn: Any, a: np.ndarray) -> float | None:
         return float(fn(a)) if a.size else None
@@ -135,6 +181,8 @@ def summarise(
         "frames_missed_by_ground": unseen,
         "fixes": len(ok),
         "lost_slots": int(lost),
+        "lost_slots_unexplained": int(unexplained),
+        "warnings": lost_slot_warnings(unexplained, int(lost), members * observed),
         "availability": len(ok) / observed if observed else 0.0,
         "error_mean_m": stat(np.mean, err),
         "error_var_m2": stat(np.var, err),

@@ -203,3 +203,32 @@ def test_the_geodetic_table_reports_what_pymap3d_does(paper: Scenario) -> None:
             assert abs(got[1] - want[1]) * lat_m * np.cos(np.radians(want[0])) < 1e-3
         want_v = ecef2nedv(v[i], *ecef2geodetic(p[i])[:2])
         assert table.ned(int(i), v[i]) == pytest.approx(want_v, abs=1e-9)
+
+
+def test_the_straight_leg_keeps_clairauts_constant(flight: FormationFlight) -> None:
+    """On a geodesic of the constant-height surface, (N + h) cos(phi) sin(alpha) is constant."""
+    from emulator.truth.geodesy import radii_of_curvature
+
+    piece = flight._pieces[0]
+    assert piece.sol is not None
+    s = np.linspace(piece.s0, piece.s1, 997)
+    phi, _, alpha = piece.sol(s)
+    _, n = radii_of_curvature(phi)
+    c = (n + HEIGHT) * np.cos(phi) * np.sin(alpha)
+    assert np.ptp(c) / abs(c[0]) < 1e-12
+
+
+def test_rk4_steps_and_hermite_output_are_converged() -> None:
+    """A 1.3 km turn at the model's step against four times finer: ends and midpoints agree."""
+    from emulator.truth.trajectory import RungeKuttaPath, _integrate, _make_rhs
+
+    y0 = [0.85, 0.33, 0.2]
+    kappa, length, r_earth = 1.0 / 1300.0, 4000.0, 6.4e6
+    coarse = _integrate(HEIGHT, y0, 0.0, length, kappa, 0.0, dense=True)
+    assert coarse.step == pytest.approx(13.0, rel=1e-3)  # 1/100 of the radius
+    fine = RungeKuttaPath(_make_rhs(HEIGHT, kappa, 0.0, 0.0), 0.0, length, y0, coarse.step / 4.0)
+    end_m = max(abs(a - b) for a, b in zip(coarse.end[:2], fine.end[:2], strict=True)) * r_earth
+    assert end_m < 1e-6
+    mid = np.arange(0.5, 300.0) * coarse.step
+    between_m = np.abs(coarse(mid)[:2] - fine(mid)[:2]).max() * r_earth
+    assert between_m < 1e-6

@@ -127,6 +127,8 @@ def _print_summary(summary: dict[str, Any]) -> None:
     if not summary["complete"]:
         print(f"  incomplete: {summary['frames']} of {summary['frames_planned']} frames flown")
     print(f"-> {summary['run_dir']}/summary.json, metrics.sqlite, error.png, tracks.png")
+    for warning in summary.get("warnings", []):
+        print(f"WARNING: {warning}")
 
 
 def _cmd_uav(args: argparse.Namespace) -> int:
@@ -258,7 +260,12 @@ def _study_parsers(sub: Any) -> None:
     p.add_argument("--scenario", type=Path, default=None, help="scenario TOML (default: paper)")
     p.add_argument("--run-dir", type=Path, default=None, help="default: a fresh runs/<time>")
     p.add_argument("--overwrite", action="store_true", help="replace the run in --run-dir")
-    p.add_argument("--speedup", type=float, default=25.0, help="default 25: about a minute")
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=None,
+        help="pace the flight at this many sim s per wall s (default: lockstep, no slot lost)",
+    )
     p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="moves every port")
 
 

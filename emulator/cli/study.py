@@ -308,11 +308,15 @@ def demo(
     scenario_path: Path | None,
     run_dir: Path | None,
     *,
-    speedup: float,
+    speedup: float | None,
     base_port: int,
     overwrite: bool = False,
 ) -> int:
-    """The main job: the paper's flight as UAV processes and the ground, then the k study."""
+    """The main job: the paper's flight as UAV processes and the ground, then the k study.
+
+    ``speedup`` None flies in lockstep (no slot can be lost, the digest is the
+    reference's); a number paces the flight at that many sim seconds per wall second.
+    """
     from emulator.runtime.launcher import up
     from emulator.runtime.options import UpOptions
     from emulator.runtime.rundir import claim
@@ -325,13 +329,18 @@ def demo(
     )
     if code != 0:
         return code
-    flight_opts = UpOptions(speedup=speedup, base_port=base_port, run_dir=run_dir / "flight")
+    flight_opts = UpOptions(
+        speedup=speedup or 1.0,
+        lockstep=speedup is None,
+        base_port=base_port,
+        run_dir=run_dir / "flight",
+    )
     if scenario_path is not None:
         flight_opts = dataclasses.replace(flight_opts, scenario=scenario_path)
     code = up(flight_opts)
     if code != 0:
         return code
-    return sweep(
+    code = sweep(
         scenario,
         ks=DEMO_KS,
         methods=METHODS,
@@ -343,6 +352,27 @@ def demo(
         plots=run_dir / "sweep",
         command=f"tsitl sweep --k {','.join(f'{k:g}' for k in DEMO_KS)} --draws {DEMO_DRAWS}",
     )
+    if scenario_path is None:  # the shipped paper flight: it has a reference digest
+        _say_reference(run_dir / "flight" / "summary.json")
+    return code
+
+
+def _say_reference(summary_path: Path) -> None:
+    """MATCH or DIFFER: the demo flight's digest against the shipped whole-flight reference."""
+    import json
+
+    from emulator.runtime.verify import load_references
+
+    digest = json.loads(summary_path.read_text())["digest"]
+    ref = next(r for r in load_references() if r.scenario == "paper.toml" and r.duration_s is None)
+    if digest == ref.digest:
+        print(f"reference digest: MATCH ({digest[:16]}, emulator/scenarios/digests.toml)")
+    else:
+        print(
+            f"reference digest: DIFFER (reference {ref.digest[:16]}, this run {digest[:16]}): "
+            "a paced run that lost slots, or this machine computes other numbers; "
+            "`tsitl verify` tells which"
+        )
 
 
 def campaign(
