@@ -10,6 +10,7 @@ lives: SQLite writes and the wall clock; the node itself does none.
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import math
 import time
@@ -166,6 +167,7 @@ class GroundService:
         summary["rejected"] = dict(self.node.rejected + self.node.decoder.stats.rejected)
         summary["run_dir"] = str(self.run_dir)
         summary["tlog_frames"] = self.tlog.records
+        summary["versions"] = json.loads(self.record.versions) if self.record.versions else {}
         done = dataclasses.replace(
             self.record, wall_s=summary["wall_s"], complete=summary["complete"]
         )

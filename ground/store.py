@@ -43,6 +43,8 @@ class RunRecord:
     started_unix_s: float = 0.0
     wall_s: float | None = None
     complete: bool | None = None
+    #: what the run ran on, JSON: Python, numpy, scipy, pymavlink, pymap3d, the BLAS
+    versions: str = ""
 
     def same_run(self, other: RunRecord) -> bool:
         """Whether ``other`` describes the same run (a restarted ground resumes it)."""

@@ -116,10 +116,12 @@ def test_six_processes_in_six_network_namespaces(tmp_path: Path, lockstep: bool)
         assert all(p.returncode == 0 for p in procs), outputs
         summary = json.loads((run_dir / "summary.json").read_text())
         assert summary["frames"] == 100
-        assert summary["lost_slots"] == 0
-        assert summary["availability"] == 1.0
-        assert summary["bias_error_rms_m"] <= 0.01
-        if lockstep:  # the same run as in memory, to the digest
+        # paced, a busy machine may fall behind: then the run says so, in words
+        assert (summary["lost_slots"] > 0) == bool(summary["warnings"])
+        if lockstep:  # nothing lost, and the same run as in memory, to the digest
+            assert summary["lost_slots"] == 0
+            assert summary["availability"] == 1.0
+            assert summary["bias_error_rms_m"] <= 0.01
             mem = simulate(SimulateOptions(duration_s=10.0, run_dir=tmp_path / "mem"), plots=False)
             assert summary["digest"] == mem["digest"]
     finally:

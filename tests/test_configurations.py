@@ -14,21 +14,18 @@ from tests.conftest import free_base_port, gcs_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
-#: Each configuration with the speedup it is flown at: the demo's (25) where the
-#: leader keeps up on 2 cores. wls_baro with its residual test costs the leader
-#: about 4 ms a frame, the whole of a frame at 25x: there it lost 17-258 slots of
-#: 800 in three runs out of four (docs/NAVIGATION.md); at 10x it loses none.
-SCENARIOS = (("two-way-ekf", "25"), ("two-way-baro", "10"), ("leader-centred-baro", "10"))
+#: Each configuration, flown in lockstep: a paced run's lost slots depend on the
+#: machine (two-way-ekf at 25x lost 701 slots on a fresh 2-core clone), and how fast
+#: a machine keeps up is a benchmark's figure (bench/bench_flight.py), not a test's.
+SCENARIOS = ("two-way-ekf", "two-way-baro", "leader-centred-baro")
 
 
 def summary(run_dir: Path) -> dict:  # type: ignore[type-arg]
     return json.loads((run_dir / "summary.json").read_text())  # type: ignore[no-any-return]
 
 
-@pytest.mark.parametrize(("name", "speedup"), SCENARIOS)
-def test_configuration_over_udp_is_the_in_memory_run(
-    tmp_path: Path, name: str, speedup: str
-) -> None:
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_configuration_over_udp_is_the_in_memory_run(tmp_path: Path, name: str) -> None:
     scenario = DEFAULT_SCENARIO.parent / f"{name}.toml"
     sc = load_scenario(scenario)
     assert sc.name == name and sc.navigation.k == 0.5  # the file extends another
@@ -36,7 +33,7 @@ def test_configuration_over_udp_is_the_in_memory_run(
     assert main(["simulate", *common, "--run-dir", str(tmp_path / "memory")]) == 0
     port = free_base_port()
     argv = ["up", *common, "--run-dir", str(tmp_path / "udp"), "--base-port", str(port)]
-    argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress", "--speedup", speedup]
+    argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress", "--lockstep"]
     assert main(argv) == 0
     memory, udp = summary(tmp_path / "memory"), summary(tmp_path / "udp")
     assert udp["lost_slots"] == 0

@@ -50,10 +50,10 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:  # type: 
     # 950-990 s: the end of the straight leg, the roll-in and the start of turn 1
     seg = ["--start", "950", "--duration", "40"]
     return {
-        "ideal": up(tmp, "ideal", "--scenario", ideal, *seg, "--speedup", "20"),
+        "ideal": up(tmp, "ideal", "--scenario", ideal, *seg, "--lockstep"),
         "ideal_slow": up(tmp, "ideal_slow", "--scenario", ideal, *seg, "--speedup", "8"),
-        "no_align": up(tmp, "no_align", "--scenario", ideal, *seg, "--speedup", "20", "--no-align"),
-        "default": up(tmp, "default", "--duration", "30", "--speedup", "20"),
+        "no_align": up(tmp, "no_align", "--scenario", ideal, *seg, "--lockstep", "--no-align"),
+        "default": up(tmp, "default", "--duration", "30", "--lockstep"),
         "dir": {"path": str(tmp)},
     }
 
@@ -87,9 +87,15 @@ def test_default_clock_bias_within_a_centimetre(runs: dict) -> None:  # type: ig
     assert s["bias_error_rms_m"] <= 0.01
 
 
-def test_same_seed_same_digest_whatever_the_speedup(runs: dict) -> None:  # type: ignore[type-arg]
-    assert runs["ideal_slow"]["lost_slots"] == 0
-    assert runs["ideal"]["digest"] == runs["ideal_slow"]["digest"]
+def test_a_paced_run_gives_the_lockstep_digest_or_says_why_not(runs: dict) -> None:  # type: ignore[type-arg]
+    """Paced at 8x, the run keeps up or it does not (the machine decides): without a lost
+    slot its digest is the lockstep run's; with one, it says so in its warnings."""
+    paced = runs["ideal_slow"]
+    if paced["lost_slots"] == 0:
+        assert paced["digest"] == runs["ideal"]["digest"] and paced["warnings"] == []
+    else:
+        assert paced["lost_slots_unexplained"] == paced["lost_slots"]
+        assert len(paced["warnings"]) == 1 and "not comparable" in paced["warnings"][0]
     assert runs["ideal"]["digest"] != runs["no_align"]["digest"]
 
 
@@ -220,7 +226,7 @@ def _start_up(run_dir: Path) -> tuple[subprocess.Popen[bytes], int]:
     base = free_base_port()
     cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
     cmd += ["--base-port", str(base), "--gcs", f"127.0.0.1:{gcs_port(base)}"]
-    cmd += ["--no-progress", "--speedup", "2"]
+    cmd += ["--no-progress", "--lockstep"]  # paced, a busy machine could lose slots
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 60.0
     while not (run_dir / "sync" / "epoch").exists() and time.time() < deadline:
@@ -439,13 +445,13 @@ def test_under_load_a_run_is_the_quiet_one_or_says_what_it_lost(tmp_path: Path) 
     import multiprocessing
     import sqlite3
 
-    def fly(name: str) -> tuple[dict, dict[int, tuple[int, float]]]:  # type: ignore[type-arg]
-        summary = up(tmp_path, name, "--start", "100", "--duration", "60", "--speedup", "25")
+    def fly(name: str, pace: str) -> tuple[dict, dict[int, tuple[int, float]]]:  # type: ignore[type-arg]
+        summary = up(tmp_path, name, "--start", "100", "--duration", "60", pace)
         with sqlite3.connect(tmp_path / name / "metrics.sqlite") as db:
             rows = db.execute("SELECT frame, members_heard, err_m FROM fixes").fetchall()
         return summary, {f: (h, e) for f, h, e in rows}
 
-    quiet, quiet_rows = fly("quiet")
+    quiet, quiet_rows = fly("quiet", "--lockstep")  # the reference: lockstep loses nothing
     assert quiet["lost_slots"] == 0
     for n in range(3):
         loops = [
@@ -454,7 +460,7 @@ def test_under_load_a_run_is_the_quiet_one_or_says_what_it_lost(tmp_path: Path) 
         for p in loops:
             p.start()
         try:
-            loaded, rows = fly(f"loaded{n}")
+            loaded, rows = fly(f"loaded{n}", "--speedup=25")
         finally:
             for p in loops:
                 p.terminate()
@@ -462,6 +468,7 @@ def test_under_load_a_run_is_the_quiet_one_or_says_what_it_lost(tmp_path: Path) 
         # the same errors, or the summary says slots were lost: never silently different
         # (a lost slot also changes later frames, through the bias-rate history)
         assert loaded["digest"] == quiet["digest"] or loaded["lost_slots"] > 0
+        assert (loaded["lost_slots"] > 0) == bool(loaded["warnings"])  # and says it in words
         # a frame the loaded run never reported (the leader lagging past the end) is
         # not silent either: all its member slots are in lost_slots
         missing = len(quiet_rows) - len(rows)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -12,6 +13,8 @@ import pytest
 from emulator.cli import main
 from emulator.truth.scenario import DEFAULT_SCENARIO
 from ground.html import FIGURES
+from ground.monitor import FixRow
+from ground.report import lost_slot_warnings, summarise
 
 
 @pytest.fixture(scope="module")
@@ -45,3 +48,45 @@ def test_report_of_a_directory_that_is_not_a_run(
 ) -> None:
     assert main(["report", str(tmp_path)]) == 2
     assert "not a finished run directory" in capsys.readouterr().err
+
+
+def _rows(heard: list[int]) -> list[FixRow]:
+    nan = float("nan")
+    out = []
+    for frame, h in enumerate(heard):
+        values: dict[str, object] = {f.name: 0.0 for f in dataclasses.fields(FixRow)}
+        values.update(frame=frame, t_s=frame * 0.1, available=True, status=0)
+        values.update(members_used=h, members_heard=h, err_m=0.01, latency_s=nan)
+        out.append(FixRow(**values))  # type: ignore[arg-type]
+    return out
+
+
+def test_slots_lost_outside_every_fault_window_are_a_warning() -> None:
+    heard = [4] * 10 + [2] * 5 + [4] * 5  # frames 10-14 lost two slots each
+    kw = {"expected_frames": 20, "members": 4, "seed": 1, "method": "paper", "frame_s": 0.1}
+    jam = [{"index": 0, "kind": "jamming", "start_s": 1.0, "end_s": 1.5, "sysids": [2]}]
+    paced = summarise(_rows(heard), **kw)  # type: ignore[arg-type]
+    assert paced["lost_slots"] == paced["lost_slots_unexplained"] == 10
+    (warning,) = paced["warnings"]
+    assert "lost 10 of its 80 member slots" in warning and "not comparable" in warning
+    assert "--lockstep" in warning and "--speedup" in warning
+    faulted = summarise(_rows(heard), windows=jam, **kw)  # type: ignore[arg-type]
+    assert faulted["lost_slots"] == 10 and faulted["lost_slots_unexplained"] == 0
+    assert faulted["warnings"] == []
+    # a frame whose fix never came lost every slot, whatever the windows
+    gap = summarise(_rows(heard)[:-1], windows=jam, **kw)  # type: ignore[arg-type]
+    assert gap["lost_slots_unexplained"] == 4 and len(gap["warnings"]) == 1
+
+
+def test_the_report_shows_the_warning(
+    run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lossy = tmp_path / "lossy"
+    lossy.mkdir()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["warnings"] == []  # in memory nothing is lost
+    summary["warnings"] = lost_slot_warnings(7, 7, 600)
+    (lossy / "summary.json").write_text(json.dumps(summary))
+    assert main(["report", str(lossy)]) == 0
+    page = (lossy / "report.html").read_text()
+    assert "<b>Warning.</b> This run lost 7 of its 600 member slots" in page

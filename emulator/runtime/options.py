@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import hashlib
 import importlib.metadata
+import json
 import math
 import sys
 import time
@@ -27,6 +28,7 @@ import tomli_w
 
 from emulator.devices.navigation import ErrorModel
 from emulator.node.config import NodeConfig, schedule_of
+from emulator.runtime.environment import versions
 from emulator.truth.config import build, read_toml
 from emulator.truth.scenario import (
     DEFAULT_SCENARIO,
@@ -197,6 +199,7 @@ class FlightOptions:
             duration_s=config.duration_s,
             version=_version(),
             command=self.command or " ".join(["tsitl", *sys.argv[1:]]),
+            versions=json.dumps(versions()),
         )
 
 
