@@ -96,6 +96,13 @@ def lost_slot_warnings(lost_unexplained: int, lost_total: int, slots: int) -> li
     ]
 
 
+def _horizontal(rows: list[FixRow]) -> np.ndarray:
+    """Horizontal errors, m: sqrt(e^2 + n^2) (the C library's hypot differs by CPU)."""
+    e = np.array([r.err_e_m for r in rows])
+    n = np.array([r.err_n_m for r in rows])
+    return np.asarray(np.sqrt(e * e + n * n))
+
+
 class SummaryError(RuntimeError):
     """A summary that cannot be true (more fixes than frames, say): never written."""
 
@@ -124,7 +131,7 @@ def _consistency(ok: list[FixRow]) -> dict[str, float | None]:
     rows = [r for r in ok if np.isfinite(r.sigma_h_m) and np.isfinite(r.sigma_v_m)]
     if not rows:
         return {"sigma_h_median_m": None, "sigma_v_median_m": None, "within_3sigma_h": None}
-    h = np.hypot([r.err_e_m for r in rows], [r.err_n_m for r in rows])
+    h = _horizontal(rows)
     sigma_h = np.array([r.sigma_h_m for r in rows])
     return {
         "sigma_h_median_m": float(np.median(sigma_h)),
@@ -325,7 +332,7 @@ def _plot_consistency(ok: list[FixRow], path: Path) -> Path:
         t = np.array([r.t_s for r in rows])
         parts = (
             (
-                np.hypot([r.err_e_m for r in rows], [r.err_n_m for r in rows]),
+                _horizontal(rows),
                 "sigma_h_m",
                 "horizontal",
             ),

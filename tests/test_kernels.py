@@ -1,8 +1,9 @@
 """Every shipped scenario gives the same digest under every BLAS kernel and SIMD level.
 
 Each setting runs in its own process (the kernel is chosen when numpy loads):
-OpenBLAS's Prescott (SSE3), Haswell (AVX2 + FMA) and Zen kernels, and numpy
-with its AVX2/FMA3 loops turned off. 30 s of each scenario, in memory.
+OpenBLAS's Prescott (SSE3), Haswell (AVX2 + FMA) and Zen kernels, numpy with
+its AVX2/FMA3 loops turned off, and glibc's libm without its FMA builds (what
+a CPU without FMA runs). 30 s of each scenario, in memory.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ SETTINGS = {
     "Haswell": {"OPENBLAS_CORETYPE": "Haswell"},
     "Zen": {"OPENBLAS_CORETYPE": "Zen"},
     "no AVX2/FMA3": {"NPY_DISABLE_CPU_FEATURES": NUMPY_NO_AVX2},
+    # glibc 2.33 and newer name the features; older ones take the _Usable names
+    "libm without FMA": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX2_Usable,-FMA_Usable"},
 }
 
 

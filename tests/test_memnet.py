@@ -79,14 +79,18 @@ def test_gcs_sees_every_uav_and_no_truth(
 
 
 def test_fault_command_through_the_ground_and_its_answer(
-    paper: Scenario, flight: FormationFlight, dialect: Dialect
+    paper: Scenario, flight: FormationFlight, dialect: Dialect, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     run, gcs = with_gcs(paper, flight, dialect, duration=6.0)
+
+    def no_waiting(_: float) -> None:  # in memory nothing waits on a clock
+        raise AssertionError("the in-memory network slept")
+
+    monkeypatch.setattr(time, "sleep", no_waiting)
     cmd = dialect.MAVLink_command_long_message(
         3, 1, MAV_CMD_INJECT_FAILURE, 0, FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL, FAILURE_TYPE_OFF,
         0, 0, 0, 0, 0,
     )  # fmt: skip
-    started = time.perf_counter()
     run.net.run(until_s=2.0)
     gcs.send(run.peers.ground, cmd)
     run.net.deliver()
@@ -118,7 +122,7 @@ def test_fault_command_through_the_ground_and_its_answer(
     assert all(heard[f] == 4 for f in range(0, 19))  # before the command
     assert all(heard[f] == 3 for f in range(22, 39))  # member 3 off
     assert all(heard[f] == 4 for f in range(42, 59))  # cleared
-    assert time.perf_counter() - started < 5.0  # in memory: no waiting on a clock
+    assert run.net.now_s > 5.9  # the whole 6 s flown (its last timer at 5.98 s), without a sleep
 
 
 def test_parameters_over_the_ground_by_target_and_broadcast(

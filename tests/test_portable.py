@@ -103,17 +103,50 @@ FORBIDDEN = {
     ("linalg", "solve"), ("linalg", "det"), ("linalg", "svd"), ("linalg", "lstsq"),
     ("linalg", "cholesky"), ("linalg", "pinv"), ("linalg", "eigh"),
 }  # fmt: skip
+#: the C library's (or numpy's SIMD) transcendental functions: emulator.truth.elementary instead
+TRANSCENDENTAL = {
+    (mod, name)
+    for mod in ("np", "math")
+    for name in ("sin", "cos", "tan", "arctan2", "atan2", "arctan", "atan", "arcsin", "asin",
+                 "exp", "log", "log10", "power", "pow", "hypot", "expm1", "log1p")
+} | {
+    ("pymap3d", name) for name in ("geodetic2ecef", "ecef2geodetic", "ecef2enuv", "ecef2enu")
+}  # fmt: skip
+#: what may call the C library anyway, and why
+ALLOWED = {
+    # ATTITUDE and VFR_HUD for a GCS: sent, never stored nor digested
+    "emulator/node/vehicle.py": {("math", "atan2"), ("math", "hypot"), ("math", "atan")},
+    # a loss probability that a uniform draw is compared with (a last bit: 1 decision in 1e16)
+    "emulator/devices/channel.py": {("np", "expm1"), ("np", "log1p")},
+    # the plots' local frame, east and north from a fixed origin: never digested
+    "emulator/truth/geodesy.py": {("pymap3d", "ecef2enu")},
+}
 FORBIDDEN_IMPORTS = {"scipy.integrate", "scipy.optimize", "scipy.linalg", "numpy.linalg"}
 
 
 def _offences(path: Path) -> list[str]:
+    allowed = (
+        ALLOWED.get(path.relative_to(ROOT).as_posix(), set())
+        if path.is_relative_to(ROOT)
+        else set()
+    )
     out = []
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult):
             out.append(f"{path}:{node.lineno}: the @ operator")
+        elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            exponent = node.right
+            ints = all(
+                isinstance(v, ast.Constant) and type(v.value) is int for v in (node.left, exponent)
+            )
+            plain = ints or (
+                isinstance(exponent, ast.Constant) and exponent.value in (2, 0.5, -1, 1)
+            )
+            if not plain:  # pow() of the C library; x**2 and x**0.5 are exact in numpy
+                out.append(f"{path}:{node.lineno}: ** {ast.unparse(exponent)}")
         elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name | ast.Attribute):
             owner = node.value.id if isinstance(node.value, ast.Name) else node.value.attr
-            if (owner, node.attr) in FORBIDDEN:
+            if (owner, node.attr) in (FORBIDDEN | TRANSCENDENTAL) - allowed:
                 out.append(f"{path}:{node.lineno}: {owner}.{node.attr}")
             if node.attr == "dot" and owner not in {"P", "portable"}:
                 out.append(f"{path}:{node.lineno}: .dot()")
@@ -132,7 +165,7 @@ def test_the_scan_finds_what_it_forbids(tmp_path: Path) -> None:
     bad = tmp_path / "bad.py"
     bad.write_text(
         "import numpy as np\nfrom scipy.integrate import solve_ivp\n"
-        "x = np.einsum('i,i', a, a) + a @ b + np.linalg.norm(a)\n"
+        "x = np.einsum('i,i', a, a) + a @ b + np.linalg.norm(a) + np.sin(a) + a ** 3\n"
     )
     found = _offences(bad)
-    assert len(found) == 4, found
+    assert len(found) == 6, found

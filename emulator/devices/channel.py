@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.special import erfc
 
 from emulator.devices.streams import Salt, channel_rng
+from emulator.truth.elementary import log10, log10_f, pow10_f
 from emulator.truth.portable import norm
 from emulator.truth.scenario import FaultConfig, RadioConfig
 from protocol.units import C_MPS, PS_PER_S
@@ -53,12 +54,12 @@ CHANNEL_FAULTS = ("jammer", "loss", "burst_loss", "range_noise", "meaconer")
 def fspl_db(distance_m: F64 | float, frequency_hz: float) -> F64:
     """Free-space path loss, dB (Friis): 20 log10(4 pi d f / c)."""
     d = np.maximum(np.asarray(distance_m, dtype=float), 1.0)
-    return np.asarray(20.0 * np.log10(4.0 * math.pi * d * frequency_hz / C_MPS))
+    return np.asarray(20.0 * log10(4.0 * math.pi * d * frequency_hz / C_MPS))
 
 
 def thermal_noise_dbm(bandwidth_hz: float, noise_figure_db: float) -> float:
     """kTB at 290 K plus the noise figure, dBm."""
-    return -174.0 + 10.0 * math.log10(bandwidth_hz) + noise_figure_db
+    return -174.0 + 10.0 * log10_f(bandwidth_hz) + noise_figure_db
 
 
 def timing_sigma_s(sinr: F64 | float, radio: RadioConfig) -> F64:
@@ -74,6 +75,8 @@ def timing_sigma_s(sinr: F64 | float, radio: RadioConfig) -> F64:
 def packet_error_rate(sinr: F64 | float, radio: RadioConfig) -> F64:
     """BPSK packet error rate at the given SINR (linear)."""
     ebn0 = np.asarray(sinr, dtype=float) * radio.bandwidth_mhz * 1e3 / radio.bit_rate_kbps
+    # erfc, expm1 and log1p are the C library's: they only set a loss probability, which a
+    # uniform draw is compared with, so their last bit changes a decision about once in 1e16
     ber = 0.5 * erfc(np.sqrt(np.maximum(ebn0, 0.0)))
     return np.asarray(-np.expm1(radio.packet_bits * np.log1p(-np.minimum(ber, 0.5))))
 
@@ -134,10 +137,10 @@ class RadioChannel:
         signal = r.tx_power_dbm - float(fspl_db(float(norm(p_leader - p_member)), f_hz))
         in_band = min(1.0, r.bandwidth_mhz / fault.bandwidth_mhz)
         assert fault.power_dbm is not None
-        jam = fault.power_dbm + 10.0 * math.log10(in_band)
+        jam = fault.power_dbm + 10.0 * log10_f(in_band)
         jam -= float(fspl_db(float(norm(p_leader - p_jammer)), f_hz))
-        noise_mw = 10.0 ** (self.noise_dbm / 10.0) + 10.0 ** (jam / 10.0)
-        return signal - 10.0 * math.log10(noise_mw)
+        noise_mw = pow10_f(self.noise_dbm / 10.0) + pow10_f(jam / 10.0)
+        return signal - 10.0 * log10_f(noise_mw)
 
     def effect(
         self,
@@ -172,7 +175,7 @@ class RadioChannel:
             elif f.kind == "jammer" and i in jammer_position:
                 sinr = self.sinr_db(f, p_member, p_leader, jammer_position[i])
                 sinr_out = sinr if sinr_out is None else min(sinr_out, sinr)
-                lin = 10.0 ** (sinr / 10.0)
+                lin = pow10_f(sinr / 10.0)
                 lost |= u < float(packet_error_rate(lin, self.radio))
                 var += float(timing_sigma_s(lin, self.radio)) ** 2
         delay = 0.0

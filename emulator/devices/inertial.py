@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from emulator.devices.clock import ClockModel
 from emulator.devices.streams import Salt, clock_rng, inertial_noise_rng
+from emulator.truth.elementary import exp_f
 from emulator.truth.scenario import InertialConfig
 from protocol.timebase import Instant
 
@@ -40,7 +41,7 @@ def gauss_markov(
     w = rng.standard_normal(shape)
     if sigma == 0.0:
         return np.zeros(shape)
-    a = math.exp(-dt_s / tau_s)
+    a = exp_f(-dt_s / tau_s)
     x0 = sigma * w[:, :1]
     drive = sigma * math.sqrt(1.0 - a * a) * w[:, 1:]
     from scipy import signal  # only with a bias: its import is 0.3 s of start-up

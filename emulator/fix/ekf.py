@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.integrity import chi2_ppf_of
+from emulator.truth.elementary import exp
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 from emulator.truth.portable import dot, matvec, norm, outer_sandwich, quad_form
 from emulator.truth.scenario import ClockConfig, InertialConfig
@@ -117,17 +118,19 @@ def _transition(cfg: EkfConfig, dt: F64) -> tuple[F64, F64]:
     q = np.zeros((nb, N_STATE, N_STATE))
     i3 = np.arange(3)
     f[:, i3, 3 + i3] = dt[:, None]
-    decay = np.exp(-dt / cfg.ins_bias_tau_s)
+    decay = exp(-dt / cfg.ins_bias_tau_s)
     f[:, 6 + i3, 6 + i3] = decay[:, None]
     f[:, B_, D_] = dt
     qa = cfg.accel_psd
-    q[:, i3, i3] = (qa * dt**3 / 3.0)[:, None]
+    dt3 = dt * dt * dt
+    q[:, i3, i3] = (qa * dt3 / 3.0)[:, None]
     q[:, i3, 3 + i3] = q[:, 3 + i3, i3] = (qa * dt**2 / 2.0)[:, None]
     q[:, 3 + i3, 3 + i3] = (qa * dt)[:, None]
-    q[:, 6 + i3, 6 + i3] = (cfg.ins_bias_sigma_mps**2 * (1.0 - decay**2))[:, None]
-    q1, q2 = cfg.h0 / 2.0, 2.0 * math.pi**2 * cfg.h_minus2
+    sb = cfg.ins_bias_sigma_mps
+    q[:, 6 + i3, 6 + i3] = (sb * sb * (1.0 - decay**2))[:, None]
+    q1, q2 = cfg.h0 / 2.0, 2.0 * math.pi * math.pi * cfg.h_minus2
     c2 = C_MPS**2
-    q[:, B_, B_] = c2 * (q1 * dt + q2 * dt**3 / 3.0)
+    q[:, B_, B_] = c2 * (q1 * dt + q2 * dt3 / 3.0)
     q[:, B_, D_] = q[:, D_, B_] = c2 * q2 * dt**2 / 2.0
     q[:, D_, D_] = c2 * q2 * dt + cfg.drift_walk_mps_per_sqrt_s**2 * dt
     return f, q

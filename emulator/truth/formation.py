@@ -42,6 +42,7 @@ from typing import Literal
 import numpy as np
 
 from emulator.truth.config import ConfigError, build
+from emulator.truth.elementary import atan2_f, sincos, sincos_f
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 from emulator.truth.portable import dot
 
@@ -96,8 +97,9 @@ def offsets(cfg: FormationConfig) -> np.ndarray:
     rank = k // 2 + 1
     out = np.zeros((cfg.members, 3))
     if cfg.pattern == "vee":
-        out[:, 0] = -rank * s * math.cos(math.pi / 4)
-        out[:, 1] = side * rank * s * math.sin(math.pi / 4)
+        s45, c45 = sincos_f(math.pi / 4)
+        out[:, 0] = -rank * s * c45
+        out[:, 1] = side * rank * s * s45
     elif cfg.pattern == "line_abreast":
         out[:, 1] = side * rank * s
     elif cfg.pattern == "trail":
@@ -105,8 +107,9 @@ def offsets(cfg: FormationConfig) -> np.ndarray:
     else:  # leader_centred
         radius = max(s, cfg.members * s / (2.0 * math.pi))
         angle = 2.0 * math.pi * k / cfg.members
-        out[:, 0] = radius * np.cos(angle)
-        out[:, 1] = radius * np.sin(angle)
+        sa, ca = sincos(angle)
+        out[:, 0] = radius * ca
+        out[:, 1] = radius * sa
     out[:, 2] = np.where(k % 2 == 0, 1.0, -1.0) * cfg.height_stagger_m
     return out
 
@@ -124,9 +127,10 @@ def _start_points(leader: dict[str, object], rel: np.ndarray, where: str) -> np.
     phi, lam, _ = ecef2geodetic_rad(p0)
     east, north, up = (np.asarray(v) for v in enu_basis(np.asarray(phi), np.asarray(lam)))
     d = p1 - p0
-    heading = math.atan2(float(dot(d, east)), float(dot(d, north)))
-    fwd = math.sin(heading) * east + math.cos(heading) * north
-    right = math.cos(heading) * east - math.sin(heading) * north
+    heading = atan2_f(float(dot(d, east)), float(dot(d, north)))
+    sh, ch = sincos_f(heading)
+    fwd = sh * east + ch * north
+    right = ch * east - sh * north
     pts = p0 + rel[:, :1] * fwd + rel[:, 1:2] * right + rel[:, 2:3] * up
     return np.asarray(pts / 1e3)
 

@@ -1,8 +1,12 @@
 """Geodesy: WGS-84 and local east/north/up frames, in one place.
 
-Every WGS-84 constant and every ENU frame of the project comes from here;
-the conversions themselves are pymap3d's (one parameter order: ECEF x, y, z,
-then the reference latitude, longitude, height).
+Every WGS-84 constant and every ENU frame of the project comes from here, in
+pymap3d's parameter order (ECEF x, y, z, then the reference latitude,
+longitude, height). The conversions a run stores are written here with the
+bit-portable elementary functions of :mod:`emulator.truth.elementary` (the C
+library's sin and atan2 differ in their last bit from one CPU to another);
+they agree with pymap3d to 1e-9 m (tests/test_geodesy.py). pymap3d remains the
+reference, and does what no digest sees (the plots' local frames).
 
 Units: metres; angles in degrees unless a name says ``_rad``.
 """
@@ -10,11 +14,13 @@ Units: metres; angles in degrees unless a name says ``_rad``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
+from emulator.truth.elementary import atan2, atan2_f, sincos, sincos_f
 from emulator.truth.portable import cross, matvec, norm
 
 __all__ = [
@@ -38,6 +44,7 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
+_R = F64 | float
 
 #: WGS-84 semi-major axis, m, and flattening (NIMA TR8350.2).
 WGS84_A_M = 6378137.0
@@ -46,6 +53,11 @@ WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 #: WGS-84 semi-minor axis a (1 - f), m.
 WGS84_B_M = 6356752.314245179
 
+#: the second eccentricity squared, e^2 / (1 - e^2)
+WGS84_EP2 = WGS84_E2 / (1.0 - WGS84_E2)
+#: the radians in a degree (a multiplication, as math.radians does)
+RAD_PER_DEG = math.pi / 180.0
+
 #: the ellipsoid normal's scale, (x/a^2, y/a^2, z/b^2): the up of every ENU frame here
 INV_A2 = 1.0 / WGS84_A_M**2
 INV_B2 = 1.0 / WGS84_B_M**2
@@ -53,7 +65,8 @@ INV_B2 = 1.0 / WGS84_B_M**2
 
 def radii_of_curvature(phi_rad: F64 | float) -> tuple[F64, F64]:
     """Meridian (M) and prime-vertical (N) radii of curvature of WGS-84, m."""
-    w2 = 1.0 - WGS84_E2 * np.sin(phi_rad) ** 2
+    sp = sincos(phi_rad)[0]
+    w2 = 1.0 - WGS84_E2 * sp * sp
     n = WGS84_A_M / np.sqrt(w2)
     m = WGS84_A_M * (1.0 - WGS84_E2) / (w2 * np.sqrt(w2))
     return np.asarray(m), np.asarray(n)
@@ -61,7 +74,7 @@ def radii_of_curvature(phi_rad: F64 | float) -> tuple[F64, F64]:
 
 def enu_basis(phi_rad: F64, lam_rad: F64) -> tuple[F64, F64, F64]:
     """East, north and up unit vectors in ECEF, each (..., 3), at geodetic phi, lam (rad)."""
-    sp, cp, sl, cl = np.sin(phi_rad), np.cos(phi_rad), np.sin(lam_rad), np.cos(lam_rad)
+    (sp, cp), (sl, cl) = sincos(phi_rad), sincos(lam_rad)
     east = np.stack([-sl, cl, np.zeros_like(sl)], axis=-1)
     north = np.stack([-sp * cl, -sp * sl, cp], axis=-1)
     up = np.stack([cp * cl, cp * sl, sp], axis=-1)
@@ -91,46 +104,90 @@ def enu_rotation_one(position: F64) -> F64:
     ux, uy, uz = x * INV_A2, y * INV_A2, z * INV_B2
     nu = math.sqrt(ux * ux + uy * uy + uz * uz)
     ux, uy, uz = ux / nu, uy / nu, uz / nu
-    ne = math.hypot(x, y)
+    ne = math.sqrt(x * x + y * y)
     ex, ey = -y / ne, x / ne
     return np.array([[ex, ey, 0.0], [-uz * ey, uz * ex, ux * ey - uy * ex], [ux, uy, uz]])
 
 
 def geodetic2ecef_rad(phi_rad: F64, lam_rad: F64, h_m: F64 | float) -> F64:
     """ECEF (..., 3) m of geodetic latitude, longitude (rad) and height (m), broadcast."""
-    phi, lam, h = np.broadcast_arrays(np.asarray(phi_rad), np.asarray(lam_rad), np.asarray(h_m))
-    x, y, z = pymap3d.geodetic2ecef(phi, lam, h, deg=False)
-    return np.stack([np.reshape(c, phi.shape) for c in (x, y, z)], axis=-1)
+    phi, lam, h = np.broadcast_arrays(
+        np.asarray(phi_rad, dtype=float),
+        np.asarray(lam_rad, dtype=float),
+        np.asarray(h_m, dtype=float),
+    )
+    (sp, cp), (sl, cl) = sincos(phi), sincos(lam)
+    n = WGS84_A_M / np.sqrt(1.0 - WGS84_E2 * sp * sp)
+    return np.stack(
+        [(n + h) * cp * cl, (n + h) * cp * sl, (n * (1.0 - WGS84_E2) + h) * sp], axis=-1
+    )
+
+
+def _geodetic(
+    x: _R,
+    y: _R,
+    z: _R,
+    sc: Callable[[_R], tuple[_R, _R]],
+    at2: Callable[[_R, _R], _R],
+    sqrt: Callable[[_R], _R],
+) -> tuple[_R, _R, _R]:
+    """Latitude, longitude (rad), height (m) of ECEF x, y, z: Bowring's formula, then two
+    fixed-point steps of tan(phi) = (z + e^2 N sin(phi)) / p, each shrinking the error by
+    e^2 (Bowring, Survey Review 23, 1976; Hofmann-Wellenhof et al., GNSS, 2008, sec. 2.2).
+    One body for arrays and floats: ``sc``, ``at2`` and ``sqrt`` are the kind's."""
+    p = sqrt(x * x + y * y)
+    st, ct = sc(at2(z * WGS84_A_M, p * WGS84_B_M))
+    phi = at2(z + WGS84_EP2 * WGS84_B_M * st * st * st, p - WGS84_E2 * WGS84_A_M * ct * ct * ct)
+    for _ in range(2):
+        sp, _cp = sc(phi)
+        n = WGS84_A_M / sqrt(1.0 - WGS84_E2 * sp * sp)
+        phi = at2(z + WGS84_E2 * n * sp, p)
+    sp, cp = sc(phi)
+    n = WGS84_A_M / sqrt(1.0 - WGS84_E2 * sp * sp)
+    h = p * cp + z * sp - WGS84_A_M * WGS84_A_M / n
+    return phi, at2(y, x), h
 
 
 def ecef2geodetic_rad(p: F64) -> tuple[F64, F64, F64]:
     """Latitude, longitude (rad) and height (m), each (...), of ECEF ``p`` (..., 3) m."""
-    lat, lon, alt = pymap3d.ecef2geodetic(p[..., 0], p[..., 1], p[..., 2], deg=False)
-    shape = p.shape[:-1]
-    out = tuple(np.reshape(np.asarray(c, dtype=float), shape) for c in (lat, lon, alt))
-    return out[0], out[1], out[2]
+    a = np.asarray(p, dtype=float)
+    phi, lam, h = _geodetic(a[..., 0], a[..., 1], a[..., 2], sincos, atan2, np.sqrt)
+    return np.asarray(phi), np.asarray(lam), np.asarray(h)
+
+
+def _geodetic_f(x: float, y: float, z: float) -> tuple[float, float, float]:
+    phi, lam, h = _geodetic(x, y, z, sincos_f, atan2_f, math.sqrt)  # type: ignore[arg-type]
+    return float(phi), float(lam), float(h)
 
 
 def ecef2geodetic(p: ArrayLike) -> tuple[float, float, float]:
     """Latitude, longitude (deg) and height (m) of one ECEF point (3,) m."""
-    x, y, z = np.asarray(p, dtype=float)
-    lat, lon, alt = pymap3d.ecef2geodetic(x, y, z)
-    return float(lat), float(lon), float(alt)
+    x, y, z = (float(v) for v in np.asarray(p, dtype=float))
+    phi, lam, h = _geodetic_f(x, y, z)
+    return phi / RAD_PER_DEG, lam / RAD_PER_DEG, h
+
+
+def _enuv(v: tuple[float, float, float], phi: float, lam: float) -> tuple[float, float, float]:
+    """East, north, up of the ECEF vector ``v`` at geodetic phi, lam (rad)."""
+    (sp, cp), (sl, cl) = sincos_f(phi), sincos_f(lam)
+    vx, vy, vz = v
+    t = cl * vx + sl * vy
+    return -sl * vx + cl * vy, -sp * t + cp * vz, cp * t + sp * vz
 
 
 def ecef2nedv(v: ArrayLike, lat_deg: float, lon_deg: float) -> tuple[float, float, float]:
     """An ECEF vector (3,) as north, east, down at latitude, longitude (deg)."""
-    vx, vy, vz = np.asarray(v, dtype=float)
-    e, n, u = pymap3d.ecef2enuv(vx, vy, vz, lat_deg, lon_deg)
-    return float(n), float(e), float(-u)
+    vx, vy, vz = (float(c) for c in np.asarray(v, dtype=float))
+    e, n, u = _enuv((vx, vy, vz), lat_deg * RAD_PER_DEG, lon_deg * RAD_PER_DEG)
+    return n, e, -u
 
 
 def ecef2enu_error(error: ArrayLike, at: ArrayLike) -> tuple[float, float, float]:
     """An ECEF error vector (3,) m as east, north, up at the ECEF point ``at`` (3,) m."""
-    lat, lon, _ = pymap3d.ecef2geodetic(*np.asarray(at, dtype=float))
-    ex, ey, ez = np.asarray(error, dtype=float)
-    e, n, u = pymap3d.ecef2enuv(ex, ey, ez, lat, lon)
-    return float(e), float(n), float(u)
+    x, y, z = (float(c) for c in np.asarray(at, dtype=float))
+    phi, lam, _ = _geodetic_f(x, y, z)
+    ex, ey, ez = (float(c) for c in np.asarray(error, dtype=float))
+    return _enuv((ex, ey, ez), phi, lam)
 
 
 def ecef2local_en(p: F64, lat0_deg: float, lon0_deg: float, h0_m: float) -> F64:
@@ -158,9 +215,9 @@ class GeodeticTrack:
 
     def __init__(self, p: F64) -> None:
         phi, lam, h = ecef2geodetic_rad(p)
-        self._lat, self._lon, self._alt = np.degrees(phi), np.degrees(lam), h
+        self._lat, self._lon, self._alt = phi / RAD_PER_DEG, lam / RAD_PER_DEG, h
         m, n = radii_of_curvature(phi)
-        self._m_h, self._n_h_cos = m + h, (n + h) * np.cos(phi)
+        self._m_h, self._n_h_cos = m + h, (n + h) * sincos(phi)[1]
         self._rot = np.stack(enu_basis(phi, lam), axis=-2)  # (F, 3 rows e n u, 3)
         self._p = p
 
@@ -176,8 +233,8 @@ class GeodeticTrack:
             return ecef2geodetic(p)
         e, n, u = matvec(self._rot[i], offset).tolist()
         return (
-            float(self._lat[i] + np.degrees(n / self._m_h[i])),
-            float(self._lon[i] + np.degrees(e / self._n_h_cos[i])),
+            float(self._lat[i] + n / self._m_h[i] / RAD_PER_DEG),
+            float(self._lon[i] + e / self._n_h_cos[i] / RAD_PER_DEG),
             float(self._alt[i] + u),
         )
 

@@ -16,8 +16,8 @@ radius R in the local horizontal plane. The speed along the path is exactly
 with a linear curvature ramp, so curvature is continuous and so are the
 velocities of the members, which keep their Table 1 offsets in the leader's
 along-track/right-track frame. The equations are integrated once with the
-classical fourth-order Runge-Kutta method in equal steps (at most 250 m, and
-at most 1/100 of the turn radius), in Python floats, so the same bits come
+classical fourth-order Runge-Kutta method in equal steps (1 km on the
+geodesic; at most 250 m, and at most 1/100 of the radius, in a turn), in Python floats, so the same bits come
 out on every machine (no BLAS inside, unlike scipy's integrators); the dense
 output is the cubic Hermite interpolant of the nodes, whose error,
 h^4 / (384 R^3), stays below 1e-7 m (tests/test_trajectory.py measures both
@@ -42,6 +42,7 @@ import numpy as np
 import pymap3d.vincenty
 from numpy.typing import NDArray
 
+from emulator.truth.elementary import atan2, atan2_f, cos, cos_f, sin, sincos, sincos_f
 from emulator.truth.geodesy import (
     WGS84_A_M,
     WGS84_E2,
@@ -62,6 +63,9 @@ F64 = NDArray[np.float64]
 #: The longest integration step along the path, m, and the step as a fraction of a turn's radius
 _MAX_STEP_M = 250.0
 _STEP_PER_RADIUS = 0.01
+#: ... and on a geodesic (no turn), whose scale is the Earth's radius: RK4's error per
+#: step, (h / R)^5 R, and the interpolation's, h^4 / (384 R^3), are below 1e-11 m
+_GEODESIC_STEP_M = 1000.0
 #: The shot to the straight leg's end point must land within this, m.
 _SHOT_TOL_M = 1e-6
 #: Newton's iteration on the shot stops below this miss, m, or after this many steps
@@ -160,15 +164,16 @@ def _make_rhs(
 
     def rhs(s: float, y: list[float]) -> list[float]:
         phi, _lam, alpha = y
-        sp = math.sin(phi)
+        sp, cp = sincos_f(phi)
+        sa, ca = sincos_f(alpha)
         w2 = 1.0 - WGS84_E2 * sp * sp
         n = WGS84_A_M / math.sqrt(w2)
         m = WGS84_A_M * (1.0 - WGS84_E2) / (w2 * math.sqrt(w2))
         kappa = kappa0 + dkappa * (s - s0)
         return [
-            math.cos(alpha) / (m + h),
-            math.sin(alpha) / ((n + h) * math.cos(phi)),
-            kappa + math.sin(alpha) * math.tan(phi) / (n + h),
+            ca / (m + h),
+            sa / ((n + h) * cp),
+            kappa + sa * (sp / cp) / (n + h),
         ]
 
     return rhs
@@ -178,7 +183,7 @@ def _integrate(
     h: float, y0: list[float], s0: float, s1: float, kappa0: float, dkappa: float, dense: bool
 ) -> RungeKuttaPath:
     kmax = max(abs(kappa0), abs(kappa0 + dkappa * (s1 - s0)))
-    step = _MAX_STEP_M if kmax == 0.0 else min(_MAX_STEP_M, _STEP_PER_RADIUS / kmax)
+    step = _GEODESIC_STEP_M if kmax == 0.0 else min(_MAX_STEP_M, _STEP_PER_RADIUS / kmax)
     return RungeKuttaPath(_make_rhs(h, kappa0, dkappa, s0), s0, s1, y0, step, dense)
 
 
@@ -215,11 +220,11 @@ class FormationFlight:
             length = float(norm(chord))
             self._chord = (p0, chord / length)
             east, north, _ = enu_basis(phi1, lam1)
-            alpha_end = math.atan2(float(dot(chord, east)), float(dot(chord, north)))
+            alpha_end = atan2_f(float(dot(chord, east)), float(dot(chord, north)))
             y_end = [float(phi1), float(lam1), alpha_end]
             self._pieces = [_Piece(0.0, length, 0, None)]
             e0, n0, _ = enu_basis(phi0, lam0)
-            heading0 = math.atan2(float(dot(chord, e0)), float(dot(chord, n0)))
+            heading0 = atan2_f(float(dot(chord, e0)), float(dot(chord, n0)))
         self._build_turns(y_end, length)
         self.duration_s = self._pieces[-1].s1 / self.speed
         self.segment_bounds_s = self._segment_bounds()
@@ -234,7 +239,7 @@ class FormationFlight:
             math.degrees(phi0), math.degrees(lam0), math.degrees(phi1), math.degrees(lam1)
         )
         m1, n1 = (float(r) for r in radii_of_curvature(phi1))
-        mh, nh = m1 + self.height, (n1 + self.height) * math.cos(phi1)
+        mh, nh = m1 + self.height, (n1 + self.height) * cos_f(phi1)
 
         def miss(alpha: float, length: float) -> tuple[float, float]:
             end = _integrate(self.height, [phi0, lam0, alpha], 0.0, length, 0, 0, False).end
@@ -293,8 +298,9 @@ class FormationFlight:
         a member's own ``offset_m``, else its start point's horizontal offset (up 0)."""
         p0 = self.scenario.leader.start_ecef_m
         east, north, _ = enu_basis(np.asarray(phi0), np.asarray(lam0))
-        fwd = math.sin(heading0) * east + math.cos(heading0) * north
-        right = math.cos(heading0) * east - math.sin(heading0) * north
+        sh, ch = sincos_f(heading0)
+        fwd = sh * east + ch * north
+        right = ch * east - sh * north
         out = np.zeros((len(self.sysids), 3))
         for i, uav in enumerate(self.scenario.uavs):
             if uav.offset_m is not None and i > 0:
@@ -323,7 +329,7 @@ class FormationFlight:
                 pos = p0 + s[sel, None] * u
                 phi[sel], lam[sel], height[sel] = ecef2geodetic_rad(pos)
                 east, north, _ = enu_basis(phi[sel], lam[sel])
-                alpha[sel] = np.arctan2(dot(east, u), dot(north, u))
+                alpha[sel] = atan2(dot(east, u), dot(north, u))
             else:
                 y = piece.sol(s[sel])
                 phi[sel], lam[sel], alpha[sel] = y[0], y[1], y[2]
@@ -338,7 +344,8 @@ class FormationFlight:
         phi, lam, alpha, h, seg = self._leader_geodetic(s)
         pos = geodetic2ecef_rad(phi, lam, h)
         east, north, _ = enu_basis(phi, lam)
-        tangent = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
+        sa, ca = sincos(alpha)
+        tangent = sa[:, None] * east + ca[:, None] * north
         if self._chord is not None:
             on_chord = seg == 0
             p0, u = self._chord
@@ -352,8 +359,9 @@ class FormationFlight:
         leader, _, (phi, lam, alpha, h), seg = self._leader_ecef(s)
         east, north, _ = enu_basis(phi, lam)
         # the formation's frame is horizontal: heading from the azimuth
-        fwd = np.sin(alpha)[:, None] * east + np.cos(alpha)[:, None] * north
-        right = np.cos(alpha)[:, None] * east - np.sin(alpha)[:, None] * north
+        sa, ca = sincos(alpha)
+        fwd = sa[:, None] * east + ca[:, None] * north
+        right = ca[:, None] * east - sa[:, None] * north
         a = self._offsets[:, 0]
         r = self._offsets[:, 1]
         flat = (
@@ -484,8 +492,8 @@ def paper_turn_height_swing(
     t = np.linspace(0.0, 2.0 * math.pi, samples)
     p = np.stack(
         [
-            center_ecef[0] + radius_m * np.cos(t),
-            center_ecef[1] + radius_m * np.sin(t),
+            center_ecef[0] + radius_m * cos(t),
+            center_ecef[1] + radius_m * sin(t),
             np.full_like(t, center_ecef[2]),
         ],
         axis=-1,
