@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from emulator.fix.bounds import CONFIGURATIONS, Configuration, enu_sigma
 from emulator.truth.geodesy import enu_rotation
+from emulator.truth.portable import dot, matmul, norm
 from emulator.truth.trajectory import FlightTruth
 
 __all__ = ["Variant", "along_flight", "formation_variants"]
@@ -66,17 +67,17 @@ def formation_variants(
     negated), so the formation stays inside the paper's 300-1000 m.
     """
     rot = enu_rotation(leader)  # rows east, north, up
-    offsets = (members - leader) @ rot.T  # (n, 3) ENU
+    offsets = matmul(members - leader, rot.T)  # (n, 3) ENU
     out = [_variant("as flown", leader, members, range_sigma_m, configs)]
     for pair in itertools.combinations(range(len(members)), 2):
         moved = offsets.copy()
         moved[list(pair), :2] *= -1.0
         label = "members " + " and ".join(str(i + 1) for i in pair) + " ahead (mirrored)"
-        out.append(_variant(label, leader, leader + moved @ rot, range_sigma_m, configs))
+        out.append(_variant(label, leader, leader + matmul(moved, rot), range_sigma_m, configs))
     # the two sides of the formation: across the mean direction to the members
     back = offsets[:, :2].mean(axis=0)
-    across = np.array([back[1], -back[0]]) / np.linalg.norm(back)
-    side = np.where(offsets[:, :2] @ across >= 0.0, 1.0, -1.0)
+    across = np.array([back[1], -back[0]]) / norm(back)
+    side = np.where(dot(offsets[:, :2], across) >= 0.0, 1.0, -1.0)
     alternate = np.where(np.arange(len(members)) % 2 == 0, 1.0, -1.0)
     for dz in STAGGERS_M:
         for label, sign in (
@@ -86,5 +87,5 @@ def formation_variants(
             moved = offsets.copy()
             moved[:, 2] += dz * sign
             name = f"heights +-{dz:g} m, {label}"
-            out.append(_variant(name, leader, leader + moved @ rot, range_sigma_m, configs))
+            out.append(_variant(name, leader, leader + matmul(moved, rot), range_sigma_m, configs))
     return out

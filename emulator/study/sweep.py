@@ -30,6 +30,7 @@ from emulator.devices.navigation import ErrorModel, draw_errors
 from emulator.devices.streams import study_rng
 from emulator.fix import Method, solve_fix
 from emulator.truth.geodesy import enu_basis
+from emulator.truth.portable import matvec
 from emulator.truth.trajectory import FlightTruth
 from protocol.status import FixStatus
 
@@ -172,7 +173,7 @@ def run_sweep(
                 err, range_error, _, st = fly_draw(truth, k, method, model=model, rng=rng)
                 done.append((err, range_error, st))
                 if d == 0:
-                    error_enu = np.einsum("tij,tj->ti", enu, err)
+                    error_enu = matvec(enu, err)
                     traces.append(SweepTrace(k, method, truth.t_s, range_error, error_enu, err))
                 if progress is not None:
                     progress(1)

@@ -17,11 +17,12 @@ with a linear curvature ramp, so curvature is continuous and so are the
 velocities of the members, which keep their Table 1 offsets in the leader's
 along-track/right-track frame. The equations are integrated once with the
 classical fourth-order Runge-Kutta method in equal steps (1 km on the
-geodesic; at most 250 m, and at most 1/100 of the radius, in a turn), in Python floats, so the same bits come
+geodesic; at most 250 m, and at most 1/100 of the radius, in a turn), in
+Python floats with the portable elementary functions, so the same bits come
 out on every machine (no BLAS inside, unlike scipy's integrators); the dense
 output is the cubic Hermite interpolant of the nodes, whose error,
-h^4 / (384 R^3), stays below 1e-7 m (tests/test_trajectory.py measures both
-against the exact geodesic and circle).
+h^4 / (384 R^3), stays below 1e-7 m (tests/test_trajectory.py: Clairaut's
+constant on the geodesic, and a turn against a four times finer step).
 
 The paper's own straight leg, eq. (1)-(2), is a straight line in ECEF; it is
 available as ``straight = "ecef_chord"`` and sags about 133 m below 1850 m
