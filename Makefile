@@ -54,11 +54,11 @@ test-unit: $(STAMP)
 
 # the fast suite: everything in memory, on every core (target: under 60 s on 2 cores)
 test-fast: $(STAMP) tools
-	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto
+	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto --durations=5
 
 # real processes and sockets
 test-slow: $(STAMP) tools
-	$(BIN)/python -m pytest -q -ra -m slow
+	$(BIN)/python -m pytest -q -ra -m slow --durations=12
 
 pytest: test-fast test-slow
 

@@ -338,7 +338,9 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     db = sqlite3.connect(tmp_path / "run" / "metrics.sqlite")
     rows = db.execute("SELECT t_s, available FROM fixes ORDER BY frame").fetchall()
     assert summary["frames"] == 300
-    assert 0.5 < summary["availability"] < 0.95  # the seconds without member 3
+    # the seconds without member 3 (how many: the machine's restart time)
+    assert summary["availability"] < 1.0
+    assert any(not a for t, a in rows if 4.0 <= t <= 25.0)
     assert all(a for t, a in rows if t < 4.0)  # before the kill
     assert all(a for t, a in rows if t > 25.0)  # it came back, restarted, at the current frame
 

@@ -65,12 +65,12 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
     h = line_of_sight_matrix(p, a)
     q = safe_inv(gram(h))
     rot = enu_rotation(p)
-    q_enu = outer_sandwich(rot, q[..., :3, :3])
-    e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
-    t = q[..., 3, 3]
-    # a numerically singular geometry can round a variance below zero: NaN there
+    # a singular geometry's inverse is inf (its rotation NaN); a numerically singular one
+    # can round a variance below zero: NaN there
     with np.errstate(invalid="ignore"):
-        return _dop(e, n, u, t)
+        q_enu = outer_sandwich(rot, q[..., :3, :3])
+        e, n, u = q_enu[..., 0, 0], q_enu[..., 1, 1], q_enu[..., 2, 2]
+        return _dop(e, n, u, q[..., 3, 3])
 
 
 def _dop_one(a: F64, p: F64) -> Dop:
