@@ -169,3 +169,17 @@ def test_the_scan_finds_what_it_forbids(tmp_path: Path) -> None:
     )
     found = _offences(bad)
     assert len(found) == 6, found
+
+
+def test_one_matrix_takes_the_float_path_to_the_same_bits() -> None:
+    """inv_det of one matrix runs in Python floats (the leader's per-frame call): the
+    batch's operations in the batch's order, so equal to the bit, singular ones too."""
+    nan_one = RNG.normal(size=(4, 4))
+    nan_one[1, 2] = np.nan
+    cases = [*RNG.normal(size=(500, 4, 4)), np.zeros((4, 4)), np.ones((4, 4)), nan_one]
+    cases += [np.diag([1e-200, 1e-200, 1.0, 1.0]), RNG.normal(size=(4, 4)) * 1e150]
+    for m in cases:
+        one_inv, one_det = P.inv_det(m)
+        batch_inv, batch_det = P.inv_det(np.stack([m, np.eye(4)]))
+        np.testing.assert_array_equal(one_inv, batch_inv[0])
+        np.testing.assert_array_equal(one_det, batch_det[0])

@@ -113,6 +113,9 @@ def _check_angle(x: F64) -> None:
 def sincos(x: ArrayLike) -> tuple[F64, F64]:
     """Sine and cosine of ``x`` (rad), elementwise."""
     a = np.asarray(x, dtype=float)
+    if a.size == 1:  # one angle: the float version, the same bits at a tenth of the cost
+        s1, c1 = sincos_f(float(a.reshape(())))
+        return np.full(a.shape, s1), np.full(a.shape, c1)
     _check_angle(a)
     k = np.rint(a * _TWO_OVER_PI)
     r = _reduce(k, a)
@@ -180,6 +183,8 @@ def _atan_small(w: Real, sqrt: Callable[[Real], Real]) -> Real:
 def atan2(y: ArrayLike, x: ArrayLike) -> F64:
     """The angle (rad, in [-pi, pi]) of the point (x, y), elementwise; atan2(0, 0) = 0."""
     ya, xa = np.broadcast_arrays(np.asarray(y, dtype=float), np.asarray(x, dtype=float))
+    if ya.size == 1:
+        return np.full(ya.shape, atan2_f(float(ya.reshape(())), float(xa.reshape(()))))
     ay, ax = np.abs(ya), np.abs(xa)
     big, small = np.maximum(ay, ax), np.minimum(ay, ax)
     with np.errstate(invalid="ignore", divide="ignore"):

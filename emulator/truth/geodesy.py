@@ -151,6 +151,9 @@ def _geodetic(
 def ecef2geodetic_rad(p: F64) -> tuple[F64, F64, F64]:
     """Latitude, longitude (rad) and height (m), each (...), of ECEF ``p`` (..., 3) m."""
     a = np.asarray(p, dtype=float)
+    if a.size == 3:  # noqa: PLR2004 - one point (the leader's fix, each step): floats, same bits
+        one = _geodetic_f(*(float(v) for v in a.reshape(3)))
+        return tuple(np.full(a.shape[:-1], v) for v in one)  # type: ignore[return-value]
     phi, lam, h = _geodetic(a[..., 0], a[..., 1], a[..., 2], sincos, atan2, np.sqrt)
     return np.asarray(phi), np.asarray(lam), np.asarray(h)
 

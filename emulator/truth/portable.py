@@ -21,6 +21,8 @@ Shapes: leading axes broadcast; ``(..., n, m)`` a stack of matrices.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -143,6 +145,9 @@ def inv_det(m: ArrayLike) -> tuple[F64, F64]:
     a = np.array(m, dtype=float)  # a copy: eliminated in place
     n = a.shape[-1]
     batch = a.shape[:-2]
+    if a.size == n * n:  # one matrix (the leader's, each frame): the same steps in floats
+        inv1, det1 = _inv_det_one(a.reshape(n, n).tolist())
+        return np.array(inv1).reshape(*batch, n, n), np.array(det1).reshape(batch)
     flat = a.reshape(-1, n, n)
     inv = np.broadcast_to(np.eye(n), flat.shape).copy()
     det = np.ones(flat.shape[0])
@@ -171,6 +176,37 @@ def inv_det(m: ArrayLike) -> tuple[F64, F64]:
         bad = ~np.isfinite(det) | (np.abs(det) < SINGULAR_DET)
     inv[bad] = np.inf
     return inv.reshape(*batch, n, n), det.reshape(batch)
+
+
+def _inv_det_one(a: list[list[float]]) -> tuple[list[list[float]], float]:
+    """:func:`inv_det` of one matrix in Python floats: its operations in its order, so
+    the same bits (tests/test_portable.py), without a hundred calls on 1-element arrays."""
+    n = len(a)
+    inv = [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)]
+    det = 1.0
+    for col in range(n):
+        column = [abs(a[r][col]) for r in range(col, n)]
+        piv = col + column.index(max(column))  # the first of equal maxima, as argmax
+        if math.isnan(max(column)) or any(math.isnan(v) for v in column):
+            piv = col + next(i for i, v in enumerate(column) if math.isnan(v))
+        if piv != col:
+            a[col], a[piv] = a[piv], a[col]
+            inv[col], inv[piv] = inv[piv], inv[col]
+            det = -det
+        p = a[col][col]
+        det = det * p
+        scale = p if p != 0.0 else 1.0
+        a[col] = [v / scale for v in a[col]]
+        inv[col] = [v / scale for v in inv[col]]
+        for r in range(n):
+            if r == col:
+                continue
+            f = a[r][col]
+            a[r] = [v - f * w for v, w in zip(a[r], a[col], strict=True)]
+            inv[r] = [v - f * w for v, w in zip(inv[r], inv[col], strict=True)]
+    if not (math.isfinite(det) and abs(det) >= SINGULAR_DET):
+        inv = [[math.inf] * n for _ in range(n)]
+    return inv, det
 
 
 def safe_inv(m: ArrayLike) -> F64:
