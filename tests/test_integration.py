@@ -224,7 +224,11 @@ def test_up_reports_a_dead_child(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 def _start_up(run_dir: Path) -> tuple[subprocess.Popen[bytes], int]:
     base = free_base_port()
-    cmd = [sys.executable, "-m", "emulator.cli", "up", "--run-dir", str(run_dir)]
+    # as a script's background job (`tsitl up ... &`) starts: with SIGINT ignored, which an
+    # exec keeps; `up` must stop on it all the same
+    background = "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+    background += "os.execv(sys.executable, [sys.executable, '-m', 'emulator.cli', *sys.argv[1:]])"
+    cmd = [sys.executable, "-c", background, "up", "--run-dir", str(run_dir)]
     cmd += ["--base-port", str(base), "--gcs", f"127.0.0.1:{gcs_port(base)}"]
     cmd += ["--no-progress", "--speedup", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -52,7 +52,9 @@ def die_with_parent() -> None:
 
 @contextmanager
 def signals_interrupt() -> Iterator[None]:
-    """Inside, SIGTERM and SIGHUP raise :class:`Interrupted` (main thread only)."""
+    """Inside, SIGTERM and SIGHUP raise :class:`Interrupted`, and SIGINT KeyboardInterrupt
+    (main thread only). SIGINT explicitly: a background job of a script starts with SIGINT
+    ignored, Python keeps it so, and `tsitl up` would then fly on through a SIGINT."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -61,6 +63,7 @@ def signals_interrupt() -> Iterator[None]:
         raise Interrupted(signum)
 
     old = {s: signal.signal(s, raise_interrupted) for s in STOP_SIGNALS}
+    old[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         yield
     finally:
