@@ -359,8 +359,6 @@ def demo(
 
 def _say_reference(summary_path: Path) -> None:
     """MATCH or DIFFER: the demo flight's digest against the shipped whole-flight reference."""
-    import json
-
     from emulator.runtime.verify import load_references
 
     digest = json.loads(summary_path.read_text())["digest"]

@@ -174,8 +174,9 @@ def verify(
 
 def digests(duration_s: float, *, workers: int | None = None) -> dict[str, str]:
     """The digest of every shipped scenario flown ``duration_s`` in memory, by file name."""
-    refs = [Reference(name, duration_s, "") for name in shipped_scenarios()]
-    return dict(zip(shipped_scenarios(), _parallel(refs, workers, lambda i, d: None), strict=True))
+    names = shipped_scenarios()
+    refs = [Reference(name, duration_s, "") for name in names]
+    return dict(zip(names, _parallel(refs, workers, lambda i, d: None), strict=True))
 
 
 def write_references(path: Path = REFERENCE_FILE, *, workers: int | None = None) -> list[Reference]:
