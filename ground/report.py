@@ -12,6 +12,7 @@ import numpy as np
 
 from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
 from ground.monitor import FixRow, lost_slots
+from protocol.status import FixStatus
 
 __all__ = [
     "SummaryError",
@@ -189,6 +190,7 @@ def summarise(
         "fixes": len(ok),
         "lost_slots": int(lost),
         "lost_slots_unexplained": int(unexplained),
+        "estimator_errors": sum(1 for r in rows if r.status & FixStatus.ESTIMATOR_ERROR),
         "warnings": lost_slot_warnings(unexplained, int(lost), members * observed),
         "availability": len(ok) / observed if observed else 0.0,
         "error_mean_m": stat(np.mean, err),

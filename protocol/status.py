@@ -45,6 +45,10 @@ class FixStatus(enum.IntFlag):
     #: The residual test failed with every member and passed with one left
     #: out: that member was excluded and the fix solved without it. A warning.
     EXCLUDED = 128
+    #: The estimator raised an error or gave an answer the run cannot use (a covariance
+    #: that is not 4x4 positive definite, say): no fix this frame. The leader logs
+    #: the first traceback; the summary counts these frames (``estimator_errors``).
+    ESTIMATOR_ERROR = 256
 
 
 #: Any of these flags makes a fix unusable; the others are warnings.
@@ -54,6 +58,7 @@ UNUSABLE = (
     | FixStatus.UNAVAILABLE
     | FixStatus.SUSPECT
     | FixStatus.INTEGRITY
+    | FixStatus.ESTIMATOR_ERROR
 )
 
 

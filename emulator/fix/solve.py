@@ -82,6 +82,16 @@ class Fix:
     sigma_m: F64
     #: an estimator's own covariance (..., 4, 4), when it has one beyond the ranges'
     given_covariance: F64 | None = None
+    #: (...) the members whose ranges the fix used, when fewer than ``anchors`` (an
+    #: exclusion); None: all of them
+    used: NDArray[np.int64] | None = None
+
+    @property
+    def members_used(self) -> NDArray[np.int64]:
+        """(...) the members whose ranges the fix used."""
+        if self.used is not None:
+            return np.asarray(self.used, dtype=np.int64)
+        return np.full(np.shape(self.bias), self.anchors.shape[-2], dtype=np.int64)
 
     @property
     def ambiguous(self) -> NDArray[np.bool_]:

@@ -23,36 +23,41 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.inertial import InertialSensor
-from emulator.fix import DEFAULT_METHOD, Fix, FixStatus, Method, solve_fix
-from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
-from emulator.fix.height import HeightFix, height_aided, start_at_height
-from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, chi2_isf, raim
-from emulator.fix.plugin import Estimator, FrameInput, RangeInput, is_plugin, load_estimator
+from emulator.fix.api import (
+    EstimatorError,
+    EstimatorFix,
+    FrameInput,
+    RangeInput,
+    SensorReading,
+    checked_covariance,
+)
+from emulator.fix.builtin import RANGE_SIGMA_FLOOR_M, Measurements, Settings, one_root_fix
+from emulator.fix.ekf import EkfConfig
+from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, chi2_isf
+from emulator.fix.registry import DEFAULT_METHOD, build
+from emulator.fix.solve import Fix
 from emulator.node.radio import RangeMeasurement
 from emulator.truth.portable import dot, norm
 from protocol.codec import as_vec3
-from protocol.status import MIN_RANGES
+from protocol.ranging import RangingMode
+from protocol.status import FixStatus
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
-__all__ = ["ClockLine", "FixOutput", "FlightSoftware"]
+__all__ = ["ClockLine", "FixOutput", "FlightSoftware", "line_fit"]
 
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
-#: A range's weight never exceeds that of this sigma, m (members stating k = 0).
-RANGE_SIGMA_FLOOR_M = 0.01
-#: The methods that solve with the baro's height (the EKF starts from wls_baro's fix).
-HEIGHT_METHODS = ("wls_baro", "ekf")
 #: A clock line (bias and rate) needs this many members.
 MIN_LINE_FIT = 2
 
@@ -62,23 +67,20 @@ def _range_sigmas(ranges: list[RangeMeasurement]) -> F64:
     return np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
 
 
-def _with_status(hf: HeightFix, flags: int) -> tuple[HeightFix, int]:
-    """A height-aided fix and its FixStatus: ``flags`` and what the solve itself says."""
-    finite = bool(np.all(np.isfinite(hf.position)))
-    status = (
-        flags
-        | (0 if hf.converged else int(FixStatus.NOT_CONVERGED))
-        | (0 if finite else int(FixStatus.DEGENERATE))
-    )
-    return hf, status
-
-
-def _line_fit(t: F64, d: F64) -> tuple[float, float]:
-    """Least-squares line ``d = c0 + c1 t`` (intercept, slope), centred on the mean of ``t``."""
-    tc = t - t.mean()
+def line_fit(t: F64, d: F64) -> tuple[float, float, float]:
+    """Least-squares line ``d = c0 + c1 t``: intercept, slope, and the slope's standard
+    error from the line's own scatter (NaN with fewer than three points)."""
+    tm, dm = float(t.mean()), float(d.mean())
+    tc = t - tm
     denom = float(dot(tc, tc))
-    slope = float(dot(tc, d - d.mean())) / denom if denom > 0.0 else 0.0
-    return float(d.mean()) - slope * float(t.mean()), slope
+    if not denom > 0.0:
+        return dm, 0.0, math.nan
+    slope = float(dot(tc, d - dm)) / denom
+    if len(d) < 3:  # noqa: PLR2004 (a line through two points has no scatter)
+        return dm - slope * tm, slope, math.nan
+    resid = d - dm - slope * tc
+    se = math.sqrt(float(dot(resid, resid)) / (len(d) - 2) / denom)
+    return dm - slope * tm, slope, se
 
 
 def _epoch_of(ranges: list[RangeMeasurement]) -> Instant:
@@ -86,34 +88,6 @@ def _epoch_of(ranges: list[RangeMeasurement]) -> Instant:
     base = ranges[0].t_rx
     offsets = np.array([m.t_rx.minus(base) for m in ranges])
     return base.plus(float(offsets.mean()))
-
-
-def _fix(
-    position: F64,
-    bias: float,
-    status: int,
-    res: F64,
-    sigma: F64,
-    anchors: F64,
-    method: str,
-    covariance: F64 | None,
-) -> Fix:
-    """A one-epoch Fix from an estimator that has one solution (no second root)."""
-    return Fix(
-        position=position,
-        bias=np.asarray(bias),
-        status=np.asarray(status, dtype=np.int64),
-        residual_rms_m=np.asarray(np.sqrt(np.mean(res**2))),
-        chi2=np.asarray(np.sum((res / sigma) ** 2)),
-        alt_position=position,
-        alt_bias=np.asarray(bias),
-        root_separation_m=np.asarray(0.0),
-        iterations=np.asarray(0),
-        method=method,
-        anchors=anchors,
-        sigma_m=np.asarray(sigma),
-        given_covariance=covariance,
-    )
 
 
 @dataclass(frozen=True)
@@ -134,18 +108,29 @@ class FixOutput:
 
     frame: int
     epoch: Instant  # leader's clock
-    fix: Fix | None  # None when fewer than four ranges
+    fix: Fix | None  # None when too few ranges (or the estimator failed: ``error``)
     members_heard: int
+    #: why the estimator gave no fix this frame (its exception or a bad answer)
+    error: str | None = None
 
 
 class FlightSoftware:
-    """The leader's telemetric fix, frame by frame (sans-I/O, no truth)."""
+    """The leader's telemetric fix, frame by frame (sans-I/O, no truth).
+
+    What is the leader's stays here: measurement assembly (pseudo-ranges, the
+    two-way ranges, the clock line of ``both``), epoch alignment with its own
+    inertial displacement and bias rate, the history of fixes. The fix itself
+    is the method's estimator object (emulator.fix.registry), the same one
+    replay and the navigation study drive.
+    """
 
     def __init__(
         self,
         ins: InertialSensor,
         *,
         method: str = DEFAULT_METHOD,
+        mode: RangingMode = RangingMode.ONE_WAY,
+        options: Mapping[str, object] | None = None,
         align: bool = True,
         bias_rate: bool = True,
         baro: Callable[[int, Instant], float] | None = None,
@@ -155,27 +140,28 @@ class FlightSoftware:
         false_alarm: float = DEFAULT_FALSE_ALARM,
     ) -> None:
         self.ins = ins
-        #: method "ekf": the filter's models (None: their defaults); the filter once started
-        self.ekf_config = ekf or EkfConfig()
-        self.ekf: Ekf | None = None
-        #: the residual test of wls_baro, the innovation gate of ekf
         self.integrity = integrity
         self.false_alarm = false_alarm
-        #: a user's estimator, for a method "package.module:Name" (emulator.fix.plugin)
-        self.estimator: Estimator | None = load_estimator(method) if is_plugin(method) else None
+        settings = Settings(integrity, false_alarm, ekf or EkfConfig())
+        self.spec, self.estimator = build(method, mode, settings, options)
+        self.needs = self.spec.needs
+        self.mode = mode
         #: the baro's reading (m above the ellipsoid) in a frame at an instant of the
         #: leader's clock: the sensor, not truth
         self.baro = baro
+        if self.needs.baro and baro is None:
+            raise ValueError(f"method {method} needs the leader's baro")
         self.baro_sigma_m = baro_sigma_m
         self.method = method
         self.align = align
         self.bias_rate = bias_rate
         self._history: list[tuple[Instant, F64, float]] = []  # epoch, position, bias
         self._rate: float | None = None  # _bias_rate of this history, once computed
+        #: frames the estimator failed (its exception or an answer the run cannot use)
+        self.estimator_errors = 0
 
-    #: fixes in the bias-rate line; a line needs two, its scatter three
+    #: fixes in the bias-rate line; a line's slope has a standard error from three
     HISTORY = 50
-    MIN_LINE = 2
     MIN_SCATTER = 3
 
     #: a slope is used only where it is this many standard errors from zero
@@ -184,33 +170,26 @@ class FlightSoftware:
     def _bias_rate(self) -> float:
         """Slope of a straight line through the last fixes' biases, m/s.
 
-        With three fixes or more the slope counts only where it stands out of
-        its own standard error (from the line's scatter): on the paper's
+        The slope counts only where it stands out of its own standard error
+        (from the line's scatter), so only from three fixes on: on the paper's
         formation with noisy members each fix's bias is off by tens of metres,
-        and a slope fitted through that noise, times the 40 ms between a frame's
-        receptions, would add metres to the ranges. Exact fixes have no scatter:
-        their slope always counts.
+        and a slope fitted through that noise, times the 40 ms between a
+        frame's receptions, would add metres to the ranges. Exact fixes have no
+        scatter: their slope always counts.
         """
         if self._rate is None:
             self._rate = self._fit_rate()
         return self._rate
 
     def _fit_rate(self) -> float:
-        if not self.bias_rate or len(self._history) < self.MIN_LINE:
+        if not self.bias_rate or len(self._history) < 2:  # noqa: PLR2004
             return 0.0
         t_ref = self._history[-1][0]
         t = np.array([h[0].minus(t_ref) for h in self._history])
         b = np.array([h[2] for h in self._history])
-        tc = t - t.mean()
-        denom = float(dot(tc, tc))
-        if denom <= 0:
+        _, slope, se = line_fit(t, b)
+        if se > 0.0 and abs(slope) < self.RATE_SIGNIFICANCE * se:
             return 0.0
-        slope = float(dot(tc, b - b.mean()) / denom)
-        if len(b) >= self.MIN_SCATTER:
-            resid = b - b.mean() - slope * tc
-            se = float(np.sqrt(dot(resid, resid) / (len(b) - 2) / denom))
-            if abs(slope) < self.RATE_SIGNIFICANCE * se:
-                return 0.0
         return slope
 
     def _remember(self, epoch: Instant, position: F64, bias: float) -> None:
@@ -218,7 +197,7 @@ class FlightSoftware:
 
         A bias further from the line's prediction than five times the line's
         own scatter (plus 1 m) is a clock step or a frequency change: the
-        history restarts from the last fix, so the rate is relearnt in two
+        history restarts from the last fix, so the rate is relearnt in three
         frames instead of fifty.
         """
         h = self._history
@@ -235,162 +214,160 @@ class FlightSoftware:
         del h[: -self.HISTORY]
         self._rate = None
 
-    def _plugin(
+    def _forget_rate(self) -> None:
+        """An unusable fix after the bias rate was used: the line may be what spoiled it
+        (a slope fitted to noise); it restarts from the last usable fix."""
+        if len(self._history) > 1 and self._bias_rate() != 0.0:
+            del self._history[:-1]
+            self._rate = None
+
+    # -- measurement assembly -------------------------------------------------------
+
+    def _reading(self, frame: int, at: Instant, clock: ClockLine | None) -> SensorReading:
+        """The sensors the estimator declared, read at ``at`` (the others NaN / None)."""
+        height = self.baro(frame, at) if self.needs.baro and self.baro is not None else math.nan
+        velocity = as_vec3(self.ins.velocity(frame, at)) if self.needs.inertial else None
+        bias = clock.at(at) if clock is not None and math.isfinite(clock.bias_m) else math.nan
+        return SensorReading(at.seconds, height, velocity, bias)
+
+    def _frame_input(
         self,
         frame: int,
-        epoch: Instant,
-        anchors: F64,
-        rho: F64,
-        prior: F64 | None,
-        ranges: list[RangeMeasurement],
-    ) -> Fix | None:
-        """A user's estimator: the frame's measurements in, its fix (or None) out."""
-        assert self.estimator is not None
-        sigma = _range_sigmas(ranges)
-        inputs = FrameInput(
-            frame=frame,
-            epoch_s=epoch.seconds,
-            ranges=tuple(
-                RangeInput(m.sysid, as_vec3(a), float(r), float(s))
-                for m, a, r, s in zip(ranges, anchors, rho, sigma, strict=True)
-            ),
-            baro_height_m=self.baro(frame, epoch) if self.baro is not None else float("nan"),
-            baro_sigma_m=self.baro_sigma_m,
-            prior_ecef_m=None if prior is None else as_vec3(prior),
-            prior_bias_m=None if prior is None else float(self._history[-1][2]),
+        measured: list[RangeMeasurement],
+        two_way: list[float] | None,
+        heard: int,
+        clock: ClockLine | None,
+    ) -> tuple[Instant, Instant, FrameInput]:
+        """The frame's measurements at one epoch, as the estimator API holds them."""
+        n = len(measured)
+        epoch = _epoch_of(measured)
+        reported = np.array([m.position for m in measured], dtype=float)
+        one_way = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in measured])
+        pseudo = one_way
+        anchors = reported
+        # one inertial call: the displacement to every reception and to the last fix
+        at = [m.t_rx for m in measured] + ([self._history[-1][0]] if self._history else [])
+        moved = self.ins.displacement(epoch, at)
+        if self.align:
+            anchors = reported - moved[:n]
+            if self.mode.measures_bias:
+                d = np.array([epoch.minus(m.t_rx) for m in measured])  # t_e - t_i
+                pseudo = one_way + self._bias_rate() * d
+        prior = None
+        prior_bias = None
+        if self._history:  # the previous fix carried forward by dead reckoning
+            prior = as_vec3(self._history[-1][1] - moved[n])
+            prior_bias = float(self._history[-1][2])
+        sigma = _range_sigmas(measured)
+        nan = math.nan
+        two = [nan] * n if two_way is None else two_way
+        if not self.mode.measures_bias:
+            one_way = pseudo = np.full(n, nan)
+        ranges = tuple(
+            RangeInput(
+                sysid=m.sysid,
+                reported_ecef_m=as_vec3(r),
+                anchor_ecef_m=as_vec3(a),
+                sigma_m=float(s),
+                t_rx_s=m.t_rx.seconds,
+                t_tx_s=m.t_tx_ps * 1e-12,
+                one_way_m=float(o),
+                pseudorange_m=float(p),
+                two_way_m=float(w),
+            )
+            for m, r, a, s, o, p, w in zip(
+                measured, reported, anchors, sigma, one_way, pseudo, two, strict=True
+            )
         )
-        out = self.estimator.fix(inputs)
-        if out is None:
-            return None
-        position = np.asarray(out.position_ecef_m, dtype=float)
-        bias = float(out.bias_m)
+        last = max(measured, key=lambda m: m.t_rx.seconds).t_rx
+        return (
+            epoch,
+            last,
+            FrameInput(
+                frame=frame,
+                mode=self.mode,
+                epoch_s=epoch.seconds,
+                ranges=ranges,
+                at_epoch=self._reading(frame, epoch, clock),
+                at_last_rx=self._reading(frame, last, clock),
+                baro_sigma_m=self.baro_sigma_m,
+                members_heard=heard,
+                prior_ecef_m=prior,
+                prior_bias_m=prior_bias,
+            ),
+        )
+
+    # -- the estimator ----------------------------------------------------------------
+
+    def _solution(self, frame: FrameInput, out: EstimatorFix) -> Fix:
+        """A plug-in's answer as a Fix, checked; an EstimatorError when unusable."""
+        who = f"method {self.method!r}"
+        cov = checked_covariance(out.covariance, who)
+        try:
+            position = np.array(out.position_ecef_m, dtype=float).reshape(3)
+            bias = float(out.bias_m)
+        except (TypeError, ValueError) as exc:
+            raise EstimatorError(f"{who}: position or bias not numbers: {exc}") from None
         finite = bool(np.all(np.isfinite(position)) and np.isfinite(bias))
         status = int(out.status) | (0 if finite else int(FixStatus.DEGENERATE))
-        res = rho - norm(anchors - position) - bias
-        cov = None if out.covariance is None else np.asarray(out.covariance, dtype=float)
-        return _fix(position, bias, status, res, sigma, anchors, self.method, cov)
+        m = Measurements.of(frame)
+        res = m.ranges - norm(m.anchors - position)
+        if self.mode is RangingMode.ONE_WAY:
+            res = res - bias
+        n = len(frame.ranges)
+        used = n if out.members_used is None else int(out.members_used)
+        if not 0 <= used <= n:
+            raise EstimatorError(f"{who}: members_used {used} of a frame of {n} ranges")
+        return one_root_fix(
+            position, np.asarray(bias), np.asarray(status), res, m, self.method, cov,
+            np.asarray(used),
+        )  # fmt: skip
 
-    def _snapshot_with_height(
-        self, anchors: F64, rho: F64, height: float, sigma: F64, start: F64, *, with_bias: bool
-    ) -> tuple[HeightFix, int]:
-        """Height-aided least squares, tested and (on an alarm) one member excluded.
+    def _estimate(self, frame: FrameInput) -> tuple[Fix | None, bool, str | None]:
+        """The estimator's fix of the frame, whether it stands at the last reception
+        (else at the epoch), and why it failed (None when it did not)."""
+        if self.spec.builtin:  # our own: an exception is a bug, and surfaces
+            out = self.estimator.fix(frame)
+            if out is None:
+                return None, False, None
+            return out.solution, out.epoch == "last_rx", None
+        try:
+            out = self.estimator.fix(frame)
+            if out is None:
+                return None, False, None
+            if not isinstance(out, EstimatorFix):
+                raise EstimatorError(f"fix() returned {type(out).__name__}, not EstimatorFix")
+            return self._solution(frame, out), out.epoch == "last_rx", None
+        # a plug-in is code we do not know: whatever it raises costs its frame, not the run
+        except Exception as exc:
+            self.estimator_errors += 1
+            why = f"{type(exc).__name__}: {exc}"
+            if self.estimator_errors == 1:
+                log.exception(
+                    "method %s failed in frame %d (run goes on)", self.method, frame.frame
+                )
+            else:
+                log.debug("method %s failed in frame %d: %s", self.method, frame.frame, why)
+            return None, False, why
 
-        The fix and its FixStatus: INTEGRITY when the test failed and no exclusion
-        passed, EXCLUDED when one member was left out (emulator.fix.integrity),
-        NOT_CONVERGED, DEGENERATE for a position that is not finite.
-        """
-        dof = len(rho) + 1 - (4 if with_bias else 3)
-        common: dict[str, Any] = {
-            "sigma_range_m": sigma,
-            "sigma_height_m": self.baro_sigma_m,
-            "start": start,
-            "with_bias": with_bias,
-        }
-        flags = 0
-        if not self.integrity or dof < 1:
-            return _with_status(height_aided(anchors, rho, height, **common), flags)
-        check = raim(anchors, rho, height, false_alarm=self.false_alarm, **common)
-        if bool(check.unresolved):
-            flags |= int(FixStatus.INTEGRITY)
-            log.warning(
-                "integrity: residual test failed (T %.1f > %.1f), no exclusion",
-                float(check.statistic),
-                check.threshold,
-            )
-        elif int(check.excluded) >= 0:
-            flags |= int(FixStatus.EXCLUDED)
-            log.info("integrity: member at index %d excluded", int(check.excluded))
-        return _with_status(check.fix, flags)
-
-    def _height_aided(
+    def _run(
         self,
         frame: int,
-        epoch: Instant,
-        anchors: F64,
-        rho: F64,
-        prior: F64 | None,
-        ranges: list[RangeMeasurement],
-    ) -> Fix:
-        """``wls_baro``: the ranges and the baro's height (emulator.fix.height)."""
-        if self.baro is None:
-            raise ValueError(f"method {self.method} needs the leader's baro")
-        height = self.baro(frame, epoch)
-        sigma = _range_sigmas(ranges)
-        # from the closed form moved to the baro's height: the previous fix, carried
-        # forward, lies tens of metres along this geometry's valley of near-equal
-        # cost, which damped Gauss-Newton crawls along; the closed form does not
-        cf = solve_fix(anchors, rho, method="closed_form")
-        fallback = anchors.mean(axis=0) if prior is None else prior
-        start = start_at_height(cf.position, cf.bias, height, fallback)
-        hf, status = self._snapshot_with_height(anchors, rho, height, sigma, start, with_bias=True)
-        res = rho - norm(anchors - hf.position) - hf.bias
-        return _fix(
-            hf.position, float(hf.bias), status, res, sigma, anchors, "wls_baro", hf.covariance
-        )
-
-    # -- the tracking filter (method "ekf") -------------------------------------------
-
-    def _ekf_start(self, frame: int, first: FixOutput, *, one_way: bool) -> FixOutput:
-        """Start the filter from the frame's snapshot fix (its joint covariance, inflated
-        4x: the first fix is the least linear); that fix is the frame's report."""
-        f = first.fix
-        if f is None or not f.ok or f.given_covariance is None:
-            return first
-        cov = np.asarray(f.given_covariance, dtype=float).copy()
-        if not one_way:  # no bias measured: any prior, it stays unobserved
-            cov[3, 3] = 1.0
-        self.ekf = Ekf.start(
-            self.ekf_config,
-            f.position[None],
-            np.array([float(f.bias)]),
-            4.0 * cov[None],
-            self.ins.velocity(frame, first.epoch)[None],
-            first.epoch.seconds,
-        )
-        return FixOutput(
-            frame, first.epoch, dataclasses.replace(f, method="ekf"), first.members_heard
-        )
-
-    def _ekf_frame(
-        self,
-        frame: int,
-        items: list[tuple[RangeMeasurement, float]],
-        *,
-        one_way: bool,
+        measured: list[RangeMeasurement],
+        two_way: list[float] | None,
+        heard: int,
         clock: ClockLine | None = None,
     ) -> FixOutput:
-        """One frame of the filter: each range at its own reception, then the baro and
-        the inertial velocity at the frame's last reception (the fix's epoch)."""
-        assert self.baro is not None and self.ekf is not None
-        ekf = self.ekf
-        order = sorted(items, key=lambda mz: mz[0].t_rx.seconds)
-        sigma = _range_sigmas([m for m, _ in order])
-        anchors = np.array([m.position for m, _ in order], dtype=float)
-        z = np.array([r for _, r in order])
-        gate = chi2_isf(self.false_alarm, 1) if self.integrity else None
-        ekf.predict(order[0][0].t_rx.seconds)
-        if one_way and len(order) >= JUMP_MIN_RANGES:
-            ekf.clock_jump(anchors[None], z[None], sigma[None], np.ones((1, len(z)), dtype=bool))
-        gated = 0
-        for (m, r), a, sg in zip(order, anchors, sigma, strict=True):
-            ekf.predict(m.t_rx.seconds)
-            nis = ekf.update_range(a[None], [r], [sg], one_way=one_way, gate=gate)
-            gated += int(not np.isfinite(nis[0]))
-        epoch = order[-1][0].t_rx
-        ekf.update_height([self.baro(frame, epoch)], [self.baro_sigma_m])
-        ekf.update_velocity(self.ins.velocity(frame, epoch)[None], self.ekf_config.ins_sigma_mps)
-        if clock is not None and np.isfinite(clock.bias_m):  # both: the clock measured directly
-            ekf.update_clock([clock.at(epoch)], [RANGE_SIGMA_FLOOR_M])
-        position = ekf.position[0].copy()
-        bias = float(ekf.x[0, 9]) if one_way or clock is not None else 0.0
-        cov = ekf.p[0][np.ix_([0, 1, 2, 9], [0, 1, 2, 9])]
-        res = z - norm(anchors - position) - (bias if one_way else 0.0)
-        status = int(FixStatus.EXCLUDED) if gated else 0
-        if gated:
-            log.info("ekf: %d range(s) of frame %d failed the innovation gate", gated, frame)
-        fix = _fix(position, bias, status, res, sigma, anchors, "ekf", cov)
-        self._remember(epoch, position, bias)
-        return FixOutput(frame, epoch, fix, len(items))
+        epoch, last, inputs = self._frame_input(frame, measured, two_way, heard, clock)
+        fix, at_last, error = self._estimate(inputs)
+        if fix is None:
+            return FixOutput(frame, epoch, None, heard, error=error)
+        at = last if at_last else epoch
+        if bool(fix.ok):
+            self._remember(at, fix.position.copy(), float(fix.bias))
+        return FixOutput(frame, at, fix, heard)
+
+    # -- the frame's entry points -----------------------------------------------------
 
     def clock_from_both(
         self, ranges: list[tuple[RangeMeasurement, float]]
@@ -415,8 +392,8 @@ class FlightSoftware:
             tk, dk = t[keep], d[keep]
             if len(dk) < MIN_LINE_FIT:
                 return ClockLine(epoch, float(dk.mean()) if len(dk) else float("nan"), 0.0), out
-            coef = _line_fit(tk, dk)
-            res = dk - (coef[0] + coef[1] * tk)
+            c0, c1, _ = line_fit(tk, dk)
+            res = dk - (c0 + c1 * tk)
             dof = len(dk) - 2
             stat = float(np.sum((res / RANGE_SIGMA_FLOOR_M) ** 2))
             if (
@@ -424,7 +401,7 @@ class FlightSoftware:
                 or dof < MIN_DOF_EXCLUSION
                 or stat <= chi2_isf(self.false_alarm, dof)
             ):
-                return ClockLine(epoch, float(coef[0]), float(coef[1])), out
+                return ClockLine(epoch, c0, c1), out
             worst = int(np.flatnonzero(keep)[np.argmax(np.abs(res))])
             keep[worst] = False
             out.add(measured[worst].sysid)
@@ -438,97 +415,42 @@ class FlightSoftware:
         frame: int,
         ranges: list[tuple[RangeMeasurement, float]],
         heard: int | None = None,
-        *,
-        both: bool = False,
-        clock: ClockLine | None = None,
     ) -> FixOutput:
-        """The fix from two-way ranges (no clock bias) and the baro (``wls_baro``, ``ekf``).
+        """The fix from two-way ranges (no clock bias) and the baro.
 
         The ranges are geometric distances at each member's reception instant;
         the anchors are brought to the frame's epoch with the leader's own
         displacement, as for one-way ranges. Three ranges and the height suffice.
         ``heard``: the members heard in the frame (default: those with a range);
         the run's last frame hears them all and has no range (no next frame).
-        ``both``: the one-way pseudo-ranges of the same beacons give the clock
-        bias (:meth:`clock_from_both`), reported with the fix (``clock``).
+        Mode ``both``: the one-way pseudo-ranges of the same beacons give the clock
+        bias (:meth:`clock_from_both`), reported with the fix, and a member whose
+        two ranges disagree is left out (EXCLUDED).
         """
         heard = len(ranges) if heard is None else heard
         if not ranges:
             return FixOutput(frame, Instant(0), None, heard)
-        if both:  # the clock from the two kinds of range; a meaconer's member left out
-            line, meaconed = self.clock_from_both(ranges)
+        clock = None
+        meaconed: set[int] = set()
+        if self.mode is RangingMode.BOTH:
+            clock, meaconed = self.clock_from_both(ranges)
             ranges = [(m, r) for m, r in ranges if m.sysid not in meaconed]
-            out = self.solve_two_way(frame, ranges, heard, clock=line)
-            if meaconed and out.fix is not None:
-                status = int(out.fix.status) | int(FixStatus.EXCLUDED)
-                out = dataclasses.replace(
-                    out, fix=dataclasses.replace(out.fix, status=np.asarray(status))
-                )
-            return out
-        measured = [m for m, _ in ranges]
-        epoch = _epoch_of(measured)
-        if len(ranges) < MIN_RANGES - 1 or self.baro is None or self.method not in HEIGHT_METHODS:
+        if len(ranges) < self.needs.ranges_needed(self.mode):
+            epoch = _epoch_of([m for m, _ in ranges]) if ranges else Instant(0)
             return FixOutput(frame, epoch, None, heard)
-        if self.method == "ekf" and self.ekf is not None:
-            out = self._ekf_frame(frame, ranges, one_way=False, clock=clock)
-            return dataclasses.replace(out, members_heard=heard)
-        r = np.array([rng for _, rng in ranges])
-        anchors = np.array([m.position for m in measured], dtype=float)
-        at = [m.t_rx for m in measured] + ([self._history[-1][0]] if self._history else [])
-        moved = self.ins.displacement(epoch, at)
-        n = len(measured)
-        if self.align:
-            anchors = anchors - moved[:n]
-        height = self.baro(frame, epoch)
-        sigma = _range_sigmas(measured)
-        if self._history:
-            start = np.append(self._history[-1][1] - moved[n], 0.0)
-        else:  # the members' centre, at the baro's height (the baro pulls it in)
-            start = np.append(anchors.mean(axis=0), 0.0)
-        hf, status = self._snapshot_with_height(anchors, r, height, sigma, start, with_bias=False)
-        res = r - norm(anchors - hf.position)
-        bias = 0.0 if clock is None else clock.at(epoch)
-        fix = _fix(hf.position, bias, status, res, sigma, anchors, "wls_baro", hf.covariance)
-        if fix.ok:
-            self._remember(epoch, fix.position.copy(), bias)
-        out = FixOutput(frame, epoch, fix, heard)
-        return self._ekf_start(frame, out, one_way=False) if self.method == "ekf" else out
+        out = self._run(frame, [m for m, _ in ranges], [r for _, r in ranges], heard, clock)
+        if meaconed and out.fix is not None:
+            status = int(out.fix.status) | int(FixStatus.EXCLUDED)
+            out = dataclasses.replace(
+                out, fix=dataclasses.replace(out.fix, status=np.asarray(status))
+            )
+        return out
 
     def solve(self, frame: int, ranges: list[RangeMeasurement]) -> FixOutput:
+        """The fix from the frame's one-way pseudo-ranges."""
         heard = len(ranges)
         if heard == 0:
             return FixOutput(frame, Instant(0), None, 0)
-        epoch = _epoch_of(ranges)
-        if heard < MIN_RANGES:
-            return FixOutput(frame, epoch, None, heard)
-        rho = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in ranges])
-        if self.method == "ekf" and self.ekf is not None:  # each range at its own epoch
-            return self._ekf_frame(
-                frame, list(zip(ranges, rho.tolist(), strict=True)), one_way=True
-            )
-        anchors = np.array([m.position for m in ranges], dtype=float)
-        d = np.array([epoch.minus(m.t_rx) for m in ranges])  # t_e - t_i
-        # one inertial call: the displacement to every reception and to the last fix
-        at = [m.t_rx for m in ranges] + ([self._history[-1][0]] if self._history else [])
-        moved = self.ins.displacement(epoch, at)
-        if self.align:
-            anchors = anchors - moved[:heard]
-            rho = rho + self._bias_rate() * d
-        prior = None
-        if self._history:
-            # the previous fix carried forward by dead reckoning
-            prior = self._history[-1][1] - moved[heard]
-        if self.estimator is not None:
-            fix = self._plugin(frame, epoch, anchors, rho, prior, ranges)
-        elif self.method in HEIGHT_METHODS:
-            fix = self._height_aided(frame, epoch, anchors, rho, prior, ranges)
-        else:
-            sigma = _range_sigmas(ranges)
-            method = cast(Method, self.method)
-            fix = solve_fix(anchors, rho, prior=prior, method=method, sigma_m=sigma)
-        if fix is None:
-            return FixOutput(frame, epoch, None, heard)
-        if fix.ok:
-            self._remember(epoch, fix.position.copy(), float(fix.bias))
-        out = FixOutput(frame, epoch, fix, heard)
-        return self._ekf_start(frame, out, one_way=True) if self.method == "ekf" else out
+        if heard < self.needs.ranges_needed(self.mode):
+            return FixOutput(frame, _epoch_of(ranges), None, heard)
+        return self._run(frame, ranges, None, heard)

@@ -130,6 +130,8 @@ class LeaderNode(TdmaNode):
                 leader_velocity=self.track.velocity,
             ),
             method=config.method,
+            mode=sc.ranging.kind,
+            options=sc.fix.options,
             align=config.align,
             bias_rate=config.bias_rate,
             baro=self._read_baro,
@@ -150,9 +152,8 @@ class LeaderNode(TdmaNode):
         self.fixes = 0
         self._pending: dict[int, _Pending] = {}
         #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
-        self.two_way = sc.ranging.mode in ("two_way", "both")
-        #: both: the one-way pseudo-ranges of the same beacons give the clock
-        self.both = sc.ranging.mode == "both"
+        self.mode = sc.ranging.kind
+        self.two_way = self.mode.leader_beacons
         self._measured: dict[int, tuple[list[RangeMeasurement], bool]] = {}
         #: the first frame this leader transmits in (a restarted one joins later)
         self._first_beacon = self.frames.start
@@ -309,7 +310,7 @@ class LeaderNode(TdmaNode):
                 if m.sysid in following
             ]
             two_way = [(m, r) for m, r in ranges if r is not None]
-            out = self.fsw.solve_two_way(frame, two_way, heard=len(this), both=self.both)
+            out = self.fsw.solve_two_way(frame, two_way, heard=len(this))
             self.suspect_frames += contested
             self._report(out, suspect=contested)
             self._to_solve += 1
@@ -348,8 +349,11 @@ class LeaderNode(TdmaNode):
                 self._last_geo = geo
         if out.fix is None:
             report = FixReport.unavailable(sysid, out.frame, epoch.ps, out.members_heard)
-            if suspect:
-                report = dataclasses.replace(report, status=report.status | int(FixStatus.SUSPECT))
+            flags = (int(FixStatus.SUSPECT) if suspect else 0) | (
+                int(FixStatus.ESTIMATOR_ERROR) if out.error is not None else 0
+            )
+            if flags:
+                report = dataclasses.replace(report, status=report.status | flags)
         else:
             fix, d = out.fix, out.fix.dop
             sigma_h, sigma_v = fix.sigma_hv_m()
@@ -359,7 +363,7 @@ class LeaderNode(TdmaNode):
                 t_epoch_ps=epoch.ps,
                 position=as_vec3(fix.position),
                 # two-way alone has no clock bias; both measures it
-                bias_m=float("nan") if self.two_way and not self.both else float(fix.bias),
+                bias_m=float(fix.bias) if self.mode.measures_bias else float("nan"),
                 gdop=float(d.gdop),
                 hdop=float(d.hdop),
                 vdop=float(d.vdop),

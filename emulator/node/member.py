@@ -81,7 +81,8 @@ class MemberNode(TdmaNode):
         #: this member's truth for the leader's beacons, made at the first one
         self._track: HermiteTrack | None = None
         self._leader = sc.leader.sysid
-        self._two_way = sc.ranging.mode == "two_way"
+        #: two-way and both: the slot waits for the leader's beacon of its frame
+        self._two_way = sc.ranging.kind.member_replies
         #: how long a slot waits for the leader's beacon of its frame (two-way), ps
         self._hold_ps = round(HOLD_FRACTION * config.fix_deadline_s * PS_PER_S)
 

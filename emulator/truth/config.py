@@ -8,17 +8,21 @@ the file without reading this code.
 Supported field types: ``bool``, ``int``, ``float`` (an int is accepted),
 ``str``, ``Path`` (a string), ``Literal[...]`` of strings, ``tuple[float, ...]`` / ``tuple[float,
 float, float]``, nested dataclasses, ``tuple[Dataclass, ...]`` (a TOML array of
-tables) and ``X | None`` for optional fields with a default.
+tables), an ``enum.Enum`` (by its values), ``Mapping[str, object]`` (a free table,
+kept as parsed: an estimator's own options) and ``X | None`` for optional fields
+with a default.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import tomllib
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
 T = TypeVar("T")
@@ -86,6 +90,19 @@ def _convert_tuple(args: tuple[Any, ...], value: object, source: str, path: str)
     )
 
 
+def _convert_free(tp: Any, value: object, source: str, path: str) -> object:
+    """An enum member by its value, or a free table (an estimator's options) as parsed."""
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        by_value = {m.value: m for m in tp}
+        if value not in by_value:
+            allowed = ", ".join(repr(c) for c in by_value)
+            raise ConfigError(source, path, f"expected one of {allowed}, got {_describe(value)}")
+        return by_value[value]
+    if not isinstance(value, dict):
+        raise ConfigError(source, path, f"expected a table, got {_describe(value)}")
+    return MappingProxyType(dict(value))
+
+
 def _convert(tp: Any, value: object, source: str, path: str) -> object:
     origin = get_origin(tp)
     if origin is typing.Union or origin is types.UnionType:
@@ -101,6 +118,8 @@ def _convert(tp: Any, value: object, source: str, path: str) -> object:
         return value
     if origin is tuple:
         return _convert_tuple(get_args(tp), value, source, path)
+    if (isinstance(tp, type) and issubclass(tp, enum.Enum)) or origin in (dict, Mapping):
+        return _convert_free(tp, value, source, path)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, dict):
             raise ConfigError(source, path, f"expected a table, got {_describe(value)}")
@@ -152,6 +171,8 @@ def _type_name(tp: Any) -> str:
         return "an array"
     if origin is Literal:
         return "one of " + ", ".join(repr(c) for c in get_args(tp))
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return "one of " + ", ".join(repr(m.value) for m in tp)
     if dataclasses.is_dataclass(tp):
         return "a table"
     return {float: "a number", int: "an integer", str: "a string", bool: "a boolean"}.get(

@@ -14,8 +14,10 @@ import dataclasses
 import importlib.resources
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Literal
 
 import numpy as np
@@ -25,6 +27,7 @@ from emulator.truth.config import ConfigError, build, read_extended, read_toml
 from emulator.truth.formation import FormationConfig, expand
 from emulator.truth.portable import norm
 from protocol.ports import MAX_SYSID
+from protocol.ranging import RangingMode
 
 F64 = NDArray[np.float64]
 
@@ -374,6 +377,10 @@ class RangingConfig:
 
     mode: Literal["one_way", "two_way", "both"] = "one_way"
 
+    @property
+    def kind(self) -> RangingMode:
+        return RangingMode(self.mode)
+
 
 @dataclass(frozen=True)
 class InertialConfig:
@@ -461,6 +468,8 @@ class FixConfig:
     integrity: bool = True
     #: the false-alarm probability of that test, per fix (per range for the gate)
     false_alarm: float = 1e-3
+    #: a plug-in's own table: the keyword arguments it is built with
+    options: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
 
     def __post_init__(self) -> None:
         if not valid_method(self.method):
