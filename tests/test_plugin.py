@@ -1,46 +1,181 @@
-"""A user's estimator, loaded by name from outside the package, flies in the leader."""
+"""Plug-in estimators (API v2): loaded from outside the package, checked, contained."""
 
 from __future__ import annotations
 
 import dataclasses
+import logging
+import textwrap
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
 
 from emulator import FormationFlight, load_scenario
-from emulator.fix.plugin import load_estimator
-from emulator.truth.config import ConfigError
-from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, FixConfig
+from emulator.fix.api import RANGES_BOUND, EstimatorError, checked_covariance
+from emulator.fix.registry import BUILTIN, MethodError, check, resolve
+from emulator.node import NodeConfig
+from emulator.runtime.options import SimulateOptions
+from emulator.runtime.simulate import simulate
+from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, FixConfig, RangingConfig
 from protocol.dialect import Dialect
+from protocol.ranging import RangingMode
+from protocol.status import FixStatus
 from tests.helpers import fly
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
-SPEC = "plugin_estimator:ScipyFix"
 
 
-def test_the_example_flies_the_leader_centred_formation(
+def _scenario(name: str, **fix: object) -> object:
+    sc = load_scenario(DEFAULT_SCENARIO.with_name(name))
+    sc = dataclasses.replace(sc, leader_clock=ClockConfig())
+    if fix:
+        sc = dataclasses.replace(sc, fix=dataclasses.replace(sc.fix, **fix))
+    return sc
+
+
+def test_the_one_way_example_solves_exact_ranges(
     monkeypatch: pytest.MonkeyPatch, dialect: Dialect
 ) -> None:
+    """docs/examples/wls_oneway.py, on exact ranges of the leader-centred formation (EDOP
+    0.76, VDOP in the thousands): the ranges solved to a nanometre, the leader found
+    horizontally (to the 9 cm between the two roots of this flat geometry), built with
+    the scenario's [fix.options], its own covariance reported."""
     monkeypatch.syspath_prepend(str(EXAMPLES))
-    scenario = load_scenario(DEFAULT_SCENARIO.with_name("leader-centred.toml"))
-    scenario = dataclasses.replace(scenario, leader_clock=ClockConfig())
-    flight = FormationFlight(scenario)
-    run = fly(scenario, flight, dialect, start=100.0, duration=5.0, method=SPEC)
-    assert len(run.rows) == 50 and all(r.available for r in run.rows)
-    horizontal = np.hypot([r.err_e_m for r in run.rows], [r.err_n_m for r in run.rows])
-    assert horizontal.max() < 0.01  # exact ranges: exact horizontally; the height is the baro's
-    assert np.sqrt(np.mean([r.err_u_m**2 for r in run.rows])) == pytest.approx(1.0, rel=0.4)
+    opts = MappingProxyType({"iterations": 20, "tolerance_m": 1e-6})
+    sc = _scenario("leader-centred.toml", options=opts)
+    flight = FormationFlight(sc)  # type: ignore[arg-type]
+    run = fly(sc, flight, dialect, start=100.0, duration=3.0, method="wls_oneway:WlsOneWay")  # type: ignore[arg-type]
+    assert len(run.rows) == 30 and all(r.available for r in run.rows)
+    assert run.leader.fsw.estimator.iterations == 20  # type: ignore[attr-defined]
+    assert max(r.residual_m for r in run.rows) < 1e-6
+    assert max(np.hypot(r.err_e_m, r.err_n_m) for r in run.rows) < 0.2
+    assert all(np.isfinite(r.sigma_h_m) and r.sigma_h_m > 0.0 for r in run.rows)
+
+
+def test_the_two_way_ekf_example_tracks_the_leader(
+    monkeypatch: pytest.MonkeyPatch, dialect: Dialect
+) -> None:
+    """docs/examples/ekf_twoway.py on two-way ranges (k = 0.5), the baro and the inertial
+    velocity: metres horizontally, the baro's metre vertically, every frame."""
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    sc = _scenario("two-way-baro.toml")
+    flight = FormationFlight(sc)  # type: ignore[arg-type]
+    run = fly(sc, flight, dialect, start=10.0, duration=10.0, method="ekf_twoway:TwoWayEkf",  # type: ignore[arg-type]
+              k=0.5, model="white")  # fmt: skip
+    avail = [r for r in run.rows if r.available]
+    assert len(avail) >= 95
+    late = [r for r in avail if r.frame >= 150]  # after its first second
+    h = np.hypot([r.err_e_m for r in late], [r.err_n_m for r in late])
+    assert float(np.sqrt(np.mean(h**2))) < 3.0
+    assert float(np.sqrt(np.mean([r.err_u_m**2 for r in late]))) < 2.0
+
+
+def _write(tmp_path: Path, name: str, body: str) -> None:
+    (tmp_path / f"{name}.py").write_text(textwrap.dedent(body))
+
+
+FAILING = """
+    import numpy as np
+    from emulator.fix.api import EstimatorFix, RANGES_BOUND
+
+    class Sometimes:
+        def __init__(self):
+            self.calls = 0
+
+        def fix(self, frame):
+            self.calls += 1
+            if self.calls % 4 == 0:
+                raise RuntimeError("bad luck in frame " + str(frame.frame))
+            a = np.array([r.anchor_ecef_m for r in frame.ranges]).mean(axis=0)
+            return EstimatorFix(tuple(float(v) for v in a), 0.0, {cov})
+"""
+
+
+def test_an_exception_costs_its_frame_not_the_run(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    _write(tmp_path, "sometimes", FAILING.format(cov="RANGES_BOUND"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    opts = SimulateOptions(duration_s=2.0, run_dir=tmp_path / "run", method="sometimes:Sometimes")
+    with caplog.at_level(logging.DEBUG, logger="emulator.node.flight_software"):
+        summary = simulate(opts, plots=False)
+    assert summary["frames"] == 20 and summary["estimator_errors"] == 5
+    assert summary["fixes"] == 15  # a bad position but a usable fix: the others
+    tracebacks = [r for r in caplog.records if r.exc_info is not None]
+    assert len(tracebacks) == 1 and "bad luck in frame 3" in str(tracebacks[0].exc_info[1])
+
+
+@pytest.mark.parametrize(
+    ("cov", "why"),
+    [
+        ("np.eye(3)", r"shape \(3, 3\), expected \(4, 4\)"),
+        ("None", "covariance None"),
+        ("np.diag([1.0, 1.0, -1.0, 1.0])", "not positive definite"),
+        ("np.eye(4) + np.triu(np.ones((4, 4)), 1)", "not symmetric"),
+    ],
+)
+def test_a_bad_covariance_is_refused_frame_by_frame(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, cov: str, why: str
+) -> None:
+    _write(tmp_path, "badcov", FAILING.format(cov=cov))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    opts = SimulateOptions(duration_s=1.0, run_dir=tmp_path / "run", method="badcov:Sometimes")
+    summary = simulate(opts, plots=False)
+    assert summary["estimator_errors"] == 10 and summary["fixes"] == 0
+    with pytest.raises(EstimatorError, match=why):
+        checked_covariance(eval(cov, {"np": np}), "method 'badcov:Sometimes'")
+
+
+def test_ranges_bound_is_an_explicit_choice() -> None:
+    assert checked_covariance(RANGES_BOUND, "x") is None
+    assert checked_covariance(np.eye(4), "x") is not None
+
+
+def test_a_method_is_checked_once_with_its_mode(tmp_path: Path) -> None:
+    """closed_form (or a one-way plug-in) with two-way ranging: refused, one wording,
+    whether from the file or the flag (it flew to 0 fixes before, exit 0)."""
+    two_way = dataclasses.replace(
+        load_scenario(), ranging=RangingConfig("two_way"), fix=FixConfig(method="wls_baro")
+    )
+    NodeConfig(two_way, 1, method=two_way.fix.method)  # the file's own method runs
+    with pytest.raises(MethodError, match=r"'closed_form' cannot run here.*'two_way'"):
+        NodeConfig(two_way, 1, method="closed_form")
+    bad_file = dataclasses.replace(two_way, fix=FixConfig(method="closed_form"))
+    with pytest.raises(MethodError, match=r"'closed_form' cannot run here.*'two_way'"):
+        NodeConfig(bad_file, 1, method=bad_file.fix.method)
+    with pytest.raises(MethodError, match=r"'wls' cannot run here.*'both'"):
+        check("wls", RangingMode.BOTH)
+    with pytest.raises(MethodError, match=r"expected one of paper, closed_form.*got 'lsq'"):
+        resolve("lsq")
+
+
+def test_the_builtins_declare_what_they_need() -> None:
+    assert BUILTIN == ("paper", "closed_form", "wls", "wls_baro", "ekf")
+    for name in ("paper", "closed_form", "wls"):
+        assert resolve(name).needs.modes == {RangingMode.ONE_WAY}
+    assert resolve("wls_baro").needs.baro and resolve("ekf").needs.inertial
+    assert resolve("ekf").needs.modes == set(RangingMode)
 
 
 def test_a_bad_plugin_is_named(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="cannot import no_such_module"):
-        load_estimator("no_such_module:Fix")
-    (tmp_path / "half_done.py").write_text("class Fix:\n    pass\n")
+    with pytest.raises(MethodError, match="cannot import no_such_module"):
+        resolve("no_such_module:Fix")
+    _write(tmp_path, "half_done", "class Fix:\n    pass\n\nclass Opt:\n    def fix(self, f): ...\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    with pytest.raises(ValueError, match="Fix has no fix"):
-        load_estimator("half_done:Fix")
-    with pytest.raises(ValueError, match="has no Other"):
-        load_estimator("half_done:Other")
-    with pytest.raises(ConfigError, match=r"package\.module:Name, got 'lsq'"):
-        FixConfig(method="lsq")
+    with pytest.raises(MethodError, match="Fix has no fix"):
+        resolve("half_done:Fix")
+    with pytest.raises(MethodError, match="has no Other"):
+        resolve("half_done:Other")
+    spec = resolve("half_done:Opt")
+    with pytest.raises(MethodError, match=r"\[fix.options\] do not build Opt"):
+        spec.factory(None, {"nonsense": 1})  # type: ignore[arg-type]
+    with pytest.raises(MethodError, match="takes no options"):
+        resolve("closed_form").factory(None, {"x": 1})  # type: ignore[arg-type]
+
+
+def test_fix_options_come_from_the_scenario_file(tmp_path: Path) -> None:
+    path = tmp_path / "opts.toml"
+    path.write_text('extends = "paper.toml"\n[fix]\nmethod = "a:B"\n[fix.options]\nn = 3\n')
+    assert dict(load_scenario(path).fix.options) == {"n": 3}
+    assert FixStatus.ESTIMATOR_ERROR & ~FixStatus(0)

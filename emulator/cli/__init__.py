@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from emulator.devices.navigation import ErrorModel
+from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
 from emulator.runtime.options import (
     FlightOptions,
     GroundOptions,
@@ -21,7 +22,6 @@ from emulator.runtime.options import (
 )
 from emulator.runtime.sync import HandshakeError
 from emulator.truth.config import ConfigError
-from emulator.truth.scenario import METHODS
 from protocol.mav import FAILURE_TYPES
 from protocol.ports import DEFAULT_BASE_PORT
 

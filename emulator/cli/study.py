@@ -19,7 +19,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from emulator.devices.navigation import ErrorModel
-from emulator.truth.scenario import METHODS, Method, Scenario, load_scenario
+from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
+from emulator.fix.solve import SnapshotMethod as Method
+from emulator.truth.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FlightTruth, FormationFlight
 
 __all__ = ["DEMO_KS", "demo", "geometry", "navigation", "scenario_with", "sweep", "trajectory"]

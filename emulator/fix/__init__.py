@@ -10,17 +10,18 @@ root; :mod:`emulator.fix.dop` has the geometry. Units: metres, ECEF.
 """
 
 from emulator.fix.dop import Dop, crb, dop
-from emulator.fix.solve import Fix, solve_fix
-from emulator.truth.scenario import DEFAULT_METHOD, METHODS, Method
+from emulator.fix.registry import BUILTIN, DEFAULT_METHOD
+from emulator.fix.solve import SNAPSHOT_METHODS, Fix, SnapshotMethod, solve_fix
 from protocol.status import FixStatus
 
 __all__ = [
+    "BUILTIN",
     "DEFAULT_METHOD",
-    "METHODS",
+    "SNAPSHOT_METHODS",
     "Dop",
     "Fix",
     "FixStatus",
-    "Method",
+    "SnapshotMethod",
     "crb",
     "dop",
     "solve_fix",

@@ -40,7 +40,7 @@ from emulator.fix.api import (
 from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
 from emulator.fix.height import HeightFix, height_aided, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, chi2_isf, raim
-from emulator.fix.solve import Fix, solve_fix
+from emulator.fix.solve import Fix, SnapshotMethod, solve_fix
 from emulator.truth.portable import norm
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
@@ -155,11 +155,11 @@ class Snapshot:
 
     needs = Needs(modes=frozenset({RangingMode.ONE_WAY}))
 
-    def __init__(self, method: str) -> None:
-        self.method = method
+    def __init__(self, method: SnapshotMethod) -> None:
+        self.method: SnapshotMethod = method
 
     def solve(self, m: Measurements) -> Fix:
-        return solve_fix(m.anchors, m.ranges, prior=m.prior, method=self.method, sigma_m=m.sigma)  # type: ignore[arg-type]
+        return solve_fix(m.anchors, m.ranges, prior=m.prior, method=self.method, sigma_m=m.sigma)
 
     def fix(self, frame: FrameInput) -> EstimatorFix:
         return answer(self.solve(Measurements.of(frame)))

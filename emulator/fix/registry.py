@@ -20,6 +20,7 @@ from typing import Any
 
 from emulator.fix.api import Estimator, Needs
 from emulator.fix.builtin import EkfEstimator, Settings, Snapshot, WlsBaro
+from emulator.fix.solve import SnapshotMethod
 
 __all__ = [
     "BUILTIN",
@@ -70,7 +71,7 @@ def _no_options(name: str, options: Mapping[str, object]) -> None:
         raise MethodError(f"[fix.options] {keys}: the built-in method {name!r} takes no options")
 
 
-def _snapshot(name: str) -> Factory:
+def _snapshot(name: SnapshotMethod) -> Factory:
     def make(settings: Settings, options: Mapping[str, object]) -> Estimator:
         _no_options(name, options)
         return Snapshot(name)

@@ -30,10 +30,14 @@ from emulator.fix.solvers import (
 )
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.portable import norm, outer_sandwich
-from emulator.truth.scenario import DEFAULT_METHOD, METHODS, Method
 from protocol.status import MIN_RANGES, FixStatus, usable
 
-__all__ = ["Fix", "solve_fix"]
+__all__ = ["SNAPSHOT_METHODS", "Fix", "SnapshotMethod", "solve_fix"]
+
+#: The snapshot kernels of :func:`solve_fix` (ranges only; the registry's methods
+#: paper, closed_form and wls are these, emulator.fix.registry).
+SnapshotMethod = Literal["paper", "closed_form", "wls"]
+SNAPSHOT_METHODS: tuple[SnapshotMethod, ...] = ("paper", "closed_form", "wls")
 
 F64 = NDArray[np.float64]
 
@@ -259,7 +263,7 @@ def solve_fix(
     pseudoranges: ArrayLike,
     *,
     prior: ArrayLike | None = None,
-    method: Method = DEFAULT_METHOD,
+    method: SnapshotMethod = "closed_form",
     sigma_m: ArrayLike = 1.0,
     centre: bool = False,
 ) -> Fix:
@@ -292,8 +296,9 @@ def solve_fix(
         anchors, a non-positive sigma, an unknown method. A degenerate epoch
         inside a batch is flagged in ``status`` instead.
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method not in SNAPSHOT_METHODS:
+        names = ", ".join(SNAPSHOT_METHODS)
+        raise ValueError(f"method must be one of {names}, got {method!r}")
     if method == "closed_form":
         a = np.asarray(anchors, dtype=float)
         if a.shape == (MIN_RANGES, _XYZ):  # one epoch of four: the scalar path

@@ -6,7 +6,8 @@ import math
 from dataclasses import dataclass
 
 from emulator.devices.navigation import ERROR_MODELS, ErrorModel
-from emulator.truth.scenario import DEFAULT_METHOD, Scenario, method_error, valid_method
+from emulator.fix.registry import DEFAULT_METHOD, check
+from emulator.truth.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.tdma import TdmaSchedule
 
@@ -41,14 +42,14 @@ class NodeConfig:
             raise ValueError(f"k must be a finite number >= 0, got {self.k}")
         if self.model not in ERROR_MODELS:
             raise ValueError(f"model must be 'fixed' or 'white', got {self.model!r}")
-        if not valid_method(self.method):
-            raise ValueError(f"method: {method_error(self.method)}")
         if self.duration_s is not None and not self.duration_s > 0.0:
             raise ValueError(f"duration must be positive, got {self.duration_s} s")
         if self.sysid not in self.scenario.sysids:
             raise ValueError(
                 f"sysid {self.sysid} is not in the scenario (sysids {self.scenario.sysids})"
             )
+        # the one check of a method, wherever it came from (file, flag, grid, replay)
+        check(self.method, self.scenario.ranging.kind)
 
     @property
     def is_leader(self) -> bool:

@@ -27,6 +27,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 import tomli_w
 
 from emulator.devices.navigation import ErrorModel
+from emulator.fix.registry import syntax_error
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.runtime.environment import versions
 from emulator.truth.config import build, read_toml
@@ -34,8 +35,6 @@ from emulator.truth.scenario import (
     DEFAULT_SCENARIO,
     Scenario,
     load_scenario,
-    method_error,
-    valid_method,
 )
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
@@ -124,8 +123,8 @@ class FlightOptions:
             raise ValueError(f"--seed {self.seed}: expected an integer >= 0")
         if self.k is not None and not (math.isfinite(self.k) and self.k >= 0.0):
             raise ValueError(f"--k {self.k}: expected a finite number >= 0")
-        if self.method is not None and not valid_method(self.method):
-            raise ValueError(f"--method: {method_error(self.method)}")
+        if self.method is not None and (why := syntax_error(self.method)) is not None:
+            raise ValueError(f"--method: {why}")
 
     @property
     def sim_per_wall(self) -> float:

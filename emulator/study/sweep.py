@@ -28,7 +28,8 @@ from numpy.typing import NDArray
 
 from emulator.devices.navigation import ErrorModel, draw_errors
 from emulator.devices.streams import study_rng
-from emulator.fix import Method, solve_fix
+from emulator.fix import SnapshotMethod as Method
+from emulator.fix import solve_fix
 from emulator.truth.geodesy import enu_basis
 from emulator.truth.portable import matvec
 from emulator.truth.trajectory import FlightTruth

@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.resources
 import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,17 +31,13 @@ from protocol.ranging import RangingMode
 F64 = NDArray[np.float64]
 
 __all__ = [
-    "DEFAULT_METHOD",
     "DEFAULT_SCENARIO",
-    "ESTIMATORS",
-    "METHODS",
     "BaroConfig",
     "ClockConfig",
     "FaultConfig",
     "FixConfig",
     "FlightConfig",
     "InertialConfig",
-    "Method",
     "NavigationConfig",
     "RadioConfig",
     "RangingConfig",
@@ -428,38 +423,13 @@ class NavigationConfig:
             raise ConfigError("", "k", f"expected k >= 0, got {self.k}")
 
 
-#: The fix methods (see :func:`emulator.fix.solve_fix`): one list for the
-#: scenario file, the command line and the solvers.
-Method = Literal["paper", "closed_form", "wls", "wls_baro", "ekf"]
-#: the snapshot methods of :func:`emulator.fix.solve_fix` (ranges only)
-METHODS: tuple[Method, ...] = ("paper", "closed_form", "wls")
-#: every method the leader's flight software runs: the snapshot ones, and
-#: ``wls_baro``, height-aided least squares with the leader's baro, and ``ekf``,
-#: the tracking filter (emulator.fix.ekf) on the ranges, the baro and the inertial velocity
-ESTIMATORS: tuple[Method, ...] = (*METHODS, "wls_baro", "ekf")
-#: The default everywhere: on this geometry least squares slides along the
-#: valley of the merged roots (README, "Why closed_form and not wls").
-DEFAULT_METHOD: Method = "closed_form"
-
-
-_PLUGIN = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
-
-
-def valid_method(method: str) -> bool:
-    """A built-in estimator, or a plug-in's ``package.module:Name``."""
-    return method in ESTIMATORS or _PLUGIN.fullmatch(method) is not None
-
-
-def method_error(method: str) -> str:
-    return f"expected one of {', '.join(ESTIMATORS)} or package.module:Name, got {method!r}"
-
-
 @dataclass(frozen=True)
 class FixConfig:
     """The leader's flight software."""
 
-    #: one of ESTIMATORS, or a plug-in "package.module:Name" (emulator.fix.plugin)
-    method: str = DEFAULT_METHOD
+    #: a method of emulator.fix.registry (checked there, with the ranging mode, when
+    #: the run is planned: emulator.node.config), or a plug-in "package.module:Class"
+    method: str = "closed_form"
     #: bring the frame's ranges to one epoch with the leader's own motion
     align: bool = True
     #: correct the ranges for the bias rate estimated from the last fixes
@@ -472,8 +442,6 @@ class FixConfig:
     options: Mapping[str, object] = field(default_factory=lambda: MappingProxyType({}))
 
     def __post_init__(self) -> None:
-        if not valid_method(self.method):
-            raise ConfigError("", "method", method_error(self.method))
         if not 0.0 < self.false_alarm < 1.0:
             raise ConfigError(
                 "", "false_alarm", f"expected a probability in (0, 1), got {self.false_alarm}"
@@ -534,13 +502,6 @@ class Scenario:
                 "tdma.slot_ms",
                 f"{slots} slots of {self.tdma.slot_ms} ms do not fit in a "
                 f"{self.tdma.frame_ms} ms frame",
-            )
-        if self.ranging.mode != "one_way" and self.fix.method not in ("wls_baro", "ekf"):
-            raise ConfigError(
-                "",
-                "fix.method",
-                f'two-way ranging has no clock bias to solve: expected "wls_baro" or "ekf", '
-                f"got {self.fix.method!r}",
             )
         if len(self.faults) > MAX_FAULTS:
             raise ConfigError("", "faults", f"at most {MAX_FAULTS} faults, got {len(self.faults)}")
