@@ -41,3 +41,21 @@ def test_configuration_over_udp_is_the_in_memory_run(tmp_path: Path, name: str) 
     assert udp["fixes"] >= 199  # two-way: the run's last frame has no next frame
     assert udp["within_3sigma_h"] > 0.95  # errors inside their own stated covariance
     assert (tmp_path / "udp" / "consistency.png").stat().st_size > 0
+
+
+def test_both_mode_over_udp_holds_the_slots_and_is_the_in_memory_run(tmp_path: Path) -> None:
+    """Mode both: each member holds its slot for the leader's beacon, as in two_way (it
+    did only for exactly "two_way"), so over UDP in lockstep nothing is lost and the
+    digest is the in-memory run's."""
+    scenario = tmp_path / "both.toml"
+    scenario.write_text('extends = "two-way-baro.toml"\nname = "both"\n[ranging]\nmode = "both"\n')
+    common = ["--scenario", str(scenario), "--start", "300", "--duration", "10"]
+    assert main(["simulate", *common, "--run-dir", str(tmp_path / "memory")]) == 0
+    port = free_base_port()
+    argv = ["up", *common, "--run-dir", str(tmp_path / "udp"), "--base-port", str(port)]
+    argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress", "--lockstep"]
+    assert main(argv) == 0
+    memory, udp = summary(tmp_path / "memory"), summary(tmp_path / "udp")
+    assert udp["lost_slots"] == 0 and udp["fixes"] >= 99
+    assert udp["digest"] == memory["digest"]
+    assert udp["bias_error_rms_m"] < 0.1  # both measures the clock: centimetres

@@ -31,7 +31,7 @@ __all__ = ["HeightFix", "best_of", "centre_start", "height_aided", "select", "st
 
 F64 = NDArray[np.float64]
 
-_MAX_ITER = 50
+_MAX_ITER = 200
 _TOL_M = 1e-7
 _RTOL_COST = 1e-12
 _LAMBDA0, _LAMBDA_MIN, _LAMBDA_MAX = 1e-9, 1e-12, 1e12

@@ -182,8 +182,8 @@ class FlightSoftware:
         return self._rate
 
     def _fit_rate(self) -> float:
-        if not self.bias_rate or len(self._history) < 2:  # noqa: PLR2004
-            return 0.0
+        if not self.bias_rate or len(self._history) < self.MIN_SCATTER:
+            return 0.0  # two fixes give a slope but no standard error: nothing to test
         t_ref = self._history[-1][0]
         t = np.array([h[0].minus(t_ref) for h in self._history])
         b = np.array([h[2] for h in self._history])
@@ -365,6 +365,8 @@ class FlightSoftware:
         at = last if at_last else epoch
         if bool(fix.ok):
             self._remember(at, fix.position.copy(), float(fix.bias))
+        else:
+            self._forget_rate()
         return FixOutput(frame, at, fix, heard)
 
     # -- the frame's entry points -----------------------------------------------------

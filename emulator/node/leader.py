@@ -370,7 +370,7 @@ class LeaderNode(TdmaNode):
                 tdop=float(d.tdop),
                 residual_m=float(fix.residual_rms_m),
                 status=int(fix.status) | (int(FixStatus.SUSPECT) if suspect else 0),
-                members_used=len(fix.anchors),
+                members_used=int(fix.members_used),
                 members_heard=out.members_heard,
                 sigma_h_m=float(sigma_h),
                 sigma_v_m=float(sigma_v),

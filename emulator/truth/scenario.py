@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from emulator.truth.config import ConfigError, build, read_extended, read_toml
 from emulator.truth.formation import FormationConfig, expand
+from emulator.truth.geodesy import ecef2geodetic
 from emulator.truth.portable import norm
 from protocol.ports import MAX_SYSID
 from protocol.ranging import RangingMode
@@ -67,6 +68,9 @@ def shipped_scenarios() -> list[str]:
 
 
 MIN_MEMBER_DISTANCE_M = 300.0
+#: A member's start point without ``offset_m`` flies at the leader's height: its own
+#: may differ by this much, m (the paper prints its points to the metre).
+START_HEIGHT_SLACK_M = 5.0
 #: Heights a scenario may fly at, m (below the Dead Sea to above any UAV's ceiling).
 HEIGHT_RANGE_M = (-500.0, 30_000.0)
 #: A start point's distance from the Earth's centre, km: near the surface.
@@ -512,7 +516,17 @@ class Scenario:
                         "", f"faults[{i}].sysids", f"sysid {s} is not in the scenario {sysids}"
                     )
         lead = self.leader.start_ecef_m
+        h_lead = float(ecef2geodetic(lead)[2])
         for i, m in enumerate(self.members):
+            up = float(ecef2geodetic(m.start_ecef_m)[2]) - h_lead
+            if m.offset_m is None and abs(up) > START_HEIGHT_SLACK_M:
+                raise ConfigError(
+                    "",
+                    f"members[{i}].start_ecef_km",
+                    f"member {m.name} (sysid {m.sysid}) starts {up:+.1f} m from the leader's "
+                    "height, but without offset_m a member flies at the leader's height; "
+                    "give offset_m = [along, right, up] (m) to fly it there",
+                )
             d = float(norm(m.start_ecef_m - lead))
             # (a millimetre of slack: a generated member at exactly the limit rounds)
             if not MIN_MEMBER_DISTANCE_M - 1e-3 <= d <= MAX_MEMBER_DISTANCE_M + 1e-3:
