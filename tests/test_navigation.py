@@ -168,3 +168,36 @@ def test_flown_ekf_reports_its_covariance_and_tracks(
     sigma = np.array([r.sigma_h_m for r in late])
     assert np.all(np.isfinite(sigma)) and np.all(sigma < 0.3)
     assert np.mean(h <= 3.0 * np.sqrt(2.0) * sigma) > 0.95  # sigma_h is per axis
+
+
+@pytest.mark.slow
+def test_the_study_measures_the_flown_wls_baro(flight: FormationFlight, tmp_path: Path) -> None:
+    """One-way + baro at k 0.5 white over the flight's first 10 s: the study's horizontal
+    RMS is the flown leader's within Monte Carlo spread (they were two copies that
+    disagreed: the study said 35 m while the flown one lost 98% of its fixes)."""
+    from emulator.runtime.options import SimulateOptions
+    from emulator.runtime.simulate import simulate
+    from ground.store import FixStore
+
+    path = tmp_path / "wb.toml"
+    path.write_text(
+        f'extends = "{DEFAULT_SCENARIO}"\nname = "wb"\n[navigation]\nk = 0.5\n'
+        'model = "white"\n[fix]\nmethod = "wls_baro"\n'
+    )
+    flown: list[float] = []
+    for seed in range(1, 6):
+        run = tmp_path / f"r{seed}"
+        simulate(SimulateOptions(scenario=path, seed=seed, duration_s=10.0, run_dir=run),
+                 plots=False)  # fmt: skip
+        store = FixStore(run / "metrics.sqlite")
+        flown += [math.hypot(r.err_e_m, r.err_n_m) for r in store.all() if r.available]
+        store.close()
+    truth = piece(flight, 0.0, 10.0, 10.0)
+    setup = nav.Setup(seeds=20)
+    d = nav.draw(truth, setup, 0.5, "white")
+    config = by_name("one-way + baro")
+    assert config.method == "wls_baro"
+    row = nav.score(d, config, setup, nav.estimate(d, config, setup), "white")
+    flown_rms = float(np.sqrt(np.mean(np.square(flown))))
+    assert len(flown) >= 0.9 * 500
+    assert flown_rms == pytest.approx(row.rms_h_m, rel=0.2)

@@ -45,13 +45,17 @@ from emulator.devices.inertial import gauss_markov
 from emulator.devices.navigation import ERROR_MODELS, ErrorModel, draw_errors
 from emulator.devices.streams import navigation_study_rng
 from emulator.fix import solve_fix
+from emulator.fix.api import Estimator
 from emulator.fix.bounds import Configuration, Ranging, enu_sigma
-from emulator.fix.ekf import Ekf, EkfConfig
-from emulator.fix.height import HeightFix, best_of, centre_start, height_aided, start_at_height
+from emulator.fix.builtin import EkfEstimator, Measurements, Settings, Snapshot, WlsBaro
+from emulator.fix.ekf import EkfConfig
+from emulator.fix.height import centre_start, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, raim
+from emulator.fix.registry import build
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.scenario import ClockConfig, FaultConfig, InertialConfig
 from emulator.truth.trajectory import FlightTruth
+from protocol.ranging import RangingMode
 
 __all__ = [
     "CONFIGURATIONS",
@@ -98,6 +102,29 @@ class NavConfig:
 
     def bound(self, baro_sigma_m: float) -> Configuration:
         return Configuration(self.ranging, baro_sigma_m if self.baro else None)
+
+    @property
+    def mode(self) -> RangingMode:
+        return RangingMode(self.ranging)
+
+    @property
+    def method(self) -> str:
+        """The flown method (emulator.fix.registry) this configuration's rows measure."""
+        if self.estimator == "ekf":
+            return "ekf"
+        return "wls_baro" if self.baro or self.ranging == "two_way" else "closed_form"
+
+    def estimator_for(self, setup: Setup) -> Estimator:
+        """The method's estimator object, as the leader builds it (from the registry).
+
+        Two-way without a baro has no flown counterpart (the leader's two-way
+        methods use the baro): the same height-aided solver with the height's
+        weight 0, its residual test off (the baro's row carries no redundancy).
+        """
+        integrity = self.baro or self.ranging == "one_way"
+        settings = Settings(integrity, setup.false_alarm, setup.ekf())
+        _, estimator = build(self.method, self.mode, settings)
+        return estimator
 
 
 CONFIGURATIONS = (
@@ -216,99 +243,66 @@ def _starts(anchors: F64, rho: F64, baro: F64, *, one_way: bool) -> list[F64]:
     ]
 
 
-def _height_snapshot(
-    anchors: F64, rho: F64, baro: F64, sigma: F64, sigma_h: float, *, one_way: bool
-) -> HeightFix:
-    """Height-aided least squares of epochs (N, n) from each of :func:`_starts`; per
-    epoch the solution of least cost."""
-    return best_of(
-        [
-            height_aided(
-                anchors,
-                rho,
-                baro,
-                sigma_range_m=sigma,
-                sigma_height_m=sigma_h,
-                start=st,
-                with_bias=one_way,
-            )
-            for st in _starts(anchors, rho, baro, one_way=one_way)
-        ]
-    )
+def measurements(
+    d: Draws, config: NavConfig, setup: Setup, epoch: int | None = None
+) -> Measurements:
+    """The draws' measurements as the estimators take them: every draw and epoch
+    (B * T rows), or the B draws of one ``epoch``."""
+    t_n, n = d.anchors.shape[1:3]
+    one_way = config.ranging == "one_way"
+    rho = d.one_way() if one_way else d.two_way()
+    if epoch is None:
+        anchors = d.anchors.reshape(-1, n, 3)
+        ranges = rho.reshape(-1, n)
+        sigma = np.repeat(d.sigma, t_n)[:, None] * np.ones(n)
+        height = d.baro_m.reshape(-1)
+    else:
+        anchors, ranges = d.anchors[:, epoch], np.ascontiguousarray(rho[:, epoch])
+        sigma = d.sigma[:, None] * np.ones(n)
+        height = d.baro_m[:, epoch]
+    baro_sigma = setup.baro_sigma_m if config.baro else math.inf
+    return Measurements(config.mode, anchors, ranges, sigma, height, baro_sigma)
 
 
 def _snapshot(d: Draws, config: NavConfig, setup: Setup) -> Estimate:
-    b_n, t_n, n = d.anchors.shape[:3]
-    anchors = d.anchors.reshape(-1, n, 3)
-    sigma = np.repeat(d.sigma, t_n)[:, None] * np.ones(n)
-    one_way = config.ranging == "one_way"
-    rho = (d.one_way() if one_way else d.two_way()).reshape(-1, n)
-    if one_way and not config.baro:
-        fix = solve_fix(anchors, rho, method="closed_form", sigma_m=sigma)
-        cov = fix.covariance[..., :3, :3]
-        return Estimate(fix.position.reshape(b_n, t_n, 3), cov.reshape(b_n, t_n, 3, 3))
-    sigma_h = setup.baro_sigma_m if config.baro else math.inf
-    hf = _height_snapshot(anchors, rho, d.baro_m.reshape(-1), sigma, sigma_h, one_way=one_way)
-    cov = hf.covariance[..., :3, :3]
-    return Estimate(hf.position.reshape(b_n, t_n, 3), cov.reshape(b_n, t_n, 3, 3))
-
-
-def _first_fix(d: Draws, config: NavConfig, setup: Setup) -> tuple[F64, F64, F64]:
-    """The filter's start: the snapshot + baro fix of epoch 0, (B, 3), (B,), (B, 4, 4)."""
-    n = d.anchors.shape[2]
-    one_way = config.ranging == "one_way"
-    rho = (d.one_way() if one_way else d.two_way())[:, 0]
-    sigma = d.sigma[:, None] * np.ones(n)
-    hf = _height_snapshot(
-        d.anchors[:, 0], rho, d.baro_m[:, 0], sigma, setup.baro_sigma_m, one_way=one_way
-    )
-    cov = hf.covariance.copy()
-    if not one_way:  # no bias measured: any prior, it stays unobserved
-        cov[:, 3, 3] = 1.0
-    # a start not trusted beyond twice its own bound (nonlinear at the first epoch)
-    return hf.position, hf.bias, 4.0 * cov
+    """Every draw and epoch at once through the method's batch path (the leader's
+    per-frame path is the same code on one epoch: tests/test_estimators.py)."""
+    b_n, t_n = d.anchors.shape[:2]
+    estimator = config.estimator_for(setup)
+    assert isinstance(estimator, Snapshot | WlsBaro)
+    fix = estimator.solve(measurements(d, config, setup))
+    cov = fix.covariance[..., :3, :3]
+    return Estimate(fix.position.reshape(b_n, t_n, 3), cov.reshape(b_n, t_n, 3, 3))
 
 
 def _filter(
     d: Draws, config: NavConfig, setup: Setup, present: NDArray[np.bool_] | None = None
 ) -> Estimate:
+    """The flown filter, B draws at once: started from the first epoch's wls_baro fix,
+    then one step an epoch (every range, the baro and the inertial velocity at it)."""
     b_n, t_n, n = d.anchors.shape[:3]
     t = d.truth.t_s
-    cfg = setup.ekf()
-    pos, bias, cov = _first_fix(d, config, setup)
-    ekf = Ekf.start(cfg, pos, bias, cov, d.velocity[:, 0], t[0])
-    one_way = config.ranging == "one_way"
-    rho = d.one_way() if one_way else d.two_way()
-    sigma = d.sigma
+    ekf = config.estimator_for(setup)
+    assert isinstance(ekf, EkfEstimator)
+    first = ekf.snapshot.solve(measurements(d, config, setup, 0))
+    ekf.start(first, d.velocity[:, 0], float(t[0]), config.mode)
+    assert ekf.filter is not None
     have = np.ones((t_n, n), dtype=bool) if present is None else present
     out_p = np.empty((b_n, t_n, 3))
     out_c = np.empty((b_n, t_n, 3, 3))
     nis = np.zeros((b_n, t_n))
     dof = np.zeros((b_n, t_n))
-    ins_sigma = cfg.ins_sigma_mps
-    for i in range(t_n):
-        ekf.predict(t[i])
-        if i > 0:
-            if one_way:
-                ekf.clock_jump(
-                    d.anchors[:, i],
-                    rho[:, i],
-                    np.broadcast_to(sigma[:, None], rho[:, i].shape),
-                    np.broadcast_to(have[i], rho[:, i].shape),
-                )
-            for j in range(n):
-                if have[i, j]:
-                    nis[:, i] += ekf.update_range(
-                        d.anchors[:, i, j], rho[:, i, j], sigma, one_way=one_way
-                    )
-                    dof[:, i] += 1
-            if config.baro:
-                nis[:, i] += ekf.update_height(d.baro_m[:, i], setup.baro_sigma_m)
-                dof[:, i] += 1
-            nis[:, i] += ekf.update_velocity(d.velocity[:, i], ins_sigma)
-            dof[:, i] += 3
-        out_p[:, i] = ekf.position
-        out_c[:, i] = ekf.position_cov
+    out_p[:, 0] = ekf.filter.position
+    out_c[:, 0] = ekf.filter.position_cov
+    for i in range(1, t_n):
+        m = measurements(d, config, setup, i)
+        step = ekf.step(
+            config.mode, m.anchors, m.ranges, m.sigma, np.full((b_n, n), t[i]), m.height_m,
+            m.baro_sigma_m, d.velocity[:, i], present=have[i],
+        )  # fmt: skip
+        out_p[:, i] = step.position
+        out_c[:, i] = step.covariance[:, :3, :3]
+        nis[:, i], dof[:, i] = step.nis, step.dof
     return Estimate(out_p, out_c, nis, dof)
 
 
