@@ -173,3 +173,37 @@ def test_flown_wls_baro_keeps_its_fixes_on_the_paper_formation(seed: int) -> Non
     assert summary["availability"] >= 0.85
     excluded = [r for r in rows if r.status & FixStatus.EXCLUDED]
     assert all(r.members_used == r.members_heard - 1 for r in excluded)
+
+
+def test_a_singular_vee_is_degenerate_with_its_planned_bound(tmp_path: Path) -> None:
+    """A flat vee of 8, one-way + baro: the planned geometry is singular (along-track and
+    clock bias one unknown); each fix said sigma_h 11-665 m and status 0. Now every
+    usable-looking fix is DEGENERATE and reports the planned geometry's bound."""
+    path = tmp_path / "vee8.toml"
+    path.write_text(
+        f'extends = "{DEFAULT_SCENARIO.with_name("formation-vee.toml")}"\nname = "vee8"\n'
+        "[formation]\nmembers = 8\nheight_stagger_m = 0.0\n[navigation]\nk = 0.5\n"
+        'model = "white"\n[fix]\nmethod = "wls_baro"\n'
+    )
+    summary = simulate(SimulateOptions(scenario=path, duration_s=3.0, run_dir=tmp_path / "r"),
+                       plots=False)  # fmt: skip
+    store = FixStore(tmp_path / "r" / "metrics.sqlite")
+    rows = store.all()
+    store.close()
+    assert summary["fixes"] == 0
+    degenerate = [r for r in rows if r.status & FixStatus.DEGENERATE]
+    assert len(degenerate) >= 0.9 * len(rows)
+    assert all(not r.sigma_h_m < 1000.0 for r in degenerate)  # km and more, or inf
+
+
+def test_the_paper_formation_is_not_degenerate(tmp_path: Path) -> None:
+    """The check leaves a weak but regular geometry alone: one-way + baro on Table 1."""
+    path = tmp_path / "wb.toml"
+    path.write_text(
+        f'extends = "{DEFAULT_SCENARIO}"\nname = "wb"\n[navigation]\nk = 0.5\n'
+        'model = "white"\n[fix]\nmethod = "wls_baro"\n'
+    )
+    simulate(SimulateOptions(scenario=path, duration_s=3.0, run_dir=tmp_path / "r"), plots=False)
+    store = FixStore(tmp_path / "r" / "metrics.sqlite")
+    assert not any(r.status & FixStatus.DEGENERATE for r in store.all())
+    store.close()

@@ -172,6 +172,9 @@ class Needs:
     inertial: bool = False
     #: the fewest ranges a frame needs for a fix (None: the mode's, protocol.ranging)
     min_ranges: int | None = None
+    #: a filter: its covariance carries the past, so the leader does not hold it to the
+    #: bound of one frame's planned geometry (emulator.fix.plan_check); a snapshot is
+    tracking: bool = False
 
     def ranges_needed(self, mode: RangingMode) -> int:
         return mode.min_ranges if self.min_ranges is None else self.min_ranges

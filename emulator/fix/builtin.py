@@ -259,7 +259,7 @@ class EkfStep:
 class EkfEstimator:
     """``ekf``: the tracking filter, started from the first usable ``wls_baro`` fix."""
 
-    needs = Needs(modes=ALL_MODES, baro=True, inertial=True)
+    needs = Needs(modes=ALL_MODES, baro=True, inertial=True, tracking=True)
 
     def __init__(self, settings: Settings | None = None) -> None:
         self.settings = settings or Settings()

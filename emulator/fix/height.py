@@ -243,3 +243,31 @@ def _jacobian(a: F64, y: F64, up: F64) -> F64:
     ranges = np.concatenate([los, np.ones((*los.shape[:-1], 1))], axis=-1)
     height = np.concatenate([up, np.zeros((*up.shape[:-1], 1))], axis=-1)[..., None, :]
     return np.concatenate([ranges, height], axis=-2)
+
+
+def covariance_at(
+    anchors: ArrayLike,
+    position: ArrayLike,
+    *,
+    sigma_range_m: ArrayLike,
+    sigma_height_m: ArrayLike,
+    with_bias: bool = True,
+    up: ArrayLike | None = None,
+) -> F64:
+    """The covariance (..., 4, 4) of the ranges and the height linearised at ``position``
+    (..., 3): the Cramér-Rao bound of the measurement set there (inf where singular).
+    ``up``: the local vertical (..., 3) if known (default: the ellipsoid's there)."""
+    a_abs = np.asarray(anchors, dtype=float)
+    p = np.asarray(position, dtype=float)
+    centre = a_abs.mean(axis=-2)
+    up = _up_and_height(p)[0] if up is None else np.asarray(up, dtype=float)
+    y = np.concatenate([p - centre, np.zeros((*p.shape[:-1], 1))], axis=-1)
+    n_state = 4 if with_bias else 3
+    h = _jacobian(a_abs - centre[..., None, :], y, up)[..., :n_state]
+    w = np.broadcast_to(1.0 / np.asarray(sigma_range_m, dtype=float) ** 2, a_abs.shape[:-1])
+    wh = np.broadcast_to(1.0 / np.asarray(sigma_height_m, dtype=float) ** 2, p.shape[:-1])
+    cov = safe_inv(gram(h, np.concatenate([w, wh[..., None]], axis=-1)))
+    if not with_bias:
+        pad = [(0, 0)] * (cov.ndim - 2) + [(0, 1), (0, 1)]
+        cov = np.pad(cov, pad)
+    return cov

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.inertial import InertialSensor
+from emulator.fix import plan_check
 from emulator.fix.api import (
     EstimatorError,
     EstimatorFix,
@@ -138,8 +139,12 @@ class FlightSoftware:
         ekf: EkfConfig | None = None,
         integrity: bool = True,
         false_alarm: float = DEFAULT_FALSE_ALARM,
+        plan: Mapping[int, tuple[float, float, float]] | None = None,
     ) -> None:
         self.ins = ins
+        #: the formation's planned (along, right, up) offset of each member by sysid: the
+        #: snapshot fixes are held to the bound of the planned geometry (plan_check)
+        self.plan = plan
         self.integrity = integrity
         self.false_alarm = false_alarm
         settings = Settings(integrity, false_alarm, ekf or EkfConfig())
@@ -299,6 +304,30 @@ class FlightSoftware:
 
     # -- the estimator ----------------------------------------------------------------
 
+    def _against_plan(self, frame: int, epoch: Instant, inputs: FrameInput, fix: Fix) -> Fix:
+        """A snapshot fix whose planned geometry is singular: DEGENERATE, with the planned
+        bound as its covariance (emulator.fix.plan_check)."""
+        assert self.plan is not None
+        used = [r for r in inputs.ranges if r.sysid in self.plan]
+        if len(used) != len(inputs.ranges):
+            return fix
+        anchors = np.array([r.anchor_ecef_m for r in used], dtype=float)
+        offsets = np.array([self.plan[r.sysid] for r in used], dtype=float)
+        velocity = self.ins.velocity(frame, epoch)
+        planned = plan_check.planned_geometry(anchors, offsets, velocity, fix.position)
+        if planned is None:
+            return fix
+        sigma = np.array([r.sigma_m for r in used])
+        bad, cov = plan_check.check(
+            anchors, fix.position, planned, sigma, self.baro_sigma_m,
+            with_bias=self.mode.measures_bias,
+        )  # fmt: skip
+        if not bad:
+            return fix
+        log.info("frame %d: the planned geometry is singular for this fix (DEGENERATE)", frame)
+        status = np.asarray(int(fix.status) | int(FixStatus.DEGENERATE))
+        return dataclasses.replace(fix, status=status, given_covariance=cov)
+
     def _solution(self, frame: FrameInput, out: EstimatorFix) -> Fix:
         """A plug-in's answer as a Fix, checked; an EstimatorError when unusable."""
         who = f"method {self.method!r}"
@@ -362,6 +391,10 @@ class FlightSoftware:
         fix, at_last, error = self._estimate(inputs)
         if fix is None:
             return FixOutput(frame, epoch, None, heard, error=error)
+        # (a height-aided snapshot: without a height, a fix kilometres off in height
+        # (VDOP in the thousands) sees another geometry, and the test would say so)
+        if self.plan is not None and self.needs.baro and not self.needs.tracking and fix.ok:
+            fix = self._against_plan(frame, epoch, inputs, fix)
         at = last if at_last else epoch
         if bool(fix.ok):
             self._remember(at, fix.position.copy(), float(fix.bias))

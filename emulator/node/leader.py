@@ -139,6 +139,7 @@ class LeaderNode(TdmaNode):
             ekf=EkfConfig.for_sensors(sc.leader_clock, ins),
             integrity=sc.fix.integrity,
             false_alarm=sc.fix.false_alarm,
+            plan=flight.planned_offsets,
         )
         self.members = len(sc.members)
         self._member_sysids = frozenset(m.sysid for m in sc.members)

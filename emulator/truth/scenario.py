@@ -518,15 +518,6 @@ class Scenario:
         lead = self.leader.start_ecef_m
         h_lead = float(ecef2geodetic(lead)[2])
         for i, m in enumerate(self.members):
-            up = float(ecef2geodetic(m.start_ecef_m)[2]) - h_lead
-            if m.offset_m is None and abs(up) > START_HEIGHT_SLACK_M:
-                raise ConfigError(
-                    "",
-                    f"members[{i}].start_ecef_km",
-                    f"member {m.name} (sysid {m.sysid}) starts {up:+.1f} m from the leader's "
-                    "height, but without offset_m a member flies at the leader's height; "
-                    "give offset_m = [along, right, up] (m) to fly it there",
-                )
             d = float(norm(m.start_ecef_m - lead))
             # (a millimetre of slack: a generated member at exactly the limit rounds)
             if not MIN_MEMBER_DISTANCE_M - 1e-3 <= d <= MAX_MEMBER_DISTANCE_M + 1e-3:
@@ -535,6 +526,15 @@ class Scenario:
                     f"members[{i}].start_ecef_km",
                     f"member {m.name} (sysid {m.sysid}) is {d:.1f} m from the leader; "
                     f"expected {MIN_MEMBER_DISTANCE_M:.0f}-{MAX_MEMBER_DISTANCE_M:.0f} m",
+                )
+            up = float(ecef2geodetic(m.start_ecef_m)[2]) - h_lead
+            if m.offset_m is None and abs(up) > START_HEIGHT_SLACK_M:
+                raise ConfigError(
+                    "",
+                    f"members[{i}].start_ecef_km",
+                    f"member {m.name} (sysid {m.sysid}) starts {up:+.1f} m from the leader's "
+                    "height, but without offset_m a member flies at the leader's height; "
+                    "give offset_m = [along, right, up] (m) to fly it there",
                 )
 
     @property

@@ -294,6 +294,15 @@ class FormationFlight:
         bounds.append(self._pieces[-1].s1 / self.speed)
         return np.asarray(bounds)
 
+    @property
+    def planned_offsets(self) -> dict[int, tuple[float, float, float]]:
+        """Each member's (along, right, up) offset from the leader, m, by sysid: the
+        formation's plan, held all flight (what the leader's flight software may know)."""
+        return {
+            sysid: (float(o[0]), float(o[1]), float(o[2]))
+            for sysid, o in zip(self.sysids[1:], self._offsets[1:], strict=True)
+        }
+
     def _formation_offsets(self, phi0: float, lam0: float, heading0: float) -> F64:
         """Along-track, right-track and up offsets (n, 3) m of every UAV from the leader:
         a member's own ``offset_m``, else its start point's horizontal offset (up 0)."""
