@@ -18,8 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.study.campaign import Grid, run_campaign
-from emulator.truth.scenario import DEFAULT_SCENARIO
 
 
 def timed(grid: Grid, workers: int) -> tuple[float, float]:

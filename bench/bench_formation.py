@@ -37,9 +37,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from emulator.cli import main as tsitl
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
-from emulator.truth.scenario import DEFAULT_SCENARIO
 
 SCENARIOS = Path(DEFAULT_SCENARIO).parent
 

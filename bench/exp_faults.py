@@ -26,8 +26,9 @@ import numpy as np
 import pymap3d
 
 from emulator.devices.channel import RadioChannel
+from emulator.devices.fault_plan import Jammer
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.study.campaign import Grid, run_campaign
-from emulator.truth.scenario import DEFAULT_SCENARIO, FaultConfig, load_scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.units import C_MPS
 
@@ -60,7 +61,7 @@ def variants() -> tuple[list[tuple[str, str]], dict[str, float]]:
             "power_dbm": 40.0,
             "bandwidth_mhz": 20.0,
         }
-        f = FaultConfig("jammer", position_ecef_km=(km[0], km[1], km[2]), power_dbm=40.0)
+        f = Jammer(position_ecef_km=(km[0], km[1], km[2]), power_dbm=40.0)
         # the farthest member, ZP_4
         sinr[f"jam{d_km:g}"] = float(
             link.sinr_db(f, mid.position[0, 4], mid.position[0, 0], np.array(km) * 1e3)

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from emulator.fix import BUILTIN, Dop, Fix, FixStatus, dop, solve_fix
-    from emulator.truth.scenario import Scenario, load_scenario
+    from emulator.plan.scenario import Scenario, load_scenario
     from emulator.truth.trajectory import FlightTruth, FormationFlight
 
 #: each public name and the module it comes from
@@ -28,8 +28,8 @@ _WHERE = {
     "FixStatus": "emulator.fix",
     "dop": "emulator.fix",
     "solve_fix": "emulator.fix",
-    "Scenario": "emulator.truth.scenario",
-    "load_scenario": "emulator.truth.scenario",
+    "Scenario": "emulator.plan.scenario",
+    "load_scenario": "emulator.plan.scenario",
     "FlightTruth": "emulator.truth.trajectory",
     "FormationFlight": "emulator.truth.trajectory",
 }

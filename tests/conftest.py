@@ -5,7 +5,7 @@ from contextlib import ExitStack
 
 import pytest
 
-from emulator.truth.scenario import Scenario, load_scenario
+from emulator.plan.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect, load_dialect
 from protocol.ports import clock_port, ground_port, uav_port

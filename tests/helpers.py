@@ -6,9 +6,9 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
+from emulator.plan.scenario import Scenario
 from emulator.runtime.memnet import InMemoryNetwork
 from emulator.runtime.options import ground_config
-from emulator.truth.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight
 from ground.monitor import FixRow
 from ground.node import GroundNode

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from emulator.devices.channel import RadioChannel, fspl_db, thermal_noise_dbm
-from emulator.truth.scenario import FaultConfig, RadioConfig
+from emulator.devices.config import RadioConfig
+from emulator.devices.fault_plan import ClockStep, Loss, RangeNoise
 from protocol.units import C_MPS
 
 P = np.array([3979461.0, 1418527.0, 4764761.0])
@@ -20,12 +21,12 @@ def test_free_space_and_thermal_noise_physics() -> None:
 
 def test_idle_without_channel_faults() -> None:
     assert RadioChannel((), RadioConfig(), 0, 0.1).idle
-    clock_only = (FaultConfig(kind="clock_step", step_s=1e-6),)
+    clock_only = (ClockStep(step_s=1e-6),)
     assert RadioChannel(clock_only, RadioConfig(), 0, 0.1).idle
 
 
 def test_loss_only_in_its_window_and_on_its_members() -> None:
-    loss = (FaultConfig(kind="loss", start_s=1.0, end_s=2.0, probability=1.0, sysids=(3,)),)
+    loss = (Loss(start_s=1.0, end_s=2.0, probability=1.0, sysids=(3,)),)
     ch = RadioChannel(loss, RadioConfig(), 0, 0.1)
     assert ch.effect(15, 1.5, 3, P, P + 500.0, {}).lost
     assert not ch.effect(15, 1.5, 2, P, P + 500.0, {}).lost
@@ -33,7 +34,7 @@ def test_loss_only_in_its_window_and_on_its_members() -> None:
 
 
 def test_range_noise_is_seeded_and_scaled() -> None:
-    noise = (FaultConfig(kind="range_noise", sigma_m=3.0),)
+    noise = (RangeNoise(sigma_m=3.0),)
     a = RadioChannel(noise, RadioConfig(), 7, 0.1)
     b = RadioChannel(noise, RadioConfig(), 7, 0.1)
     delays = [a.effect(f, f * 0.1, 2, P, P, {}).delay_s for f in range(2000)]

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from emulator.devices.clock import ClockModel
-from emulator.truth.scenario import ClockConfig, FaultConfig
+from emulator.devices.config import ClockConfig
+from emulator.devices.fault_plan import ClockPpm, ClockStep
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
@@ -25,8 +26,8 @@ def test_true_of_inverts_read() -> None:
 
 def test_fault_windows_step_and_ppm() -> None:
     faults = (
-        FaultConfig(kind="clock_step", start_s=10.0, step_s=1e-6),
-        FaultConfig(kind="clock_ppm", start_s=20.0, end_s=30.0, ppm=1.0),
+        ClockStep(start_s=10.0, step_s=1e-6),
+        ClockPpm(start_s=20.0, end_s=30.0, ppm=1.0),
     )
     clock = ClockModel(ClockConfig(), faults=faults)
     assert clock.offset_s(9.99) == 0.0

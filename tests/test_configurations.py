@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
-from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from tests.conftest import free_base_port, gcs_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]

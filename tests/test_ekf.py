@@ -9,9 +9,9 @@ import pytest
 from scipy import stats
 
 from emulator import FormationFlight
+from emulator.devices.config import ClockConfig, InertialConfig
 from emulator.fix.ekf import Ekf, EkfConfig
 from emulator.study import navigation as nav
-from emulator.truth.scenario import ClockConfig, InertialConfig
 from emulator.truth.trajectory import FlightTruth
 
 

@@ -9,14 +9,15 @@ import pytest
 
 from emulator.devices.channel import packet_error_rate, timing_sigma_s
 from emulator.devices.clock import ClockModel
+from emulator.devices.config import ClockConfig, RadioConfig
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import CommandHandler
 from emulator.node.vehicle import MessageRates
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.runtime.options import GroundOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.config import ConfigError
-from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, RadioConfig
 from ground.store import FixStore
 from protocol.dialect import Dialect
 from protocol.units import C_MPS
@@ -160,7 +161,7 @@ def test_tcxo_oscillator_statistics() -> None:
 
 
 def test_fault_validation_names_the_problem(tmp_path: Path) -> None:
-    from emulator.truth.scenario import load_scenario
+    from emulator.plan.scenario import load_scenario
 
     bad = [
         (
@@ -244,7 +245,7 @@ def test_a_jammer_carried_by_a_member(tmp_path: Path) -> None:
 def test_runtime_link_failures_act_on_that_link_only(
     tmp_path: Path, dialect: Dialect, failure: int
 ) -> None:
-    from emulator.truth.scenario import load_scenario
+    from emulator.plan.scenario import load_scenario
     from emulator.truth.trajectory import FormationFlight
     from tests.helpers import fly as fly_memory
 
@@ -263,3 +264,34 @@ def test_runtime_link_failures_act_on_that_link_only(
     else:  # 10 ns late on one link: a 3 m range bias there, metres of fix error
         assert all(r.available for r in rows)
         assert np.mean([r.err_m for r in rows]) > 0.5
+
+
+def test_the_loader_builds_the_kind_it_names(tmp_path: Path) -> None:
+    """[[faults]] tables: the class their kind names; a missing parameter or an unknown
+    kind is an error naming the key."""
+    from emulator.devices.fault_plan import FAULTS, Meaconer
+
+    def load(body: str) -> object:
+        path = tmp_path / "f.toml"
+        path.write_text('extends = "paper.toml"\n[[faults]]\n' + body)
+        return load_scenario(path)
+
+    sc = load('kind = "meaconer"\nsysids = [3]\ndelay_ns = 40.0\n')
+    assert isinstance(sc.faults[0], Meaconer) and sc.faults[0].delay_ns == 40.0  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.delay_ns: missing key"):
+        load('kind = "meaconer"\nsysids = [3]\n')
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.kind: expected one of 'jammer'"):
+        load('kind = "sunspots"\n')
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.probability: unknown key"):
+        load('kind = "off"\nprobability = 0.5\n')
+    assert set(FAULTS) == {
+        "jammer", "loss", "burst_loss", "range_noise", "off", "clock_step", "clock_ppm",
+        "clock_ramp", "member_clock", "false_position", "meaconer",
+    }  # fmt: skip
+
+
+def test_faults_md_has_the_registry_table() -> None:
+    from emulator.devices.fault_plan import markdown_table
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "FAULTS.md").read_text()
+    assert markdown_table() in doc

@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from emulator.devices.clock import ClockModel
+from emulator.devices.config import ClockConfig, InertialConfig
 from emulator.devices.inertial import InertialSensor
 from emulator.node.flight_software import FlightSoftware, line_fit
 from emulator.node.radio import RangeMeasurement
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.config import ConfigError
-from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, InertialConfig, load_scenario
 from ground.store import FixStore
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus

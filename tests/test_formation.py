@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from emulator.fix import dop
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.config import ConfigError
 from emulator.truth.formation import FormationConfig, offsets
-from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.ports import clock_port, ground_port, uav_port
 

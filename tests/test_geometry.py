@@ -11,9 +11,9 @@ import pytest
 from emulator import Scenario, load_scenario
 from emulator.cli import main
 from emulator.fix.bounds import Configuration, enu_sigma
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.study.geometry import formation_variants
 from emulator.truth.geodesy import enu_rotation
-from emulator.truth.scenario import DEFAULT_SCENARIO
 
 
 def table1(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:

@@ -10,10 +10,11 @@ import pytest
 
 from emulator import FormationFlight, Scenario, load_scenario
 from emulator.devices.baro import Barometer
+from emulator.devices.config import BaroConfig, ClockConfig
 from emulator.fix.bounds import Configuration, enu_sigma
 from emulator.fix.height import height_aided
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.truth.geodesy import enu_rotation
-from emulator.truth.scenario import DEFAULT_SCENARIO, BaroConfig, ClockConfig
 from protocol.dialect import Dialect
 from tests.helpers import fly
 

@@ -24,7 +24,7 @@ def test_the_wheel_installs_and_flies_from_an_empty_directory(tmp_path: Path) ->
     # the wheel's own modules first on the path (its dependencies come from this venv)
     env = {**os.environ, "PYTHONPATH": str(site), "TSITL_CACHE_DIR": str(tmp_path / "cache")}
     where = subprocess.run(
-        [sys.executable, "-c", "import emulator, emulator.truth.scenario as s; "
+        [sys.executable, "-c", "import emulator, emulator.plan.scenario as s; "
          "print(emulator.__file__); print(s.DEFAULT_SCENARIO)"],
         cwd=empty, env=env, capture_output=True, text=True, check=True,
     ).stdout.split()  # fmt: skip

@@ -14,9 +14,9 @@ from typing import Any
 import pytest
 
 from emulator.cli import main
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
-from emulator.truth.scenario import DEFAULT_SCENARIO
 from protocol.ports import uav_port
 from tests.conftest import free_base_port, gcs_port
 

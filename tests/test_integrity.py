@@ -9,17 +9,15 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
+from emulator.devices.config import ClockConfig, RangingConfig
+from emulator.devices.fault_plan import ClockPpm, FalsePosition, Fault, Meaconer
+from emulator.fix.config import FixConfig
 from emulator.fix.integrity import raim
+from emulator.plan.scenario import load_scenario
 from emulator.study import navigation as nav
 from emulator.truth.config import ConfigError
-from emulator.truth.scenario import (
-    ClockConfig,
-    FaultConfig,
-    FixConfig,
-    RangingConfig,
-    load_scenario,
-)
 from protocol.dialect import Dialect
+from protocol.ranging import RangingMode
 from protocol.status import FixStatus, usable
 from tests.helpers import fly
 
@@ -85,7 +83,7 @@ def test_no_redundancy_is_an_error() -> None:
 
 def test_study_rates_leader_centred(flight: FormationFlight) -> None:
     """The study's integrity figures on a short piece: false alarms near 1e-3, detection."""
-    from emulator.truth.scenario import DEFAULT_SCENARIO
+    from emulator.plan.scenario import DEFAULT_SCENARIO
 
     lc = FormationFlight(load_scenario(DEFAULT_SCENARIO.parent / "leader-centred.toml"))
     t = lc.times(1.0)[:300]
@@ -101,12 +99,12 @@ def test_study_rates_leader_centred(flight: FormationFlight) -> None:
 
 def test_fault_kinds_name_their_fields() -> None:
     with pytest.raises(ConfigError, match="sysids"):
-        FaultConfig("meaconer", delay_ns=10.0)
-    with pytest.raises(ConfigError, match="delay_ns"):
-        FaultConfig("meaconer", sysids=(2,))
+        Meaconer(delay_ns=10.0)
+    with pytest.raises(TypeError, match="delay_ns"):
+        Meaconer(sysids=(2,))
     with pytest.raises(ConfigError, match="offset_m"):
-        FaultConfig("false_position", sysids=(2,))
-    f = FaultConfig("false_position", sysids=(2,), start_s=10.0, offset_m=(1.0, 0.0, 0.0),
+        FalsePosition(sysids=(2,))
+    f = FalsePosition(sysids=(2,), start_s=10.0, offset_m=(1.0, 0.0, 0.0),
                     ramp_mps=(0.0, 2.0, 0.0))  # fmt: skip
     assert f.position_offset_m(12.0) == pytest.approx([1.0, 4.0, 0.0])
     assert f.position_offset_m(9.0) == pytest.approx([0.0, 0.0, 0.0])
@@ -114,9 +112,9 @@ def test_fault_kinds_name_their_fields() -> None:
         FixConfig(false_alarm=1.0)
 
 
-def two_way(paper: Scenario, *faults: FaultConfig, method: str = "wls_baro") -> Scenario:
+def two_way(paper: Scenario, *faults: Fault, method: str = "wls_baro") -> Scenario:
     return dataclasses.replace(
-        paper, leader_clock=ClockConfig(), ranging=RangingConfig("two_way"),
+        paper, leader_clock=ClockConfig(), ranging=RangingConfig(RangingMode.TWO_WAY),
         fix=FixConfig(method=method), faults=faults,
     )  # fmt: skip
 
@@ -137,10 +135,10 @@ def test_flown_faults_are_flagged_never_silently_used(
     INTEGRITY (not used). A meaconer's delay of 40 ns (12 m) is half a round trip:
     6 m of range, as the false position's 6 m along the line of sight."""
     if kind == "meaconer":
-        fault = FaultConfig("meaconer", start_s=102.0, sysids=(4,), delay_ns=40.0)
+        fault = Meaconer(start_s=102.0, sysids=(4,), delay_ns=40.0)
     else:
         offset = tuple(6.0 * x for x in line_of_sight(flight, 103.0, 3))
-        fault = FaultConfig("false_position", start_s=102.0, sysids=(4,), offset_m=offset)  # type: ignore[arg-type]
+        fault = FalsePosition(start_s=102.0, sysids=(4,), offset_m=offset)  # type: ignore[arg-type]
     run = fly(
         two_way(paper, fault), flight, dialect, start=100.0, duration=8.0, k=0.5,
         model="white", method="wls_baro",
@@ -166,10 +164,12 @@ def test_both_gives_the_clock_and_finds_a_meaconer(
     clock bias from one-way minus two-way ranges to millimetres (the navigation error
     cancels); a 40 ns meaconer on member 3 from 103 s is left out of every fix."""
     faults = (
-        FaultConfig("clock_ppm", start_s=0.0, ppm=10.0),
-        FaultConfig("meaconer", start_s=103.0, sysids=(3,), delay_ns=40.0),
+        ClockPpm(start_s=0.0, ppm=10.0),
+        Meaconer(start_s=103.0, sysids=(3,), delay_ns=40.0),
     )
-    sc = dataclasses.replace(two_way(paper, *faults, method=method), ranging=RangingConfig("both"))
+    sc = dataclasses.replace(
+        two_way(paper, *faults, method=method), ranging=RangingConfig(RangingMode.BOTH)
+    )
     run = fly(sc, flight, dialect, start=100.0, duration=6.0, k=0.5, model="white", method=method)
     ok = [r for r in run.rows if r.available]
     assert len(ok) >= 59

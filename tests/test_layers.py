@@ -1,7 +1,7 @@
 """The layers' imports point one way only, and no module imports itself back.
 
-protocol <- emulator.truth <- emulator.devices, emulator.fix <- emulator.node
-<- emulator.runtime <- emulator.study <- emulator.cli. ground sits beside the
+protocol <- emulator.truth <- emulator.devices, emulator.fix <- emulator.plan
+<- emulator.node <- emulator.runtime <- emulator.study <- emulator.cli. ground sits beside the
 node layer: it may import protocol and emulator.truth.geodesy (the one ENU
 source) and nothing else of the emulator; of the emulator only runtime and cli
 import ground. Every import counts, inside functions too.
@@ -24,12 +24,13 @@ LAYERS: dict[str, int] = {
     "emulator.scenarios": 1,  # data: the scenario files shipped with the package
     "emulator.devices": 2,
     "emulator.fix": 2,
-    "emulator.node": 3,
-    "ground": 3,
-    "emulator.runtime": 4,
-    "emulator.study": 5,
-    "emulator.cli": 6,
-    "emulator": 7,  # the package's facade, emulator/__init__.py
+    "emulator.plan": 3,  # the scenario loader: composes the devices' and the fix's configs
+    "emulator.node": 4,
+    "ground": 4,
+    "emulator.runtime": 5,
+    "emulator.study": 6,
+    "emulator.cli": 7,
+    "emulator": 8,  # the package's facade, emulator/__init__.py
 }
 #: the one exception to "ground imports only protocol"
 GROUND_MAY_IMPORT = ("emulator.truth.geodesy",)
@@ -147,7 +148,7 @@ def test_the_checks_catch_what_they_forbid() -> None:
     graph = {
         "protocol.codec": {"emulator.node.base"},  # upwards
         "emulator.fix.solve": {"emulator.devices.clock"},  # sideways between two layers of rank 2
-        "emulator.truth.scenario": {"ground.monitor"},  # the emulator into ground
+        "emulator.plan.scenario": {"ground.monitor"},  # the emulator into ground
         "ground.monitor": {"emulator.fix.solve"},  # ground into the emulator
         "emulator.node.a": {"emulator.node.b"},
         "emulator.node.b": {"emulator.node.a"},  # a cycle inside one layer

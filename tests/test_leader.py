@@ -7,10 +7,10 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from emulator.devices.clock import ClockModel
+from emulator.devices.config import ClockConfig
 from emulator.devices.inertial import InertialSensor
 from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import LeaderRadio, RangeMeasurement
-from emulator.truth.scenario import ClockConfig
 from protocol.codec import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS, PS_PER_S

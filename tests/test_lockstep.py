@@ -11,10 +11,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.lockstep import LockstepNode, participants
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import build_network, simulate
-from emulator.truth.scenario import DEFAULT_SCENARIO
 from ground.service import GroundService
 from protocol import lockstep
 from protocol.lockstep import EDGE_S, Finish, Grant, LockstepClock, Report

@@ -12,19 +12,14 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from emulator.cli import main
+from emulator.devices.config import ClockConfig, InertialConfig, RangingConfig, SensorsConfig
 from emulator.devices.inertial import gauss_markov
+from emulator.fix.config import FixConfig
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.study import navigation as nav
-from emulator.truth.scenario import (
-    DEFAULT_SCENARIO,
-    ClockConfig,
-    FixConfig,
-    InertialConfig,
-    RangingConfig,
-    SensorsConfig,
-    load_scenario,
-)
 from emulator.truth.trajectory import FlightTruth
 from protocol.dialect import Dialect
+from protocol.ranging import RangingMode
 from tests.helpers import fly
 
 
@@ -142,7 +137,7 @@ INERTIAL = InertialConfig(velocity_sigma_mps=0.05, bias_sigma_mps=0.02, bias_tau
 
 def configured(paper: Scenario, mode: str, method: str) -> Scenario:
     return dataclasses.replace(
-        paper, leader_clock=ClockConfig(), ranging=RangingConfig(mode),  # type: ignore[arg-type]
+        paper, leader_clock=ClockConfig(), ranging=RangingConfig(RangingMode(mode)),
         fix=FixConfig(method=method), sensors=SensorsConfig(inertial=INERTIAL),
     )  # fmt: skip
 

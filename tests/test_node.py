@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
+from emulator.devices.config import ClockConfig
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
-from emulator.truth.scenario import ClockConfig
 from protocol.codec import Beacon, GlobalPosition, Heartbeat, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Peers, ground_port, uav_port

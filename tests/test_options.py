@@ -138,8 +138,8 @@ def test_a_profiled_process_writes_its_profile_and_its_top_functions(tmp_path: P
 def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
     """[run] lockstep in the scenario, --lockstep / --no-lockstep over it; the start
     handshake compares it (a paced process cannot join a lockstep run)."""
+    from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
     from emulator.runtime.options import RunOptions
-    from emulator.truth.scenario import DEFAULT_SCENARIO, load_scenario
 
     locked = tmp_path / "locked.toml"
     locked.write_text(f'extends = "{DEFAULT_SCENARIO}"\nname = "locked"\n[run]\nlockstep = true\n')

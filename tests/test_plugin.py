@@ -12,12 +12,14 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, load_scenario
+from emulator.devices.config import ClockConfig, RangingConfig
 from emulator.fix.api import RANGES_BOUND, EstimatorError, checked_covariance
+from emulator.fix.config import FixConfig
 from emulator.fix.registry import BUILTIN, MethodError, check, resolve
 from emulator.node import NodeConfig
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
-from emulator.truth.scenario import DEFAULT_SCENARIO, ClockConfig, FixConfig, RangingConfig
 from protocol.dialect import Dialect
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
@@ -136,7 +138,9 @@ def test_a_method_is_checked_once_with_its_mode(tmp_path: Path) -> None:
     """closed_form (or a one-way plug-in) with two-way ranging: refused, one wording,
     whether from the file or the flag (it flew to 0 fixes before, exit 0)."""
     two_way = dataclasses.replace(
-        load_scenario(), ranging=RangingConfig("two_way"), fix=FixConfig(method="wls_baro")
+        load_scenario(),
+        ranging=RangingConfig(RangingMode.TWO_WAY),
+        fix=FixConfig(method="wls_baro"),
     )
     NodeConfig(two_way, 1, method=two_way.fix.method)  # the file's own method runs
     with pytest.raises(MethodError, match=r"'closed_form' cannot run here.*'two_way'"):

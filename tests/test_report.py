@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from emulator.cli import main
-from emulator.truth.scenario import DEFAULT_SCENARIO
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from ground.html import FIGURES
 from ground.monitor import FixRow
 from ground.report import lost_slot_warnings, summarise

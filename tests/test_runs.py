@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.rundir import RunDirError, claim, fresh_run_dir
 from emulator.runtime.sync import FRESH_S, HandshakeError, release, synchronise
-from emulator.truth.scenario import DEFAULT_SCENARIO
 from ground.report import SummaryError, check_invariants
 
 SIM = ["simulate", "--duration", "2"]

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from emulator.plan.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.truth.config import ConfigError
-from emulator.truth.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 
 PAPER_TEXT = DEFAULT_SCENARIO.read_text()
 

@@ -11,7 +11,7 @@ import pymap3d
 import pytest
 
 from emulator.cli import main
-from emulator.truth.scenario import Scenario
+from emulator.plan.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight, paper_turn_height_swing
 
 SPEED = 86.1

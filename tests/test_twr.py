@@ -8,11 +8,14 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
+from emulator.devices.config import ClockConfig, RangingConfig
+from emulator.devices.fault_plan import ClockPpm, ClockStep
 from emulator.fix.bounds import Configuration, enu_sigma
+from emulator.fix.config import FixConfig
 from emulator.node.radio import RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
-from emulator.truth.scenario import ClockConfig, FaultConfig, FixConfig, RangingConfig
 from protocol.dialect import Dialect
+from protocol.ranging import RangingMode
 from protocol.status import FixStatus
 from protocol.timebase import Instant
 from protocol.units import C_MPS
@@ -64,7 +67,7 @@ def test_single_sided_would_not() -> None:
 def two_way(scenario: Scenario) -> Scenario:
     ideal = dataclasses.replace(scenario, leader_clock=ClockConfig())
     return dataclasses.replace(
-        ideal, ranging=RangingConfig("two_way"), fix=FixConfig(method="wls_baro")
+        ideal, ranging=RangingConfig(RangingMode.TWO_WAY), fix=FixConfig(method="wls_baro")
     )
 
 
@@ -81,7 +84,7 @@ def test_the_paper_formation_with_two_way_and_baro_is_exact(
 def test_two_way_reaches_its_bound_and_ignores_the_leader_clock(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    fault = FaultConfig(kind="clock_ppm", start_s=0.0, ppm=10.0)
+    fault = ClockPpm(start_s=0.0, ppm=10.0)
     scenario = dataclasses.replace(two_way(paper), faults=(fault,))
     run = fly(
         scenario, flight, dialect, start=100.0, duration=15.0, k=0.5, model="white",
@@ -103,7 +106,7 @@ def test_a_clock_step_spoils_only_the_exchanges_across_it(
     """A 1 us step of the leader's clock at 102.05 s: DS-TWR cancels offsets, not a step
     inside an exchange; the frames whose rounds span it are off (and flagged by the
     residual test), every other frame is exact (k = 0)."""
-    fault = FaultConfig(kind="clock_step", start_s=102.05, step_s=1e-6)
+    fault = ClockStep(start_s=102.05, step_s=1e-6)
     scenario = dataclasses.replace(two_way(paper), faults=(fault,))
     run = fly(scenario, flight, dialect, start=100.0, duration=5.0, method="wls_baro")
     ok = [r for r in run.rows if r.available]

@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
+from emulator.plan.scenario import shipped_scenarios
 from emulator.runtime import verify
 from emulator.truth.config import ConfigError
-from emulator.truth.scenario import shipped_scenarios
 
 
 def test_the_file_covers_every_shipped_scenario_and_the_whole_paper_flight() -> None:

@@ -21,7 +21,7 @@ from rich.table import Table
 from emulator.devices.navigation import ErrorModel
 from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
 from emulator.fix.solve import SnapshotMethod as Method
-from emulator.truth.scenario import Scenario, load_scenario
+from emulator.plan.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FlightTruth, FormationFlight
 
 __all__ = ["DEMO_KS", "demo", "geometry", "navigation", "scenario_with", "sweep", "trajectory"]
@@ -152,9 +152,9 @@ def navigation(
     markdown_path: Path | None = None,
 ) -> int:
     """The navigation study: every configuration against its bound, integrity, recovery."""
+    from emulator.plan.scenario import DEFAULT_SCENARIO
     from emulator.study import navigation as nav
     from emulator.study.navigation_plots import plot_configurations
-    from emulator.truth.scenario import DEFAULT_SCENARIO
 
     leader_centred = load_scenario(DEFAULT_SCENARIO.parent / "leader-centred.toml")
     truths: dict[nav.Formation, FlightTruth] = {}

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
+from emulator.devices.config import BaroConfig
 from emulator.devices.streams import Salt, baro_noise_rng, clock_rng
-from emulator.truth.scenario import BaroConfig
 
 __all__ = ["Barometer"]
 

@@ -30,10 +30,18 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import erfc
 
+from emulator.devices.config import RadioConfig
+from emulator.devices.fault_plan import (
+    BurstLoss,
+    Fault,
+    Jammer,
+    Loss,
+    Meaconer,
+    RangeNoise,
+)
 from emulator.devices.streams import Salt, channel_rng
 from emulator.truth.elementary import log10, log10_f, pow10_f
 from emulator.truth.portable import norm
-from emulator.truth.scenario import FaultConfig, RadioConfig
 from protocol.units import C_MPS, PS_PER_S
 
 __all__ = [
@@ -48,7 +56,7 @@ __all__ = [
 F64 = NDArray[np.float64]
 
 #: The fault kinds that act on the channel (the others act on clocks or members).
-CHANNEL_FAULTS = ("jammer", "loss", "burst_loss", "range_noise", "meaconer")
+CHANNEL_FAULTS = (Jammer, Loss, BurstLoss, RangeNoise, Meaconer)
 
 
 def fspl_db(distance_m: F64 | float, frequency_hz: float) -> F64:
@@ -95,7 +103,7 @@ class RadioChannel:
 
     def __init__(
         self,
-        faults: tuple[FaultConfig, ...],
+        faults: tuple[Fault, ...],
         radio: RadioConfig,
         seed: int,
         frame_s: float,
@@ -112,12 +120,12 @@ class RadioChannel:
     @property
     def idle(self) -> bool:
         """No channel fault at all: every beacon arrives exactly."""
-        return not any(f.kind in CHANNEL_FAULTS for f in self.faults)
+        return not any(isinstance(f, CHANNEL_FAULTS) for f in self.faults)
 
     def _rng(self, frame: int, sysid: int, salt: int) -> np.random.Generator:
         return channel_rng(self.seed, frame, sysid, salt)
 
-    def _gilbert_elliott_bad(self, index: int, fault: FaultConfig, frame: int, sysid: int) -> bool:
+    def _gilbert_elliott_bad(self, index: int, fault: BurstLoss, frame: int, sysid: int) -> bool:
         """The burst channel's state in ``frame``, stepped once a frame from its start."""
         first = math.ceil(fault.start_s / self.frame_s - 1e-9)
         key = (index, sysid)
@@ -131,12 +139,11 @@ class RadioChannel:
         self._ge_state[key] = (at, bad)
         return bad
 
-    def sinr_db(self, fault: FaultConfig, p_member: F64, p_leader: F64, p_jammer: F64) -> float:
+    def sinr_db(self, fault: Jammer, p_member: F64, p_leader: F64, p_jammer: F64) -> float:
         r = self.radio
         f_hz = r.frequency_mhz * 1e6
         signal = r.tx_power_dbm - float(fspl_db(float(norm(p_leader - p_member)), f_hz))
         in_band = min(1.0, r.bandwidth_mhz / fault.bandwidth_mhz)
-        assert fault.power_dbm is not None
         jam = fault.power_dbm + 10.0 * log10_f(in_band)
         jam -= float(fspl_db(float(norm(p_leader - p_jammer)), f_hz))
         noise_mw = pow10_f(self.noise_dbm / 10.0) + pow10_f(jam / 10.0)
@@ -163,16 +170,14 @@ class RadioChannel:
             if not (f.active(t_s) and f.touches(sysid)):
                 continue
             u = float(self._rng(frame, sysid, i).random())
-            if f.kind == "loss":
-                assert f.probability is not None
+            if isinstance(f, Loss):
                 lost |= u < f.probability
-            elif f.kind == "burst_loss":
+            elif isinstance(f, BurstLoss):
                 p = f.loss_bad if self._gilbert_elliott_bad(i, f, frame, sysid) else f.loss_good
                 lost |= u < p
-            elif f.kind == "range_noise":
-                assert f.sigma_m is not None
+            elif isinstance(f, RangeNoise):
                 var += (f.sigma_m / C_MPS) ** 2
-            elif f.kind == "jammer" and i in jammer_position:
+            elif isinstance(f, Jammer) and i in jammer_position:
                 sinr = self.sinr_db(f, p_member, p_leader, jammer_position[i])
                 sinr_out = sinr if sinr_out is None else min(sinr_out, sinr)
                 lin = pow10_f(sinr / 10.0)
@@ -184,11 +189,6 @@ class RadioChannel:
                 self._rng(frame, sysid, Salt.CHANNEL_TIMING).standard_normal()
             )
         for f in self.faults:  # a meaconer: the signal rebroadcast late, no draw
-            if (
-                f.kind == "meaconer"
-                and f.delay_ns is not None
-                and f.active(t_s)
-                and f.touches(sysid)
-            ):
+            if isinstance(f, Meaconer) and f.active(t_s) and f.touches(sysid):
                 delay += f.delay_ns * 1e-9
         return ChannelEffect(lost, delay, sinr_out)

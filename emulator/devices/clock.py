@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.devices.config import ClockConfig
+from emulator.devices.fault_plan import ClockPpm, ClockRamp, ClockStep, Fault, MemberClock
 from emulator.devices.streams import Salt, clock_rng
-from emulator.truth.scenario import ClockConfig, FaultConfig
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
@@ -40,7 +41,7 @@ class ClockModel:
 
     config: ClockConfig
     seed: int = 0
-    faults: tuple[FaultConfig, ...] = ()
+    faults: tuple[Fault, ...] = ()
     span_s: tuple[float, float] = (0.0, 0.0)
     _runtime: list[tuple[float, float, float]] = field(default_factory=list)  # (t, ppm, step_s)
     _rng: np.random.Generator = field(init=False, repr=False)
@@ -80,13 +81,13 @@ class ClockModel:
             if t_s < f.start_s:
                 continue
             held = min(t_s, f.end_s) - f.start_s
-            if f.kind == "clock_step" and f.step_s is not None:
+            if isinstance(f, ClockStep):
                 x += f.step_s
-            elif f.kind in ("clock_ppm", "member_clock") and f.ppm is not None:
+            elif isinstance(f, ClockPpm | MemberClock):
                 x += f.ppm * 1e-6 * held
-                if f.kind == "member_clock" and f.step_s is not None:
+                if isinstance(f, MemberClock) and f.step_s is not None:
                     x += f.step_s
-            elif f.kind == "clock_ramp" and f.ppm_per_s is not None:
+            elif isinstance(f, ClockRamp):
                 x += 0.5 * f.ppm_per_s * 1e-6 * held**2
         for i, (t_c, ppm, step) in enumerate(self._runtime):
             if t_s < t_c:

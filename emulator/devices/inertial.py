@@ -1,7 +1,7 @@
 """The leader's inertial sensor: its velocity and its displacement over a frame.
 
 A velocity reading is truth + bias + white noise per ECEF axis
-(:class:`~emulator.truth.scenario.InertialConfig`); the bias is a first-order
+(:class:`~emulator.plan.scenario.InertialConfig`); the bias is a first-order
 Gauss-Markov process drawn once a frame from the seed and held in between.
 The displacement over the few tens of milliseconds of a frame's epoch
 alignment is the true one plus the bias times the interval (the white
@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.clock import ClockModel
+from emulator.devices.config import InertialConfig
 from emulator.devices.streams import Salt, clock_rng, inertial_noise_rng
 from emulator.truth.elementary import exp_f
-from emulator.truth.scenario import InertialConfig
 from protocol.timebase import Instant
 
 __all__ = ["InertialSensor", "LeaderTruth", "gauss_markov"]

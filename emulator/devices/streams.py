@@ -33,7 +33,7 @@ import enum
 
 import numpy as np
 
-from emulator.truth.scenario import MAX_FAULTS
+from emulator.devices.fault_plan import MAX_FAULTS
 
 __all__ = [
     "MAX_FAULTS",

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,7 +48,6 @@ from emulator.fix.integrity import chi2_ppf_of
 from emulator.truth.elementary import exp
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 from emulator.truth.portable import dot, matvec, norm, outer_sandwich, quad_form
-from emulator.truth.scenario import ClockConfig, InertialConfig
 from protocol.units import C_MPS
 
 __all__ = ["N_STATE", "Ekf", "EkfConfig"]
@@ -65,6 +65,24 @@ JUMP_QUANTILE = 1.0 - 1e-6
 VELOCITY_FLOOR_MPS = 1e-3
 #: A common offset is told from one bad range with two ranges or more.
 JUMP_MIN_RANGES = 2
+
+
+class OscillatorModel(Protocol):
+    """The leader's oscillator as the filter models it (emulator.devices.config.ClockConfig)."""
+
+    @property
+    def allan(self) -> tuple[float, float]: ...
+
+
+class VelocitySensorModel(Protocol):
+    """The inertial velocity's error model (emulator.devices.config.InertialConfig)."""
+
+    @property
+    def velocity_sigma_mps(self) -> float: ...
+    @property
+    def bias_sigma_mps(self) -> float: ...
+    @property
+    def bias_tau_s(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -87,7 +105,7 @@ class EkfConfig:
     drift_prior_mps: float = 30.0
 
     @classmethod
-    def for_sensors(cls, clock: ClockConfig, inertial: InertialConfig) -> EkfConfig:
+    def for_sensors(cls, clock: OscillatorModel, inertial: VelocitySensorModel) -> EkfConfig:
         """The filter's models of the leader's oscillator and inertial sensor, as configured.
 
         The velocity's weight never exceeds that of :data:`VELOCITY_FLOOR_MPS`: an exact

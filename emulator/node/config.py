@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from emulator.devices.navigation import ERROR_MODELS, ErrorModel
 from emulator.fix.registry import DEFAULT_METHOD, check
-from emulator.truth.scenario import Scenario
+from emulator.plan.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.tdma import TdmaSchedule
 
@@ -49,7 +49,7 @@ class NodeConfig:
                 f"sysid {self.sysid} is not in the scenario (sysids {self.scenario.sysids})"
             )
         # the one check of a method, wherever it came from (file, flag, grid, replay)
-        check(self.method, self.scenario.ranging.kind)
+        check(self.method, self.scenario.ranging.mode)
 
     @property
     def is_leader(self) -> bool:

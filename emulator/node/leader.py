@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from emulator.devices.baro import Barometer
 from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
+from emulator.devices.fault_plan import Jammer, LeaderClockFault
 from emulator.devices.inertial import InertialSensor
 from emulator.fix.ekf import EkfConfig
 from emulator.node.base import TdmaNode
@@ -52,9 +53,6 @@ __all__ = ["LeaderNode"]
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
-
-#: The scenario's fault kinds that act on the leader's clock.
-LEADER_CLOCK_FAULTS = ("clock_step", "clock_ppm", "clock_ramp")
 
 
 @dataclass
@@ -105,7 +103,7 @@ class LeaderNode(TdmaNode):
             raise ValueError(f"sysid {config.sysid} is a member, not the scenario's leader")
         super().__init__(config, flight, dialect, peers, signing)
         sc = config.scenario
-        clock_faults = tuple(f for f in sc.faults if f.kind in LEADER_CLOCK_FAULTS)
+        clock_faults = tuple(f for f in sc.faults if isinstance(f, LeaderClockFault))
         self.clock = ClockModel(sc.leader_clock, config.seed, clock_faults, self.span_s)
         # its own truth, tabulated once for the run (the radio asks ~10 times a frame)
         self.track = HermiteTrack.leader(flight, *self.span_s)
@@ -130,7 +128,7 @@ class LeaderNode(TdmaNode):
                 leader_velocity=self.track.velocity,
             ),
             method=config.method,
-            mode=sc.ranging.kind,
+            mode=sc.ranging.mode,
             options=sc.fix.options,
             align=config.align,
             bias_rate=config.bias_rate,
@@ -153,7 +151,7 @@ class LeaderNode(TdmaNode):
         self.fixes = 0
         self._pending: dict[int, _Pending] = {}
         #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
-        self.mode = sc.ranging.kind
+        self.mode = sc.ranging.mode
         self.two_way = self.mode.leader_beacons
         self._measured: dict[int, tuple[list[RangeMeasurement], bool]] = {}
         #: the first frame this leader transmits in (a restarted one joins later)
@@ -258,7 +256,7 @@ class LeaderNode(TdmaNode):
         out: dict[int, F64] = {}
         sc = self.config.scenario
         for i, f in enumerate(sc.faults):
-            if f.kind != "jammer" or not f.active(t_s):
+            if not isinstance(f, Jammer) or not f.active(t_s):
                 continue
             if f.position_ecef_km is not None:
                 out[i] = np.asarray(f.position_ecef_km) * 1e3

@@ -13,13 +13,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.clock import ClockModel
+from emulator.devices.config import ClockConfig
+from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.vehicle import status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
 from emulator.truth.portable import norm
-from emulator.truth.scenario import ClockConfig
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
 from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.dialect import Dialect
@@ -62,12 +63,12 @@ class MemberNode(TdmaNode):
             raise ValueError(f"sysid {config.sysid} is the scenario's leader, not a member")
         super().__init__(config, flight, dialect, peers, signing)
         sc, sysid = config.scenario, config.sysid
-        own = tuple(f for f in sc.faults if f.kind == "member_clock" and f.touches(sysid))
+        own = tuple(f for f in sc.faults if isinstance(f, MemberClock) and f.touches(sysid))
         self._false_position = tuple(
-            f for f in sc.faults if f.kind == "false_position" and f.touches(sysid)
+            f for f in sc.faults if isinstance(f, FalsePosition) and f.touches(sysid)
         )
         self.clock = ClockModel(ClockConfig(), config.seed, own, self.span_s)
-        self._off = [f for f in sc.faults if f.kind == "off" and f.touches(sysid)]
+        self._off = [f for f in sc.faults if isinstance(f, Off) and f.touches(sysid)]
         self._navigation = MemberNavigation(config.k, config.model, config.seed, sysid)
         # the member's truth at every send time of the run, in one vectorised call
         t_send = np.array([self._send_time_ps(f) for f in self.frames]) / PS_PER_S
@@ -82,7 +83,7 @@ class MemberNode(TdmaNode):
         self._track: HermiteTrack | None = None
         self._leader = sc.leader.sysid
         #: two-way and both: the slot waits for the leader's beacon of its frame
-        self._two_way = sc.ranging.kind.member_replies
+        self._two_way = sc.ranging.mode.member_replies
         #: how long a slot waits for the leader's beacon of its frame (two-way), ps
         self._hold_ps = round(HOLD_FRACTION * config.fix_deadline_s * PS_PER_S)
 

@@ -25,6 +25,7 @@ import time
 from typing import Any
 
 from emulator.node import make_node
+from emulator.plan.scenario import Scenario
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
 from emulator.runtime.lockstep import serve_clock, serve_lockstep, uav_index
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
@@ -33,7 +34,6 @@ from emulator.runtime.rundir import claim
 from emulator.runtime.shell import bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
 from emulator.runtime.sync import reset, synchronise
-from emulator.truth.scenario import Scenario
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig, GroundNode
 from ground.service import GroundService

@@ -29,13 +29,9 @@ import tomli_w
 from emulator.devices.navigation import ErrorModel
 from emulator.fix.registry import syntax_error
 from emulator.node.config import NodeConfig, schedule_of
+from emulator.plan.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.runtime.environment import versions
 from emulator.truth.config import build, read_toml
-from emulator.truth.scenario import (
-    DEFAULT_SCENARIO,
-    Scenario,
-    load_scenario,
-)
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
 from ground.store import RunRecord

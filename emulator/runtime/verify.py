@@ -21,10 +21,10 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from emulator.plan.scenario import shipped_scenarios
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.config import ConfigError, read_toml
-from emulator.truth.scenario import shipped_scenarios
 
 __all__ = [
     "QUICK_DURATION_S",

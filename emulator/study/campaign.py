@@ -49,8 +49,8 @@ from typing import Any
 
 import tomli_w
 
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.truth.config import ConfigError, read_toml
-from emulator.truth.scenario import DEFAULT_SCENARIO
 
 __all__ = [
     "AXES",

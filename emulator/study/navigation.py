@@ -16,7 +16,7 @@ configuration: common random numbers):
   error is then the members' error along the line of sight, sigma k;
 - a baro height: truth + sigma_baro N(0, 1);
 - an inertial velocity: truth + Gauss-Markov bias + white noise
-  (:class:`~emulator.truth.scenario.InertialConfig`, :data:`STUDY_INERTIAL`).
+  (:class:`~emulator.plan.scenario.InertialConfig`, :data:`STUDY_INERTIAL`).
 
 Estimators: the snapshot closed form (the default of the paper's system),
 height-aided least squares (:func:`emulator.fix.height.height_aided`, also
@@ -41,6 +41,8 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from emulator.devices.clock import ClockModel
+from emulator.devices.config import ClockConfig, InertialConfig
+from emulator.devices.fault_plan import ClockStep, Fault
 from emulator.devices.inertial import gauss_markov
 from emulator.devices.navigation import ERROR_MODELS, ErrorModel, draw_errors
 from emulator.devices.streams import navigation_study_rng
@@ -53,7 +55,6 @@ from emulator.fix.height import centre_start, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, raim
 from emulator.fix.registry import build
 from emulator.truth.geodesy import enu_rotation
-from emulator.truth.scenario import ClockConfig, FaultConfig, InertialConfig
 from emulator.truth.trajectory import FlightTruth
 from protocol.ranging import RangingMode
 
@@ -150,7 +151,7 @@ class Setup:
     clock: ClockConfig = field(default_factory=ClockConfig)
     false_alarm: float = DEFAULT_FALSE_ALARM
     #: leader clock faults (clock_step, ...) for the recovery runs
-    clock_faults: tuple[FaultConfig, ...] = ()
+    clock_faults: tuple[Fault, ...] = ()
 
     def __post_init__(self) -> None:
         if self.seeds < 1:
@@ -592,7 +593,7 @@ def recovery(
     clean_draws = draw(truth, setup, k, "white")
     hit = setup
     if event == "clock_step":
-        hit = replace(setup, clock_faults=(FaultConfig("clock_step", start_s=at_s, step_s=1e-6),))
+        hit = replace(setup, clock_faults=(ClockStep(start_s=at_s, step_s=1e-6),))
     elif event == "outage":
         end_s = at_s + 10.0
         present = np.ones((len(t), n), dtype=bool)

@@ -123,7 +123,9 @@ def _convert(tp: Any, value: object, source: str, path: str) -> object:
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, dict):
             raise ConfigError(source, path, f"expected a table, got {_describe(value)}")
-        return _build(tp, value, source, path)
+        # a table whose tag names its class (a fault's kind), or a plain one
+        build_one = _build_variant if hasattr(tp, "variant_tag") else _build
+        return build_one(tp, value, source, path)
     ok, converted, expected = _scalar(tp, value)
     if not ok:
         raise ConfigError(source, path, f"expected {expected}, got {_describe(value)}")
@@ -163,6 +165,19 @@ def _build(
     except ConfigError as exc:
         # Re-anchor a validation error raised in __post_init__ at this table's path.
         raise ConfigError(source, _join(path, exc.key), exc.message) from None
+
+
+def _build_variant(tp: Any, table: dict[str, object], source: str, path: str) -> object:
+    """The class ``table[tp.variant_tag]`` names among ``tp.variants()``, built from the rest."""
+    tag = tp.variant_tag
+    variants = tp.variants()
+    name = table.get(tag)
+    if name not in variants:
+        allowed = ", ".join(repr(k) for k in variants)
+        got = "nothing" if name is None else _describe(name)
+        raise ConfigError(source, _join(path, tag), f"expected one of {allowed}, got {got}")
+    rest = {k: v for k, v in table.items() if k != tag}
+    return _build(variants[name], rest, source, path)
 
 
 def _type_name(tp: Any) -> str:

@@ -44,6 +44,7 @@ import pymap3d.vincenty
 from numpy.typing import NDArray
 
 from emulator.truth.elementary import atan2, atan2_f, cos, cos_f, sin, sincos, sincos_f
+from emulator.truth.flightplan import FlightPlan
 from emulator.truth.geodesy import (
     WGS84_A_M,
     WGS84_E2,
@@ -53,7 +54,6 @@ from emulator.truth.geodesy import (
     radii_of_curvature,
 )
 from emulator.truth.portable import dot, norm
-from emulator.truth.scenario import Scenario
 
 __all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "paper_turn_height_swing"]
 
@@ -195,7 +195,7 @@ class FormationFlight:
     with any array of times in ``[0, duration_s]``.
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: FlightPlan) -> None:
         self.scenario = scenario
         fl = scenario.flight
         self.speed = fl.speed_mps
