@@ -30,6 +30,8 @@ from protocol.codec import Beacon, Decoder, Event, FixReport, Other, Truth
 from protocol.dialect import Dialect
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
+from protocol.tdma import TdmaSchedule
+from protocol.units import PS_PER_S
 
 __all__ = ["GroundConfig", "GroundNode"]
 
@@ -40,9 +42,8 @@ log = logging.getLogger(__name__)
 class GroundConfig:
     """What the ground knows of the run."""
 
-    leader_sysid: int
-    sysids: tuple[int, ...]
-    members: int
+    #: the run's TDMA schedule: the UAVs (slot 0 the leader's), the frame and slot times
+    tdma: TdmaSchedule
     expected_frames: int
     #: the run's first frame: frames first_frame .. first_frame + expected_frames - 1
     first_frame: int
@@ -54,16 +55,38 @@ class GroundConfig:
     grace_s: float = 1.0
     #: sim seconds per wall second (for the latency in wall time)
     speedup: float = 1.0
-    frame_s: float = 0.1
-    frame_end_offset_s: float = 0.1  # end of the last slot within a frame
-    #: the last member's synthetic send time within a frame: fix latency counts from it
-    last_send_offset_s: float = 0.081
     #: the leader's fix deadline after a frame's end, sim s
     deadline_s: float = 1.0
     #: the scenario's fault windows: dicts with index, kind, start_s, end_s
     windows: tuple[dict[str, Any], ...] = ()
     #: forward RANGING_BEACON and SIM_TRUTH to the GCS outputs too (a replayable recording)
     forward_ranging: bool = False
+
+    @property
+    def sysids(self) -> tuple[int, ...]:
+        return self.tdma.owners
+
+    @property
+    def leader_sysid(self) -> int:
+        return self.tdma.owners[0]
+
+    @property
+    def members(self) -> int:
+        return len(self.tdma.owners) - 1
+
+    @property
+    def frame_s(self) -> float:
+        return self.tdma.frame_s
+
+    @property
+    def frame_end_offset_s(self) -> float:
+        """The end of a frame's last slot, from the frame's start, s."""
+        return self.tdma.frame_end_ps(0) / PS_PER_S
+
+    @property
+    def last_send_offset_s(self) -> float:
+        """The last member's synthetic send time within a frame: fix latency counts from it."""
+        return self.tdma.send_time_ps(0, self.tdma.owners[-1]) / PS_PER_S
 
     def frames_due(self, now_s: float) -> int:
         """Frames of the run whose fix was due by sim time ``now_s`` (end plus deadline)."""

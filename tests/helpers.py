@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
+from emulator.node import LeaderNode, MemberNode, NodeConfig
 from emulator.plan.scenario import Scenario
 from emulator.runtime.memnet import InMemoryNetwork
 from emulator.runtime.options import ground_config
+from emulator.runtime.plan import RunPlan
 from emulator.truth.trajectory import FormationFlight
 from ground.monitor import FixRow
 from ground.node import GroundNode
@@ -31,6 +32,19 @@ class MemoryRun:
         return node
 
 
+def plan_of(
+    scenario: Scenario, flight: FormationFlight, *, start: float, duration: float, **node_kw: object
+) -> RunPlan:
+    """The in-memory plan of ``scenario`` (a scenario object, not a file: tests change
+    them with dataclasses.replace), every UAV flying ``node_kw``."""
+    nodes = {
+        s: NodeConfig(scenario, s, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
+        for s in scenario.sysids
+    }
+    gconf = ground_config(scenario, flight, nodes[scenario.leader.sysid], grace_s=0.0, speedup=1.0)
+    return RunPlan(scenario, flight, nodes, Peers.plan(scenario.sysids), gconf)
+
+
 def build(
     scenario: Scenario,
     flight: FormationFlight,
@@ -42,22 +56,10 @@ def build(
     **node_kw: object,
 ) -> MemoryRun:
     """Every UAV of ``scenario`` (but ``skip``) and the ground at the port plan's addresses."""
-    peers = Peers.plan(scenario.sysids)
-    net = InMemoryNetwork()
-    uavs: dict[int, LeaderNode | MemberNode] = {}
-    for s in scenario.sysids:
-        if s in skip:
-            continue
-        cfg = NodeConfig(scenario, s, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
-        uavs[s] = make_node(cfg, flight, dialect, peers)
-        net.add(peers.uav(s), uavs[s])
-    lead = NodeConfig(
-        scenario, scenario.leader.sysid, start_s=start, duration_s=duration, **node_kw
-    )  # type: ignore[arg-type]
-    gconf = ground_config(scenario, flight, lead, grace_s=0.0, speedup=1.0)
-    ground = GroundNode(gconf, dialect, peers)
-    net.add(peers.ground, ground)
-    return MemoryRun(net, peers, uavs, ground, [])
+    plan = plan_of(scenario, flight, start=start, duration=duration, **node_kw)
+    flying = [s for s in scenario.sysids if s not in set(skip)]
+    net, uavs, ground = plan.in_memory(dialect, uavs=flying)
+    return MemoryRun(net, plan.peers, uavs, ground, [])
 
 
 def fly(

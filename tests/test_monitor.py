@@ -13,6 +13,7 @@ from protocol.codec import Beacon, Decoder, Encoder, FixReport, Heartbeat, Other
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.status import FixStatus
+from protocol.tdma import TdmaSchedule
 
 LEADER = (3979461.0, 1418527.0, 4764761.0)  # ZP_V, Table 1, m
 
@@ -93,9 +94,13 @@ def test_fix_report_for_a_frame_without_fix() -> None:
     assert all(math.isnan(v) for v in (*r.position, r.bias_m, r.gdop, r.residual_m))
 
 
+#: the paper's frame: 100 ms, five slots of 20 ms, a 1 ms guard
+TDMA = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3, 4, 5))
+
+
 def ground(dialect: Dialect, expected: int = 2) -> tuple[GroundNode, Peers]:
     peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=[("127.0.0.1", 30099)])
-    cfg = GroundConfig(1, (1, 2, 3, 4, 5), 4, expected, 0, 10.0, 0, "closed_form", grace_s=0.5)
+    cfg = GroundConfig(TDMA, expected, 0, 10.0, 0, "closed_form", grace_s=0.5)
     return GroundNode(cfg, dialect, peers), peers
 
 
@@ -136,9 +141,7 @@ def test_ground_forwards_to_every_output_and_ranging_only_when_asked(dialect: Di
     beacon = Beacon(2, 0, 1, 5_000_000, (1.0, 2.0, 3.0), 0.5)
     data = Encoder(dialect, 2).encode([Heartbeat(2), beacon, truth(0)])
     for forward, expected in ((False, [Heartbeat]), (True, [Heartbeat, Beacon, Truth])):
-        cfg = GroundConfig(
-            1, (1, 2, 3, 4, 5), 4, 2, 0, 10.0, 0, "closed_form", forward_ranging=forward
-        )
+        cfg = GroundConfig(TDMA, 2, 0, 10.0, 0, "closed_form", forward_ranging=forward)
         node = GroundNode(cfg, dialect, peers)
         node.receive_datagram(data, peers.uav(2), 0.0)
         out = node.datagrams_to_send()

@@ -24,18 +24,17 @@ import sys
 import time
 from typing import Any
 
-from emulator.node import make_node
 from emulator.plan.scenario import Scenario
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
 from emulator.runtime.lockstep import serve_clock, serve_lockstep, uav_index
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
+from emulator.runtime.plan import RunPlan
 from emulator.runtime.profiling import profiled
 from emulator.runtime.rundir import claim
 from emulator.runtime.shell import bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
 from emulator.runtime.sync import reset, synchronise
-from emulator.truth.trajectory import FormationFlight
-from ground.node import GroundConfig, GroundNode
+from ground.node import GroundConfig
 from ground.service import GroundService
 from ground.store import unfinished_run
 from protocol.dialect import load_dialect
@@ -89,17 +88,14 @@ async def _epoch(
 
 
 async def _uav_main(opts: UavOptions) -> int:
-    scenario = opts.load_scenario()
+    plan = RunPlan.of(opts)
+    scenario, config = plan.scenario, plan.nodes[opts.sysid]
     dialect = load_dialect()
-    config = opts.node_config(scenario, opts.sysid)
-    flight = FormationFlight(scenario)
     port = uav_port(opts.ports_base, opts.sysid)
     # bound before it says it is ready: nothing sent to it after the start is lost
     sock = _bind(opts, port, f"uav {opts.sysid}")
-    signing = opts.signing(scenario, timestamp_10us(time.time()))
-    node = make_node(config, flight, dialect, opts.peers(scenario), signing)
-    gconf = opts.ground_config(scenario, flight)
-    epoch = await _epoch(opts, f"uav{opts.sysid}", scenario, gconf)
+    node = plan.uav(opts.sysid, dialect, plan.signing(timestamp_10us(time.time())))
+    epoch = await _epoch(opts, f"uav{opts.sysid}", scenario, plan.ground)
     node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
     stop = asyncio.Event()
     _install_signals(stop)
@@ -134,10 +130,9 @@ def run_uav(opts: UavOptions) -> int:
 
 
 async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
-    scenario = opts.load_scenario()
+    plan = RunPlan.of(opts)
+    scenario, gconf = plan.scenario, plan.ground
     dialect = load_dialect()  # before the clock starts
-    gconf = opts.ground_config(scenario, FormationFlight(scenario))
-    gconf = dataclasses.replace(gconf, forward_ranging=opts.forward_ranging)
     record = opts.record(scenario)
     earlier = None if opts.run_dir is None else unfinished_run(opts.run_dir / "metrics.sqlite")
     resume = earlier is not None and earlier.same_run(record) and not opts.overwrite
@@ -151,8 +146,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     clock_sock = (
         _bind(opts, clock_port(opts.ports_base), "the lockstep clock") if lockstep else None
     )
-    signing = opts.signing(scenario, timestamp_10us(time.time()))
-    node = GroundNode(gconf, dialect, opts.peers(scenario), signing)
+    node = plan.ground_node(dialect, plan.signing(timestamp_10us(time.time())))
     epoch = await _epoch(opts, "ground", scenario, gconf)
     node.peers = resolve(node.peers)
     timebase = opts.timebase(epoch)
@@ -220,8 +214,8 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     shared = dataclasses.replace(opts, sync_dir=sync, epoch=None, command=command)
     config = write_options(shared, run_dir / "run.toml")
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
-    flight = FormationFlight(scenario)
-    frames = opts.node_config(scenario, scenario.leader.sysid).frames(flight)
+    plan = RunPlan.of(shared)  # what every process will build from run.toml: checked here
+    frames = plan.leader.frames(plan.flight)
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
     if opts.is_lockstep(scenario):
         pace = "in lockstep (as fast as the processes go)"

@@ -370,9 +370,7 @@ def ground_config(
     frames = leader.frames(flight)
     tdma = schedule_of(scenario)
     return GroundConfig(
-        leader_sysid=scenario.leader.sysid,
-        sysids=scenario.sysids,
-        members=len(scenario.members),
+        tdma=tdma,
         expected_frames=len(frames),
         first_frame=frames.start,
         end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + leader.fix_deadline_s,
@@ -380,9 +378,6 @@ def ground_config(
         method=leader.method,
         grace_s=grace_s,
         speedup=speedup,
-        frame_s=tdma.frame_s,
-        frame_end_offset_s=tdma.frame_end_ps(0) / PS_PER_S,
-        last_send_offset_s=tdma.send_time_ps(0, scenario.sysids[-1]) / PS_PER_S,
         deadline_s=leader.fix_deadline_s,
         windows=fault_windows(scenario, flight.duration_s),
     )

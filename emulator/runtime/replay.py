@@ -23,25 +23,21 @@ own frames is in the recording; on the leader's radio it is not).
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import sqlite3
 import time
 from pathlib import Path
 from typing import Any
 
-from emulator.node import make_node
-from emulator.runtime.memnet import InMemoryNetwork
 from emulator.runtime.options import SimulateOptions
+from emulator.runtime.plan import RunPlan
 from emulator.runtime.rundir import claim
-from emulator.truth.trajectory import FormationFlight
-from ground.node import GroundNode
 from ground.report import write_summary
 from ground.service import GroundService
 from ground.tlog import read_tlog
 from protocol.codec import Beacon, Decoder, Truth
 from protocol.dialect import load_dialect
-from protocol.ports import Address, Peers
+from protocol.ports import Address
 from protocol.units import PS_PER_S
 
 __all__ = ["RecordedMembers", "recorded_options", "replay"]
@@ -128,10 +124,9 @@ def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dic
     elif not tlog.is_file():
         raise ValueError(f"--tlog {tlog}: no such file")
     t0 = time.perf_counter()
-    scenario = opts.load_scenario()
-    flight = FormationFlight(scenario)
+    plan = RunPlan.of(opts)
+    scenario, peers = plan.scenario, plan.peers
     dialect = load_dialect()
-    peers = Peers.plan(scenario.sysids)
     members = frozenset(m.sysid for m in scenario.members)
     frames = _member_frames(list(read_tlog(tlog)), members)
     if not frames:
@@ -139,14 +134,9 @@ def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dic
             f"{tlog}: no member RANGING_BEACON or SIM_TRUTH to replay (a GCS's recording "
             "holds them only when the ground forwards them: tsitl up --forward-ranging)"
         )
-    net = InMemoryNetwork()
     leader = scenario.leader.sysid
-    node = make_node(opts.node_config(scenario, leader), flight, dialect, peers, None)
-    net.add(peers.uav(leader), node)
+    net, _, ground = plan.in_memory(dialect, uavs=[leader], signed=False)
     net.add(peers.uav(next(iter(sorted(members)))), RecordedMembers(frames, peers.uav(leader)))
-    gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0)
-    ground = GroundNode(gconf, dialect, peers, None)
-    net.add(peers.ground, ground)
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     record = opts.record(scenario)
     with GroundService(ground, run_dir, record) as service:

@@ -8,18 +8,16 @@ experiments (docs/FAULTS.md) and many tests use it.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
-from emulator.node import make_node
 from emulator.runtime.memnet import InMemoryNetwork
 from emulator.runtime.options import SimulateOptions
+from emulator.runtime.plan import RunPlan
 from emulator.runtime.rundir import claim
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundNode
 from ground.service import GroundService
 from protocol.dialect import load_dialect
-from protocol.ports import Peers
 
 __all__ = ["build_network", "simulate"]
 
@@ -28,19 +26,7 @@ def build_network(
     opts: SimulateOptions, flight: FormationFlight | None = None
 ) -> tuple[InMemoryNetwork, GroundNode]:
     """Every UAV node and the ground on an in-memory network, at their port-plan addresses."""
-    scenario = opts.load_scenario()
-    flight = flight if flight is not None else FormationFlight(scenario)
-    dialect = load_dialect()
-    peers = Peers.plan(scenario.sysids)  # the default port plan's addresses, in memory
-    signing = opts.signing(scenario)
-    net = InMemoryNetwork()
-    for sysid in scenario.sysids:
-        node = make_node(opts.node_config(scenario, sysid), flight, dialect, peers, signing)
-        net.add(peers.uav(sysid), node)
-    # in memory nothing is late: the ground ends when the last fix is due
-    gconf = dataclasses.replace(opts.ground_config(scenario, flight), grace_s=0.0)
-    ground = GroundNode(gconf, dialect, peers, signing)
-    net.add(peers.ground, ground)
+    net, _, ground = RunPlan.of(opts, flight).in_memory(load_dialect())
     return net, ground
 
 

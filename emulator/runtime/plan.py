@@ -1,0 +1,97 @@
+"""One run's plan, built once from its options: every node's configuration by address.
+
+:class:`RunPlan` is what every way of running starts from: ``tsitl up`` (which
+prints it and hands its options to the processes), each UAV and ground
+process (which builds the same plan and takes its own part), ``tsitl simulate``
+and ``tsitl replay`` (which put the plan's nodes on the in-memory network),
+lockstep (the plan's addresses are the participants) and the tests. It
+holds the scenario and its flight, each UAV's NodeConfig by sysid, the
+addresses (Peers: every UAV, the ground, the GCS outputs, the lockstep
+clock), the ground's configuration with the TDMA schedule, and the signing
+key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
+from emulator.plan.scenario import Scenario
+from emulator.runtime.memnet import InMemoryNetwork
+from emulator.runtime.options import FlightOptions, RunOptions
+from emulator.truth.trajectory import FormationFlight
+from ground.node import GroundConfig, GroundNode
+from protocol.dialect import Dialect
+from protocol.ports import Peers
+from protocol.signing import Signing
+
+__all__ = ["RunPlan"]
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """Everything one run is made of (module docstring)."""
+
+    scenario: Scenario
+    flight: FormationFlight
+    #: every UAV's configuration, by sysid (leader first)
+    nodes: Mapping[int, NodeConfig]
+    peers: Peers
+    ground: GroundConfig
+    signing_key: bytes | None = None
+
+    @classmethod
+    def of(cls, opts: FlightOptions, flight: FormationFlight | None = None) -> RunPlan:
+        """The plan of ``opts``: over UDP (RunOptions: the port plan's addresses, the
+        ground's grace for late fixes) or in memory (the default addresses; nothing is
+        late, so the ground ends when the last fix is due)."""
+        scenario = opts.load_scenario()
+        flight = flight if flight is not None else FormationFlight(scenario)
+        nodes = {s: opts.node_config(scenario, s) for s in scenario.sysids}
+        ground = opts.ground_config(scenario, flight)
+        if isinstance(opts, RunOptions):
+            peers = opts.peers(scenario)
+            ground = dataclasses.replace(ground, forward_ranging=opts.forward_ranging)
+        else:
+            peers = Peers.plan(scenario.sysids)
+            ground = dataclasses.replace(ground, grace_s=0.0)
+        return cls(
+            scenario, flight, MappingProxyType(nodes), peers, ground, opts.signing_key(scenario)
+        )
+
+    @property
+    def leader(self) -> NodeConfig:
+        return self.nodes[self.scenario.leader.sysid]
+
+    def signing(self, timestamp_10us: int = 0) -> Signing | None:
+        """One process's signing (its first timestamp), or None for an unsigned run."""
+        key = self.signing_key
+        return None if key is None else Signing(key, timestamp_10us=timestamp_10us)
+
+    def uav(
+        self, sysid: int, dialect: Dialect, signing: Signing | None = None
+    ) -> LeaderNode | MemberNode:
+        """The node of UAV ``sysid``."""
+        return make_node(self.nodes[sysid], self.flight, dialect, self.peers, signing)
+
+    def ground_node(self, dialect: Dialect, signing: Signing | None = None) -> GroundNode:
+        return GroundNode(self.ground, dialect, self.peers, signing)
+
+    def in_memory(
+        self, dialect: Dialect, *, uavs: Iterable[int] | None = None, signed: bool = True
+    ) -> tuple[InMemoryNetwork, dict[int, LeaderNode | MemberNode], GroundNode]:
+        """The plan's UAVs (all, or ``uavs``) and the ground on an in-memory network at
+        their addresses (``signed=False``: without the run's signing, as a replay of
+        recorded frames)."""
+        net = InMemoryNetwork()
+        signing = self.signing() if signed else None
+        nodes: dict[int, LeaderNode | MemberNode] = {}
+        for sysid in self.scenario.sysids if uavs is None else uavs:
+            nodes[sysid] = self.uav(sysid, dialect, signing)
+            net.add(self.peers.uav(sysid), nodes[sysid])
+        ground = self.ground_node(dialect, signing)
+        net.add(self.peers.ground, ground)
+        return net, nodes, ground
