@@ -29,6 +29,8 @@ def test_the_in_memory_plan() -> None:
     assert plan.signing() is None
     net, uavs, ground = plan.in_memory(load_dialect())
     assert set(uavs) == set(sc.sysids) and ground.config is plan.ground
+    assert net.run() >= 2.0  # the plan flies: every frame gets its row
+    assert len(ground.take_rows()) == 20
 
 
 def test_the_udp_plan_has_the_port_plan(tmp_path: Path) -> None:
