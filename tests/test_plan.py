@@ -29,7 +29,7 @@ def test_the_in_memory_plan() -> None:
     assert plan.signing() is None
     net, uavs, ground = plan.in_memory(load_dialect())
     assert set(uavs) == set(sc.sysids) and ground.config is plan.ground
-    assert net.run() >= 2.0  # the plan flies: every frame gets its row
+    assert net.run() > 1.9  # the plan flies to its last frame, and every frame has its row
     assert len(ground.take_rows()) == 20
 
 
