@@ -12,6 +12,7 @@ from emulator import FormationFlight
 from emulator.devices.config import ClockConfig, InertialConfig
 from emulator.fix.ekf import Ekf, EkfConfig
 from emulator.study import navigation as nav
+from emulator.study import navigation_score as score_mod
 from emulator.truth.trajectory import FlightTruth
 
 
@@ -58,7 +59,7 @@ def test_two_way_filter_is_consistent_and_beats_the_snapshot(flight: FormationFl
     setup = nav.Setup(seeds=20)
     config = next(c for c in nav.CONFIGURATIONS if c.name == "EKF two-way + baro + inertial")
     d = nav.draw(truth, setup, 0.5, "white")
-    row = nav.score(d, config, setup, nav.estimate(d, config, setup), "white")
+    row = score_mod.score(d, config, setup, nav.estimate(d, config, setup), "white")
     assert 2.0 < row.nees < 4.0  # 3 degrees of freedom
     assert row.nees_in_band > 0.8
     assert row.rms_h_m < 0.5 * row.bound_h_m  # 600 epochs of ranges averaged
@@ -71,7 +72,7 @@ def test_fixed_member_errors_make_the_filter_overconfident(flight: FormationFlig
     setup = nav.Setup(seeds=20)
     config = next(c for c in nav.CONFIGURATIONS if c.name == "EKF two-way + baro + inertial")
     d = nav.draw(truth, setup, 0.5, "fixed")
-    row = nav.score(d, config, setup, nav.estimate(d, config, setup), "fixed")
+    row = score_mod.score(d, config, setup, nav.estimate(d, config, setup), "fixed")
     assert row.nees > 6.0
 
 

@@ -15,6 +15,7 @@ from emulator.fix.config import FixConfig
 from emulator.fix.integrity import raim
 from emulator.plan.scenario import load_scenario
 from emulator.study import navigation as nav
+from emulator.study import navigation_checks as checks
 from emulator.truth.config import ConfigError
 from protocol.dialect import Dialect
 from protocol.ranging import RangingMode
@@ -89,7 +90,7 @@ def test_study_rates_leader_centred(flight: FormationFlight) -> None:
     t = lc.times(1.0)[:300]
     d = nav.draw(lc.states(t), nav.Setup(seeds=10), 0.5, "white")
     config = next(c for c in nav.CONFIGURATIONS if c.formation == "leader-centred")
-    rates = nav.integrity_rates(d, config, nav.Setup(seeds=10))
+    rates = checks.integrity_rates(d, config, nav.Setup(seeds=10))
     assert {r.fault for r in rates} == {"meaconer", "false position"}
     for r in rates:
         assert r.dof == 1 and math.isnan(r.correct_exclusion_rate)  # dof 1: no exclusion

@@ -17,6 +17,9 @@ from emulator.devices.inertial import gauss_markov
 from emulator.fix.config import FixConfig
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.study import navigation as nav
+from emulator.study import navigation_checks as checks
+from emulator.study import navigation_report as report
+from emulator.study import navigation_score as score_mod
 from emulator.truth.trajectory import FlightTruth
 from protocol.dialect import Dialect
 from protocol.ranging import RangingMode
@@ -47,7 +50,7 @@ def test_snapshot_estimators_reach_their_bound(
     setup = nav.Setup(seeds=40)
     d = nav.draw(truth, setup, 0.5, "white")
     config = by_name(name)
-    row = nav.score(d, config, setup, nav.estimate(d, config, setup), "white")
+    row = score_mod.score(d, config, setup, nav.estimate(d, config, setup), "white")
     assert row.rms_over_bound == pytest.approx(1.0, abs=0.1)
     assert row.sigma_h_m == pytest.approx(row.bound_h_m, rel=0.05)  # its covariance is the bound
 
@@ -70,7 +73,7 @@ def test_one_way_on_the_paper_formation_stays_far_from_usable(flight: FormationF
     truth = piece(flight, 0.0, 1125.0, 0.1)
     setup = nav.Setup(seeds=20)
     d = nav.draw(truth, setup, 0.5, "white")
-    row = nav.score(
+    row = score_mod.score(
         d,
         by_name("one-way + baro"),
         setup,
@@ -84,23 +87,23 @@ def test_one_way_on_the_paper_formation_stays_far_from_usable(flight: FormationF
 
 def test_recovery_after_an_outage(flight: FormationFlight) -> None:
     truth = piece(flight, 500.0, 100.0, 10.0)
-    rec = nav.recovery(
+    rec = checks.recovery(
         truth, by_name("EKF two-way + baro + inertial"), nav.Setup(seeds=8), 0.5, "outage", 560.0
     )
     assert rec.peak_excess_m > 0.0  # the outage does move the fix
     assert rec.recovered_after_s < 10.0
     with pytest.raises(ValueError, match="event"):
-        nav.recovery(
+        checks.recovery(
             truth, by_name("EKF two-way + baro + inertial"), nav.Setup(seeds=1), 0.5, "storm", 560.0
         )
 
 
 def test_targets_report_what_misses() -> None:
-    row = nav.NavRow(
+    row = score_mod.NavRow(
         "two-way + baro", 0.5, "white", 20, 100, 0.9, 1.0, 2.0, 0.45, 0.5, 0.8, 0.5, 1.2, 1.0,
         0.5, 3.0, 0.95,
     )  # fmt: skip
-    [t_bound, t_best] = nav.targets([row], [], [])
+    [t_bound, t_best] = report.targets([row], [], [])
     assert not t_bound.met and "1.200" in t_bound.measured
     assert t_best.met is False  # 3D mean 0.9 > 0.87
 
@@ -192,7 +195,7 @@ def test_the_study_measures_the_flown_wls_baro(flight: FormationFlight, tmp_path
     d = nav.draw(truth, setup, 0.5, "white")
     config = by_name("one-way + baro")
     assert config.method == "wls_baro"
-    row = nav.score(d, config, setup, nav.estimate(d, config, setup), "white")
+    row = score_mod.score(d, config, setup, nav.estimate(d, config, setup), "white")
     flown_rms = float(np.sqrt(np.mean(np.square(flown))))
     assert len(flown) >= 0.9 * 500
     assert flown_rms == pytest.approx(row.rms_h_m, rel=0.2)

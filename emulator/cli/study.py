@@ -154,6 +154,7 @@ def navigation(
     """The navigation study: every configuration against its bound, integrity, recovery."""
     from emulator.plan.scenario import DEFAULT_SCENARIO
     from emulator.study import navigation as nav
+    from emulator.study import navigation_report as report
     from emulator.study.navigation_plots import plot_configurations
 
     leader_centred = load_scenario(DEFAULT_SCENARIO.parent / "leader-centred.toml")
@@ -171,8 +172,8 @@ def navigation(
         console=Console(stderr=True),
         transient=True,
     ) as bar:
-        task = bar.add_task("study", total=nav.steps(ks, models))
-        rows, integrity, recoveries, targets = nav.run_all(
+        task = bar.add_task("study", total=report.steps(ks, models))
+        rows, integrity, recoveries, targets = report.run_all(
             truths, ks, models, setup, progress=lambda n: bar.advance(task, n)
         )
     doc = {
@@ -195,7 +196,7 @@ def navigation(
     print(f"json -> {json_path}")
     if markdown_path is not None:
         markdown_path.parent.mkdir(parents=True, exist_ok=True)
-        markdown_path.write_text(nav.markdown(doc))
+        markdown_path.write_text(report.markdown(doc))
         print(f"markdown -> {markdown_path}")
     if plots is not None:
         print(f"plot -> {plot_configurations(rows, plots / 'configurations.png')}")
@@ -204,7 +205,7 @@ def navigation(
 
 def navigation_table(rows: Sequence[object], seeds: int, epochs: int) -> Table:
     """The study's rows as a rich table (the same columns as NAVIGATION.md)."""
-    from emulator.study.navigation import NavRow
+    from emulator.study.navigation_score import NavRow
 
     table = Table(title=f"navigation study, {seeds} seeds x {epochs} epochs")
     cols = (

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from emulator.study.figures import save_figure
-from emulator.study.navigation import NavRow
+from emulator.study.navigation_score import NavRow
 
 __all__ = ["plot_configurations"]
 
