@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from emulator.truth.geodesy import ecef2enu_error
-from protocol.codec import FixReport, Truth
+from protocol.events import FixReport, Truth
 from protocol.status import usable
 from protocol.units import PS_PER_S
 

@@ -26,8 +26,9 @@ from typing import Any
 
 from ground.monitor import FixRow, GroundMonitor
 from ground.runtime_faults import RuntimeFaultLog
-from protocol.codec import Beacon, Decoder, Event, FixReport, Other, Truth
+from protocol.codec import Decoder
 from protocol.dialect import Dialect
+from protocol.events import Beacon, Event, FixReport, Other, Truth
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.tdma import TdmaSchedule

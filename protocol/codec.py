@@ -1,4 +1,4 @@
-"""Datagram codec: typed events <-> one UDP datagram of MAVLink 2 frames.
+"""Datagram codec: typed events (:mod:`protocol.events`) <-> one UDP datagram of MAVLink 2 frames.
 
 One :class:`Encoder` per sender: it owns the pymavlink MAVLink object (and
 so its sequence numbers). One :class:`Decoder` per receiver: it parses each
@@ -15,13 +15,22 @@ from :func:`protocol.dialect.load_dialect`, loaded once by the process.
 from __future__ import annotations
 
 import logging
-import math
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.dialect import Dialect
+from protocol.events import (
+    Beacon,
+    Event,
+    FixReport,
+    GlobalPosition,
+    Heartbeat,
+    Other,
+    Truth,
+    invalid,
+)
 from protocol.mav import (
     CUSTOM_MODE_FORMATION,
     HEARTBEAT_BASE_MODE,
@@ -29,31 +38,10 @@ from protocol.mav import (
     MAV_COMP_ID_TELEMETRY_RADIO,
 )
 from protocol.signing import Signing
-from protocol.status import FixStatus
 
-__all__ = [
-    "Beacon",
-    "Decoder",
-    "Encoder",
-    "Event",
-    "FixReport",
-    "GlobalPosition",
-    "Heartbeat",
-    "Other",
-    "Truth",
-    "as_vec3",
-    "param_name",
-    "same_float32",
-]
+__all__ = ["Decoder", "DecoderStats", "Encoder", "param_name", "same_float32"]
 
 log = logging.getLogger(__name__)
-
-Vec3 = tuple[float, float, float]
-
-
-def as_vec3(v: Any) -> Vec3:
-    """A 3-vector (an array, say) as the plain float triple an event holds."""
-    return float(v[0]), float(v[1]), float(v[2])
 
 
 def param_name(raw: Any) -> str:
@@ -71,108 +59,6 @@ def same_float32(echoed: float, value: float) -> bool:
     """Whether a REAL32 parameter echo is the value that was set."""
     return abs(echoed - value) <= F32_REL * max(1.0, abs(value))
 
-
-@dataclass(frozen=True)
-class Beacon:
-    """RANGING_BEACON: a member's send timestamp and reported position."""
-
-    sysid: int
-    frame: int
-    slot: int
-    t_tx_ps: int
-    position: Vec3
-    accuracy_m: float
-    #: two-way ranging: the sender's clock reading of the leader's beacon of this
-    #: frame, ps and fraction (0: none heard)
-    t_rx_leader_ps: int = 0
-    t_rx_leader_frac: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.t_tx_ps < 0:
-            raise ValueError(f"t_tx_ps must be >= 0, got {self.t_tx_ps}")
-
-
-@dataclass(frozen=True)
-class Truth:
-    """SIM_TRUTH: the sender's true state (simulation only)."""
-
-    sysid: int
-    frame: int
-    t_ps: int
-    t_frac_ps: float
-    position: Vec3
-    velocity: Vec3
-    bias_m: float
-
-
-@dataclass(frozen=True)
-class FixReport:
-    """TELEMETRIC_FIX: the leader's fix of one frame."""
-
-    sysid: int
-    frame: int
-    t_epoch_ps: int
-    position: Vec3
-    bias_m: float
-    gdop: float
-    hdop: float
-    vdop: float
-    tdop: float
-    residual_m: float
-    status: int
-    members_used: int
-    members_heard: int
-    #: horizontal and vertical 1-sigma from the estimator's covariance, m (NaN: none)
-    sigma_h_m: float = float("nan")
-    sigma_v_m: float = float("nan")
-
-    @classmethod
-    def unavailable(cls, sysid: int, frame: int, t_epoch_ps: int, members_heard: int) -> FixReport:
-        """The report of a frame without a fix: NaN position and figures, UNAVAILABLE."""
-        nan = float("nan")
-        return cls(
-            sysid=sysid,
-            frame=frame,
-            t_epoch_ps=t_epoch_ps,
-            position=(nan, nan, nan),
-            bias_m=nan,
-            gdop=nan,
-            hdop=nan,
-            vdop=nan,
-            tdop=nan,
-            residual_m=nan,
-            status=int(FixStatus.UNAVAILABLE),
-            members_used=0,
-            members_heard=members_heard,
-        )
-
-
-@dataclass(frozen=True)
-class Heartbeat:
-    sysid: int
-
-
-@dataclass(frozen=True)
-class GlobalPosition:
-    """GLOBAL_POSITION_INT, in its natural units."""
-
-    sysid: int
-    time_boot_ms: int
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
-    velocity_ned: Vec3
-
-
-@dataclass(frozen=True)
-class Other:
-    """Any other MAVLink message, kept as pymavlink's object."""
-
-    sysid: int
-    msg: Any
-
-
-Event = Beacon | Truth | FixReport | Heartbeat | GlobalPosition | Other
 
 _MAV_TYPE_FIXED_WING = 1
 #: float32's largest finite magnitude, rounded down: beyond it a figure is sent as inf
@@ -353,53 +239,6 @@ def _event(msg: Any) -> Event:
     return Other(sysid, msg)
 
 
-#: The largest timestamp a message may carry, ps (2^62 ps: 53 days of sim time).
-MAX_TIME_PS = 2**62
-#: The largest ECEF coordinate a position may have, m (well beyond any orbit we model).
-MAX_ECEF_M = 1.0e8
-
-
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
-
-
-def _beacon_problems(ev: Beacon) -> list[tuple[bool, str]]:
-    return [
-        (
-            _finite(*ev.position, ev.accuracy_m) and max(map(abs, ev.position)) < MAX_ECEF_M,
-            "beacon position not finite or out of range",
-        ),
-        (0 <= ev.t_tx_ps < MAX_TIME_PS and ev.frame >= 0, "beacon time or frame out of range"),
-        (
-            0 <= ev.t_rx_leader_ps < MAX_TIME_PS and 0.0 <= ev.t_rx_leader_frac < 1.0,
-            "beacon's two-way time out of range",
-        ),
-    ]
-
-
-def _truth_problems(ev: Truth) -> list[tuple[bool, str]]:
-    return [
-        (
-            _finite(*ev.position, *ev.velocity, ev.bias_m) and 0.0 <= ev.t_frac_ps < 1.0,
-            "truth not finite or fraction outside [0, 1)",
-        ),
-        (0 <= ev.t_ps < MAX_TIME_PS and ev.frame >= 0, "truth time or frame out of range"),
-    ]
-
-
-def _invalid(ev: Event) -> str | None:
-    """Why an event's values are impossible, or None: checked before anyone sees them."""
-    if isinstance(ev, Beacon):
-        checks = _beacon_problems(ev)
-    elif isinstance(ev, Truth):
-        checks = _truth_problems(ev)
-    elif isinstance(ev, FixReport):
-        checks = [(ev.frame >= 0, "fix frame out of range")]
-    else:
-        checks = []
-    return next((why for ok, why in checks if not ok), None)
-
-
 @dataclass
 class DecoderStats:
     datagrams: int = 0
@@ -511,7 +350,7 @@ class Decoder:
                 bad = True
                 continue
             ev = _event(msg)
-            why = _invalid(ev)
+            why = invalid(ev)
             if why is not None:
                 self.stats.rejected[why] += 1
                 bad = True

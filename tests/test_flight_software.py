@@ -12,7 +12,8 @@ import pytest
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig, InertialConfig
 from emulator.devices.inertial import InertialSensor
-from emulator.node.flight_software import FlightSoftware, line_fit
+from emulator.node.clock_line import line_fit
+from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import RangeMeasurement
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.runtime.options import SimulateOptions

@@ -16,8 +16,9 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from ground.report import digest
-from protocol.codec import Beacon, Encoder, FixReport, Truth
+from protocol.codec import Encoder
 from protocol.dialect import Dialect
+from protocol.events import Beacon, FixReport, Truth
 from protocol.status import FixStatus
 from tests.helpers import MemoryRun, build
 

@@ -11,7 +11,7 @@ from emulator.devices.config import ClockConfig
 from emulator.devices.inertial import InertialSensor
 from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import LeaderRadio, RangeMeasurement
-from protocol.codec import Beacon, Truth
+from protocol.events import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS, PS_PER_S
 

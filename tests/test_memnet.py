@@ -8,8 +8,9 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from emulator.runtime.memnet import InMemoryNetwork
-from protocol.codec import Decoder, Encoder, Event, Other
+from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
+from protocol.events import Event, Other
 from protocol.mav import (
     FAILURE_TYPE_OFF,
     FAILURE_TYPE_OK,

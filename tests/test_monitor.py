@@ -9,8 +9,9 @@ import pytest
 
 from ground.monitor import GroundMonitor, lost_slots
 from ground.node import GroundConfig, GroundNode
-from protocol.codec import Beacon, Decoder, Encoder, FixReport, Heartbeat, Other, Truth
+from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
+from protocol.events import Beacon, FixReport, Heartbeat, Other, Truth
 from protocol.ports import Peers
 from protocol.status import FixStatus
 from protocol.tdma import TdmaSchedule

@@ -10,8 +10,8 @@ import pytest
 from emulator import FormationFlight, Scenario
 from emulator.devices.config import ClockConfig
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
-from protocol.codec import Beacon, GlobalPosition, Heartbeat, Other, Truth
 from protocol.dialect import Dialect
+from protocol.events import Beacon, GlobalPosition, Heartbeat, Other, Truth
 from protocol.ports import Peers, ground_port, uav_port
 from protocol.status import FixStatus
 from protocol.units import C_MPS
@@ -142,7 +142,8 @@ def test_a_restarted_leader_reports_only_frames_still_due(
     cfg = NodeConfig(paper, 1, start_s=0.0, duration_s=10.0, fix_deadline_s=0.5)
     leader = make_node(cfg, flight, dialect, peers)
     assert isinstance(leader, LeaderNode)
-    from protocol.codec import Decoder, FixReport
+    from protocol.codec import Decoder
+    from protocol.events import FixReport
 
     # started 5 s into the run: frame f's fix is due at 0.1 f + 0.6 s, so frames
     # 0..43 are past and never reported; frame 44 is due now

@@ -11,7 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from protocol import dialect
-from protocol.codec import Beacon, Decoder, Encoder, FixReport, GlobalPosition, Heartbeat, Truth
+from protocol.codec import Decoder, Encoder
+from protocol.events import Beacon, FixReport, GlobalPosition, Heartbeat, Truth
 from protocol.mav import MAV_COMP_ID_TELEMETRY_RADIO
 from protocol.tdma import TdmaSchedule
 from protocol.timebase import Instant, Timebase

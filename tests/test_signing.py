@@ -11,8 +11,9 @@ from emulator import FormationFlight, Scenario
 from emulator.node import make_node
 from emulator.runtime.memnet import InMemoryNetwork
 from ground.report import digest
-from protocol.codec import Beacon, Decoder, Encoder, Heartbeat, Other, Truth
+from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
+from protocol.events import Beacon, Heartbeat, Other, Truth
 from protocol.signing import Signing, load_key, timestamp_10us
 from protocol.status import FixStatus
 from tests.helpers import MemoryRun, build

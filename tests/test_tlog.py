@@ -11,8 +11,9 @@ import pytest
 from emulator.cli import main
 from ground.tlog import TlogWriter, read_tlog
 from protocol import dialect as dialects
-from protocol.codec import Decoder, Encoder, FixReport, Heartbeat
+from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect, load_dialect
+from protocol.events import FixReport, Heartbeat
 
 
 def fix(frame: int) -> FixReport:

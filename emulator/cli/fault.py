@@ -14,8 +14,9 @@ import time
 from typing import Any
 
 from emulator.node.commands import PARAMS
-from protocol.codec import Decoder, Encoder, Other, param_name, same_float32
+from protocol.codec import Decoder, Encoder, param_name, same_float32
 from protocol.dialect import Dialect, load_dialect
+from protocol.events import Other
 from protocol.mav import (
     FAILURE_TYPES,
     FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,

@@ -20,8 +20,9 @@ from emulator.node.commands import CommandHandler
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.node.vehicle import MSG_HEARTBEAT, STATUS_MESSAGES, MessageRates
 from emulator.truth.trajectory import FormationFlight
-from protocol.codec import Decoder, Encoder, Event, Other
+from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
+from protocol.events import Event, Other
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.units import PS_PER_S

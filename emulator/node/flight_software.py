@@ -42,65 +42,28 @@ from emulator.fix.api import (
 )
 from emulator.fix.builtin import RANGE_SIGMA_FLOOR_M, Measurements, Settings, one_root_fix
 from emulator.fix.ekf import EkfConfig
-from emulator.fix.integrity import DEFAULT_FALSE_ALARM, MIN_DOF_EXCLUSION, chi2_isf
+from emulator.fix.integrity import DEFAULT_FALSE_ALARM
 from emulator.fix.registry import DEFAULT_METHOD, build
 from emulator.fix.solve import Fix
+from emulator.node.clock_line import ClockLine, clock_from_both, epoch_of, line_fit
 from emulator.node.radio import RangeMeasurement
-from emulator.truth.portable import dot, norm
-from protocol.codec import as_vec3
+from emulator.truth.portable import norm
+from protocol.events import as_vec3
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
-__all__ = ["ClockLine", "FixOutput", "FlightSoftware", "line_fit"]
+__all__ = ["FixOutput", "FlightSoftware"]
 
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
-#: A clock line (bias and rate) needs this many members.
-MIN_LINE_FIT = 2
-
 
 def _range_sigmas(ranges: list[RangeMeasurement]) -> F64:
     """Each range's sigma: its member's stated accuracy, never below the floor."""
     return np.maximum([m.accuracy_m for m in ranges], RANGE_SIGMA_FLOOR_M)
-
-
-def line_fit(t: F64, d: F64) -> tuple[float, float, float]:
-    """Least-squares line ``d = c0 + c1 t``: intercept, slope, and the slope's standard
-    error from the line's own scatter (NaN with fewer than three points)."""
-    tm, dm = float(t.mean()), float(d.mean())
-    tc = t - tm
-    denom = float(dot(tc, tc))
-    if not denom > 0.0:
-        return dm, 0.0, math.nan
-    slope = float(dot(tc, d - dm)) / denom
-    if len(d) < 3:  # noqa: PLR2004 (a line through two points has no scatter)
-        return dm - slope * tm, slope, math.nan
-    resid = d - dm - slope * tc
-    se = math.sqrt(float(dot(resid, resid)) / (len(d) - 2) / denom)
-    return dm - slope * tm, slope, se
-
-
-def _epoch_of(ranges: list[RangeMeasurement]) -> Instant:
-    """The frame's fix epoch: the mean of its receptions, on the leader's clock."""
-    base = ranges[0].t_rx
-    offsets = np.array([m.t_rx.minus(base) for m in ranges])
-    return base.plus(float(offsets.mean()))
-
-
-@dataclass(frozen=True)
-class ClockLine:
-    """The leader's clock bias as a straight line: ``bias_m`` at ``epoch``, ``rate_mps``."""
-
-    epoch: Instant
-    bias_m: float
-    rate_mps: float
-
-    def at(self, t: Instant) -> float:
-        return self.bias_m + self.rate_mps * t.minus(self.epoch)
 
 
 @dataclass(frozen=True)
@@ -245,7 +208,7 @@ class FlightSoftware:
     ) -> tuple[Instant, Instant, FrameInput]:
         """The frame's measurements at one epoch, as the estimator API holds them."""
         n = len(measured)
-        epoch = _epoch_of(measured)
+        epoch = epoch_of(measured)
         reported = np.array([m.position for m in measured], dtype=float)
         one_way = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) for m in measured])
         pseudo = one_way
@@ -404,47 +367,6 @@ class FlightSoftware:
 
     # -- the frame's entry points -----------------------------------------------------
 
-    def clock_from_both(
-        self, ranges: list[tuple[RangeMeasurement, float]]
-    ) -> tuple[ClockLine, set[int]]:
-        """``both``: the clock bias as a line in time (m at an epoch, m/s), and the
-        members whose one-way range disagrees with their two-way one (a meaconer).
-
-        For each member d_i = c (t_rx - t_tx) - r_i = b(t_rx_i) + timing noise: the
-        members' navigation error is in both ranges and cancels. A straight line
-        through d_i against t_rx_i gives b and its rate; a member whose residual
-        fails the chi-square test (the radio's 1 cm timing floor, the configured
-        false-alarm probability) is left out, the largest first, while two degrees
-        of freedom remain.
-        """
-        measured = [m for m, _ in ranges]
-        epoch = _epoch_of(measured)
-        t = np.array([m.t_rx.minus(epoch) for m in measured])
-        d = np.array([C_MPS * m.t_rx.minus(Instant(m.t_tx_ps)) - r for m, r in ranges])
-        keep = np.ones(len(d), dtype=bool)
-        out: set[int] = set()
-        while True:
-            tk, dk = t[keep], d[keep]
-            if len(dk) < MIN_LINE_FIT:
-                return ClockLine(epoch, float(dk.mean()) if len(dk) else float("nan"), 0.0), out
-            c0, c1, _ = line_fit(tk, dk)
-            res = dk - (c0 + c1 * tk)
-            dof = len(dk) - 2
-            stat = float(np.sum((res / RANGE_SIGMA_FLOOR_M) ** 2))
-            if (
-                not self.integrity
-                or dof < MIN_DOF_EXCLUSION
-                or stat <= chi2_isf(self.false_alarm, dof)
-            ):
-                return ClockLine(epoch, c0, c1), out
-            worst = int(np.flatnonzero(keep)[np.argmax(np.abs(res))])
-            keep[worst] = False
-            out.add(measured[worst].sysid)
-            log.info(
-                "both: member %d's one-way and two-way ranges disagree: left out",
-                measured[worst].sysid,
-            )
-
     def solve_two_way(
         self,
         frame: int,
@@ -468,10 +390,12 @@ class FlightSoftware:
         clock = None
         meaconed: set[int] = set()
         if self.mode is RangingMode.BOTH:
-            clock, meaconed = self.clock_from_both(ranges)
+            clock, meaconed = clock_from_both(
+                ranges, integrity=self.integrity, false_alarm=self.false_alarm
+            )
             ranges = [(m, r) for m, r in ranges if m.sysid not in meaconed]
         if len(ranges) < self.needs.ranges_needed(self.mode):
-            epoch = _epoch_of([m for m, _ in ranges]) if ranges else Instant(0)
+            epoch = epoch_of([m for m, _ in ranges]) if ranges else Instant(0)
             return FixOutput(frame, epoch, None, heard)
         out = self._run(frame, [m for m, _ in ranges], [r for _, r in ranges], heard, clock)
         if meaconed and out.fix is not None:
@@ -487,5 +411,5 @@ class FlightSoftware:
         if heard == 0:
             return FixOutput(frame, Instant(0), None, 0)
         if heard < self.needs.ranges_needed(self.mode):
-            return FixOutput(frame, _epoch_of(ranges), None, heard)
+            return FixOutput(frame, epoch_of(ranges), None, heard)
         return self._run(frame, ranges, None, heard)

@@ -31,7 +31,8 @@ from emulator.node.twr import ds_twr_range_m
 from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
-from protocol.codec import (
+from protocol.dialect import Dialect
+from protocol.events import (
     Beacon,
     Event,
     FixReport,
@@ -41,7 +42,6 @@ from protocol.codec import (
     Truth,
     as_vec3,
 )
-from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.signing import Signing
 from protocol.status import FixStatus

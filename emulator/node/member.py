@@ -22,8 +22,8 @@ from emulator.node.vehicle import status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
 from emulator.truth.portable import norm
 from emulator.truth.trajectory import FormationFlight, HermiteTrack
-from protocol.codec import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.dialect import Dialect
+from protocol.events import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.timebase import Instant

@@ -21,7 +21,7 @@ from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.inertial import LeaderTruth
 from emulator.truth.portable import norm
-from protocol.codec import Beacon, Truth
+from protocol.events import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 

@@ -35,8 +35,9 @@ from emulator.runtime.rundir import claim
 from ground.report import write_summary
 from ground.service import GroundService
 from ground.tlog import read_tlog
-from protocol.codec import Beacon, Decoder, Truth
+from protocol.codec import Decoder
 from protocol.dialect import load_dialect
+from protocol.events import Beacon, Truth
 from protocol.ports import Address
 from protocol.units import PS_PER_S
 
