@@ -10,7 +10,8 @@ import pytest
 
 from emulator import FormationFlight
 from emulator.fix.api import FrameInput, RangeInput, SensorReading
-from emulator.fix.builtin import EkfEstimator, Measurements, Settings
+from emulator.fix.builtin import EkfEstimator, Settings
+from emulator.fix.measurements import Measurements
 from emulator.fix.registry import BUILTIN, build
 from emulator.study import navigation as nav
 from protocol.ranging import RangingMode

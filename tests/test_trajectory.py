@@ -173,7 +173,7 @@ def test_cli_reports_bad_scenario(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 
 def test_hermite_track_matches_the_model(flight: FormationFlight) -> None:
-    from emulator.truth.trajectory import HermiteTrack
+    from emulator.truth.tracks import HermiteTrack
 
     track = HermiteTrack.leader(flight, 0.0, flight.duration_s)
     t = np.random.default_rng(0).uniform(0.0, flight.duration_s, 50_000)
@@ -220,11 +220,11 @@ def test_the_straight_leg_keeps_clairauts_constant(flight: FormationFlight) -> N
 
 def test_rk4_steps_and_hermite_output_are_converged() -> None:
     """A 1.3 km turn at the model's step against four times finer: ends and midpoints agree."""
-    from emulator.truth.trajectory import RungeKuttaPath, _integrate, _make_rhs
+    from emulator.truth.leader_path import RungeKuttaPath, _make_rhs, integrate
 
     y0 = [0.85, 0.33, 0.2]
     kappa, length, r_earth = 1.0 / 1300.0, 4000.0, 6.4e6
-    coarse = _integrate(HEIGHT, y0, 0.0, length, kappa, 0.0, dense=True)
+    coarse = integrate(HEIGHT, y0, 0.0, length, kappa, 0.0, dense=True)
     assert coarse.step == pytest.approx(13.0, rel=1e-3)  # 1/100 of the radius
     fine = RungeKuttaPath(_make_rhs(HEIGHT, kappa, 0.0, 0.0), 0.0, length, y0, coarse.step / 4.0)
     end_m = max(abs(a - b) for a, b in zip(coarse.end[:2], fine.end[:2], strict=True)) * r_earth

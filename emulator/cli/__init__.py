@@ -79,7 +79,8 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from emulator.cli.study import navigation, scenario_with, sweep
+    from emulator.cli.navigation import navigation
+    from emulator.cli.study import scenario_with, sweep
 
     if args.navigation:
         if args.method is not None:

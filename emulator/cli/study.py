@@ -22,16 +22,15 @@ from emulator.devices.navigation import ErrorModel
 from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
 from emulator.fix.solve import SnapshotMethod as Method
 from emulator.plan.scenario import Scenario, load_scenario
-from emulator.truth.trajectory import FlightTruth, FormationFlight
+from emulator.truth.trajectory import FormationFlight
 
-__all__ = ["DEMO_KS", "demo", "geometry", "navigation", "scenario_with", "sweep", "trajectory"]
+__all__ = ["DEMO_KS", "demo", "geometry", "scenario_with", "sweep", "trajectory"]
 
 #: The k values of the demo's short study (the paper's 0.5 and 3, and exact data).
 DEMO_KS = (0.0, 0.5, 3.0)
 DEMO_DRAWS = 10
 #: The sweep's table is at least this wide, so that no column wraps.
 TABLE_WIDTH = 120
-NAVIGATION_TABLE_WIDTH = 150
 
 
 def scenario_with(
@@ -136,119 +135,6 @@ def sweep(
         plot_against_k(rows, plots)
         print(f"plots -> {plots}/")
     return 0
-
-
-def navigation(
-    scenario: Scenario,
-    *,
-    ks: Sequence[float],
-    models: Sequence[ErrorModel],
-    seeds: int,
-    seed: int | None,
-    rate_hz: float,
-    json_path: Path,
-    plots: Path | None,
-    command: str,
-    markdown_path: Path | None = None,
-) -> int:
-    """The navigation study: every configuration against its bound, integrity, recovery."""
-    from emulator.plan.scenario import DEFAULT_SCENARIO
-    from emulator.study import navigation as nav
-    from emulator.study import navigation_report as report
-    from emulator.study.navigation_plots import plot_configurations
-
-    leader_centred = load_scenario(DEFAULT_SCENARIO.parent / "leader-centred.toml")
-    truths: dict[nav.Formation, FlightTruth] = {}
-    for name, sc in (("paper", scenario), ("leader-centred", leader_centred)):
-        flight = FormationFlight(sc)
-        truths[name] = flight.states(flight.times(rate_hz))  # type: ignore[index]
-    seed = scenario.seed if seed is None else seed
-    setup = nav.Setup(seeds=seeds, seed=seed, clock=scenario.leader_clock)
-    with Progress(
-        TextColumn("navigation study"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} runs"),
-        TimeRemainingColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task("study", total=report.steps(ks, models))
-        rows, integrity, recoveries, targets = report.run_all(
-            truths, ks, models, setup, progress=lambda n: bar.advance(task, n)
-        )
-    doc = {
-        "scenario": scenario.name,
-        "seed": seed,
-        "seeds": seeds,
-        "rate_hz": rate_hz,
-        "command": command,
-        "rows": [r.to_dict() for r in rows],
-        "integrity": [r.to_dict() for r in integrity],
-        "recovery": [r.to_dict() for r in recoveries],
-        "targets": [t.to_dict() for t in targets],
-    }
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(doc, indent=2) + "\n")
-    console = Console(width=max(NAVIGATION_TABLE_WIDTH, Console().width))
-    console.print(navigation_table(rows, seeds, len(truths["paper"].t_s)))
-    for t in targets:
-        print(f"{'met   ' if t.met else 'MISSED'} {t.name}: {t.measured}")
-    print(f"json -> {json_path}")
-    if markdown_path is not None:
-        markdown_path.parent.mkdir(parents=True, exist_ok=True)
-        markdown_path.write_text(report.markdown(doc))
-        print(f"markdown -> {markdown_path}")
-    if plots is not None:
-        print(f"plot -> {plot_configurations(rows, plots / 'configurations.png')}")
-    return 0
-
-
-def navigation_table(rows: Sequence[object], seeds: int, epochs: int) -> Table:
-    """The study's rows as a rich table (the same columns as NAVIGATION.md)."""
-    from emulator.study.navigation_score import NavRow
-
-    table = Table(title=f"navigation study, {seeds} seeds x {epochs} epochs")
-    cols = (
-        "configuration",
-        "k",
-        "model",
-        "3D mean",
-        "3D rms",
-        "3D p95",
-        "h mean",
-        "h rms",
-        "h p95",
-        "h bound",
-        "rms/bound",
-        "NEES",
-    )
-    for col in cols:
-        if col == "configuration":
-            table.add_column(col, justify="left", no_wrap=True)
-        else:
-            table.add_column(col, justify="right")
-    for r in rows:
-        assert isinstance(r, NavRow)
-        table.add_row(
-            r.configuration,
-            f"{r.k:g}",
-            r.model,
-            *(
-                f"{v:.3g}"
-                for v in (
-                    r.mean_3d_m,
-                    r.rms_3d_m,
-                    r.p95_3d_m,
-                    r.mean_h_m,
-                    r.rms_h_m,
-                    r.p95_h_m,
-                    r.bound_h_m,
-                )
-            ),
-            "-" if r.rms_over_bound != r.rms_over_bound else f"{r.rms_over_bound:.3f}",
-            f"{r.nees:.3g}",
-        )
-    return table
 
 
 def geometry(

@@ -32,7 +32,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.fix.api import (
-    RANGES_BOUND,
     EstimatorFix,
     FrameInput,
     Needs,
@@ -40,6 +39,7 @@ from emulator.fix.api import (
 from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
 from emulator.fix.height import HeightFix, height_aided, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, chi2_isf, raim
+from emulator.fix.measurements import Measurements, answer, one_root_fix
 from emulator.fix.solve import Fix, SnapshotMethod, solve_fix
 from emulator.truth.portable import norm
 from protocol.ranging import RangingMode
@@ -73,81 +73,6 @@ class Settings:
     integrity: bool = True
     false_alarm: float = DEFAULT_FALSE_ALARM
     ekf: EkfConfig = field(default_factory=EkfConfig)
-
-
-@dataclass(frozen=True)
-class Measurements:
-    """Epochs' measurements as arrays (leading axes: the epochs; none for one frame)."""
-
-    mode: RangingMode
-    anchors: F64  # (..., n, 3) at the epoch
-    ranges: F64  # (..., n): pseudo-ranges at the epoch (one_way), two-way ranges otherwise
-    sigma: F64  # (..., n)
-    height_m: F64  # (...) the baro's
-    baro_sigma_m: float
-    prior: F64 | None = None  # (..., 3) the previous fix carried forward
-    clock_bias_m: F64 | None = None  # (...) measured directly (both)
-
-    @classmethod
-    def of(cls, frame: FrameInput) -> Measurements:
-        anchors, z, sigma = frame.measured()
-        clock = frame.at_epoch.clock_bias_m
-        return cls(
-            mode=frame.mode,
-            anchors=anchors,
-            ranges=z,
-            sigma=sigma,
-            height_m=np.asarray(frame.at_epoch.baro_height_m),
-            baro_sigma_m=frame.baro_sigma_m,
-            prior=None if frame.prior_ecef_m is None else np.array(frame.prior_ecef_m),
-            clock_bias_m=None if math.isnan(clock) else np.asarray(clock),
-        )
-
-
-def one_root_fix(
-    position: F64,
-    bias: F64,
-    status: I64,
-    res: F64,
-    m: Measurements,
-    method: str,
-    covariance: F64 | None,
-    used: I64 | None = None,
-) -> Fix:
-    """A Fix of epochs from an estimator with one solution (no second root)."""
-    shape = np.shape(bias)
-    return Fix(
-        position=position,
-        bias=np.asarray(bias),
-        status=np.asarray(status, dtype=np.int64),
-        residual_rms_m=np.asarray(np.sqrt(np.mean(res**2, axis=-1))),
-        chi2=np.asarray(np.sum((res / m.sigma) ** 2, axis=-1)),
-        alt_position=position,
-        alt_bias=np.asarray(bias),
-        root_separation_m=np.zeros(shape),
-        iterations=np.zeros(shape, dtype=np.int64),
-        method=method,
-        anchors=m.anchors,
-        sigma_m=np.asarray(m.sigma),
-        given_covariance=covariance,
-        used=used,
-    )
-
-
-def answer(fix: Fix, epoch: str = "epoch") -> EstimatorFix:
-    """One frame's Fix as the estimator API's answer (the solution kept whole)."""
-    cov = fix.given_covariance
-    used = None if fix.used is None else int(fix.used)
-    p = fix.position
-    return EstimatorFix(
-        position_ecef_m=(float(p[0]), float(p[1]), float(p[2])),
-        bias_m=float(fix.bias),
-        covariance=RANGES_BOUND if cov is None else cov,
-        status=int(fix.status),
-        members_used=used,
-        epoch="last_rx" if epoch == "last_rx" else "epoch",
-        solution=fix,
-    )
 
 
 class Snapshot:

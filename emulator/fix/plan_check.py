@@ -15,16 +15,21 @@ fix is DEGENERATE and the planned bound is its honest covariance.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.fix.api import FrameInput
 from emulator.fix.height import covariance_at
+from emulator.fix.solve import Fix
 from emulator.truth.geodesy import enu_rotation_one
 from emulator.truth.portable import dot, matvec
+from protocol.status import FixStatus
 
-__all__ = ["GROWTH", "check", "planned_geometry"]
+__all__ = ["GROWTH", "check", "hold_to_plan", "planned_geometry"]
 
 F64 = NDArray[np.float64]
 
@@ -81,3 +86,29 @@ def check(
     at_plan = covariance_at(members, leader, **common)  # type: ignore[arg-type]
     s_fix, s_plan = _sigma_h(at_fix, position), _sigma_h(at_plan, position)
     return not s_plan < GROWTH * s_fix, at_plan
+
+
+def hold_to_plan(
+    fix: Fix,
+    frame: FrameInput,
+    plan: Mapping[int, tuple[float, float, float]],
+    velocity: F64,
+    baro_sigma_m: float,
+    with_bias: bool,
+) -> Fix:
+    """``fix`` of ``frame``, or a DEGENERATE copy with the planned bound as its covariance
+    where the planned geometry (members' offsets ``plan`` by sysid, the leader's inertial
+    ``velocity``) is singular for it. A frame with a member the plan lacks is left alone."""
+    if any(r.sysid not in plan for r in frame.ranges):
+        return fix
+    anchors = np.array([r.anchor_ecef_m for r in frame.ranges], dtype=float)
+    offsets = np.array([plan[r.sysid] for r in frame.ranges], dtype=float)
+    planned = planned_geometry(anchors, offsets, velocity, fix.position)
+    if planned is None:
+        return fix
+    sigma = np.array([r.sigma_m for r in frame.ranges])
+    bad, cov = check(anchors, fix.position, planned, sigma, baro_sigma_m, with_bias=with_bias)
+    if not bad:
+        return fix
+    status = np.asarray(int(fix.status) | int(FixStatus.DEGENERATE))
+    return dataclasses.replace(fix, status=status, given_covariance=cov)

@@ -38,16 +38,15 @@ from emulator.fix.api import (
     FrameInput,
     RangeInput,
     SensorReading,
-    checked_covariance,
 )
-from emulator.fix.builtin import RANGE_SIGMA_FLOOR_M, Measurements, Settings, one_root_fix
+from emulator.fix.builtin import RANGE_SIGMA_FLOOR_M, Settings
 from emulator.fix.ekf import EkfConfig
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM
+from emulator.fix.measurements import checked_fix
 from emulator.fix.registry import DEFAULT_METHOD, build
 from emulator.fix.solve import Fix
 from emulator.node.clock_line import ClockLine, clock_from_both, epoch_of, line_fit
 from emulator.node.radio import RangeMeasurement
-from emulator.truth.portable import norm
 from protocol.events import as_vec3
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
@@ -271,49 +270,13 @@ class FlightSoftware:
         """A snapshot fix whose planned geometry is singular: DEGENERATE, with the planned
         bound as its covariance (emulator.fix.plan_check)."""
         assert self.plan is not None
-        used = [r for r in inputs.ranges if r.sysid in self.plan]
-        if len(used) != len(inputs.ranges):
-            return fix
-        anchors = np.array([r.anchor_ecef_m for r in used], dtype=float)
-        offsets = np.array([self.plan[r.sysid] for r in used], dtype=float)
         velocity = self.ins.velocity(frame, epoch)
-        planned = plan_check.planned_geometry(anchors, offsets, velocity, fix.position)
-        if planned is None:
-            return fix
-        sigma = np.array([r.sigma_m for r in used])
-        bad, cov = plan_check.check(
-            anchors, fix.position, planned, sigma, self.baro_sigma_m,
-            with_bias=self.mode.measures_bias,
-        )  # fmt: skip
-        if not bad:
-            return fix
-        log.info("frame %d: the planned geometry is singular for this fix (DEGENERATE)", frame)
-        status = np.asarray(int(fix.status) | int(FixStatus.DEGENERATE))
-        return dataclasses.replace(fix, status=status, given_covariance=cov)
-
-    def _solution(self, frame: FrameInput, out: EstimatorFix) -> Fix:
-        """A plug-in's answer as a Fix, checked; an EstimatorError when unusable."""
-        who = f"method {self.method!r}"
-        cov = checked_covariance(out.covariance, who)
-        try:
-            position = np.array(out.position_ecef_m, dtype=float).reshape(3)
-            bias = float(out.bias_m)
-        except (TypeError, ValueError) as exc:
-            raise EstimatorError(f"{who}: position or bias not numbers: {exc}") from None
-        finite = bool(np.all(np.isfinite(position)) and np.isfinite(bias))
-        status = int(out.status) | (0 if finite else int(FixStatus.DEGENERATE))
-        m = Measurements.of(frame)
-        res = m.ranges - norm(m.anchors - position)
-        if self.mode is RangingMode.ONE_WAY:
-            res = res - bias
-        n = len(frame.ranges)
-        used = n if out.members_used is None else int(out.members_used)
-        if not 0 <= used <= n:
-            raise EstimatorError(f"{who}: members_used {used} of a frame of {n} ranges")
-        return one_root_fix(
-            position, np.asarray(bias), np.asarray(status), res, m, self.method, cov,
-            np.asarray(used),
-        )  # fmt: skip
+        out = plan_check.hold_to_plan(
+            fix, inputs, self.plan, velocity, self.baro_sigma_m, self.mode.measures_bias
+        )
+        if out is not fix:
+            log.info("frame %d: the planned geometry is singular for this fix (DEGENERATE)", frame)
+        return out
 
     def _estimate(self, frame: FrameInput) -> tuple[Fix | None, bool, str | None]:
         """The estimator's fix of the frame, whether it stands at the last reception
@@ -329,7 +292,7 @@ class FlightSoftware:
                 return None, False, None
             if not isinstance(out, EstimatorFix):
                 raise EstimatorError(f"fix() returned {type(out).__name__}, not EstimatorFix")
-            return self._solution(frame, out), out.epoch == "last_rx", None
+            return checked_fix(frame, out, self.method), out.epoch == "last_rx", None
         # a plug-in is code we do not know: whatever it raises costs its frame, not the run
         except Exception as exc:
             self.estimator_errors += 1

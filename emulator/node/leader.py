@@ -30,7 +30,8 @@ from emulator.node.radio import LeaderRadio, RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
 from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic
-from emulator.truth.trajectory import FormationFlight, HermiteTrack
+from emulator.truth.tracks import HermiteTrack
+from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect
 from protocol.events import (
     Beacon,

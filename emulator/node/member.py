@@ -21,7 +21,8 @@ from emulator.node.config import NodeConfig
 from emulator.node.vehicle import status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
 from emulator.truth.portable import norm
-from emulator.truth.trajectory import FormationFlight, HermiteTrack
+from emulator.truth.tracks import HermiteTrack
+from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect
 from protocol.events import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
 from protocol.ports import Address, Peers

@@ -52,10 +52,11 @@ from emulator.devices.streams import navigation_study_rng
 from emulator.fix import solve_fix
 from emulator.fix.api import Estimator
 from emulator.fix.bounds import Configuration, Ranging
-from emulator.fix.builtin import EkfEstimator, Measurements, Settings, Snapshot, WlsBaro
+from emulator.fix.builtin import EkfEstimator, Settings, Snapshot, WlsBaro
 from emulator.fix.ekf import EkfConfig
 from emulator.fix.height import centre_start, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM
+from emulator.fix.measurements import Measurements
 from emulator.fix.registry import build
 from emulator.truth.trajectory import FlightTruth
 from protocol.ranging import RangingMode

@@ -1,19 +1,24 @@
-"""Truth tracks out: CSV rows, and local east/north coordinates for plots."""
+"""Truth tracks: a UAV's states tabulated for fast lookup (:class:`HermiteTrack`), CSV rows
+out, and local east/north coordinates for plots."""
 
 from __future__ import annotations
 
 import csv
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from emulator.truth.geodesy import ecef2local_en
-from emulator.truth.trajectory import FlightTruth
+from emulator.truth.trajectory import FlightTruth, FormationFlight
 
-__all__ = ["CSV_HEADER", "local_en", "write_csv"]
+__all__ = ["CSV_HEADER", "HermiteTrack", "local_en", "write_csv"]
 
 log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
 
 CSV_HEADER = ("t_s", "uav", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "segment")
 
@@ -52,3 +57,65 @@ def local_en(truth: FlightTruth) -> np.ndarray:
     """East and north (T, n, 2) km from the leader's start point."""
     lat0, lon0, h0 = truth.geodetic[0, 0]
     return np.asarray(ecef2local_en(truth.position, lat0, lon0, h0) / 1e3)
+
+
+class HermiteTrack:
+    """One UAV's truth tabulated once and interpolated (cubic Hermite on p and v).
+
+    For a process that asks for its own position thousands of times a second
+    (the leader's radio and inertial sensor). With nodes 10 ms apart the
+    interpolation error is about h^4 |d4p/dt4| / 384, below 1e-9 m on this
+    flight (tests/test_trajectory.py measures it).
+    """
+
+    def __init__(self, t0_s: float, step_s: float, position: F64, velocity: F64) -> None:
+        self.t0 = t0_s
+        self.step = step_s
+        self.p = position
+        self.v = velocity
+
+    @classmethod
+    def leader(
+        cls, flight: FormationFlight, t0_s: float, t1_s: float, step_s: float = 0.01
+    ) -> HermiteTrack:
+        n = math.ceil((t1_s - t0_s) / step_s) + 1
+        t = np.asarray(t0_s + step_s * np.arange(n), dtype=np.float64)
+        p, v = flight.leader_state(t)
+        return cls(t0_s, step_s, p, v)
+
+    @classmethod
+    def uav(
+        cls, flight: FormationFlight, index: int, t0_s: float, t1_s: float, step_s: float = 0.05
+    ) -> HermiteTrack:
+        """The track of the UAV at ``index`` (0 the leader) over [t0, t1]."""
+        n = math.ceil((t1_s - t0_s) / step_s) + 1
+        t = np.asarray(t0_s + step_s * np.arange(n), dtype=np.float64)
+        st = flight.states(np.clip(t, 0.0, flight.duration_s))
+        return cls(t0_s, step_s, st.position[:, index], st.velocity[:, index])
+
+    def _locate(self, t_s: F64) -> tuple[NDArray[np.int64], F64]:
+        u = (np.atleast_1d(np.asarray(t_s, dtype=float)) - self.t0) / self.step
+        i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
+        return i, u - i
+
+    def position(self, t_s: F64) -> F64:
+        """Position (T, 3) ECEF m at times ``t_s`` inside the table."""
+        i, x = self._locate(t_s)
+        x = x[:, None]
+        x2, x3 = x * x, x * x * x
+        h10, h01, h11 = x3 - 2 * x2 + x, -2 * x3 + 3 * x2, x3 - x2
+        h = self.step
+        p, v = self.p, self.v
+        # h00 + h01 = 1: interpolate the small step from node i, not the ECEF sum
+        step = h01 * (p[i + 1] - p[i]) + h * (h10 * v[i] + h11 * v[i + 1])
+        return np.asarray(p[i] + step)
+
+    def velocity(self, t_s: F64) -> F64:
+        """Velocity (T, 3) ECEF m/s, the derivative of :meth:`position`."""
+        i, x = self._locate(t_s)
+        x = x[:, None]
+        x2 = x * x
+        d00, d10 = 6 * x2 - 6 * x, 3 * x2 - 4 * x + 1
+        d01, d11 = -6 * x2 + 6 * x, 3 * x2 - 2 * x
+        p, v = self.p, self.v
+        return np.asarray((d00 * p[i] + d01 * p[i + 1]) / self.step + d10 * v[i] + d11 * v[i + 1])

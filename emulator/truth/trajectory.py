@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,26 +46,20 @@ from emulator.truth.elementary import atan2, atan2_f, cos, cos_f, sin, sincos, s
 from emulator.truth.flightplan import FlightPlan
 from emulator.truth.geodesy import (
     WGS84_A_M,
-    WGS84_E2,
     ecef2geodetic_rad,
     enu_basis,
     geodetic2ecef_rad,
     radii_of_curvature,
 )
+from emulator.truth.leader_path import _Piece, integrate
 from emulator.truth.portable import dot, norm
 
-__all__ = ["FlightTruth", "FormationFlight", "HermiteTrack", "paper_turn_height_swing"]
+__all__ = ["FlightTruth", "FormationFlight", "paper_turn_height_swing"]
 
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
-#: The longest integration step along the path, m, and the step as a fraction of a turn's radius
-_MAX_STEP_M = 250.0
-_STEP_PER_RADIUS = 0.01
-#: ... and on a geodesic (no turn), whose scale is the Earth's radius: RK4's error per
-#: step, (h / R)^5 R, and the interpolation's, h^4 / (384 R^3), are below 1e-11 m
-_GEODESIC_STEP_M = 1000.0
 #: The shot to the straight leg's end point must land within this, m.
 _SHOT_TOL_M = 1e-6
 #: Newton's iteration on the shot stops below this miss, m, or after this many steps
@@ -96,98 +89,6 @@ class FlightTruth:
     segment: NDArray[np.int64]
 
 
-class RungeKuttaPath:
-    """One piece of the leader's path integrated by classical RK4 in equal steps.
-
-    Nodes ``s_k = s0 + k h`` with their states and derivatives; between nodes
-    the cubic Hermite interpolant (Hairer, Norsett & Wanner, Solving Ordinary
-    Differential Equations I, sec. II.6). All arithmetic is in Python floats
-    (IEEE 754, no fused or reordered operations): the bits are the machine's
-    last concern.
-    """
-
-    def __init__(
-        self,
-        rhs: Callable[[float, list[float]], list[float]],
-        s0: float,
-        s1: float,
-        y0: list[float],
-        max_step_m: float,
-        dense: bool = True,
-    ) -> None:
-        n = max(1, math.ceil((s1 - s0) / max_step_m))
-        h = (s1 - s0) / n
-        y = list(y0)
-        f = rhs(s0, y)
-        ys, fs = [y], [f]
-        for k in range(n):
-            s = s0 + k * h
-            k1 = f
-            k2 = rhs(s + 0.5 * h, [y[j] + 0.5 * h * k1[j] for j in range(3)])
-            k3 = rhs(s + 0.5 * h, [y[j] + 0.5 * h * k2[j] for j in range(3)])
-            k4 = rhs(s + h, [y[j] + h * k3[j] for j in range(3)])
-            y = [y[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]) for j in range(3)]
-            f = rhs(s0 + (k + 1) * h, y)
-            if dense:
-                ys.append(y)
-                fs.append(f)
-        self.s0, self.s1, self.step = s0, s1, h
-        self.end = y
-        self._y = np.array(ys)
-        self._f = np.array(fs)
-
-    def __call__(self, s: F64) -> F64:
-        """States (3, len(s)) at arc lengths ``s`` inside the piece."""
-        u = (np.asarray(s, dtype=float) - self.s0) / self.step
-        i = np.clip(np.floor(u).astype(np.int64), 0, len(self._y) - 2)
-        x = (u - i)[:, None]
-        x2, x3 = x * x, x * x * x
-        h10, h01, h11 = x3 - 2.0 * x2 + x, -2.0 * x3 + 3.0 * x2, x3 - x2
-        y, f, h = self._y, self._f, self.step
-        out = y[i] + (h01 * (y[i + 1] - y[i]) + h * (h10 * f[i] + h11 * f[i + 1]))
-        return np.asarray(out.T)
-
-
-@dataclass(frozen=True)
-class _Piece:
-    """One integrated piece of the leader's path, valid for s in [s0, s1]."""
-
-    s0: float
-    s1: float
-    segment: int
-    sol: RungeKuttaPath | None  # None: the ECEF chord
-
-
-def _make_rhs(
-    h: float, kappa0: float, dkappa: float, s0: float
-) -> Callable[[float, list[float]], list[float]]:
-    """Right-hand side with curvature kappa(s) = kappa0 + dkappa * (s - s0)."""
-
-    def rhs(s: float, y: list[float]) -> list[float]:
-        phi, _lam, alpha = y
-        sp, cp = sincos_f(phi)
-        sa, ca = sincos_f(alpha)
-        w2 = 1.0 - WGS84_E2 * sp * sp
-        n = WGS84_A_M / math.sqrt(w2)
-        m = WGS84_A_M * (1.0 - WGS84_E2) / (w2 * math.sqrt(w2))
-        kappa = kappa0 + dkappa * (s - s0)
-        return [
-            ca / (m + h),
-            sa / ((n + h) * cp),
-            kappa + sa * (sp / cp) / (n + h),
-        ]
-
-    return rhs
-
-
-def _integrate(
-    h: float, y0: list[float], s0: float, s1: float, kappa0: float, dkappa: float, dense: bool
-) -> RungeKuttaPath:
-    kmax = max(abs(kappa0), abs(kappa0 + dkappa * (s1 - s0)))
-    step = _GEODESIC_STEP_M if kmax == 0.0 else min(_MAX_STEP_M, _STEP_PER_RADIUS / kmax)
-    return RungeKuttaPath(_make_rhs(h, kappa0, dkappa, s0), s0, s1, y0, step, dense)
-
-
 class FormationFlight:
     """The formation's truth model for one scenario (the paper's section 2.1).
 
@@ -210,7 +111,7 @@ class FormationFlight:
         self._chord: tuple[F64, F64] | None = None
         if fl.straight == "geodesic":
             alpha0, length = self._shoot(float(phi0), float(lam0), float(phi1), float(lam1))
-            sol = _integrate(
+            sol = integrate(
                 self.height, [float(phi0), float(lam0), alpha0], 0.0, length, 0, 0, True
             )
             y_end = sol.end
@@ -243,7 +144,7 @@ class FormationFlight:
         mh, nh = m1 + self.height, (n1 + self.height) * cos_f(phi1)
 
         def miss(alpha: float, length: float) -> tuple[float, float]:
-            end = _integrate(self.height, [phi0, lam0, alpha], 0.0, length, 0, 0, False).end
+            end = integrate(self.height, [phi0, lam0, alpha], 0.0, length, 0, 0, False).end
             return (end[0] - phi1) * mh, (end[1] - lam1) * nh
 
         # Newton's method with a forward-difference Jacobian, in floats. The start is
@@ -282,7 +183,7 @@ class FormationFlight:
             for part_len, k0, dk in parts:
                 if part_len <= 0.0:
                     continue
-                sol = _integrate(self.height, y, s, s + part_len, k0, dk, dense=True)
+                sol = integrate(self.height, y, s, s + part_len, k0, dk, dense=True)
                 self._pieces.append(_Piece(s, s + part_len, index, sol))
                 y, s = sol.end, s + part_len
 
@@ -427,68 +328,6 @@ class FormationFlight:
             raise ValueError(f"rate_hz must be positive, got {rate_hz}")
         n = math.floor(self.duration_s * rate_hz + 1e-9) + 1
         return np.arange(n) / rate_hz
-
-
-class HermiteTrack:
-    """One UAV's truth tabulated once and interpolated (cubic Hermite on p and v).
-
-    For a process that asks for its own position thousands of times a second
-    (the leader's radio and inertial sensor). With nodes 10 ms apart the
-    interpolation error is about h^4 |d4p/dt4| / 384, below 1e-9 m on this
-    flight (tests/test_trajectory.py measures it).
-    """
-
-    def __init__(self, t0_s: float, step_s: float, position: F64, velocity: F64) -> None:
-        self.t0 = t0_s
-        self.step = step_s
-        self.p = position
-        self.v = velocity
-
-    @classmethod
-    def leader(
-        cls, flight: FormationFlight, t0_s: float, t1_s: float, step_s: float = 0.01
-    ) -> HermiteTrack:
-        n = math.ceil((t1_s - t0_s) / step_s) + 1
-        t = np.asarray(t0_s + step_s * np.arange(n), dtype=np.float64)
-        p, v = flight.leader_state(t)
-        return cls(t0_s, step_s, p, v)
-
-    @classmethod
-    def uav(
-        cls, flight: FormationFlight, index: int, t0_s: float, t1_s: float, step_s: float = 0.05
-    ) -> HermiteTrack:
-        """The track of the UAV at ``index`` (0 the leader) over [t0, t1]."""
-        n = math.ceil((t1_s - t0_s) / step_s) + 1
-        t = np.asarray(t0_s + step_s * np.arange(n), dtype=np.float64)
-        st = flight.states(np.clip(t, 0.0, flight.duration_s))
-        return cls(t0_s, step_s, st.position[:, index], st.velocity[:, index])
-
-    def _locate(self, t_s: F64) -> tuple[NDArray[np.int64], F64]:
-        u = (np.atleast_1d(np.asarray(t_s, dtype=float)) - self.t0) / self.step
-        i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
-        return i, u - i
-
-    def position(self, t_s: F64) -> F64:
-        """Position (T, 3) ECEF m at times ``t_s`` inside the table."""
-        i, x = self._locate(t_s)
-        x = x[:, None]
-        x2, x3 = x * x, x * x * x
-        h10, h01, h11 = x3 - 2 * x2 + x, -2 * x3 + 3 * x2, x3 - x2
-        h = self.step
-        p, v = self.p, self.v
-        # h00 + h01 = 1: interpolate the small step from node i, not the ECEF sum
-        step = h01 * (p[i + 1] - p[i]) + h * (h10 * v[i] + h11 * v[i + 1])
-        return np.asarray(p[i] + step)
-
-    def velocity(self, t_s: F64) -> F64:
-        """Velocity (T, 3) ECEF m/s, the derivative of :meth:`position`."""
-        i, x = self._locate(t_s)
-        x = x[:, None]
-        x2 = x * x
-        d00, d10 = 6 * x2 - 6 * x, 3 * x2 - 4 * x + 1
-        d01, d11 = -6 * x2 + 6 * x, 3 * x2 - 2 * x
-        p, v = self.p, self.v
-        return np.asarray((d00 * p[i] + d01 * p[i + 1]) / self.step + d10 * v[i] + d11 * v[i + 1])
 
 
 def paper_turn_height_swing(
