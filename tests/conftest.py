@@ -3,6 +3,7 @@ from __future__ import annotations
 import socket
 from contextlib import ExitStack
 
+import numpy as np
 import pytest
 
 from emulator.plan.scenario import Scenario, load_scenario
@@ -67,3 +68,12 @@ def gcs_port(base: int) -> int:
 @pytest.fixture
 def base_port() -> int:
     return free_base_port()
+
+
+@pytest.fixture(scope="session")
+def paper_flight(flight: FormationFlight) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's whole flight at 10 Hz: leader, members, and their exact pseudo-ranges."""
+    truth = flight.states(flight.times(10.0))
+    leader, members = truth.position[:, 0], truth.position[:, 1:]
+    rho = np.linalg.norm(members - leader[:, None], axis=-1) + 1234.5
+    return leader, members, rho

@@ -160,3 +160,25 @@ def test_the_checks_catch_what_they_forbid() -> None:
 @pytest.mark.parametrize("name", ["shell", "memnet", "sync", "options", "launcher", "simulate"])
 def test_runtime_modules_are_where_the_code_map_says(name: str) -> None:
     assert (ROOT / "emulator" / "runtime" / f"{name}.py").exists()
+
+
+#: the packages whose every module has a test module of its own name
+TESTED_ONE_BY_ONE = ("emulator/node", "emulator/fix", "protocol")
+
+
+@pytest.mark.parametrize("package", TESTED_ONE_BY_ONE)
+def test_each_module_has_its_test_module(package: str) -> None:
+    """tests/test_<module>.py, or tests/test_<package>_<module>.py where two packages
+    share a module name (config)."""
+    tests = ROOT / "tests"
+    missing = []
+    for path in sorted((ROOT / package).glob("*.py")):
+        name, pkg = path.stem, Path(package).name
+        if name == "__init__":
+            continue
+        own = tests / f"test_{pkg}_{name}.py"
+        plain = tests / f"test_{name}.py"
+        shared = sum(1 for p in TESTED_ONE_BY_ONE if (ROOT / p / path.name).exists()) > 1
+        if not (own.exists() if shared else (plain.exists() or own.exists())):
+            missing.append(f"{package}/{path.name}")
+    assert not missing, missing

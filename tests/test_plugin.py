@@ -12,16 +12,12 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, load_scenario
-from emulator.devices.config import ClockConfig, RangingConfig
-from emulator.fix.api import RANGES_BOUND, EstimatorError, checked_covariance
-from emulator.fix.config import FixConfig
-from emulator.fix.registry import BUILTIN, MethodError, check, resolve
-from emulator.node import NodeConfig
+from emulator.devices.config import ClockConfig
+from emulator.fix.api import EstimatorError, checked_covariance
 from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
 from protocol.dialect import Dialect
-from protocol.ranging import RangingMode
 from protocol.status import FixStatus
 from tests.helpers import fly
 
@@ -127,55 +123,6 @@ def test_a_bad_covariance_is_refused_frame_by_frame(
     assert summary["estimator_errors"] == 10 and summary["fixes"] == 0
     with pytest.raises(EstimatorError, match=why):
         checked_covariance(eval(cov, {"np": np}), "method 'badcov:Sometimes'")
-
-
-def test_ranges_bound_is_an_explicit_choice() -> None:
-    assert checked_covariance(RANGES_BOUND, "x") is None
-    assert checked_covariance(np.eye(4), "x") is not None
-
-
-def test_a_method_is_checked_once_with_its_mode(tmp_path: Path) -> None:
-    """closed_form (or a one-way plug-in) with two-way ranging: refused, one wording,
-    whether from the file or the flag (it flew to 0 fixes before, exit 0)."""
-    two_way = dataclasses.replace(
-        load_scenario(),
-        ranging=RangingConfig(RangingMode.TWO_WAY),
-        fix=FixConfig(method="wls_baro"),
-    )
-    NodeConfig(two_way, 1, method=two_way.fix.method)  # the file's own method runs
-    with pytest.raises(MethodError, match=r"'closed_form' cannot run here.*'two_way'"):
-        NodeConfig(two_way, 1, method="closed_form")
-    bad_file = dataclasses.replace(two_way, fix=FixConfig(method="closed_form"))
-    with pytest.raises(MethodError, match=r"'closed_form' cannot run here.*'two_way'"):
-        NodeConfig(bad_file, 1, method=bad_file.fix.method)
-    with pytest.raises(MethodError, match=r"'wls' cannot run here.*'both'"):
-        check("wls", RangingMode.BOTH)
-    with pytest.raises(MethodError, match=r"expected one of paper, closed_form.*got 'lsq'"):
-        resolve("lsq")
-
-
-def test_the_builtins_declare_what_they_need() -> None:
-    assert BUILTIN == ("paper", "closed_form", "wls", "wls_baro", "ekf")
-    for name in ("paper", "closed_form", "wls"):
-        assert resolve(name).needs.modes == {RangingMode.ONE_WAY}
-    assert resolve("wls_baro").needs.baro and resolve("ekf").needs.inertial
-    assert resolve("ekf").needs.modes == set(RangingMode)
-
-
-def test_a_bad_plugin_is_named(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    with pytest.raises(MethodError, match="cannot import no_such_module"):
-        resolve("no_such_module:Fix")
-    _write(tmp_path, "half_done", "class Fix:\n    pass\n\nclass Opt:\n    def fix(self, f): ...\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    with pytest.raises(MethodError, match="Fix has no fix"):
-        resolve("half_done:Fix")
-    with pytest.raises(MethodError, match="has no Other"):
-        resolve("half_done:Other")
-    spec = resolve("half_done:Opt")
-    with pytest.raises(MethodError, match=r"\[fix.options\] do not build Opt"):
-        spec.factory(None, {"nonsense": 1})  # type: ignore[arg-type]
-    with pytest.raises(MethodError, match="takes no options"):
-        resolve("closed_form").factory(None, {"x": 1})  # type: ignore[arg-type]
 
 
 def test_fix_options_come_from_the_scenario_file(tmp_path: Path) -> None:

@@ -1,10 +1,8 @@
-"""protocol/: the generated dialect, the datagram codec, the TDMA schedule, time."""
+"""protocol/codec.py: events to MAVLink 2 datagrams and back, and what the decoder drops."""
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
-from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -14,23 +12,13 @@ from protocol import dialect
 from protocol.codec import Decoder, Encoder
 from protocol.events import Beacon, FixReport, GlobalPosition, Heartbeat, Truth
 from protocol.mav import MAV_COMP_ID_TELEMETRY_RADIO
-from protocol.tdma import TdmaSchedule
-from protocol.timebase import Instant, Timebase
 
 
-def test_dialect_regenerates_from_xml(tmp_path: Path) -> None:
-    path = dialect.generate(tmp_path)
-    spec = importlib.util.spec_from_file_location("regenerated", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.MAVLINK_MSG_ID_RANGING_BEACON == 43100
-    assert mod.MAVLINK_MSG_ID_TELEMETRIC_FIX == 43101
-    assert mod.MAVLINK_MSG_ID_SIM_TRUTH == 43102
-    # common.xml is included: the standard messages are there too
-    assert mod.MAVLINK_MSG_ID_GLOBAL_POSITION_INT == 33
-    # and it is the same code the cache holds
-    assert path.read_text() == Path(dialect.load_dialect().__file__).read_text()
+class _RobustOnly(Decoder):
+    """The decoder without its fast path: pymavlink's robust parser for every datagram."""
+
+    def _frames(self, datagram: bytes) -> None:
+        return None
 
 
 def test_round_trip_every_event() -> None:
@@ -100,42 +88,6 @@ def test_decoder_never_raises(data: bytes) -> None:
     Decoder(dialect.load_dialect()).decode(data)
 
 
-def test_tdma_schedule() -> None:
-    tdma = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3, 4, 5))
-    assert tdma.slot_of(1) == 0 and tdma.slot_of(5) == 4
-    assert tdma.send_time_ps(0, 1) == 1_000_000_000
-    assert tdma.send_time_ps(7, 3) == 7 * 10**11 + 2 * 2 * 10**10 + 10**9
-    assert tdma.frame_end_ps(0) == 10**11
-    assert tdma.frames_in(1.0) == 10
-    assert tdma.frames_in(1.05) == 10
-    with pytest.raises(ValueError, match="sysid 9 has no slot"):
-        tdma.slot_of(9)
-    with pytest.raises(ValueError, match="do not fit"):
-        TdmaSchedule.from_ms(50.0, 20.0, 1.0, (1, 2, 3))
-    with pytest.raises(ValueError, match="guard"):
-        TdmaSchedule.from_ms(100.0, 20.0, 20.0, (1, 2))
-
-
-@given(
-    st.integers(0, 2 * 10**15),
-    st.floats(0.0, 0.999999),
-    st.floats(-1e-3, 1e-3, allow_nan=False),
-)
-def test_instant_arithmetic_is_exact_for_small_steps(ps: int, frac: float, dt: float) -> None:
-    a = Instant(ps, frac)
-    b = a.plus(dt)
-    assert 0.0 <= b.frac < 1.0
-    assert b.minus(a) == pytest.approx(dt, rel=1e-15, abs=1e-24)
-
-
-def test_timebase() -> None:
-    tb = Timebase(1000.0, 20.0)
-    assert tb.sim(1001.0) == 20.0
-    assert tb.wall(40.0) == 1002.0
-    with pytest.raises(ValueError, match="speedup must be positive"):
-        Timebase(0.0, 0.0)
-
-
 def test_the_gcs_stream_has_no_sequence_gaps_by_pymavlink_count() -> None:
     """A member's datagram: HEARTBEAT, GLOBAL_POSITION_INT (for a GCS), RANGING_BEACON and
     SIM_TRUTH (never forwarded). The last two go out under the radio's component with
@@ -164,13 +116,6 @@ def test_the_gcs_stream_has_no_sequence_gaps_by_pymavlink_count() -> None:
     assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(forwarded))
     radio = seqs[(3, MAV_COMP_ID_TELEMETRY_RADIO)]
     assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(radio))
-
-
-class _RobustOnly(Decoder):
-    """The decoder without its fast path: pymavlink's robust parser for every datagram."""
-
-    def _frames(self, datagram: bytes) -> None:
-        return None
 
 
 @given(

@@ -1,4 +1,4 @@
-"""The telemetric fix: exactness, invariances, DOP, the Cramér-Rao bound, failure paths."""
+"""emulator/fix/solve.py: solve_fix, its methods, roots and errors."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from emulator import FixStatus, FormationFlight, dop, solve_fix
-from emulator.fix.closed_form4 import solve4
+from emulator import FixStatus, dop, solve_fix
 
 CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])  # ZP_V, Table 1
 
@@ -27,14 +26,6 @@ def random_geometry(
 
 def pseudoranges(anchors: np.ndarray, leader: np.ndarray, bias: np.ndarray) -> np.ndarray:
     return np.linalg.norm(anchors - leader[..., None, :], axis=-1) + bias[..., None]
-
-
-@pytest.fixture(scope="module")
-def paper_flight(flight: FormationFlight):  # type: ignore[no-untyped-def]
-    truth = flight.states(flight.times(10.0))
-    leader, members = truth.position[:, 0], truth.position[:, 1:]
-    rho = np.linalg.norm(members - leader[:, None], axis=-1) + 1234.5
-    return leader, members, rho
 
 
 @pytest.mark.parametrize("n", [4, 5, 8])
@@ -84,20 +75,6 @@ def test_paper_method_figure_is_reported(paper_flight) -> None:  # type: ignore[
     assert err_c.mean() == pytest.approx(0.086, abs=0.01)
 
 
-def test_paper_geometry_dop(paper_flight, paper) -> None:  # type: ignore[no-untyped-def]
-    leader, members, _ = paper_flight
-    d = dop(members, leader)
-    # modelled formation, everyone at exactly 1850 m
-    assert np.median(d.vdop) == pytest.approx(73700, rel=0.02)
-    assert np.median(d.edop) == pytest.approx(171, rel=0.02)
-    # Table 1's own points (heights 1849.6-1850.5 m): the DESIGN.md figures
-    t1 = np.array([u.start_ecef_m for u in paper.uavs])
-    d1 = dop(t1[1:], t1[0])
-    assert float(d1.vdop) == pytest.approx(2816, rel=0.01)
-    assert float(d1.edop) == pytest.approx(90.7, rel=0.01)
-    assert float(d1.ndop) == pytest.approx(2.01, rel=0.01)
-
-
 @settings(max_examples=60, deadline=None)
 @given(
     shift=st.tuples(*[st.floats(-5e4, 5e4) for _ in range(3)]),
@@ -135,40 +112,6 @@ def test_paper_method_is_neither_translation_nor_exactly_offset_invariant() -> N
     assert 1e-7 < moved.max() < 1e-2  # nonzero, and far below the fix errors it has
     flipped = solve_fix(anchors + 3e6, rho, method="paper", centre=True).position - 3e6
     assert np.linalg.norm(flipped - base, axis=-1).max() > 1.0  # another root, elsewhere
-
-
-def test_dop_hand_computed() -> None:
-    # On the equator at longitude 0 east = +y, north = +z, up = +x.
-    p = np.array([6378137.0 + 1000.0, 0.0, 0.0])
-    up, east, north = np.eye(3)
-    anchors = np.stack([p + 1e3 * up, p + 1e3 * east, p - 1e3 * east, p + 1e3 * north])
-    # H^T H = [[2,0,0,0],[0,1,0,-1],[0,0,1,-1],[0,-1,-1,4]] in (e, n, u, b); its
-    # inverse has diagonal 1/2, 3/2, 3/2, 1/2
-    d = dop(anchors, p)
-    assert float(d.edop) == pytest.approx(np.sqrt(0.5))
-    assert float(d.ndop) == pytest.approx(np.sqrt(1.5))
-    assert float(d.vdop) == pytest.approx(np.sqrt(1.5))
-    assert float(d.tdop) == pytest.approx(np.sqrt(0.5))
-    assert float(d.hdop) == pytest.approx(np.sqrt(2.0))
-    assert float(d.pdop) == pytest.approx(np.sqrt(3.5))
-    assert float(d.gdop) == pytest.approx(2.0)
-
-
-def test_cramer_rao_matches_monte_carlo() -> None:
-    rng = np.random.default_rng(7)
-    anchors = CENTRE + rng.uniform(-2e4, 2e4, size=(6, 3))
-    leader = CENTRE + np.array([100.0, -300.0, 250.0])
-    sigma = 0.05
-    draws = 20000
-    rho = pseudoranges(anchors, leader, np.array(500.0)) + rng.normal(0, sigma, (draws, 6))
-    fix = solve_fix(np.broadcast_to(anchors, (draws, 6, 3)), rho, method="wls", sigma_m=sigma)
-    y = np.concatenate([fix.position, fix.bias[:, None]], axis=-1)
-    mc = np.cov(y.T)
-    crb = fix.covariance[0]
-    assert np.allclose(np.diag(mc), np.diag(crb), rtol=0.10)
-    # correlations too: the whole matrix within 10% of the CRB's scale
-    scale = np.sqrt(np.outer(np.diag(crb), np.diag(crb)))
-    assert np.max(np.abs(mc - crb) / scale) < 0.10
 
 
 def test_wls_chi_square_has_n_minus_4_degrees_of_freedom() -> None:
@@ -233,15 +176,6 @@ def test_degenerate_epoch_in_batch_is_flagged(n: int, method: str) -> None:
         assert np.linalg.norm(fix.position[0] - good_p) < 1e-6
 
 
-def test_solve4_matches_lapack() -> None:
-    rng = np.random.default_rng(5)
-    m = rng.normal(size=(4, 4, 100))
-    v = rng.normal(size=(4, 100))
-    x = np.array(solve4([[m[i, j] for j in range(4)] for i in range(4)], list(v)))
-    ref = np.linalg.solve(np.moveaxis(m, -1, 0), v.T[..., None])[..., 0].T
-    assert np.allclose(x, ref, rtol=1e-10, atol=1e-12)
-
-
 def test_scalar_epoch_shapes() -> None:
     rng = np.random.default_rng(2)
     anchors, leader, bias = random_geometry(rng, 10, 4)
@@ -250,36 +184,3 @@ def test_scalar_epoch_shapes() -> None:
     assert fix.bias.shape == ()
     assert fix.covariance.shape == (4, 4)
     assert np.linalg.norm(fix.position - leader[0]) < 1e-6
-
-
-def test_equal_sigmas_give_sigma_times_the_dops() -> None:
-    """sigma_hv_m by the DOPs (equal range sigmas) is the Cramér-Rao bound rotated to
-    east/north/up, the general path, to 1e-9."""
-    from emulator.fix.dop import crb
-    from emulator.truth.geodesy import enu_rotation
-
-    rng = np.random.default_rng(3)
-    centre = np.array([3979461.0, 1418527.0, 4764761.0])
-    anchors = centre + rng.normal(0.0, 2000.0, (50, 5, 3))
-    truth = centre + rng.normal(0.0, 300.0, (50, 3))
-    ranges = np.linalg.norm(anchors - truth[:, None], axis=-1) + 20.0
-    fix = solve_fix(anchors, ranges, method="wls", sigma_m=0.7)
-    h, v = fix.sigma_hv_m()
-    rot = enu_rotation(fix.position)
-    cov = crb(anchors, fix.position, 0.7)[..., :3, :3]
-    enu = np.einsum("...ij,...jk,...lk->...il", rot, cov, rot)
-    np.testing.assert_allclose(h, np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), rtol=1e-9)
-    np.testing.assert_allclose(v, np.sqrt(enu[..., 2, 2]), rtol=1e-9)
-
-
-def test_the_structure_of_arrays_distances_are_the_same_numbers() -> None:
-    """The residuals from the (n, 3, M) form: the same operations, bit for bit."""
-    from emulator.fix.solve import _distances, _distances_soa, _soa
-
-    rng = np.random.default_rng(11)
-    for shape in ((7,), (3, 5), ()):
-        a = rng.normal(0.0, 1e3, (*shape, 5, 3)) + 4e6
-        p = rng.normal(0.0, 1e3, (*shape, 3)) + 4e6
-        want = _distances(p, a)
-        got = _distances_soa(p, _soa(a)).reshape(want.shape)
-        assert np.array_equal(got, want)

@@ -1,0 +1,48 @@
+"""emulator/fix/api.py: the estimator API, its inputs and its checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from emulator.fix.api import RANGES_BOUND, checked_covariance
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
+FAILING = """
+    import numpy as np
+    from emulator.fix.api import EstimatorFix, RANGES_BOUND
+
+    class Sometimes:
+        def __init__(self):
+            self.calls = 0
+
+        def fix(self, frame):
+            self.calls += 1
+            if self.calls % 4 == 0:
+                raise RuntimeError("bad luck in frame " + str(frame.frame))
+            a = np.array([r.anchor_ecef_m for r in frame.ranges]).mean(axis=0)
+            return EstimatorFix(tuple(float(v) for v in a), 0.0, {cov})
+"""
+
+
+def test_ranges_bound_is_an_explicit_choice() -> None:
+    assert checked_covariance(RANGES_BOUND, "x") is None
+    assert checked_covariance(np.eye(4), "x") is not None
+
+
+def test_needs_say_what_is_missing() -> None:
+    from emulator.fix.api import Needs
+    from protocol.ranging import RangingMode
+
+    one_way = Needs()
+    assert one_way.missing(RangingMode.ONE_WAY, ("baro",)) is None
+    why = one_way.missing(RangingMode.BOTH, ())
+    assert why is not None and "'both' is not one it uses (it uses: one_way)" in why
+    baro = Needs(modes=frozenset(RangingMode), baro=True)
+    assert baro.missing(RangingMode.TWO_WAY, ()) == (
+        "it needs the leader's baro, which the scenario does not fit"
+    )
+    assert one_way.ranges_needed(RangingMode.ONE_WAY) == 4
+    assert baro.ranges_needed(RangingMode.TWO_WAY) == 3
+    assert Needs(min_ranges=5).ranges_needed(RangingMode.ONE_WAY) == 5
