@@ -46,9 +46,12 @@ tools:
 	  else echo "note: docker-compose missing; its test will be skipped"; fi; }
 
 # pure modules, no processes, no sockets (target: under 15 s)
-UNIT := tests/test_portable.py tests/test_protocol.py tests/test_fix.py tests/test_single.py \
-	tests/test_clock.py tests/test_channel.py tests/test_layers.py tests/test_store.py \
-	tests/test_config.py tests/test_geometry.py
+UNIT := tests/test_portable.py tests/test_codec.py tests/test_events.py tests/test_tdma.py \
+	tests/test_timebase.py tests/test_ranging.py tests/test_status.py tests/test_ports.py \
+	tests/test_units.py tests/test_solve.py tests/test_dop.py tests/test_solvers.py \
+	tests/test_closed_form4.py tests/test_bounds.py tests/test_single.py tests/test_api.py \
+	tests/test_measurements.py tests/test_plan_check.py tests/test_clock.py tests/test_channel.py \
+	tests/test_layers.py tests/test_store.py tests/test_config.py tests/test_geometry.py
 test-unit: $(STAMP)
 	$(BIN)/python -m pytest -q -ra -n auto $(UNIT)
 

@@ -91,7 +91,7 @@ class FixStore:
         self.db.execute(f"CREATE TABLE IF NOT EXISTS run ({', '.join(_RUN_COLUMNS)})")
         # frames the ground could not see (it was down): neither lost nor flown clean
         self.db.execute("CREATE TABLE IF NOT EXISTS missed (first_frame, last_frame)")
-        # the status bits by name (README, "metrics.sqlite"): one 0/1 column per flag
+        # the status bits by name (docs/EMULATOR.md, "metrics.sqlite"): one 0/1 column per flag
         flags = ", ".join(
             f"(status & {int(flag)}) != 0 AS {str(flag.name).lower()}"
             for flag in FixStatus

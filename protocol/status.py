@@ -1,7 +1,7 @@
 """FixStatus: the flags of a telemetric fix, and the one rule for a usable fix.
 
 The flags travel in TELEMETRIC_FIX.status and in metrics.sqlite's ``status``
-column; README's "Run directory" section lists them. Whether a fix is usable
+column; docs/EMULATOR.md ("metrics.sqlite") lists them. Whether a fix is usable
 is decided here only (the solver, the leader, the ground and the study ask
 :func:`usable`).
 """

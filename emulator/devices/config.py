@@ -1,6 +1,6 @@
 """The devices' configurations: clocks, the radio, the sensors, the members' navigation.
 
-Each is a table of the scenario file (README, "Scenario format"), loaded by
+Each is a table of the scenario file (docs/SCENARIOS.md), loaded by
 the scenario loader (emulator.plan.scenario) and consumed here, in
 emulator/devices/. Units: seconds, metres, dB; frequencies in MHz.
 """

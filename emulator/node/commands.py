@@ -22,7 +22,7 @@ message it does not stream or whose rate is fixed). A MAVLink FTP request
 gets a NAK at once (no files here), so a GCS asking for the parameter file
 falls back to PARAM_REQUEST_LIST without waiting for a timeout.
 
-Parameters (MAV_PARAM_TYPE_REAL32), see README:
+Parameters (MAV_PARAM_TYPE_REAL32), see docs/EMULATOR.md ("Faults"):
 
 | name | meaning | range |
 |---|---|---|

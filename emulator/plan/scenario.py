@@ -1,7 +1,7 @@
 """The scenario: formation, flight plan, TDMA, clocks, radio, navigation, fix, faults.
 
-A scenario is one TOML file loaded into frozen dataclasses; see README,
-"Scenario format". ``scenarios/paper.toml`` is the seed paper's flight
+A scenario is one TOML file loaded into frozen dataclasses; see
+docs/SCENARIOS.md. ``scenarios/paper.toml`` is the seed paper's flight
 (Tables 1 and 2). Each table's configuration lives beside what consumes it:
 the flight plan in emulator.truth.flightplan, the devices' in
 emulator.devices.config, the faults in emulator.devices.fault_plan, the
@@ -88,7 +88,7 @@ class TdmaConfig:
 
 @dataclass(frozen=True)
 class SecurityConfig:
-    """MAVLink 2 signing of every frame of the run (README, "Signing")."""
+    """MAVLink 2 signing of every frame of the run (docs/EMULATOR.md, "MAVLink 2 signing")."""
 
     #: a key file (64 hex characters, or a passphrase); relative to the scenario file
     signing_key_file: str | None = None

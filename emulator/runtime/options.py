@@ -27,7 +27,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 import tomli_w
 
 from emulator.devices.navigation import ErrorModel
-from emulator.fix.registry import syntax_error
+from emulator.fix.registry import BUILTIN, syntax_error
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.plan.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.runtime.environment import versions
@@ -100,7 +100,9 @@ class FlightOptions:
     duration_s: float | None = opt(None, "sim seconds to fly (default: all)", flag="--duration")
     start_s: float = opt(0.0, "sim time of the first frame, s", flag="--start")
     method: str | None = opt(
-        None, "the leader's fix method, or a plug-in package.module:Name (default: scenario's)"
+        None,
+        f"the leader's fix method: {', '.join(BUILTIN)}, or a plug-in package.module:Class "
+        "(default: the scenario's)",
     )
     align: bool | None = opt(None, "bring a frame's ranges to one epoch (default: scenario)")
     command: str | None = opt(None, "the command line recorded with the run (default: this one)")

@@ -1,7 +1,7 @@
 """The flight's plan: the UAVs and their Table 1/2 points, the straight legs and turns.
 
 Consumed by the formation flight (emulator.truth.trajectory); part of the
-scenario file (README, "Scenario format"). Units: metres, seconds, degrees;
+scenario file (docs/SCENARIOS.md). Units: metres, seconds, degrees;
 ECEF coordinates in km as the paper prints them (``*_ecef_km``).
 """
 
