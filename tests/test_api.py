@@ -2,28 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from emulator.fix.api import RANGES_BOUND, checked_covariance
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
-FAILING = """
-    import numpy as np
-    from emulator.fix.api import EstimatorFix, RANGES_BOUND
-
-    class Sometimes:
-        def __init__(self):
-            self.calls = 0
-
-        def fix(self, frame):
-            self.calls += 1
-            if self.calls % 4 == 0:
-                raise RuntimeError("bad luck in frame " + str(frame.frame))
-            a = np.array([r.anchor_ecef_m for r in frame.ranges]).mean(axis=0)
-            return EstimatorFix(tuple(float(v) for v in a), 0.0, {cov})
-"""
 
 
 def test_ranges_bound_is_an_explicit_choice() -> None:

@@ -6,8 +6,6 @@ import numpy as np
 
 from emulator.fix.closed_form4 import solve4
 
-CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])  # ZP_V, Table 1
-
 
 def test_solve4_matches_lapack() -> None:
     rng = np.random.default_rng(5)

@@ -11,10 +11,6 @@ from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import CommandHandler
 from emulator.node.vehicle import MessageRates
 from protocol.dialect import Dialect
-from protocol.units import C_MPS
-
-C = C_MPS
-IDEAL_CLOCK = "[leader_clock]\noffset_s = 0.0\ndrift = 0.0\nnoise_s = 0.0\n"
 
 
 def test_command_handler_answers_and_denies(dialect: Dialect) -> None:

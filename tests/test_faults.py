@@ -19,7 +19,6 @@ from protocol.dialect import Dialect
 from protocol.units import C_MPS
 
 C = C_MPS
-IDEAL_CLOCK = "[leader_clock]\noffset_s = 0.0\ndrift = 0.0\nnoise_s = 0.0\n"
 
 
 def scenario_with(tmp_path: Path, faults: str, *, ideal_clock: bool = True) -> Path:

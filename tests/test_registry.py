@@ -20,24 +20,6 @@ def _write(tmp_path: Path, name: str, body: str) -> None:
     (tmp_path / f"{name}.py").write_text(textwrap.dedent(body))
 
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"
-FAILING = """
-    import numpy as np
-    from emulator.fix.api import EstimatorFix, RANGES_BOUND
-
-    class Sometimes:
-        def __init__(self):
-            self.calls = 0
-
-        def fix(self, frame):
-            self.calls += 1
-            if self.calls % 4 == 0:
-                raise RuntimeError("bad luck in frame " + str(frame.frame))
-            a = np.array([r.anchor_ecef_m for r in frame.ranges]).mean(axis=0)
-            return EstimatorFix(tuple(float(v) for v in a), 0.0, {cov})
-"""
-
-
 def test_a_method_is_checked_once_with_its_mode(tmp_path: Path) -> None:
     """closed_form (or a one-way plug-in) with two-way ranging: refused, one wording,
     whether from the file or the flag (it flew to 0 fixes before, exit 0)."""

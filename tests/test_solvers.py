@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])  # ZP_V, Table 1
-
 
 def test_the_structure_of_arrays_distances_are_the_same_numbers() -> None:
     """The residuals from the (n, 3, M) form: the same operations, bit for bit."""
