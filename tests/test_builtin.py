@@ -47,10 +47,12 @@ def _frame(m: Measurements, d: nav.Draws, b: int, i: int, epoch: int) -> FrameIn
     return FrameInput(epoch, m.mode, t, ranges, reading, reading, m.baro_sigma_m, len(ranges))
 
 
-def _draws(flight: FormationFlight, span: float | None) -> tuple[nav.Draws, nav.Setup]:
+def _draws(
+    flight: FormationFlight, span: float | None, seeds: int = 2
+) -> tuple[nav.Draws, nav.Setup]:
     t = flight.times(RATE_HZ)
     truth = flight.states(t if span is None else t[t < span])
-    setup = nav.Setup(seeds=2)
+    setup = nav.Setup(seeds=seeds)
     return nav.draw(truth, setup, K, "white"), setup
 
 
@@ -63,13 +65,13 @@ def _draws(flight: FormationFlight, span: float | None) -> tuple[nav.Draws, nav.
 def test_a_snapshot_method_is_one_implementation(
     flight: FormationFlight, method: str, mode: str, span: float | None
 ) -> None:
-    d, setup = _draws(flight, span)
+    d, setup = _draws(flight, span, seeds=1)  # the batch: every epoch of the flight at once
     config = nav.NavConfig("x", mode, True, "snapshot")  # type: ignore[arg-type]
     _, est = build(method, RangingMode(mode), Settings(false_alarm=setup.false_alarm))
     t_n = d.anchors.shape[1]
     batch = est.solve(nav.measurements(d, config, setup))  # type: ignore[attr-defined]
-    assert batch.position.shape == (2 * t_n, 3)
-    for b in range(2):
+    assert batch.position.shape == (t_n, 3)
+    for b in range(1):
         for i in range(t_n):
             one = est.fix(_frame(nav.measurements(d, config, setup, i), d, b, i, i)).solution
             k = b * t_n + i

@@ -54,6 +54,11 @@ def test_the_cells_are_the_product_of_the_axes_and_the_variants(tmp_path: Path) 
         ("[campaign]\nscenario = 'nowhere.toml'\n", "campaign.scenario: no file 'nowhere.toml'"),
         ("[runs]\n", "runs: unknown section"),
         ("[variants.bad.leader_clock]\ndrfit = 1.0\n", "variant 'bad'"),
+        # a method the variant's ranging cannot run: the registry's one error, before a worker
+        (
+            "[grid]\nmethod = ['wls_baro', 'closed_form']\n[variants.tw.ranging]\nmode = 'two_way'\n",
+            "variant 'tw': method 'closed_form' cannot run here",
+        ),
     ],
 )
 def test_a_bad_grid_names_the_key(tmp_path: Path, text: str, message: str) -> None:

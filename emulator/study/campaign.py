@@ -199,8 +199,13 @@ def load_grid(path: Path) -> Grid:
             raise ConfigError(str(path), f"variants.{name}", "expected a table")
         variants.append((name, json.dumps(overlay, sort_keys=True)))
     grid = Grid(scenario, tuple(sorted(fixed)), tuple(axes), tuple(variants))
-    for name, overlay in grid.variants or (("", "{}"),):  # each variant built: a bad one fails now
-        _check_cell(grid, dataclasses.replace(grid.cells()[0], variant=name, overlay=overlay))
+    # each variant with each method built: a bad one fails now, not on a worker
+    seen: set[tuple[str, object]] = set()
+    for cell in grid.cells():
+        which = (cell.variant, dict(cell.options).get("method"))
+        if which not in seen:
+            seen.add(which)
+            _check_cell(grid, cell)
     return grid
 
 
@@ -217,10 +222,14 @@ def _cell_options(scenario: Path, cell: Cell, run_dir: Path) -> Any:
 
 
 def _check_cell(grid: Grid, cell: Cell) -> None:
+    """The cell's scenario loads and its leader can run its method (the registry's one
+    check, as for a single run): before any cell is sent to a worker."""
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            _cell_options(grid.scenario, cell, Path(tmp)).load_scenario()
-        except ValueError as exc:  # ConfigError too
+            opts = _cell_options(grid.scenario, cell, Path(tmp))
+            sc = opts.load_scenario()
+            opts.node_config(sc, sc.leader.sysid)
+        except ValueError as exc:  # ConfigError and MethodError too
             raise ConfigError(f"variant {cell.variant!r}", "", str(exc)) from None
 
 
