@@ -56,7 +56,8 @@ def test_the_cells_are_the_product_of_the_axes_and_the_variants(tmp_path: Path) 
         ("[variants.bad.leader_clock]\ndrfit = 1.0\n", "variant 'bad'"),
         # a method the variant's ranging cannot run: the registry's one error, before a worker
         (
-            "[grid]\nmethod = ['wls_baro', 'closed_form']\n[variants.tw.ranging]\nmode = 'two_way'\n",
+            "[grid]\nmethod = ['wls_baro', 'closed_form']\n"
+            "[variants.tw.ranging]\nmode = 'two_way'\n",
             "variant 'tw': method 'closed_form' cannot run here",
         ),
     ],
