@@ -37,7 +37,7 @@ from emulator.fix.api import (
     Needs,
 )
 from emulator.fix.ekf import JUMP_MIN_RANGES, Ekf, EkfConfig
-from emulator.fix.height import HeightFix, height_aided, start_at_height
+from emulator.fix.height import HeightFix, best_of, centre_start, height_aided, start_at_height
 from emulator.fix.integrity import DEFAULT_FALSE_ALARM, chi2_isf, raim
 from emulator.fix.measurements import Measurements, answer, one_root_fix
 from emulator.fix.solve import Fix, SnapshotMethod, solve_fix
@@ -99,11 +99,12 @@ class WlsBaro:
         self.settings = settings or Settings()
 
     def _tested(
-        self, m: Measurements, start: F64, *, with_bias: bool
+        self, m: Measurements, start: F64, *, with_bias: bool, more_starts: tuple[F64, ...] = ()
     ) -> tuple[HeightFix, I64, I64]:
-        """The fix, its FixStatus and the members it used: INTEGRITY when the residual test
-        failed and no exclusion passed, EXCLUDED when one member was left out,
-        NOT_CONVERGED, DEGENERATE for a position that is not finite."""
+        """The fix (of least cost from ``start`` and ``more_starts``), its FixStatus and the
+        members it used: INTEGRITY when the residual test failed and no exclusion
+        passed, EXCLUDED when one member was left out, NOT_CONVERGED, DEGENERATE for a
+        position that is not finite."""
         n = m.ranges.shape[-1]
         dof = n + 1 - (4 if with_bias else 3)
         common = {
@@ -114,11 +115,25 @@ class WlsBaro:
         }
         s = self.settings
         if not s.integrity or dof < 1:
-            hf = height_aided(m.anchors, m.ranges, m.height_m, **common)  # type: ignore[arg-type]
+            fixes = [
+                height_aided(m.anchors, m.ranges, m.height_m, **{**common, "start": st})  # type: ignore[arg-type]
+                for st in (start, *more_starts)
+            ]
+            hf = fixes[0] if len(fixes) == 1 else best_of(fixes)
             flags = np.zeros(np.shape(hf.bias), dtype=np.int64)
             used = np.full(np.shape(hf.bias), n, dtype=np.int64)
         else:
-            check = raim(m.anchors, m.ranges, m.height_m, false_alarm=s.false_alarm, **common)  # type: ignore[arg-type]
+            check = raim(
+                m.anchors,
+                m.ranges,
+                m.height_m,
+                sigma_range_m=m.sigma,
+                sigma_height_m=m.baro_sigma_m,
+                start=start,
+                with_bias=with_bias,
+                false_alarm=s.false_alarm,
+                more_starts=more_starts,
+            )
             hf = check.fix
             excluded = np.asarray(check.excluded)
             unresolved = np.asarray(check.unresolved)
@@ -153,7 +168,10 @@ class WlsBaro:
             cf = solve_fix(m.anchors, m.ranges, method="closed_form")
             fallback = m.anchors.mean(axis=-2) if m.prior is None else m.prior
             start = start_at_height(cf.position, cf.bias, m.height_m, fallback)
-            hf, status, used = self._tested(m, start, with_bias=True)
+            # and from the members' centre at that height: on noisy ranges (k = 3) the
+            # closed form can land in another valley, kilometres off, the centre not
+            centre = centre_start(m.anchors, m.ranges, m.height_m, with_bias=True)
+            hf, status, used = self._tested(m, start, with_bias=True, more_starts=(centre,))
             res = m.ranges - norm(m.anchors - hf.position[..., None, :]) - hf.bias[..., None]
             bias = hf.bias
         else:
