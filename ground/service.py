@@ -125,12 +125,15 @@ class GroundService:
             self._live.update(self._table())
             self._last_refresh = wall
 
-    def finish(self, now_s: float | None = None) -> dict[str, Any]:
+    def finish(
+        self, now_s: float | None = None, *, extra: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
         """Close the store; write summary.json and the plots; return the summary.
 
         ``now_s``: the sim time the run ended at (default: the last pump); a run
         cut short counts only the frames whose fix was due by then, and says
-        ``"complete": false``.
+        ``"complete": false``. ``extra``: more of the run's counts for the summary
+        (the lockstep's, by the launcher).
         """
         now_s = self._now_s if now_s is None else now_s
         self.store.add(self.node.take_rows(), now_s)
@@ -168,6 +171,7 @@ class GroundService:
         summary["run_dir"] = str(self.run_dir)
         summary["tlog_frames"] = self.tlog.records
         summary["versions"] = json.loads(self.record.versions) if self.record.versions else {}
+        summary.update(extra or {})
         done = dataclasses.replace(
             self.record, wall_s=summary["wall_s"], complete=summary["complete"]
         )

@@ -30,19 +30,36 @@ dozen a frame.
 Messages are one UDP datagram each, a 4-byte magic that no MAVLink frame
 starts with (0xFD or 0xFE), so a process tells them from MAVLink by the
 first bytes.
+
+Every message is authenticated (docs/SECURITY.md): it carries the run's
+nonce, the sender's message counter and the first 16 bytes of an
+HMAC-SHA256 under the run's lockstep key (:class:`Auth`). The key is
+derived from the run's token, which the start handshake hands every
+process, and from the signing key when the run has one. A receiver
+refuses (:class:`RejectedError`, counted by reason) what fails the tag, what
+belongs to another run, what repeats or goes behind a counter it has
+seen, and what is out of bounds: a report of a step not granted yet, a
+report whose counts go backwards or whose seq leaps ahead, a grant more
+than one window ahead of the receiver or a finish of a step it has not
+finished. None of them ends, stalls or advances a run.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import struct
 from dataclasses import dataclass, field
 
 __all__ = [
     "MAGIC",
+    "Auth",
     "Finish",
     "Grant",
     "LockstepClock",
+    "RejectedError",
+    "ReplayWindow",
     "Report",
     "decode",
     "encode",
@@ -51,7 +68,10 @@ __all__ = [
 
 MAGIC = b"TSLK"
 _GRANT, _REPORT, _FINISH = 1, 2, 3
-_HEAD = struct.Struct("<4sB")
+#: magic, kind, the run's nonce, the sender's message counter
+NONCE_BYTES = 16
+_HEAD = struct.Struct(f"<4sB{NONCE_BYTES}sQ")
+TAG_BYTES = 16
 _GRANT_BODY = struct.Struct("<Id")
 _REPORT_BODY = struct.Struct("<HIiBdH")
 #: no timer pending (the process is done, or waits for datagrams only)
@@ -59,6 +79,70 @@ NO_TIMER = math.inf
 #: a grant ends this far (sim s) short of the window's end: timers exactly one
 #: frame after the earliest belong to the next window, whatever the rounding
 EDGE_S = 1e-6
+#: a report's seq may pass the last one seen by at most this much (it grows by one
+#: a report; a leap further is not a report of this run's process)
+MAX_SEQ_LEAP = 1 << 16
+_KEY_LABEL = b"telemetric-sitl lockstep v1"
+
+
+class RejectedError(ValueError):
+    """A lockstep message refused: ``reason`` is what the counters count it as."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+@dataclass
+class ReplayWindow:
+    """The counters seen from one sender (DTLS's sliding window): each counter is taken
+    once, late ones within ``WINDOW`` of the highest too (UDP may reorder)."""
+
+    WINDOW = 64
+    highest: int = -1
+    #: bit i: counter ``highest - i`` was taken
+    seen: int = 0
+
+    def fresh(self, counter: int) -> bool:
+        """Whether ``counter`` is new (not taken, not too old); does not take it."""
+        if counter > self.highest:
+            return True
+        back = self.highest - counter
+        return back < self.WINDOW and not (self.seen >> back) & 1
+
+    def take(self, counter: int) -> None:
+        if counter > self.highest:
+            shift = counter - self.highest
+            self.seen = ((self.seen << shift) | 1) & ((1 << self.WINDOW) - 1)
+            self.highest = counter
+        else:
+            self.seen |= 1 << (self.highest - counter)
+
+
+@dataclass(frozen=True)
+class Auth:
+    """A run's lockstep authentication: the HMAC key and the run's nonce."""
+
+    key: bytes
+    nonce: bytes
+
+    def __post_init__(self) -> None:
+        if len(self.nonce) != NONCE_BYTES:
+            raise ValueError(f"a lockstep nonce is {NONCE_BYTES} bytes, got {len(self.nonce)}")
+        if len(self.key) < NONCE_BYTES:
+            raise ValueError(f"a lockstep key is at least {NONCE_BYTES} bytes, got {len(self.key)}")
+
+    @classmethod
+    def for_run(cls, token: bytes, signing_key: bytes | None = None) -> Auth:
+        """The run's lockstep key: from its token and, if it has one, its signing key
+        (then a process that has the token but not the key cannot take part)."""
+        if len(token) != NONCE_BYTES:
+            raise ValueError(f"a run token is {NONCE_BYTES} bytes, got {len(token)}")
+        secret = token if signing_key is None else signing_key + token
+        return cls(hmac.new(secret, _KEY_LABEL + token, hashlib.sha256).digest(), token)
+
+    def tag(self, data: bytes | memoryview) -> bytes:
+        return hmac.new(self.key, data, hashlib.sha256).digest()[:TAG_BYTES]
 
 
 @dataclass(frozen=True)
@@ -102,35 +186,53 @@ def is_control(data: bytes) -> bool:
     return data[:4] == MAGIC
 
 
-def encode(msg: Message) -> bytes:
+def _body(msg: Message) -> tuple[int, bytes]:
     if isinstance(msg, Grant):
-        return _HEAD.pack(MAGIC, _GRANT) + _GRANT_BODY.pack(msg.step, msg.until_s)
+        return _GRANT, _GRANT_BODY.pack(msg.step, msg.until_s)
     if isinstance(msg, Finish):
-        return _HEAD.pack(MAGIC, _FINISH) + _GRANT_BODY.pack(msg.step, 0.0)
+        return _FINISH, _GRANT_BODY.pack(msg.step, 0.0)
     n = len(msg.sent)
     if len(msg.received) != n:
         raise ValueError(f"sent has {n} counts, received {len(msg.received)}")
     body = _REPORT_BODY.pack(msg.who, msg.seq, msg.step, msg.done, msg.next_timer_s, n)
-    return _HEAD.pack(MAGIC, _REPORT) + body + struct.pack(f"<{2 * n}I", *msg.sent, *msg.received)
+    return _REPORT, body + struct.pack(f"<{2 * n}I", *msg.sent, *msg.received)
 
 
-def decode(data: bytes) -> Message:
-    """A control message; ValueError naming what is wrong with ``data``."""
-    if len(data) < _HEAD.size or not is_control(data):
-        raise ValueError(f"not a lockstep message: {data[:8]!r}")
-    _, kind = _HEAD.unpack_from(data)
-    off = _HEAD.size
+def encode(msg: Message, auth: Auth, counter: int) -> bytes:
+    """``msg`` as one datagram, the ``counter``-th message of its sender, with its tag."""
+    kind, body = _body(msg)
+    data = _HEAD.pack(MAGIC, kind, auth.nonce, counter) + body
+    return data + auth.tag(data)
+
+
+def decode(data: bytes, auth: Auth) -> tuple[Message, int]:
+    """A control message and its sender's counter; :class:`RejectedError` naming what is
+    wrong with ``data`` (``malformed``, ``forged``, ``other run``)."""
+    if len(data) < _HEAD.size + TAG_BYTES or not is_control(data):
+        raise RejectedError("malformed", f"not a lockstep message: {data[:8]!r}")
+    _, kind, nonce, counter = _HEAD.unpack_from(data)
+    view = memoryview(data)
+    if not hmac.compare_digest(auth.tag(view[:-TAG_BYTES]), data[-TAG_BYTES:]):
+        why = "of another run" if nonce != auth.nonce else "under another key, or altered"
+        reason = "other run" if nonce != auth.nonce else "forged"
+        raise RejectedError(reason, f"lockstep message (kind {kind}) {why}")
+    off, end = _HEAD.size, len(data) - TAG_BYTES
     try:
         if kind in (_GRANT, _FINISH):
             step, until = _GRANT_BODY.unpack_from(data, off)
-            return Grant(step, until) if kind == _GRANT else Finish(step)
+            if off + _GRANT_BODY.size != end:
+                raise struct.error(f"{end - off} bytes of body, expected {_GRANT_BODY.size}")
+            return (Grant(step, until) if kind == _GRANT else Finish(step)), counter
         if kind == _REPORT:
             who, seq, step, done, next_s, n = _REPORT_BODY.unpack_from(data, off)
+            if off + _REPORT_BODY.size + 8 * n != end:
+                raise struct.error(f"{end - off} bytes of body for {n} counts")
             counts = struct.unpack_from(f"<{2 * n}I", data, off + _REPORT_BODY.size)
-            return Report(who, seq, step, bool(done), next_s, counts[:n], counts[n:])
+            return Report(who, seq, step, bool(done), next_s, counts[:n], counts[n:]), counter
     except struct.error as exc:
-        raise ValueError(f"truncated lockstep message (kind {kind}): {exc}") from None
-    raise ValueError(f"unknown lockstep message kind {kind}")
+        why = f"truncated lockstep message (kind {kind}): {exc}"
+        raise RejectedError("malformed", why) from None
+    raise RejectedError("malformed", f"unknown lockstep message kind {kind}")
 
 
 @dataclass
@@ -163,14 +265,35 @@ class LockstepClock:
     def report(self, r: Report) -> Grant | Finish | None:
         """Take one report; the next grant (or the finish) when the run may go on."""
         if not 0 <= r.who < self.processes or len(r.sent) != self.processes:
-            raise ValueError(
+            raise RejectedError(
+                "out of plan",
                 f"report from process {r.who} with {len(r.sent)} counts; this run has "
-                f"{self.processes} processes"
+                f"{self.processes} processes",
             )
         old = self.reports[r.who]
+        self._check_bounds(r, old)
         if old is None or r.seq > old.seq:
             self.reports[r.who] = r
         return None if self.finished else self._advance()
+
+    def _check_bounds(self, r: Report, old: Report | None) -> None:
+        """What no process of this run can report (RejectedError ``out of bounds``)."""
+        why = None
+        if r.step > self.step:
+            why = f"step {r.step}, but the clock has granted up to step {self.step}"
+        elif math.isnan(r.next_timer_s):
+            why = "a next timer that is NaN"
+        elif old is not None and r.seq > old.seq:
+            if r.seq - old.seq > MAX_SEQ_LEAP:
+                why = f"seq {r.seq} leaps from {old.seq}"
+            elif r.step < old.step:
+                why = f"step {r.step} after step {old.step}"
+            elif any(
+                a < b for a, b in zip(r.sent + r.received, old.sent + old.received, strict=True)
+            ):
+                why = "counts lower than its last report's"
+        if why is not None:
+            raise RejectedError("out of bounds", f"report from process {r.who}: {why}")
 
     def waiting_for(self) -> list[str]:
         """Why the clock has not granted the next step: what each process still owes."""

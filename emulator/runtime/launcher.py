@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import json
 import logging
 import os
 import signal
@@ -26,18 +27,19 @@ from typing import Any
 
 from emulator.plan.scenario import Scenario
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
-from emulator.runtime.lockstep import serve_clock, serve_lockstep, uav_index
+from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
 from emulator.runtime.plan import RunPlan
 from emulator.runtime.profiling import profiled
 from emulator.runtime.rundir import claim
-from emulator.runtime.shell import bind_udp, serve
+from emulator.runtime.shell import ShellStats, bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
-from emulator.runtime.sync import reset, synchronise
-from ground.node import GroundConfig
+from emulator.runtime.sync import reset, run_token, synchronise
+from ground.node import GroundConfig, GroundNode
 from ground.service import GroundService
 from ground.store import unfinished_run
 from protocol.dialect import load_dialect
+from protocol.lockstep import Auth
 from protocol.ports import Address, Peers, clock_port, ground_port, uav_port
 from protocol.signing import timestamp_10us
 
@@ -67,6 +69,13 @@ def _bind(opts: RunOptions, port: int, who: str) -> socket.socket:
             f"cannot bind UDP {opts.bind}:{port} for {who}: {exc.strerror}; "
             f"--base-port or --instance moves every port of the run (now base {opts.ports_base})",
         ) from None
+
+
+def _auth(opts: RunOptions, plan: RunPlan) -> Auth:
+    """The run's lockstep authentication (after the handshake: its token)."""
+    token = None if opts.sync_dir is None else run_token(opts.sync_dir)
+    fingerprint = json.dumps(opts.fingerprint(plan.scenario), sort_keys=True)
+    return run_auth(token, plan.signing_key, fingerprint)
 
 
 def _install_signals(stop: asyncio.Event) -> None:
@@ -102,10 +111,18 @@ async def _uav_main(opts: UavOptions) -> int:
     role = "leader" if config.is_leader else "member"
     log.info("uav %d (%s) on %s:%d, frames %s", opts.sysid, role, opts.bind, port, node.frames)
     cpu_at_start = time.process_time()  # what the flight costs, without the imports and set-up
+    stats: ShellStats
     if opts.is_lockstep(scenario):
         me = uav_index(node.peers, opts.sysid)
         stats = await serve_lockstep(
-            node, sock=sock, me=me, peers=node.peers, shutdown=stop, start_s=opts.start_s
+            node,
+            sock=sock,
+            me=me,
+            peers=node.peers,
+            auth=_auth(opts, plan),
+            window_s=plan.ground.frame_s,
+            shutdown=stop,
+            start_s=opts.start_s,
         )
     else:
         stats = await serve(node, sock=sock, timebase=opts.timebase(epoch), shutdown=stop)
@@ -160,19 +177,11 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         resume_at_s=timebase.sim(time.time()) if resume else None,
     )
     with service:
+        extra: dict[str, Any] = {}
         try:
             if clock_sock is not None:  # lockstep: the clock beside the ground's own node
-                await asyncio.gather(
-                    serve_clock(clock_sock, node.peers, gconf.frame_s, shutdown=stop),
-                    serve_lockstep(
-                        node,
-                        sock=sock,
-                        me=0,
-                        peers=node.peers,
-                        shutdown=stop,
-                        on_idle=service.pump,
-                        start_s=opts.start_s,
-                    ),
+                extra["lockstep"] = await _lockstep_ground(
+                    opts, plan, node, clock_sock, sock, stop, service
                 )
             else:
                 await serve(
@@ -183,10 +192,52 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
                     on_idle=lambda: service.pump(timebase.sim(time.time())),
                 )
         finally:
-            # lockstep has no wall clock: its run ends where the ground's last timer is
-            end_s = gconf.end_s + gconf.grace_s if clock_sock else timebase.sim(time.time())
-            summary = service.finish(end_s)
+            # lockstep has no wall clock: its run ends where the ground's sim time got to
+            end_s = None if clock_sock else timebase.sim(time.time())
+            summary = service.finish(end_s, extra=extra)
     return summary
+
+
+async def _lockstep_ground(
+    opts: GroundOptions,
+    plan: RunPlan,
+    node: GroundNode,
+    clock_sock: socket.socket,
+    sock: socket.socket,
+    stop: asyncio.Event,
+    service: GroundService,
+) -> dict[str, Any]:
+    """The clock and the ground's own node, under it; what each refused.
+
+    The clock ending (the run over, or every process silent) ends the ground's
+    node too; a clock that gave up raises its LockstepError here.
+    """
+    auth = _auth(opts, plan)
+    clock = asyncio.ensure_future(
+        serve_clock(clock_sock, node.peers, plan.ground.frame_s, auth=auth, shutdown=stop)
+    )
+    clock.add_done_callback(lambda _: stop.set())
+    try:
+        mine = await serve_lockstep(
+            node,
+            sock=sock,
+            me=0,
+            peers=node.peers,
+            auth=auth,
+            window_s=plan.ground.frame_s,
+            shutdown=stop,
+            on_idle=service.pump,
+            start_s=opts.start_s,
+        )
+    finally:
+        stop.set()
+        ended = await clock
+    return {
+        "finished": ended.finished,
+        "steps": ended.steps,
+        "rejected_by_clock": ended.rejected,
+        "rejected_by_ground": mine.rejected,
+    }
 
 
 def run_ground(opts: GroundOptions) -> dict[str, Any]:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import json
 import os
+import secrets
 import sys
 import time
 from collections import Counter
@@ -27,7 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["HandshakeError", "release", "reset", "synchronise"]
+__all__ = ["HandshakeError", "release", "reset", "run_token", "synchronise"]
 
 #: The epoch is this far in the future when published (wall s).
 LEAD_S = 0.5
@@ -37,6 +38,9 @@ HEARTBEAT_S = 1.0
 FRESH_S = 5.0
 POLL_S = 0.02
 EPOCH, ABORT = "epoch", "abort"
+#: bytes of the run's token, in the epoch file (mode 0600): the lockstep messages'
+#: nonce and key (protocol/lockstep.py ``Auth.for_run``)
+TOKEN_BYTES = 16
 
 
 class HandshakeError(RuntimeError):
@@ -44,8 +48,11 @@ class HandshakeError(RuntimeError):
 
 
 def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    """``doc`` to ``path`` at once (a reader never sees half), readable by its owner only."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}")
-    tmp.write_text(json.dumps(doc, sort_keys=True))
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(json.dumps(doc, sort_keys=True))
     os.replace(tmp, path)
 
 
@@ -184,8 +191,22 @@ def release(
         raise HandshakeError(problem)
     epoch = time.time() + LEAD_S
     fingerprint = next(iter(ready.values())).get("fingerprint")
-    _write_json(sync / EPOCH, {"epoch": epoch, "tokens": tokens, "fingerprint": fingerprint})
+    doc = {"epoch": epoch, "tokens": tokens, "fingerprint": fingerprint}
+    _write_json(sync / EPOCH, {**doc, "run_token": secrets.token_hex(TOKEN_BYTES)})
     return epoch
+
+
+def run_token(sync_dir: Path) -> bytes | None:
+    """The token of the run released in ``sync_dir`` (after :func:`synchronise`), or None."""
+    doc = _read_json(sync_dir / EPOCH)
+    text = None if doc is None else doc.get("run_token")
+    if not isinstance(text, str):
+        return None
+    try:
+        token = bytes.fromhex(text)
+    except ValueError:
+        return None
+    return token if len(token) == TOKEN_BYTES else None
 
 
 def main(argv: list[str] | None = None) -> int:
