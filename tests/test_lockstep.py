@@ -70,16 +70,16 @@ def _seal(kind: int, body: bytes, auth: Auth = AUTH) -> bytes:
 
 def test_bad_messages_are_named() -> None:
     data = lockstep.encode(_report(1, 1, 0, [0, 1], [2, 3]), AUTH, 1)
-    with pytest.raises(RejectedError, match="forged: .* under another key, or altered"):
+    with pytest.raises(RejectedError, match=r"forged: .* under another key, or altered"):
         lockstep.decode(data[:-3], AUTH)
     with pytest.raises(RejectedError, match="malformed: not a lockstep message"):
         lockstep.decode(b"\xfd\x09\x00", AUTH)  # a MAVLink 2 frame's start
     with pytest.raises(RejectedError, match="malformed: unknown lockstep message kind 9"):
         lockstep.decode(_seal(9, bytes(12)), AUTH)
-    with pytest.raises(RejectedError, match="malformed: truncated lockstep message .kind 2"):
+    with pytest.raises(RejectedError, match=r"malformed: truncated lockstep message .kind 2"):
         lockstep.decode(_seal(2, data[30:-20]), AUTH)
     other = Auth.for_run(bytes(16))
-    with pytest.raises(RejectedError, match="other run: lockstep message .kind 2. of another run"):
+    with pytest.raises(RejectedError, match=r"other run: lockstep message .kind 2. of another run"):
         lockstep.decode(lockstep.encode(_report(1, 1, 0, [0, 1], [2, 3]), other, 1), AUTH)
     keyed = Auth.for_run(AUTH.nonce, b"k" * 32)  # the run's token, but not its key
     with pytest.raises(RejectedError, match="forged"):
@@ -138,9 +138,14 @@ class _Run:
         frame_s = scenario.tdma.frame_ms / 1000.0
         self.nodes = {
             i: LockstepNode(
-                self.net.nodes[a], i, self.addrs, opts.start_s,
-                auth=auth, clock=CLOCK, window_s=frame_s,
-            )  # fmt: skip
+                self.net.nodes[a],
+                i,
+                self.addrs,
+                opts.start_s,
+                auth=auth,
+                clock=CLOCK,
+                window_s=frame_s,
+            )
             for i, a in self.addrs.items()
         }
         self.clock = LockstepClock(len(self.addrs), frame_s)
@@ -235,7 +240,7 @@ def _attacker(seed: int) -> tuple[Attack, collections.Counter[str]]:
     wrong = Auth(b"\x01" * 32, AUTH.nonce)  # the nonce heard on the air, a guessed key
     sent: collections.Counter[str] = collections.Counter()
 
-    def attack(run: _Run) -> list[tuple[int, Address, bytes]]:
+    def attack(run: _Run) -> list[tuple[int, Address, bytes]]:  # noqa: PLR0911
         if rng.random() > 0.05 or not run.heard:
             return []
         i = rng.choice(sorted(run.nodes))
@@ -247,13 +252,11 @@ def _attacker(seed: int) -> tuple[Attack, collections.Counter[str]]:
             g = Grant(node.step + 1, node.now_s + 1e6)
             return [(i, CLOCK, lockstep.encode(g, wrong, 2**40))]
         if kind == "done":  # every process done, to the clock, from the run's addresses
-            return [
-                (-1, run.addrs[j], lockstep.encode(
-                    Report(j, 2**31, run.clock.step, True, math.inf, (0,) * n, (0,) * n),
-                    wrong, 2**40,
-                ))  # fmt: skip
+            done = [
+                Report(j, 2**31, run.clock.step, True, math.inf, (0,) * n, (0,) * n)
                 for j in run.nodes
             ]
+            return [(-1, run.addrs[r.who], lockstep.encode(r, wrong, 2**40)) for r in done]
         if kind == "finish":
             return [(j, CLOCK, lockstep.encode(Finish(0), wrong, 2**40)) for j in run.nodes]
         if kind == "seq":  # one report with seq 0xFFFFFFFF, from the attacker's own port
@@ -300,7 +303,7 @@ def test_a_key_holder_out_of_bounds_is_refused_too() -> None:
     no finish of a step not finished."""
     clock = LockstepClock(2, 0.1)
     clock.report(_report(0, 1, -1, [0, 0], [0, 0], next_s=0.0))
-    with pytest.raises(RejectedError, match="out of bounds: .*step 3, but the clock has granted"):
+    with pytest.raises(RejectedError, match=r"out of bounds: .*step 3, but the clock has granted"):
         clock.report(_report(1, 1, 3, [0, 0], [0, 0]))
     with pytest.raises(RejectedError, match="seq 4294967295 leaps from 1"):
         clock.report(_report(0, 2**32 - 1, -1, [0, 0], [0, 0]))
