@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections import Counter
+from collections import Counter, OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,7 +28,7 @@ from ground.monitor import FixRow, GroundMonitor
 from ground.runtime_faults import RuntimeFaultLog
 from protocol.codec import Decoder
 from protocol.dialect import Dialect
-from protocol.events import Beacon, Event, FixReport, Other, Truth
+from protocol.events import Beacon, Event, FixReport, Heartbeat, Other, Truth
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.tdma import TdmaSchedule
@@ -37,6 +37,10 @@ from protocol.units import PS_PER_S
 __all__ = ["GroundConfig", "GroundNode"]
 
 log = logging.getLogger(__name__)
+
+#: GCS clients (besides the --out outputs) that get the stream at once; more drop the
+#: oldest (docs/SECURITY.md)
+MAX_CLIENTS = 16
 
 
 @dataclass(frozen=True)
@@ -114,11 +118,11 @@ class GroundNode:
     ) -> None:
         self.config = config
         self.peers = peers
-        self.decoder = Decoder(dialect, signing=signing)
+        self.decoder = Decoder(dialect, signing=signing, run_sysids=frozenset(config.sysids))
         self.monitor = GroundMonitor(config.members)
         self.done = False
-        #: addresses (other than the GCS) that sent us MAVLink: they get the stream too
-        self.clients: set[Address] = set()
+        #: GCS clients (other than the outputs) that sent a HEARTBEAT, oldest first
+        self._clients: OrderedDict[Address, None] = OrderedDict()
         #: sim seconds from a frame's last synthetic send time to its row here (one clock)
         self.latency_s: list[float] = []
         self.rows_made = 0
@@ -151,6 +155,9 @@ class GroundNode:
             if ev.sysid not in self.config.sysids:
                 self._route_from_client(ev, raw, addr)
                 continue
+            if self.peers.uavs.get(ev.sysid) != addr:
+                self.rejected["sysid from another address"] += 1
+                continue
             self._tlog.append((now_s, raw))
             if isinstance(ev, Truth | FixReport):
                 self._join(ev, now_s)
@@ -161,10 +168,24 @@ class GroundNode:
             forward.append(raw)
         if forward:
             stream = b"".join(forward)
-            for dest in (*self.peers.outputs, *sorted(self.clients)):
+            for dest in (*self.peers.outputs, *self._clients):
                 self._out.append((dest, stream))
         if self.rows_made >= self.config.expected_frames:
             self.done = True
+
+    def _subscribe(self, addr: Address) -> None:
+        """A GCS that sent a HEARTBEAT gets the stream; the oldest of more than
+        ``MAX_CLIENTS`` is dropped (each HEARTBEAT renews its place)."""
+        self._clients.pop(addr, None)
+        self._clients[addr] = None
+        while len(self._clients) > MAX_CLIENTS:
+            gone, _ = self._clients.popitem(last=False)
+            log.info("GCS client %s:%d dropped: more than %d clients", *gone, MAX_CLIENTS)
+
+    @property
+    def clients(self) -> set[Address]:
+        """Addresses (other than the GCS outputs) that get the stream: HEARTBEAT senders."""
+        return set(self._clients)
 
     def take_rows(self) -> list[FixRow]:
         """Rows made since the last call, for the store."""
@@ -186,11 +207,21 @@ class GroundNode:
         if not c.first_frame <= ev.frame < c.first_frame + c.expected_frames:
             self.rejected["frame outside the run"] += 1
             return
+        if now_s < self._close_s(ev.frame) - c.frame_s - c.tdma.slot_ps / PS_PER_S:
+            self.rejected["early"] += 1  # no fix exists before its frame's slots are over
+            return
         if ev.frame in self._joined:
-            self.rejected["frame already joined"] += 1
+            if isinstance(ev, FixReport):  # two fixes for one frame: say so, keep the first
+                if not self.rejected["second fix for a frame"]:
+                    log.warning("a second fix for frame %d (counted from now on)", ev.frame)
+                self.rejected["second fix for a frame"] += 1
             return
         add = self.monitor.add_truth if isinstance(ev, Truth) else self.monitor.add_fix
         self._keep(add(ev), now_s)  # type: ignore[arg-type]
+
+    def _close_s(self, frame: int) -> float:
+        """When ``frame``'s last slot is over (the leader solves it no sooner)."""
+        return (self.config.tdma.frame_end_ps(frame) + self.config.tdma.guard_ps) / PS_PER_S
 
     def _keep(self, row: FixRow | None, now_s: float) -> None:
         if row is None:
@@ -208,11 +239,12 @@ class GroundNode:
         self.rows_made = len(self._joined)
 
     def _route_from_client(self, ev: Event, raw: bytes, addr: Address) -> None:
+        if isinstance(ev, Heartbeat) and addr not in self.peers.outputs:
+            self._subscribe(addr)
+            return
         target = getattr(ev.msg, "target_system", None) if isinstance(ev, Other) else None
         if target is None:
             return
-        if addr not in self.peers.outputs:
-            self.clients.add(addr)
         sysids = self.config.sysids
         targets = sysids if target == 0 else ((target,) if target in sysids else ())
         assert isinstance(ev, Other)

@@ -14,6 +14,7 @@ from :func:`protocol.dialect.load_dialect`, loaded once by the process.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections import Counter
 from collections.abc import Iterable
@@ -94,6 +95,8 @@ class Encoder:
         self._nav = self._stream(sysid, MAV_COMP_ID_ONBOARD_COMPUTER, signing)
         # ours: pymavlink only advances its own in send()
         self._seqs = {id(m): 0 for m in (self._mav, self._radio, self._nav)}
+        #: the wall clock the signing timestamps follow (None: they count frames only)
+        self._clock = None if signing is None else signing.clock_10us
 
     def _stream(self, sysid: int, compid: int, signing: Signing | None) -> Any:
         mav = self._m.MAVLink(None, srcSystem=sysid, srcComponent=compid)
@@ -169,6 +172,10 @@ class Encoder:
     def encode(self, events: Iterable[Event]) -> bytes:
         """One datagram holding one MAVLink 2 frame per event."""
         frames = []
+        if self._clock is not None:  # never behind the wall clock: a restarted peer's
+            now = self._clock()  # decoder takes a new stream only within a minute of it
+            for mav in (self._mav, self._radio, self._nav):
+                mav.signing.timestamp = max(mav.signing.timestamp, now)
         for ev in events:
             mav = (
                 self._radio
@@ -270,12 +277,29 @@ def _accepted_streams(before: dict[Any, int], msgs: list[Any]) -> dict[Any, int]
     return out
 
 
+#: What a GCS without the run's key may still send a signed run (it reads, it does not
+#: steer): HEARTBEAT (to get the stream), parameter reads, and the commands and
+#: PARAM_SET the UAVs answer DENIED (or with the value unchanged).
+_READ_ONLY = {0: "HEARTBEAT", 20: "PARAM_REQUEST_READ", 21: "PARAM_REQUEST_LIST"}
+UNSIGNED_READ_ONLY = frozenset({**_READ_ONLY, 23: "PARAM_SET", 76: "COMMAND_LONG"})
+
+
 class Decoder:
     """Parses datagrams into events; counts malformed ones and sequence gaps."""
 
-    def __init__(self, dialect: Dialect, *, signing: Signing | None = None) -> None:
+    def __init__(
+        self,
+        dialect: Dialect,
+        *,
+        signing: Signing | None = None,
+        run_sysids: frozenset[int] = frozenset(),
+    ) -> None:
+        """``signing``: verify every frame; ``run_sysids``: the run's UAVs, whose frames
+        must be signed. Frames from others (a GCS) may come unsigned if they are one
+        of ``UNSIGNED_READ_ONLY``: they are marked ``unsigned`` and only read from."""
         self._m = dialect
         self.stats = DecoderStats()
+        self._run_sysids = run_sysids
         #: the fast path's parser: decode() keeps no state between unsigned frames
         self._fast = dialect.MAVLink(None)
         #: one signing state for every datagram: it remembers each stream's last timestamp
@@ -284,7 +308,7 @@ class Decoder:
             self._signing = dialect.MAVLinkSigning()
             self._signing.secret_key = signing.key
             self._signing.timestamp = signing.timestamp_10us
-            self._signing.allow_unsigned_callback = lambda _mav, _msgid: False
+            self._signing.allow_unsigned_callback = lambda _mav, msgid: msgid in UNSIGNED_READ_ONLY
 
     def decode(self, datagram: bytes) -> list[Event]:
         """Events of one datagram; [] (and a count) for anything malformed."""
@@ -350,6 +374,12 @@ class Decoder:
                 bad = True
                 continue
             ev = _event(msg)
+            if self._signing is not None and not msg.get_signed():
+                if ev.sysid in self._run_sysids or not isinstance(ev, Other | Heartbeat):
+                    self.stats.rejected["unsigned"] += 1
+                    bad = True
+                    continue
+                ev = dataclasses.replace(ev, unsigned=True)
             why = invalid(ev)
             if why is not None:
                 self.stats.rejected[why] += 1

@@ -9,7 +9,7 @@ decoder drops such a frame before anyone sees it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.status import FixStatus
@@ -115,6 +115,8 @@ class FixReport:
 @dataclass(frozen=True)
 class Heartbeat:
     sysid: int
+    #: in a signed run: it came unsigned, from a GCS (protocol/codec.py UNSIGNED_READ_ONLY)
+    unsigned: bool = field(default=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -135,6 +137,8 @@ class Other:
 
     sysid: int
     msg: Any
+    #: in a signed run: it came unsigned, from a GCS (protocol/codec.py UNSIGNED_READ_ONLY)
+    unsigned: bool = field(default=False, compare=False)
 
 
 Event = Beacon | Truth | FixReport | Heartbeat | GlobalPosition | Other

@@ -16,11 +16,15 @@ setup PASSPHRASE`` does), so a GCS can be given the same key.
 from __future__ import annotations
 
 import hashlib
+import os
+import secrets
 import string
-from dataclasses import dataclass
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["KEY_BYTES", "Signing", "load_key", "timestamp_10us"]
+__all__ = ["KEY_BYTES", "Signing", "load_key", "new_key_file", "timestamp_10us", "wall_10us"]
 
 KEY_BYTES = 32
 MAX_LINK_ID = 255
@@ -34,14 +38,27 @@ def timestamp_10us(unix_s: float) -> int:
     return max(0, int((unix_s - SIGNING_EPOCH_UNIX_S) * 100_000))
 
 
+def wall_10us() -> int:
+    """The signing timestamp of now, by the wall clock (what ``Signing.clock_10us`` takes)."""
+    return timestamp_10us(time.time())
+
+
 @dataclass(frozen=True)
 class Signing:
-    """A run's signing: the shared key, this sender's link id, its first timestamp."""
+    """A run's signing: the shared key, this sender's link id, its first timestamp.
+
+    ``clock_10us``: the wall clock in signing units (:func:`wall_10us`), which the
+    timestamps then never fall behind. A process's peers take its stream after a
+    restart only if its timestamps are within a minute of their own (the standard's
+    rule for a new stream), so a run over sockets passes it; in memory it is None
+    and a run's bytes depend on its seed only.
+    """
 
     key: bytes
     link_id: int = 0
     #: where this sender's timestamps start (they grow by one a frame)
     timestamp_10us: int = 0
+    clock_10us: Callable[[], int] | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if len(self.key) != KEY_BYTES:
@@ -62,3 +79,13 @@ def load_key(path: str | Path) -> bytes:
     if len(text) == _HEX_KEY_CHARS and all(c in string.hexdigits for c in text):
         return bytes.fromhex(text)
     return hashlib.sha256(text.encode()).digest()
+
+
+def new_key_file(path: str | Path) -> Path:
+    """A fresh random key, as 64 hex characters, in a new file readable by its owner
+    only (mode 0600); FileExistsError if ``path`` exists."""
+    p = Path(path)
+    fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(secrets.token_hex(KEY_BYTES) + "\n")
+    return p

@@ -135,7 +135,7 @@ def test_a_forged_beacon_in_a_members_slot_makes_the_frame_suspect(
             data = Encoder(dialect, 3).encode(
                 [Beacon(3, frame, 2, t_ps, p, 0.0), Truth(3, frame, t_ps, 0.0, p, (0, 0, 0), 0.0)]
             )
-            run.net.send(ATTACKER, run.peers.uav(1), data)
+            run.net.send(run.peers.uav(3), run.peers.uav(1), data)  # its address, spoofed
 
     run, _attacks = run_with(paper, flight, dialect, attack)
     suspect = {r.frame for r in run.rows if r.status & FixStatus.SUSPECT}
@@ -173,12 +173,14 @@ def test_forged_fix_reports_outside_the_run_are_refused(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
     def attack(run: MemoryRun, frame: int) -> None:
-        forged = FixReport.unavailable(1, 500_000 + frame, 0, 4)
-        run.net.send(ATTACKER, run.peers.ground, Encoder(dialect, 1).encode([forged]))
+        forged = Encoder(dialect, 1).encode([FixReport.unavailable(1, 500_000 + frame, 0, 4)])
+        run.net.send(ATTACKER, run.peers.ground, forged)
+        run.net.send(run.peers.uav(1), run.peers.ground, forged)  # the leader's, spoofed
 
     run, attacks = run_with(paper, flight, dialect, attack)
     assert len(run.rows) == 60 and {r.frame for r in run.rows} == set(range(1000, 1060))
     assert run.ground.rejected["frame outside the run"] == attacks
+    assert run.ground.rejected["sysid from another address"] == attacks
     assert digest(run.rows) == clean_digest(paper, flight, dialect)
 
 
@@ -264,4 +266,105 @@ def test_over_udp_a_flood_changes_nothing_and_is_counted(  # noqa: PLR0915 - one
     assert int(flooded["sent"]) > 5_000  # type: ignore[call-overload]
     assert int(flooded["malformed_datagrams"]) > 0 and flooded["leader_malformed"] > 0  # type: ignore[call-overload]
     rejected = flooded["rejected"]
-    assert isinstance(rejected, dict) and rejected["frame outside the run"] > 0
+    # the forged fixes come from the attacker's port, not the leader's
+    assert isinstance(rejected, dict) and rejected["sysid from another address"] > 0
+
+
+class _Recorder:
+    """Every datagram a member sent the leader in a clean run, with its sim time."""
+
+    def __init__(self, paper: Scenario, flight: FormationFlight, dialect: Dialect) -> None:
+        run = build(paper, flight, dialect, start=START, duration=DURATION)
+        leader = run.peers.uav(paper.leader.sysid)
+        self.sent: list[tuple[float, int, bytes]] = []
+        deliver = run.net._deliver_one
+
+        def tap(src: tuple[str, int], dest: tuple[str, int], data: bytes) -> bool:
+            if dest == leader and src in run.peers.uavs.values():
+                sysid = next(s for s, a in run.peers.uavs.items() if a == src)
+                self.sent.append((run.net.now_s, sysid, data))
+            return deliver(src, dest, data)
+
+        run.net._deliver_one = tap  # type: ignore[method-assign]
+        run.net.run()
+        self.digest = digest(run.ground.take_rows())
+
+
+def _forged(dialect: Dialect, sysid: int, data: bytes, shift_m: float) -> bytes:
+    """A member's datagram as an attacker who heard it forges it: the same beacon and
+    sidecar, its reported position ``shift_m`` off (unsigned, so it decodes)."""
+    from protocol.codec import Decoder
+
+    events = [e for e in Decoder(dialect).decode(data) if isinstance(e, Beacon | Truth)]
+    out = [
+        e.__class__(**{**e.__dict__, "position": (e.position[0] + shift_m, *e.position[1:])})
+        if isinstance(e, Beacon)
+        else e
+        for e in events
+    ]
+    return Encoder(dialect, sysid).encode(out)
+
+
+def _replay_ahead(
+    paper: Scenario,
+    flight: FormationFlight,
+    dialect: Dialect,
+    frames_ahead: float,
+    *,
+    members: set[int],
+    spoofed: bool,
+) -> tuple[MemoryRun, int]:
+    """The run with every recorded beacon of ``members`` forged 500 m off and sent
+    ``frames_ahead`` frames before the real one, from the member's address or not."""
+    rec = _Recorder(paper, flight, dialect)
+    plan = sorted(
+        (t - frames_ahead * 0.1, sysid, _forged(dialect, sysid, data, 500.0))
+        for t, sysid, data in rec.sent
+        if sysid in members
+    )
+    run = build(paper, flight, dialect, start=START, duration=DURATION)
+    for t, sysid, data in plan:
+        run.net.run(until_s=t)
+        src = run.peers.uav(sysid) if spoofed else ATTACKER
+        run.net.send(src, run.peers.uav(paper.leader.sysid), data)
+    run.net.run()
+    run.rows = sorted(run.ground.take_rows(), key=lambda r: r.frame)
+    return run, len(plan)
+
+
+MEMBERS = {2, 3, 4, 5}
+
+
+def test_beacons_forged_ahead_from_their_own_addresses_are_refused_as_early(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    """Issue 19: all four members forged two frames ahead, 500 m off, moved 398 of 400
+    fixes; now they come before their slots allow and are refused (counted early):
+    the clean digest, no frame suspect."""
+    run, forged = _replay_ahead(paper, flight, dialect, 2.0, members=MEMBERS, spoofed=True)
+    assert forged == 4 * 60
+    assert digest(run.rows) == clean_digest(paper, flight, dialect)
+    assert run.leader.early == forged and run.leader.suspect_frames == 0
+
+
+def test_beacons_forged_from_another_address_are_refused(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    run, forged = _replay_ahead(paper, flight, dialect, 0.5, members=MEMBERS, spoofed=False)
+    assert digest(run.rows) == clean_digest(paper, flight, dialect)
+    # each datagram carries a beacon and its sidecar (and HEARTBEAT/GPI some frames)
+    assert run.leader.rejected["sysid from another address"] >= 2 * forged
+
+
+def test_a_complete_set_forged_just_ahead_cannot_preempt_the_real_beacons(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    """Forged less than a frame ahead (inside what lockstep may deliver early), from the
+    members' own addresses: the leader solves no frame before its last slot, so the
+    real beacons arrive and contest every slot: every frame SUSPECT and no fix, never
+    a fix 500 m off (before: 'forging only the last member one frame early also wins')."""
+    for members in (MEMBERS, {5}):
+        run, _forged = _replay_ahead(paper, flight, dialect, 0.5, members=members, spoofed=True)
+        assert run.leader.suspect_frames == len(run.rows) == 60
+        assert all(r.status & FixStatus.SUSPECT and not r.available for r in run.rows)
+        assert run.leader.rejected["contested slot"] >= 60

@@ -150,6 +150,8 @@ def test_a_client_other_than_the_gcs_gets_answers_and_the_stream(
     client_addr = ("127.0.0.1", 40000)
     run.net.add(client_addr, client)
     run.net.run(until_s=1.0)
+    # a GCS says it is one with a HEARTBEAT (type GCS, no autopilot): then it gets the stream
+    client.send(run.peers.ground, dialect.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
     client.send(run.peers.ground, dialect.MAVLink_param_request_read_message(4, 1, b"", 2))
     run.net.deliver()
     assert [m.param_id for m in client.answers("PARAM_VALUE", 4)] == ["SIM_JAM_LOSS"]  # type: ignore[attr-defined]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ground.monitor import GroundMonitor, lost_slots
-from ground.node import GroundConfig, GroundNode
+from ground.node import MAX_CLIENTS, GroundConfig, GroundNode
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, FixReport, Heartbeat, Other, Truth
@@ -116,10 +116,53 @@ def test_ground_routes_gcs_commands_by_target_sysid(dialect: Dialect) -> None:
     other = ("127.0.0.1", 41000)
     node.receive_datagram(gcs.encode([Other(255, everyone)]), other, 0.0)
     assert sorted(a for a, _ in node.datagrams_to_send()) == sorted(peers.uavs.values())
+    assert node.clients == set()  # a command routes, but only a HEARTBEAT subscribes
+    node.receive_datagram(gcs.encode([Heartbeat(255)]), other, 0.0)
     assert node.clients == {other}
     nobody = dialect.MAVLink_command_long_message(9, 0, 420, 0, 1, 0, 0, 0, 0, 0, 0)
     node.receive_datagram(gcs.encode([Other(255, nobody)]), other, 0.0)
     assert node.datagrams_to_send() == []
+
+
+def test_gcs_clients_are_heartbeat_senders_and_bounded(dialect: Dialect) -> None:
+    """Issue 19: 200 source ports sending one datagram each made 200 permanent
+    subscribers; now only a HEARTBEAT subscribes, and the oldest of more than
+    MAX_CLIENTS is dropped (a HEARTBEAT renews its place)."""
+    node, peers = ground(dialect)
+    gcs = Encoder(dialect, 255)
+    junk = dialect.MAVLink_command_long_message(9, 0, 420, 0, 1, 0, 0, 0, 0, 0, 0)
+    for port in range(41000, 41200):
+        node.receive_datagram(gcs.encode([Other(255, junk)]), ("127.0.0.1", port), 0.0)
+    assert node.clients == set()
+    for port in range(42000, 42000 + MAX_CLIENTS + 4):
+        node.receive_datagram(gcs.encode([Heartbeat(255)]), ("127.0.0.1", port), 0.0)
+        if port == 42000 + MAX_CLIENTS:  # the first one renews: the second is the oldest
+            node.receive_datagram(gcs.encode([Heartbeat(255)]), ("127.0.0.1", 42000), 0.0)
+    ports = {p for _, p in node.clients}
+    assert len(ports) == MAX_CLIENTS and 42000 in ports and 42001 not in ports
+    node.receive_datagram(Encoder(dialect, 2).encode([Heartbeat(2)]), peers.uav(2), 0.0)
+    assert len([a for a, _ in node.datagrams_to_send()]) == 1 + MAX_CLIENTS
+
+
+def test_ground_takes_a_uav_only_from_its_address_and_no_fix_before_its_frame(
+    dialect: Dialect,
+) -> None:
+    """Issue 19: TELEMETRIC_FIX + SIM_TRUTH claiming the leader, from elsewhere or sent
+    ahead of their frame, made rows; now they are counted and dropped, and a second
+    fix for a frame is counted, not silently dropped."""
+    node, peers = ground(dialect, expected=5)
+    leader = Encoder(dialect, 1)
+    close0 = (TDMA.frame_end_ps(0) + TDMA.guard_ps) / 1e12
+    zero = (0.0, 0.0, 0.0)
+    data = leader.encode([fix(0, zero), truth(0)])
+    node.receive_datagram(data, ("127.0.0.1", 41000), close0)
+    node.receive_datagram(leader.encode([fix(3, zero), truth(3)]), peers.uav(1), close0)
+    assert node.take_rows() == []
+    assert node.rejected == {"sysid from another address": 2, "early": 2}
+    node.receive_datagram(data, peers.uav(1), close0)
+    assert [r.frame for r in node.take_rows()] == [0]
+    node.receive_datagram(leader.encode([fix(0, (1.0, 0.0, 0.0))]), peers.uav(1), close0 + 0.1)
+    assert node.rejected["second fix for a frame"] == 1 and node.take_rows() == []
 
 
 def test_ground_forwards_uav_traffic_less_truth_and_ends_on_sim_time(dialect: Dialect) -> None:

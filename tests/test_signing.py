@@ -43,13 +43,14 @@ def signed_run(
 
 
 def spoof(run: MemoryRun, dialect: Dialect, frame: int, signing: Signing | None) -> None:
-    """A beacon for member 3 in its slot, 500 m off, with its truth sidecar."""
+    """A beacon for member 3 in its slot, 500 m off, with its truth sidecar, from
+    member 3's own address (on the radio a source is whatever the sender says)."""
     p = (3979211.0 + 500.0, 1417818.0, 4765177.0)
     t_ps = frame * 10**11 + 41 * 10**9
     data = Encoder(dialect, 3, signing=signing).encode(
         [Beacon(3, frame, 2, t_ps, p, 0.0), Truth(3, frame, t_ps, 0.0, p, (0, 0, 0), 0.0)]
     )
-    run.net.send(ATTACKER, run.peers.uav(1), data)
+    run.net.send(run.peers.uav(3), run.peers.uav(1), data)
 
 
 def fly_spoofed(
@@ -165,12 +166,31 @@ def test_a_gcs_with_the_key_commands_and_one_without_is_refused(
 
     run.net.add(run.peers.gcs, Gcs())
     ask = dialect.MAVLink_param_request_read_message(2, 1, b"SIM_NAV_K", -1)
-    unsigned = Encoder(dialect, 255).encode([Other(255, ask)])
-    run.net.send(run.peers.gcs, run.peers.ground, unsigned)
-    assert got == [] and run.ground.decoder.stats.rejected["unsigned"] == 1
-    signed = Encoder(dialect, 255, signing=KEY).encode([Other(255, ask)])
+    k = run.uavs[2].commands.value("SIM_NAV_K")
+    set_k = dialect.MAVLink_param_set_message(2, 1, b"SIM_NAV_K", k + 9.0, 9)
+    inject = dialect.MAVLink_command_long_message(2, 1, 420, 0, 1, 0, 0, 0, 0, 0, 0)
+    mission = dialect.MAVLink_mission_clear_all_message(2, 1, 0)
+    for msg in (ask, set_k, inject, mission):
+        unsigned = Encoder(dialect, 255).encode([Other(255, msg)])
+        run.net.send(run.peers.gcs, run.peers.ground, unsigned)
+    # without the key a GCS reads: its PARAM_SET is answered with the value unchanged,
+    # its command DENIED, anything else not taken at all
+    answers_of = [
+        (m.get_type(), getattr(m, "param_value", getattr(m, "result", None))) for m in got
+    ]  # type: ignore[attr-defined]
+    assert answers_of == [
+        ("PARAM_VALUE", pytest.approx(k)),
+        ("PARAM_VALUE", pytest.approx(k)),
+        ("COMMAND_ACK", 2),  # MAV_RESULT_DENIED
+    ]
+    assert run.uavs[2].commands.value("SIM_NAV_K") == k
+    assert run.uavs[2].rejected["unsigned command"] == 2
+    assert run.ground.decoder.stats.rejected["unsigned"] == 1  # the MISSION_CLEAR_ALL
+    got.clear()
+    signed = Encoder(dialect, 255, signing=KEY).encode([Other(255, set_k)])
     run.net.send(run.peers.gcs, run.peers.ground, signed)
     assert [m.get_type() for m in got] == ["PARAM_VALUE"]  # type: ignore[attr-defined]
+    assert run.uavs[2].commands.value("SIM_NAV_K") == pytest.approx(k + 9.0)
 
 
 def test_key_files(tmp_path: Path) -> None:
@@ -189,8 +209,11 @@ def test_key_files(tmp_path: Path) -> None:
 
 
 def test_unsigned_heartbeat_is_not_accepted_by_a_signing_node(dialect: Dialect) -> None:
-    dec = Decoder(dialect, signing=KEY)
+    dec = Decoder(dialect, signing=KEY, run_sysids=frozenset({1, 2, 3, 4, 5}))
     assert dec.decode(Encoder(dialect, 2).encode([Heartbeat(2)])) == []
+    # a GCS's (sysid 255) may come unsigned: it only subscribes to the stream
+    (gcs,) = dec.decode(Encoder(dialect, 255).encode([Heartbeat(255)]))
+    assert gcs == Heartbeat(255) and isinstance(gcs, Heartbeat) and gcs.unsigned
     assert dec.decode(Encoder(dialect, 2, signing=KEY).encode([Heartbeat(2)])) == [Heartbeat(2)]
 
 

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import logging
 from abc import ABC, abstractmethod
+from collections import Counter
 from typing import Any
 
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
-from emulator.node.commands import CommandHandler
+from emulator.node.commands import STEERING, CommandHandler
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.node.vehicle import MSG_HEARTBEAT, STATUS_MESSAGES, MessageRates
 from emulator.truth.trajectory import FormationFlight
@@ -53,8 +54,10 @@ class TdmaNode(ABC):
         self.index = sc.sysids.index(config.sysid)
         self.frames = config.frames(flight)
         self.encoder = Encoder(dialect, config.sysid, signing=signing)
-        self.decoder = Decoder(dialect, signing=signing)
+        self.decoder = Decoder(dialect, signing=signing, run_sysids=frozenset(peers.uavs))
         self.faults = RuntimeFaults()
+        #: events not used, by reason (foreign sysid, an address not the sysid's, ...)
+        self.rejected: Counter[str] = Counter()
         self.done = False
         #: frames that had passed when the process started
         self.skipped = 0
@@ -129,16 +132,27 @@ class TdmaNode(ABC):
         self.done = not self._busy()
 
     def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
-        events = self.decoder.decode(data)
+        events = self._from_their_addresses(self.decoder.decode(data), addr)
         replies = []
         for ev in events:
             if isinstance(ev, Other):
-                replies += self.commands.handle(ev.msg, now_s)
+                if ev.unsigned:  # a GCS without the run's key: it may read, not steer
+                    self.rejected["unsigned command"] += ev.msg.get_type() in STEERING
+                replies += self.commands.handle(ev.msg, now_s, signed=not ev.unsigned)
         if replies:
             # to whoever sent the command: the ground (from a GCS) or a client
             self._send(addr, [Other(self.config.sysid, r) for r in replies])
-        self._on_events(events)
+        self._on_events(events, now_s)
         self.done = not self._busy()
+
+    def _from_their_addresses(self, events: list[Event], addr: Address) -> list[Event]:
+        """The events whose sysid is not one of the run's UAVs, or is and came from that
+        UAV's planned address; the others are counted (``sysid from another address``)."""
+        uavs = self.peers.uavs
+        kept = [ev for ev in events if ev.sysid not in uavs or uavs[ev.sysid] == addr]
+        if len(kept) != len(events):
+            self.rejected["sysid from another address"] += len(events) - len(kept)
+        return kept
 
     # -- for the roles ------------------------------------------------------------
 
@@ -190,5 +204,5 @@ class TdmaNode(ABC):
     def _on_timer(self, now_s: float) -> None:  # noqa: B027 - a hook, empty by default
         """After the slots due at ``now_s`` were sent."""
 
-    def _on_events(self, events: list[Event]) -> None:  # noqa: B027 - a hook
+    def _on_events(self, events: list[Event], now_s: float) -> None:  # noqa: B027 - a hook
         """Events of one received datagram (commands already answered)."""

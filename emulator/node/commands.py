@@ -63,7 +63,10 @@ from protocol.mav import (
     MAVLINK_MSG_ID_AUTOPILOT_VERSION,
 )
 
-__all__ = ["PARAMS", "CommandHandler"]
+__all__ = ["PARAMS", "STEERING", "CommandHandler"]
+
+#: what a GCS without the run's key may not do in a signed run
+STEERING = frozenset({"COMMAND_LONG", "PARAM_SET"})
 
 log = logging.getLogger(__name__)
 
@@ -124,10 +127,20 @@ class CommandHandler:
     def _ack(self, command: int, result: int) -> Any:
         return self._m.MAVLink_command_ack_message(command, result)
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
-        """Replies to one message addressed to this UAV (others: [])."""
+    def handle(self, msg: Any, now_s: float, *, signed: bool = True) -> list[Any]:
+        """Replies to one message addressed to this UAV (others: []).
+
+        ``signed=False``: it came unsigned into a signed run (a GCS without the key):
+        reads are answered; a command is answered MAV_RESULT_DENIED and a PARAM_SET
+        with the value unchanged (STEERING).
+        """
         if getattr(msg, "target_system", None) not in (0, self.sysid):
             return []
+        if not signed and msg.get_type() in STEERING:
+            if msg.get_type() == "COMMAND_LONG":
+                return [self._ack(msg.command, MAV_RESULT_DENIED)]
+            name = param_name(msg.param_id)
+            return [self._param_value(name)] if name in self.names() else []
         handlers: dict[str, Callable[[Any, float], list[Any]]] = {
             "COMMAND_LONG": lambda m, _: self._command_long(m),
             "FILE_TRANSFER_PROTOCOL": lambda m, _: self._ftp(m),

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -145,8 +144,12 @@ class LeaderNode(TdmaNode):
         self.last_fix: FixOutput | None = None
         #: beacons that came after their frame was solved
         self.late = 0
-        #: beacons and sidecars not used, by reason (foreign sysid, contested slot, ...)
-        self.rejected: Counter[str] = Counter()
+        #: beacons that came before their slot allows (EARLY_FRAMES_S)
+        self.early = 0
+        #: sim s before its send time a beacon is still taken: what lockstep's window
+        #: lets a datagram run ahead of its receiver (one frame and one slot); paced, the
+        #: processes read one wall clock and a real beacon is never early
+        self.early_s = self.tdma.frame_s + self.tdma.slot_ps / PS_PER_S
         #: frames in which a member's slot was contested
         self.suspect_frames = 0
         self.fixes = 0
@@ -173,7 +176,17 @@ class LeaderNode(TdmaNode):
             # two-way: a frame's ranges need the next frame's beacons too
             last = min(self._to_solve + self.two_way, self.frames.stop - 1)
             times.append(self._deadline_s(last))
+            if self._complete(last):
+                times.append(self._close_s(last))
         return min(times) if times else None
+
+    def _complete(self, frame: int) -> bool:
+        """Every member's beacon of ``frame`` (and, two-way, of the frames before) is in."""
+        first = self._to_solve
+        return all(
+            f in self._measured or (f in self._pending and self._pending[f].complete(self.members))
+            for f in range(first, frame + 1)
+        )
 
     def _busy(self) -> bool:
         return super()._busy() or self._to_solve < self.frames.stop
@@ -190,15 +203,22 @@ class LeaderNode(TdmaNode):
         while self._to_solve < self.frames.stop and self._deadline_s(self._to_solve) < now_s:
             self._to_solve += 1
 
+    def handle_timer(self, now_s: float) -> None:
+        # the frames closed by now first: the slot sent at now_s reports their fix (a
+        # leader just (re)started joins first: the frames already past are not its)
+        if self._joined:
+            self._solve_ready(now_s)
+        super().handle_timer(now_s)
+
     def _on_timer(self, now_s: float) -> None:
         self._solve_ready(now_s)
 
-    def _on_events(self, events: list[Event]) -> None:
+    def _on_events(self, events: list[Event], now_s: float) -> None:
         for ev in events:
-            self._collect(ev)
-        # only complete frames here: a frame expires in handle_timer, which the
-        # shell calls once the queue is empty, so a busy leader loses nothing
-        self._solve_ready(None)
+            self._collect(ev, now_s)
+        # complete frames only (and only once closed): a frame expires in handle_timer,
+        # which the shell calls once the queue is empty, so a busy leader loses nothing
+        self._solve_ready(now_s, expire=False)
 
     def _streams(self) -> dict[int, int]:
         return {MSG_GPS_RAW_INT: 1}  # with every fix
@@ -246,6 +266,12 @@ class LeaderNode(TdmaNode):
     def _deadline_s(self, frame: int) -> float:
         return self.tdma.frame_end_ps(frame) / PS_PER_S + self.config.fix_deadline_s
 
+    def _close_s(self, frame: int) -> float:
+        """When ``frame``'s slots are over: its end (the last slot's), plus the guard for
+        the light time (1 ms: 300 km). No frame is solved before, so a complete set of
+        beacons forged ahead cannot pre-empt the real ones: they contest the slots."""
+        return (self.tdma.frame_end_ps(frame) + self.tdma.guard_ps) / PS_PER_S
+
     def _read_baro(self, frame: int, epoch: Instant) -> float:
         """The baro's reading at the instant the leader's clock reads ``epoch`` (the sensor)."""
         t_true = self.clock.true_of(epoch).seconds
@@ -266,7 +292,7 @@ class LeaderNode(TdmaNode):
                 out[i] = self.flight.states([min(t_s, self.flight.duration_s)]).position[0, k]
         return out
 
-    def _collect(self, ev: Event) -> None:
+    def _collect(self, ev: Event, now_s: float) -> None:
         if not isinstance(ev, Beacon | Truth):
             return
         if ev.sysid not in self._member_sysids:
@@ -277,28 +303,40 @@ class LeaderNode(TdmaNode):
             self.late += isinstance(ev, Beacon) and late
             self.rejected["late" if late else "frame outside the run"] += 1
             return
+        if now_s < self.tdma.send_time_ps(ev.frame, ev.sysid) / PS_PER_S - self.early_s:
+            self.early += isinstance(ev, Beacon)
+            self.rejected["early"] += 1
+            return
         why = self._pending.setdefault(ev.frame, _Pending()).add(ev)
         if why is not None:
             self.rejected[why] += 1
 
-    def _close(self, frame: int, now_s: float | None) -> bool:
+    def _ready(self, frame: int, now_s: float, expire: bool) -> bool:
+        """Whether ``frame`` may be measured now: complete and closed, or expired."""
+        if expire and now_s >= self._deadline_s(frame):
+            return True
+        pend = self._pending.get(frame)
+        return pend is not None and pend.complete(self.members) and now_s >= self._close_s(frame)
+
+    def _close(self, frame: int, now_s: float, expire: bool) -> bool:
         """Two-way: measure ``frame`` once it is complete or expired; whether it is measured."""
         if frame in self._measured:
             return True
-        pend = self._pending.get(frame, _Pending())
-        expired = now_s is not None and now_s >= self._deadline_s(frame)
-        if not (pend.complete(self.members) or expired):
+        if not self._ready(frame, now_s, expire):
             return False
+        pend = self._pending.get(frame, _Pending())
         self._pending.pop(frame, None)
         self._measured[frame] = (self.radio.receive(pend.measured()), bool(pend.contested))
         return True
 
-    def _solve_two_way(self, now_s: float | None) -> None:
+    def _solve_two_way(self, now_s: float, expire: bool) -> None:
         """Solve frames in order once they and the next frame are measured (DS-TWR)."""
         while self._to_solve < self.frames.stop:
             frame = self._to_solve
             last = frame + 1 == self.frames.stop
-            if not (self._close(frame, now_s) and (last or self._close(frame + 1, now_s))):
+            if not self._close(frame, now_s, expire):
+                return
+            if not (last or self._close(frame + 1, now_s, expire)):
                 return
             this, contested = self._measured.pop(frame)
             following = {m.sysid: m for m in self._measured.get(frame + 1, ([], False))[0]}
@@ -315,18 +353,16 @@ class LeaderNode(TdmaNode):
             self._report(out, suspect=contested)
             self._to_solve += 1
 
-    def _solve_ready(self, now_s: float | None) -> None:
-        """Solve frames in order: complete ones, and (given now_s) expired ones."""
+    def _solve_ready(self, now_s: float, *, expire: bool = True) -> None:
+        """Solve frames in order: complete and closed ones, and (``expire``) expired ones."""
         if self.two_way:
-            self._solve_two_way(now_s)
+            self._solve_two_way(now_s, expire)
             return
         while self._to_solve < self.frames.stop:
             frame = self._to_solve
-            pend = self._pending.get(frame, _Pending())
-            expired = now_s is not None and now_s >= self._deadline_s(frame)
-            if not (pend.complete(self.members) or expired):
+            if not self._ready(frame, now_s, expire):
                 return
-            self._pending.pop(frame, None)
+            pend = self._pending.pop(frame, _Pending())
             out = self.fsw.solve(frame, self.radio.receive(pend.measured()))
             self.suspect_frames += bool(pend.contested)
             self._report(out, suspect=bool(pend.contested))

@@ -111,7 +111,7 @@ class MemberNode(TdmaNode):
         st = self.flight.states([min(max(t_true.seconds, 0.0), self.flight.duration_s)])
         return t_true, st.position[0, self.index], st.velocity[0, self.index]
 
-    def _on_events(self, events: list[Event]) -> None:
+    def _on_events(self, events: list[Event], now_s: float) -> None:
         """The leader's beacon with its truth sidecar: this member's radio reads it (two-way)."""
         beacon = next(
             (e for e in events if isinstance(e, Beacon) and e.sysid == self._leader), None

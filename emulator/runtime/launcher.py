@@ -41,7 +41,7 @@ from ground.store import unfinished_run
 from protocol.dialect import load_dialect
 from protocol.lockstep import Auth
 from protocol.ports import Address, Peers, clock_port, ground_port, uav_port
-from protocol.signing import timestamp_10us
+from protocol.signing import new_key_file, wall_10us
 
 __all__ = ["resolve", "run_ground", "run_uav", "up"]
 
@@ -103,7 +103,7 @@ async def _uav_main(opts: UavOptions) -> int:
     port = uav_port(opts.ports_base, opts.sysid)
     # bound before it says it is ready: nothing sent to it after the start is lost
     sock = _bind(opts, port, f"uav {opts.sysid}")
-    node = plan.uav(opts.sysid, dialect, plan.signing(timestamp_10us(time.time())))
+    node = plan.uav(opts.sysid, dialect, plan.signing(wall_10us(), wall_10us))
     epoch = await _epoch(opts, f"uav{opts.sysid}", scenario, plan.ground)
     node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
     stop = asyncio.Event()
@@ -163,7 +163,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     clock_sock = (
         _bind(opts, clock_port(opts.ports_base), "the lockstep clock") if lockstep else None
     )
-    node = plan.ground_node(dialect, plan.signing(timestamp_10us(time.time())))
+    node = plan.ground_node(dialect, plan.signing(wall_10us(), wall_10us))
     epoch = await _epoch(opts, "ground", scenario, gconf)
     node.peers = resolve(node.peers)
     timebase = opts.timebase(epoch)
@@ -256,7 +256,18 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
             f"{where} and --restart-on-failure: a restarted process joins at the wall "
             "clock's frame, and a lockstep run has no wall clock; use one or the other"
         )
+    named_key = opts.signing_key_file or scenario.security.signing_key_file
+    if named_key is not None and not opts.sign:
+        where = "--signing-key" if opts.signing_key_file else "the scenario"
+        raise ValueError(
+            f"--no-signing, but the run has a signing key ({named_key}, from {where}): "
+            "give one or the other"
+        )
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
+    if named_key is None and opts.sign:  # signed by default, with a key of its own
+        key = run_dir / "signing.key"
+        key.unlink(missing_ok=True)
+        opts = dataclasses.replace(opts, signing_key_file=new_key_file(key))
     logs = run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     sync = run_dir / "sync"

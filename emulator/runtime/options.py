@@ -351,6 +351,12 @@ class UpOptions(GroundOptions):
     restart_on_failure: bool = opt(
         False, "start a child that dies again; it joins at the current frame"
     )
+    sign: bool = opt(
+        True,
+        "sign every link with a new key for the run (RUN_DIR/signing.key, mode 0600) "
+        "unless --signing-key or the scenario names one; --no-signing: unsigned",
+        flag="--signing",
+    )
 
 
 def _version() -> str:

@@ -14,7 +14,7 @@ key.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -66,10 +66,15 @@ class RunPlan:
     def leader(self) -> NodeConfig:
         return self.nodes[self.scenario.leader.sysid]
 
-    def signing(self, timestamp_10us: int = 0) -> Signing | None:
-        """One process's signing (its first timestamp), or None for an unsigned run."""
+    def signing(
+        self, timestamp_10us: int = 0, clock_10us: Callable[[], int] | None = None
+    ) -> Signing | None:
+        """One process's signing (its first timestamp; the wall clock its timestamps
+        follow over sockets), or None for an unsigned run."""
         key = self.signing_key
-        return None if key is None else Signing(key, timestamp_10us=timestamp_10us)
+        if key is None:
+            return None
+        return Signing(key, timestamp_10us=timestamp_10us, clock_10us=clock_10us)
 
     def uav(
         self, sysid: int, dialect: Dialect, signing: Signing | None = None

@@ -47,7 +47,8 @@ log = logging.getLogger(__name__)
 
 
 class RecordedMembers:
-    """A sans-I/O node that sends the recorded member frames to the leader, each at its time."""
+    """A sans-I/O node that sends one member's recorded frames to the leader, each at its
+    time (it sits at that member's address: the leader takes a sysid from its own only)."""
 
     def __init__(self, frames: list[tuple[float, bytes]], leader: Address) -> None:
         self._frames = sorted(frames, key=lambda tf: tf[0])
@@ -100,18 +101,18 @@ def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
 
 def _member_frames(
     records: list[tuple[float, bytes]], members: frozenset[int]
-) -> list[tuple[float, bytes]]:
-    """The members' beacons and truth, each at the instant it was sent."""
+) -> dict[int, list[tuple[float, bytes]]]:
+    """The members' beacons and truth by sysid, each at the instant it was sent."""
     decoder = Decoder(load_dialect())
-    out = []
+    out: dict[int, list[tuple[float, bytes]]] = {}
     for _, raw in records:
         for ev in decoder.decode(raw):
             if ev.sysid not in members:
                 continue
             if isinstance(ev, Beacon):
-                out.append((ev.t_tx_ps / PS_PER_S, raw))
+                out.setdefault(ev.sysid, []).append((ev.t_tx_ps / PS_PER_S, raw))
             elif isinstance(ev, Truth):
-                out.append((ev.t_ps / PS_PER_S, raw))
+                out.setdefault(ev.sysid, []).append((ev.t_ps / PS_PER_S, raw))
     return out
 
 
@@ -137,7 +138,8 @@ def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dic
         )
     leader = scenario.leader.sysid
     net, _, ground = plan.in_memory(dialect, uavs=[leader], signed=False)
-    net.add(peers.uav(next(iter(sorted(members)))), RecordedMembers(frames, peers.uav(leader)))
+    for sysid, own in sorted(frames.items()):
+        net.add(peers.uav(sysid), RecordedMembers(own, peers.uav(leader)))
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     record = opts.record(scenario)
     with GroundService(ground, run_dir, record) as service:
