@@ -191,6 +191,7 @@ def summarise(
         "lost_slots": int(lost),
         "lost_slots_unexplained": int(unexplained),
         "estimator_errors": sum(1 for r in rows if r.status & FixStatus.ESTIMATOR_ERROR),
+        "suspect_frames": sum(1 for r in rows if r.status & FixStatus.SUSPECT),
         "warnings": lost_slot_warnings(unexplained, int(lost), members * observed),
         "availability": len(ok) / observed if observed else 0.0,
         "error_mean_m": stat(np.mean, err),

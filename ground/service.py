@@ -9,11 +9,14 @@ lives: SQLite writes and the wall clock; the node itself does none.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
 import math
+import sqlite3
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +30,14 @@ from ground.report import plot_run, summarise, write_summary
 from ground.store import FixStore, RunRecord
 from ground.tlog import TlogWriter
 
-__all__ = ["GroundService"]
+__all__ = ["GroundService", "StoreFailedError"]
 
 log = logging.getLogger(__name__)
+
+
+class StoreFailedError(OSError):
+    """The run's files could not be written (a full disk): the message names the file."""
+
 
 #: The live table refreshes at most this often (wall s).
 REFRESH_S = 0.25
@@ -48,13 +56,21 @@ class GroundService:
         batch_rows: int = 500,
         resume_at_s: float | None = None,
         plots: bool = True,
+        on_failure: Callable[[], None] | None = None,
     ) -> None:
         """``resume_at_s``: reopen the unfinished run in ``run_dir`` at that sim time.
 
         A restarted ground keeps every committed row, records the frames it
         could not see (from the last stored frame to the frames ended at
         ``resume_at_s``) as missed, and ends the run as if it had not stopped.
+
+        ``on_failure``: called once when the store or the tlog cannot be written (a
+        full disk): the shell stops the ground; :meth:`finish` writes what it can
+        and raises :class:`StoreFailedError` naming the file.
         """
+        self.on_failure = on_failure
+        #: why the run's files could not be written (None while they can)
+        self.failed: str | None = None
         self.plots = plots
         self.node = node
         self.run_dir = run_dir
@@ -118,12 +134,26 @@ class GroundService:
     def pump(self, now_s: float) -> None:
         """Store the rows made so far (sim time ``now_s``) and refresh the table."""
         self._now_s = now_s
-        self.store.add(self.node.take_rows(), now_s)
-        self.tlog.write(self.node.take_tlog())
+        if self.failed is None:
+            self._write(now_s)
         wall = time.time()
         if self._live is not None and wall - self._last_refresh > REFRESH_S:
             self._live.update(self._table())
             self._last_refresh = wall
+
+    def _write(self, now_s: float) -> None:
+        """The rows and the tlog records made so far to their files; a write error is
+        the run's end (once: logged, ``failed``, ``on_failure``), never a traceback."""
+        try:
+            path = self.store.path
+            self.store.add(self.node.take_rows(), now_s)
+            path = self.tlog.path
+            self.tlog.write(self.node.take_tlog())
+        except (sqlite3.Error, OSError) as exc:
+            self.failed = f"the ground cannot write {path}: {exc}"
+            log.error("%s: the ground stops (what is stored stays)", self.failed)
+            if self.on_failure is not None:
+                self.on_failure()
 
     def finish(
         self, now_s: float | None = None, *, extra: dict[str, Any] | None = None
@@ -136,6 +166,8 @@ class GroundService:
         (the lockstep's, by the launcher).
         """
         now_s = self._now_s if now_s is None else now_s
+        if self.failed is not None:
+            return self._finish_failed(now_s)
         self.store.add(self.node.take_rows(), now_s)
         self.tlog.write(self.node.take_tlog())
         self.tlog.close()
@@ -181,6 +213,33 @@ class GroundService:
         if self.plots:
             plot_run(rows, self.run_dir)
         return summary
+
+    def _finish_failed(self, now_s: float) -> dict[str, Any]:
+        """After a write error: a summary of what was stored, if it can be written."""
+        with contextlib.suppress(sqlite3.Error, OSError):
+            self.tlog.close()
+        summary: dict[str, Any] = {"complete": False, "store_error": self.failed}
+        try:
+            rows = self.store.all()
+            config = self.node.config
+            summary = {
+                **summarise(
+                    rows,
+                    expected_frames=config.expected_frames,
+                    members=config.members,
+                    seed=config.seed,
+                    method=config.method,
+                    frame_s=config.frame_s,
+                    frames_flown=config.frames_due(now_s),
+                    first_frame=config.first_frame,
+                ),
+                **summary,
+            }
+            self.store.close()
+            write_summary(summary, self.run_dir / "summary.json")
+        except (sqlite3.Error, OSError) as exc:
+            log.error("no summary either: %s", exc)
+        raise StoreFailedError(str(self.failed))
 
     def _table(self) -> Table:
         a = self.node.monitor.agg

@@ -15,6 +15,7 @@ import pytest
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
 from emulator.runtime.sync import release, reset
+from protocol.signing import new_key_file
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -36,12 +37,16 @@ def test_compose_file_is_valid() -> None:
         timeout=60,
         check=False,
     ).stdout.split()
-    assert set(services) == {"uav1", "uav2", "uav3", "uav4", "uav5", "ground", "sync"}
+    assert set(services) == {"uav1", "uav2", "uav3", "uav4", "uav5", "ground", "sync", "keygen"}
     flat = " ".join(out.stdout.split()).replace('"', "")
     for n in range(1, 6):
         assert f"uav --sysid {n} " in flat
     # peers are addressed by service name, on one network
     assert flat.count("--uav-host uav{sysid} --ground-host ground") == 6
+    # every process signs with the key the keygen service writes before they start
+    assert flat.count("--signing-key /sync/signing.key") == 6
+    assert "keygen --replace /sync/signing.key" in flat
+    assert flat.count("condition: service_completed_successfully") == 7
     assert flat.count("formation: null") == 7
     assert flat.count("--speedup 25 ") == 6
     # TSITL_PACE=--lockstep: every process in lockstep, the clock's port exposed
@@ -91,6 +96,8 @@ def test_six_processes_in_six_network_namespaces(tmp_path: Path, lockstep: bool)
         common = ["--duration", "10", "--speedup", "10", "--sync-dir", str(sync)]
         common += ["--uav-host", "10.213.0.{sysid}", "--ground-host", "10.213.0.100"]
         common += ["--gcs", "127.0.0.1:14550"]  # the ground namespace's own loopback
+        key = new_key_file(tmp_path / "signing.key")  # signed, as compose runs it
+        common += ["--signing-key", str(key)]
         if lockstep:  # the clock in the ground's namespace, its grants over the bridge
             common += ["--lockstep"]
         exe = [sys.executable, "-m", "emulator.cli"]

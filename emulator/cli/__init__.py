@@ -359,9 +359,9 @@ def _cmd_keygen(args: argparse.Namespace) -> int:
     from protocol.signing import new_key_file
 
     path: Path = args.path
-    if args.if_missing and path.exists():
-        print(f"signing key {path}: there already, kept")
-        return 0
+    if path.exists() and not args.replace:
+        raise ValueError(f"{path}: a key file is there already (--replace: a new key)")
+    path.unlink(missing_ok=True)
     new_key_file(path)
     print(f"signing key -> {path} (mode 0600; give it with --signing-key, or to a GCS)")
     return 0
@@ -450,7 +450,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/report.html")
     p = _sub(sub, "keygen", "a new random MAVLink 2 signing key file (mode 0600)", _cmd_keygen)
     p.add_argument("path", type=Path, help="the key file to write (64 hex characters)")
-    p.add_argument("--if-missing", action="store_true", help="keep a key already there")
+    p.add_argument("--replace", action="store_true", help="replace a key already there")
     p = _sub(sub, "dialect", "the MAVLink dialect: install it for pymavlink's tools", _cmd_dialect)
     p.add_argument(
         "--install",

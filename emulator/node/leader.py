@@ -157,7 +157,8 @@ class LeaderNode(TdmaNode):
         #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
         self.mode = sc.ranging.mode
         self.two_way = self.mode.leader_beacons
-        self._measured: dict[int, tuple[list[RangeMeasurement], bool]] = {}
+        #: (its measurements, how many of its slots were contested)
+        self._measured: dict[int, tuple[list[RangeMeasurement], int]] = {}
         #: the first frame this leader transmits in (a restarted one joins later)
         self._first_beacon = self.frames.start
         self._to_solve = self.frames.start
@@ -326,7 +327,7 @@ class LeaderNode(TdmaNode):
             return False
         pend = self._pending.get(frame, _Pending())
         self._pending.pop(frame, None)
-        self._measured[frame] = (self.radio.receive(pend.measured()), bool(pend.contested))
+        self._measured[frame] = (self.radio.receive(pend.measured()), len(pend.contested))
         return True
 
     def _solve_two_way(self, now_s: float, expire: bool) -> None:
@@ -339,7 +340,7 @@ class LeaderNode(TdmaNode):
             if not (last or self._close(frame + 1, now_s, expire)):
                 return
             this, contested = self._measured.pop(frame)
-            following = {m.sysid: m for m in self._measured.get(frame + 1, ([], False))[0]}
+            following = {m.sysid: m for m in self._measured.get(frame + 1, ([], 0))[0]}
             t1 = Instant(self._send_time_ps(frame))
             t5 = Instant(self._send_time_ps(frame + 1))
             ranges = [
@@ -349,8 +350,9 @@ class LeaderNode(TdmaNode):
             ]
             two_way = [(m, r) for m, r in ranges if r is not None]
             out = self.fsw.solve_two_way(frame, two_way, heard=len(this))
-            self.suspect_frames += contested
-            self._report(out, suspect=contested)
+            out = self._heard_contested(out, contested)
+            self.suspect_frames += bool(contested)
+            self._report(out, suspect=bool(contested))
             self._to_solve += 1
 
     def _solve_ready(self, now_s: float, *, expire: bool = True) -> None:
@@ -364,9 +366,18 @@ class LeaderNode(TdmaNode):
                 return
             pend = self._pending.pop(frame, _Pending())
             out = self.fsw.solve(frame, self.radio.receive(pend.measured()))
+            out = self._heard_contested(out, len(pend.contested))
             self.suspect_frames += bool(pend.contested)
             self._report(out, suspect=bool(pend.contested))
             self._to_solve += 1
+
+    @staticmethod
+    def _heard_contested(out: FixOutput, contested: int) -> FixOutput:
+        """A contested slot was heard (twice): it is left out of the fix, but it is not
+        a lost slot (the summary counts SUSPECT frames apart)."""
+        if not contested:
+            return out
+        return dataclasses.replace(out, members_heard=out.members_heard + contested)
 
     def _report(self, out: FixOutput, *, suspect: bool = False) -> None:
         sysid = self.config.sysid

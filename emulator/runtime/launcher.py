@@ -25,7 +25,9 @@ import sys
 import time
 from typing import Any
 
+from emulator.node import LeaderNode
 from emulator.plan.scenario import Scenario
+from emulator.runtime.counters import counters, merge_counters
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
 from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
@@ -36,6 +38,7 @@ from emulator.runtime.shell import ShellStats, bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
 from emulator.runtime.sync import reset, run_token, synchronise
 from ground.node import GroundConfig, GroundNode
+from ground.report import write_summary
 from ground.service import GroundService
 from ground.store import unfinished_run
 from protocol.dialect import load_dialect
@@ -126,9 +129,12 @@ async def _uav_main(opts: UavOptions) -> int:
         )
     else:
         stats = await serve(node, sock=sock, timebase=opts.timebase(epoch), shutdown=stop)
+    counted = counters(node, stats)
+    if opts.counters_file is not None:
+        write_summary(counted, opts.counters_file)
     extra = ""
-    if config.is_leader:
-        extra = f", fixes {node.fixes}, late beacons {node.late}"  # type: ignore[union-attr]
+    if isinstance(node, LeaderNode):
+        extra = f", fixes {node.fixes}, late beacons {node.late}, early {node.early}"
     log.info("uav %d done: sent %d, received %d%s", opts.sysid, stats.sent, stats.received, extra)
     print(
         f"uav {opts.sysid} ({role}): sent {stats.sent}, received {stats.received}, "
@@ -175,6 +181,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         record,
         progress=opts.progress,
         resume_at_s=timebase.sim(time.time()) if resume else None,
+        on_failure=stop.set,  # a full disk ends the run: one error naming the file
     )
     with service:
         extra: dict[str, Any] = {}
@@ -247,6 +254,19 @@ def run_ground(opts: GroundOptions) -> dict[str, Any]:
         return asyncio.run(_ground_main(opts))
 
 
+def _check_signing(opts: UpOptions, scenario: Scenario) -> str | None:
+    """The key file the run names (--signing-key, the scenario's), if any; an error for
+    --no-signing with one."""
+    named = opts.signing_key_file or scenario.security.signing_key_file
+    if named is not None and not opts.sign:
+        where = "--signing-key" if opts.signing_key_file else "the scenario"
+        raise ValueError(
+            f"--no-signing, but the run has a signing key ({named}, from {where}): "
+            "give one or the other"
+        )
+    return None if named is None else str(named)
+
+
 def up(opts: UpOptions, *, verbose: bool = False) -> int:
     """Start the UAV processes and the ground, wait for them, report; returns the exit code."""
     scenario = opts.load_scenario()
@@ -256,13 +276,7 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
             f"{where} and --restart-on-failure: a restarted process joins at the wall "
             "clock's frame, and a lockstep run has no wall clock; use one or the other"
         )
-    named_key = opts.signing_key_file or scenario.security.signing_key_file
-    if named_key is not None and not opts.sign:
-        where = "--signing-key" if opts.signing_key_file else "the scenario"
-        raise ValueError(
-            f"--no-signing, but the run has a signing key ({named_key}, from {where}): "
-            "give one or the other"
-        )
+    named_key = _check_signing(opts, scenario)
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     if named_key is None and opts.sign:  # signed by default, with a key of its own
         key = run_dir / "signing.key"
@@ -291,7 +305,16 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     children = [
         Child(
             f"uav{s}",
-            [*exe, "uav", "--config", str(config), "--sysid", str(s)],
+            [
+                *exe,
+                "uav",
+                "--config",
+                str(config),
+                "--sysid",
+                str(s),
+                "--counters",
+                str(logs / f"uav{s}.json"),
+            ],
             logs / f"uav{s}.log",
         )
         for s in scenario.sysids
@@ -308,6 +331,10 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
                 return 1
             code = sup.wait(restart_on_failure=opts.restart_on_failure)
             sup.print_output()
+            refused = merge_counters(run_dir, [f"uav{s}" for s in scenario.sysids])
+            if refused:
+                said = ", ".join(f"{k} {v}" for k, v in refused.items())
+                print(f"refused: {said} (summary.json: processes)", flush=True)
             return code
         except (KeyboardInterrupt, Interrupted) as exc:
             signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)

@@ -328,6 +328,9 @@ class UavOptions(RunOptions):
     """`tsitl uav`: one UAV process."""
 
     sysid: int = opt(0, "the UAV's MAVLink system id (leader or member by the scenario)")
+    counters_file: Path | None = opt(
+        None, "write what the process counted (JSON) here when it ends", flag="--counters"
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
