@@ -45,6 +45,8 @@ class RunRecord:
     complete: bool | None = None
     #: what the run ran on, JSON: Python, numpy, scipy, pymavlink, pymap3d, the BLAS
     versions: str = ""
+    #: the leader brought each frame's ranges to one epoch (replay flies it the same)
+    align: bool | None = None
 
     def same_run(self, other: RunRecord) -> bool:
         """Whether ``other`` describes the same run (a restarted ground resumes it)."""

@@ -14,7 +14,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["TlogWriter", "read_tlog"]
+__all__ = ["TlogWriter", "read_tlog", "read_tlog_checked"]
 
 _STAMP = struct.Struct(">Q")
 #: A MAVLink 2 frame: magic, payload length at byte 1, incompat flags at byte 2.
@@ -63,13 +63,22 @@ def read_tlog(path: Path) -> Iterator[tuple[float, bytes]]:
     A cut-off last record (a run killed while writing) ends the log; any other
     damage is a ValueError naming the byte offset.
     """
+    records, _ = read_tlog_checked(path)
+    yield from records
+
+
+def read_tlog_checked(path: Path) -> tuple[list[tuple[float, bytes]], int]:
+    """The records of a .tlog file and how many bytes at its end were cut off (0 for a
+    whole file: a run killed while writing leaves a partial last record)."""
     data = path.read_bytes()
     at = 0
+    out = []
     while at + _STAMP.size + 2 <= len(data):
         (us,) = _STAMP.unpack_from(data, at)
         start = at + _STAMP.size
         end = start + _frame_length(data, start)
         if end > len(data):
-            return
-        yield us / 1e6, data[start:end]
+            break
+        out.append((us / 1e6, data[start:end]))
         at = end
+    return out, len(data) - at

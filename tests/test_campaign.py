@@ -60,6 +60,9 @@ def test_the_cells_are_the_product_of_the_axes_and_the_variants(tmp_path: Path) 
             "[variants.tw.ranging]\nmode = 'two_way'\n",
             "variant 'tw': method 'closed_form' cannot run here",
         ),
+        # a value bad in one cell only (not the first): named by its cell, at load
+        ("[grid]\nk = [0.5, -1.0]\n", "cell {'variant': '', 'k': -1.0}: --k -1.0: expected"),
+        ("[grid]\nduration_s = [2.0, 0.0]\n", "'duration_s': 0.0}: --duration 0.0"),
     ],
 )
 def test_a_bad_grid_names_the_key(tmp_path: Path, text: str, message: str) -> None:

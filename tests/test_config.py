@@ -8,7 +8,7 @@ from typing import Literal
 
 import pytest
 
-from emulator.truth.config import ConfigError, build, load_toml
+from emulator.truth.config import ConfigError, build, load_toml, read_extended
 
 
 @dataclass(frozen=True)
@@ -81,3 +81,22 @@ def test_missing_file_and_bad_toml(tmp_path: Path) -> None:
     bad.write_text("name = \n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_toml(Outer, bad)
+
+
+@pytest.mark.parametrize("target", ["dir", "fifo", "zero", "big"])
+def test_extends_takes_a_regular_file_of_a_scenario_s_size(tmp_path: Path, target: str) -> None:
+    """Issue 19: `extends` of "." gave a bare "Is a directory", of /dev/zero a
+    MemoryError, of a FIFO a hang; now each is refused before it is opened, naming
+    the key."""
+    import os
+
+    name = {"dir": ".", "fifo": "pipe", "zero": "/dev/zero", "big": "big.toml"}[target]
+    if target == "fifo":
+        os.mkfifo(tmp_path / "pipe")
+    if target == "big":
+        (tmp_path / "big.toml").write_text("# " + "x" * (1 << 20) + "\n")
+    path = tmp_path / "s.toml"
+    path.write_text(f'extends = "{name}"\n')
+    why = "more than a scenario's" if target == "big" else "not a regular file"
+    with pytest.raises(ConfigError, match=f"s.toml: extends: .*{why}"):
+        read_extended(path)

@@ -295,11 +295,13 @@ def test_children_die_with_up_even_by_sigkill(tmp_path: Path) -> None:
 
 
 def test_a_killed_member_comes_back(tmp_path: Path) -> None:
-    """Processes by hand: member 3 is killed and restarted; the others fly on."""
+    """Processes by hand, signed: member 3 is killed and restarted; the others fly on,
+    and take its stream again (its signing timestamps follow the wall clock)."""
     import subprocess
     import sys
 
     from emulator.runtime.sync import release, reset
+    from protocol.signing import new_key_file
 
     base = free_base_port()
     sync = tmp_path / "sync"
@@ -307,6 +309,7 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     # 2x: 15 s of wall time, so a restart slowed by a busy machine still lands before 25 s
     common = ["--duration", "30", "--speedup", "2", "--base-port", str(base)]
     common += ["--gcs", f"127.0.0.1:{gcs_port(base)}"]
+    common += ["--signing-key", str(new_key_file(tmp_path / "signing.key"))]
     exe = [sys.executable, "-m", "emulator.cli"]
 
     def start(*args: str) -> subprocess.Popen[bytes]:
@@ -347,6 +350,7 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     assert any(not a for t, a in rows if 4.0 <= t <= 25.0)
     assert all(a for t, a in rows if t < 4.0)  # before the kill
     assert all(a for t, a in rows if t > 25.0)  # it came back, restarted, at the current frame
+    assert "bad signature or replay" not in summary["rejected"]
 
 
 def _stored(db_path: Path) -> list[Any]:
@@ -426,6 +430,9 @@ def test_up_restarts_a_killed_leader_and_ground_and_loses_nothing_committed(
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["complete"] is True and summary["store_integrity_ok"] is True
     assert summary["duplicate_rows"] == 0 and summary["frames_missed_by_ground"] > 0
+    # signed (the default): the restarted leader and ground took the others' streams
+    assert (run_dir / "signing.key").exists()
+    assert "bad signature or replay" not in summary["rejected_total"]
     after = _stored(db_path)
     with sqlite3.connect(db_path) as db:
         missed = db.execute("SELECT first_frame, last_frame FROM missed").fetchall()

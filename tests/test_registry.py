@@ -64,6 +64,18 @@ def test_a_bad_plugin_is_named(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) 
         resolve("closed_form").factory(None, {"x": 1})  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize(
+    ("spec", "what"),
+    [("os:system", "builtin_function_or_method"), ("sys:exit", "builtin_function_or_method"),
+     ("builtins:print", "builtin_function_or_method"), ("os:environ", "_Environ")],
+)  # fmt: skip
+def test_a_method_is_a_class_or_it_is_never_called(spec: str, what: str) -> None:
+    """Issue 19: `os:system` gave a traceback and `sys:exit` ended the run with 0;
+    only a class with fix() is taken, checked before anything is called."""
+    with pytest.raises(MethodError, match=f"{spec.split(':')[1]} is a {what}, not an estimator"):
+        resolve(spec)
+
+
 def test_an_installed_entry_point_is_a_method(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:

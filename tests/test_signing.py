@@ -268,3 +268,23 @@ def test_over_udp_a_mavutil_gcs_with_the_key_commands(tmp_path: Path) -> None:
 
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["availability"] == 1.0 and summary["rejected"]["unsigned"] >= 1
+
+
+def test_a_process_restarted_70_s_in_takes_the_others_streams(dialect: Dialect) -> None:
+    """Issue 19: a leader restarted 70 s into a signed run refused every frame (its
+    peers' timestamps had grown by one a frame from their start, more than the
+    standard's minute behind its own). Timestamps that follow the wall clock are
+    taken as new streams by a decoder started now."""
+    start = timestamp_10us(1.79e9)
+    later = start + 70 * 100_000  # 70 s on
+    wall = {"now": start}
+    member = Encoder(dialect, 3, signing=Signing(KEY.key, 0, start, lambda: wall["now"]))
+    frozen = Encoder(dialect, 4, signing=Signing(KEY.key, 0, start))  # the old way
+    for _ in range(700):  # 70 s of beacons at 10 Hz
+        member.encode([Heartbeat(3)])
+        frozen.encode([Heartbeat(4)])
+    wall["now"] = later
+    restarted = Decoder(dialect, signing=Signing(KEY.key, 0, later), run_sysids=frozenset({3, 4}))
+    assert restarted.decode(member.encode([Heartbeat(3)])) == [Heartbeat(3)]
+    assert restarted.decode(frozen.encode([Heartbeat(4)])) == []
+    assert restarted.stats.rejected["bad signature or replay"] == 1

@@ -9,11 +9,12 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
+from emulator.plan.scenario import DEFAULT_SCENARIO
 from ground.tlog import TlogWriter, read_tlog
 from protocol import dialect as dialects
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect, load_dialect
-from protocol.events import FixReport, Heartbeat
+from protocol.events import Beacon, FixReport, Heartbeat
 
 
 def fix(frame: int) -> FixReport:
@@ -144,3 +145,59 @@ def test_a_udp_recording_replays_to_its_digest(tmp_path: Path) -> None:
     assert main(argv) == 0
     assert main(["replay", str(tmp_path / "udp"), "--run-dir", str(tmp_path / "rep")]) == 0
     assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "udp")["digest"]
+
+
+def test_replay_runs_nothing_a_recording_names_by_itself(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 19: replay imported the method recorded in a copied run directory and did
+    not check its scenario; now a plug-in runs only when --method names it, and a
+    changed scenario is refused unless --scenario names the file to use."""
+    import shutil
+    import sqlite3
+
+    scenario = tmp_path / "mine.toml"
+    shutil.copy(DEFAULT_SCENARIO, scenario)
+    rec = tmp_path / "rec"
+    flags = ["--scenario", str(scenario), "--duration", "3", "--run-dir", str(rec)]
+    assert main(["simulate", *flags]) == 0
+    with sqlite3.connect(rec / "metrics.sqlite") as db:
+        db.execute("UPDATE run SET method = 'this:x'")  # importing `this` prints the Zen
+    assert main(["replay", str(rec), "--run-dir", str(tmp_path / "a")]) == 2
+    out = capsys.readouterr()
+    assert "method 'this:x' is a plug-in; replay imports one only when --method" in out.err
+    assert "Beautiful is better" not in out.out and not (tmp_path / "a").exists()
+    scenario.write_text(scenario.read_text() + "\n# edited\n")
+    argv = ["replay", str(rec), "--method", "closed_form", "--run-dir", str(tmp_path / "b")]
+    assert main(argv) == 2
+    assert "has changed since the recording" in capsys.readouterr().err
+    assert main([*argv, "--scenario", str(scenario)]) == 0
+
+
+def test_replay_flies_the_recorded_alignment(tmp_path: Path) -> None:
+    """A run flown with --no-align replays with it (it was not recorded: replay used the
+    scenario's, and its digest differed)."""
+    flags = ["--duration", "5", "--no-align"]
+    assert main(["simulate", *flags, "--run-dir", str(tmp_path / "rec")]) == 0
+    assert main(["replay", str(tmp_path / "rec"), "--run-dir", str(tmp_path / "rep")]) == 0
+    assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "rec")["digest"]
+
+
+def test_replay_refuses_a_record_outside_the_run_and_warns_of_a_cut_tlog(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["simulate", "--duration", "3", "--run-dir", str(tmp_path / "rec")]) == 0
+    tlog = tmp_path / "rec" / "flight.tlog"
+    far = tmp_path / "far.tlog"
+    beacon = Beacon(3, 10, 2, 2**61, (3.98e6, 1.42e6, 4.76e6), 0.0)  # at t = 2^61 ps
+    with TlogWriter(far) as w:
+        w.write([(0.1, Encoder(load_dialect(), 3).encode([beacon]))])
+    argv = ["replay", str(tmp_path / "rec"), "--tlog", str(far), "--run-dir", str(tmp_path / "x")]
+    assert main(argv) == 2
+    assert "member 3's record at sim 2.30584e+06 s is outside the run" in capsys.readouterr().err
+    cut = tmp_path / "cut.tlog"
+    cut.write_bytes(tlog.read_bytes()[:-7])
+    argv = ["replay", str(tmp_path / "rec"), "--tlog", str(cut), "--run-dir", str(tmp_path / "y")]
+    assert main(argv) == 0
+    warned = summary(tmp_path / "y")["warnings"]
+    assert any("cut-off record" in w for w in warned)

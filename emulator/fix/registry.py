@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import inspect
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -130,6 +131,9 @@ def _plugin(spec: str, target: str) -> Spec:
     cls = getattr(module, name, None)
     if cls is None:
         raise MethodError(f"method {spec!r}: {module_name} has no {name}")
+    if not inspect.isclass(cls):  # os:system, sys:exit: never called
+        what = type(cls).__name__
+        raise MethodError(f"method {spec!r}: {name} is a {what}, not an estimator class")
     if not callable(getattr(cls, "fix", None)):
         raise MethodError(f"method {spec!r}: {name} has no fix(frame) method")
     needs = getattr(cls, "needs", Needs())

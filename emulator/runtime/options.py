@@ -197,6 +197,7 @@ class FlightOptions:
             version=_version(),
             command=self.command or " ".join(["tsitl", *sys.argv[1:]]),
             versions=json.dumps(versions()),
+            align=config.align,
         )
 
 

@@ -23,18 +23,20 @@ own frames is in the recording; on the leader's radio it is not).
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import sqlite3
 import time
 from pathlib import Path
 from typing import Any
 
+from emulator.fix.registry import names
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.plan import RunPlan
 from emulator.runtime.rundir import claim
 from ground.report import write_summary
 from ground.service import GroundService
-from ground.tlog import read_tlog
+from ground.tlog import read_tlog_checked
 from protocol.codec import Decoder
 from protocol.dialect import load_dialect
 from protocol.events import Beacon, Truth
@@ -75,28 +77,59 @@ class RecordedMembers:
 
 
 def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
-    """The options that made the run in ``source`` (its store's run table), overridden."""
+    """The options that made the run in ``source`` (its store's run table), overridden.
+
+    A recording from elsewhere runs nothing it names by itself: its method is
+    imported only if it is a built-in (or an installed entry point), else only when
+    ``--method`` names it; its scenario must be the file it was flown with (its
+    SHA-256), else ``--scenario`` names the file to replay with.
+    """
     store = source / "metrics.sqlite"
     if not store.exists():
         raise ValueError(f"{source}: no metrics.sqlite: not a run directory")
     with sqlite3.connect(store) as db:
         row = db.execute(
-            "SELECT scenario_path, seed, method, start_s, duration_s FROM run"
+            "SELECT scenario_path, scenario_sha256, seed, method, start_s, duration_s FROM run"
         ).fetchone()
+        try:
+            (align,) = db.execute("SELECT align FROM run").fetchone() or (None,)
+        except sqlite3.OperationalError:  # a store from before align was recorded
+            align = None
     if row is None:
         raise ValueError(f"{store}: its run table is empty")
-    scenario, seed, method, start_s, duration_s = row
+    scenario, sha256, seed, method, start_s, duration_s = row
     values: dict[str, Any] = {
         "scenario": Path(scenario),
         "seed": int(seed),
         "method": str(method),
         "start_s": float(start_s),
         "duration_s": None if duration_s is None else float(duration_s),
+        "align": None if align is None else bool(align),
     }
-    values.update({k: v for k, v in overrides.items() if v is not None})
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if "method" not in given and str(method) not in names():
+        raise ValueError(
+            f"{source}: the recording's method {method!r} is a plug-in; replay imports one "
+            f"only when --method names it (--method {method} to run it)"
+        )
+    if "scenario" not in given:
+        _check_scenario(Path(scenario), str(sha256))
+    values.update(given)
     if not Path(values["scenario"]).exists():
         raise ValueError(f"--scenario: the recording's scenario {values['scenario']} is gone")
     return SimulateOptions(**values)
+
+
+def _check_scenario(path: Path, sha256: str) -> None:
+    """The recording's scenario file, unchanged since it was flown (else a ValueError)."""
+    if not path.exists():
+        raise ValueError(f"--scenario: the recording's scenario {path} is gone")
+    now = hashlib.sha256(path.read_bytes()).hexdigest()
+    if now != sha256:
+        raise ValueError(
+            f"{path} has changed since the recording (SHA-256 {now[:16]}, recorded "
+            f"{sha256[:16]}): --scenario {path} replays with it as it is now"
+        )
 
 
 def _member_frames(
@@ -116,6 +149,20 @@ def _member_frames(
     return out
 
 
+def _check_times(tlog: Path, frames: dict[int, list[tuple[float, bytes]]], plan: RunPlan) -> None:
+    """Every record within the run's span (a record at t = 2^62 ps would never end)."""
+    lo, hi = plan.leader.frames(plan.flight).start, plan.leader.frames(plan.flight).stop
+    first_s = lo * plan.ground.frame_s - 1.0
+    last_s = hi * plan.ground.frame_s + plan.ground.deadline_s + 1.0
+    for sysid, own in frames.items():
+        for t, _ in own:
+            if not first_s <= t <= last_s:
+                raise ValueError(
+                    f"{tlog}: member {sysid}'s record at sim {t:.6g} s is outside the run "
+                    f"({first_s:.6g}..{last_s:.6g} s)"
+                )
+
+
 def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dict[str, Any]:
     """Replay ``tlog`` (default ``source``'s flight.tlog) through the leader of ``opts``;
     the new run's summary."""
@@ -130,7 +177,9 @@ def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dic
     scenario, peers = plan.scenario, plan.peers
     dialect = load_dialect()
     members = frozenset(m.sysid for m in scenario.members)
-    frames = _member_frames(list(read_tlog(tlog)), members)
+    records, cut = read_tlog_checked(tlog)
+    frames = _member_frames(records, members)
+    _check_times(tlog, frames, plan)
     if not frames:
         raise ValueError(
             f"{tlog}: no member RANGING_BEACON or SIM_TRUTH to replay (a GCS's recording "
@@ -150,6 +199,10 @@ def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dic
     flown = float(summary.get("frames", 0)) * scenario.tdma.frame_ms / 1000.0
     summary["replay_sim_s_per_wall_s"] = flown / wall if wall > 0 else float("inf")
     summary["replayed_from"] = str(tlog)
+    if cut:
+        said = f"{tlog}: its last {cut} bytes are a cut-off record (the run was killed?)"
+        log.warning("%s", said)
+        summary["warnings"] = [*summary.get("warnings", []), said]
     write_summary(summary, run_dir / "summary.json")
     log.info("replayed %s: %.0f sim s in %.1f wall s", source, flown, wall)
     return summary

@@ -199,14 +199,26 @@ def load_grid(path: Path) -> Grid:
             raise ConfigError(str(path), f"variants.{name}", "expected a table")
         variants.append((name, json.dumps(overlay, sort_keys=True)))
     grid = Grid(scenario, tuple(sorted(fixed)), tuple(axes), tuple(variants))
-    # each variant with each method built: a bad one fails now, not on a worker
+    # every cell's options checked, and each variant with each method built: a bad
+    # cell fails now, naming it, not on a worker after the cluster started
     seen: set[tuple[str, object]] = set()
     for cell in grid.cells():
+        _check_options(cell)
         which = (cell.variant, dict(cell.options).get("method"))
         if which not in seen:
             seen.add(which)
             _check_cell(grid, cell)
     return grid
+
+
+def _check_options(cell: Cell) -> None:
+    """The cell's own values (k, model, duration, seed, method's spelling) are valid."""
+    from emulator.runtime.options import SimulateOptions
+
+    try:
+        SimulateOptions(**dict(cell.options))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"cell {cell.axes()}", "", str(exc)) from None
 
 
 def _cell_options(scenario: Path, cell: Cell, run_dir: Path) -> Any:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import stat
 import tomllib
 import types
 import typing
@@ -210,16 +211,36 @@ def build(
     return _build(cls, table, source, "", overrides)
 
 
-def read_toml(path: str | Path) -> dict[str, object]:
-    """Parse a TOML file; a missing or invalid file is a :class:`ConfigError`."""
+#: A scenario file is at most this big (a scenario is a few kB; this keeps /dev/zero out).
+MAX_TOML_BYTES = 1 << 20
+
+
+def read_toml(path: str | Path, *, source: str = "", key: str = "") -> dict[str, object]:
+    """Parse a TOML file; a missing, invalid, oversized or not regular file (a directory,
+    a FIFO, a device) is a :class:`ConfigError` naming ``source``'s ``key`` if given
+    (the ``extends`` that named it), else the file. Checked before it is opened."""
     p = Path(path)
+    where, field_ = (source, key) if source else (str(p), "")
+    named = f"{p}: " if source else ""
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise ConfigError(where, field_, f"{named}file not found") from None
+    except OSError as exc:
+        raise ConfigError(where, field_, f"{named}{exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(where, field_, f"{named}not a regular file")
+    if st.st_size > MAX_TOML_BYTES:
+        raise ConfigError(
+            where, field_, f"{named}{st.st_size} bytes, more than a scenario's {MAX_TOML_BYTES}"
+        )
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(str(p), "", "file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(p), "", f"not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(where, field_, f"{named}{exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(where, field_, f"{named}not valid TOML: {exc}") from None
 
 
 #: A file that starts from another: ``extends = "paper.toml"`` (relative to the file,
@@ -243,14 +264,14 @@ def _merge(base: dict[str, object], top: dict[str, object]) -> dict[str, object]
     return out
 
 
-def read_extended(path: str | Path, depth: int = 0) -> dict[str, object]:
+def read_extended(path: str | Path, depth: int = 0, *, named_by: str = "") -> dict[str, object]:
     """Parse a TOML file and, if it has ``extends = "other.toml"``, lay it over that file.
 
     Tables merge key by key; arrays of tables (``members``, ``faults``) replace
     the base's whole. The chain may be up to :data:`MAX_EXTENDS` files long.
     """
     p = Path(path)
-    data = read_toml(p)
+    data = read_toml(p, source=named_by, key=EXTENDS if named_by else "")
     base = data.pop(EXTENDS, None)
     if base is None:
         return data
@@ -261,7 +282,7 @@ def read_extended(path: str | Path, depth: int = 0) -> dict[str, object]:
     target = p.parent / base
     if not target.exists() and (SHIPPED / base).exists():
         target = SHIPPED / base  # a shipped scenario by its name, from a file anywhere
-    return _merge(read_extended(target, depth + 1), data)
+    return _merge(read_extended(target, depth + 1, named_by=str(p)), data)
 
 
 def load_toml(cls: type[T], path: str | Path) -> T:
