@@ -82,10 +82,11 @@ def load_key(path: str | Path) -> bytes:
 
 
 def new_key_file(path: str | Path) -> Path:
-    """A fresh random key, as 64 hex characters, in a new file readable by its owner
-    only (mode 0600); FileExistsError if ``path`` exists."""
+    """A new random passphrase (32 hex characters; the key is its SHA-256, as
+    :func:`load_key` reads it and as MAVProxy's ``signing key PASSPHRASE`` makes it) in
+    a new file readable by its owner only (mode 0600); FileExistsError if it exists."""
     p = Path(path)
     fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "w") as f:
-        f.write(secrets.token_hex(KEY_BYTES) + "\n")
+        f.write(secrets.token_hex(KEY_BYTES // 2) + "\n")
     return p

@@ -79,6 +79,10 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
     thread.start()
     try:
         mp.wait_for_vehicles({1, 2, 3, 4, 5}, timeout=60.0)
+        # the run is signed by default: MAVProxy gets its passphrase to steer it
+        mp.send("module load signing")
+        mp.send(f"signing key {(run_dir / 'signing.key').read_text().strip()}")
+        mp.expect(r"Setup signing key", timeout=10.0)
         mp.send("vehicle 3")
         mp.expect(r"Set vehicle 3", timeout=10.0)
         # MAVProxy fetches by itself on selecting a vehicle, and pymavlink sends one
@@ -120,14 +124,18 @@ def assert_replays_alike(run_dir: Path, tlog: Path, tmp_path: Path, frames: int)
 
 
 @contextmanager
-def flying_with_mavsdk(run_dir: Path, duration: str, speedup: str) -> Iterator[dict[int, Any]]:
+def flying_with_mavsdk(
+    run_dir: Path, duration: str, speedup: str, *more: str
+) -> Iterator[dict[int, Any]]:
     """A run with MAVSDK (its own C++ core) as the GCS: its systems by sysid once it has
-    found all five; the run must end with exit 0."""
+    found all five; the run must end with exit 0. MAVSDK-Python has no signing API: in
+    the default signed run it reads, and its commands are DENIED."""
     from mavsdk import ComponentType, Configuration, Mavsdk
 
     base = free_base_port()
     argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
     argv += ["--out", f"127.0.0.1:{gcs_port(base)}", "--duration", duration, "--speedup", speedup]
+    argv += list(more)
     result: list[int] = []
     thread = threading.Thread(target=lambda: result.append(main(argv)), daemon=True)
     gcs = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
@@ -147,25 +155,35 @@ def flying_with_mavsdk(run_dir: Path, duration: str, speedup: str) -> Iterator[d
 
 
 def test_mavsdk_discovers_five_systems_near_sliac(tmp_path: Path) -> None:
-    """MAVSDK finds the five systems and reads each one's position: the paper's start
-    near Sliač at 1850 m."""
+    """MAVSDK, without the key, finds the five systems of a signed run and reads each
+    one's position (the paper's start near Sliač at 1850 m); its command is DENIED."""
+    from mavsdk.plugins.failure import (
+        Failure,
+        FailureError,
+        FailureResult,
+        FailureType,
+        FailureUnit,
+    )
     from mavsdk.plugins.telemetry import Telemetry
 
     with flying_with_mavsdk(tmp_path / "run", "20", "1") as systems:
         telemetry = {sysid: Telemetry(system) for sysid, system in systems.items()}
         time.sleep(2.0)  # the plugins keep what comes from now: a few GLOBAL_POSITION_INT
         positions = {sysid: t.position() for sysid, t in telemetry.items()}
+        with pytest.raises(FailureError) as denied:
+            Failure(systems[3]).inject(FailureUnit.SYSTEM_MAVLINK_SIGNAL, FailureType.OFF, 0)
+        assert denied.value.result == FailureResult.DENIED
     for sysid, p in positions.items():
         assert 48.5 < p.latitude_deg < 48.75 and 19.0 < p.longitude_deg < 20.0, sysid
         assert p.absolute_altitude_m == pytest.approx(1850.0, abs=60.0), sysid
 
 
 def test_mavsdk_injects_and_clears_a_link_failure(tmp_path: Path) -> None:
-    """MAVSDK's Failure plugin silences member 3's link and clears it; MAVSDK keeps the
-    OFF member connected (its HEARTBEAT goes on)."""
+    """MAVSDK's Failure plugin silences member 3's link and clears it in an unsigned run
+    (--no-signing: MAVSDK-Python cannot sign); MAVSDK keeps the OFF member connected."""
     from mavsdk.plugins.failure import Failure, FailureType, FailureUnit
 
-    with flying_with_mavsdk(tmp_path / "run", "30", "2") as systems:
+    with flying_with_mavsdk(tmp_path / "run", "30", "2", "--no-signing") as systems:
         member = systems[3]
         failure = Failure(member)
         failure.inject(FailureUnit.SYSTEM_MAVLINK_SIGNAL, FailureType.OFF, 0)  # raises if not

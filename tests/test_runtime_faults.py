@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 
 from emulator.cli import main
+from protocol.signing import load_key
 from tests.conftest import free_base_port, gcs_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
@@ -45,6 +46,9 @@ def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixtu
     thread.start()
     try:
         wait_for(conn, "HEARTBEAT", 3, timeout=60.0)  # the run is live and the ground forwards
+        # signed by default: a GCS steers it with the run's key (README, "Signing")
+        key = run_dir / "signing.key"
+        conn.setup_signing(load_key(key), sign_outgoing=True)
         mav = conn.mav
         mav.param_request_list_send(3, 1)
         names = set()
@@ -88,14 +92,17 @@ def test_runtime_faults_with_mavutil(tmp_path: Path, capsys: pytest.CaptureFixtu
             == 0
         )
         assert "SIM_CLK_PPM = 0" in capsys.readouterr().out
-        assert (
-            main(["fault", "--sysid", "2", "--base-port", str(base), "link", "intermittent"]) == 0
-        )
+        fault = ["fault", "--sysid", "2", "--base-port", str(base)]
+        # without the key: read-only, the command DENIED and the way named
+        assert main([*fault, "link", "intermittent"]) == 1
+        assert "DENIED (a signed run takes signed commands" in capsys.readouterr().out
+        fault += ["--signing-key", str(key)]
+        assert main([*fault, "link", "intermittent"]) == 0
         assert "ACCEPTED" in capsys.readouterr().out
-        assert main(["fault", "--sysid", "2", "--base-port", str(base), "link", "ok"]) == 0
+        assert main([*fault, "link", "ok"]) == 0
         capsys.readouterr()
         # an out-of-range value: the UAV keeps its own and `tsitl fault` says so, exit 1
-        bad = ["fault", "--sysid", "2", "--base-port", str(base), "set", "SIM_JAM_LOSS", "-0.5"]
+        bad = [*fault, "set", "SIM_JAM_LOSS", "-0.5"]
         assert main(bad) == 1
         assert "refused SIM_JAM_LOSS = -0.5 (allowed 0..1)" in capsys.readouterr().out
     finally:

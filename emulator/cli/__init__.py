@@ -290,7 +290,12 @@ def _run_parsers(sub: Any) -> None:
     p.add_argument("--instance", type=int, default=0, help="the run instance (0..49)")
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for the answer")
-    p.add_argument("--signing-key", type=Path, default=None, help="sign with this key file")
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        default=None,
+        help="sign with this key file (tsitl up signs with RUN_DIR/signing.key)",
+    )
     fsub = p.add_subparsers(dest="action", required=True)
     q = fsub.add_parser("link", help="MAV_CMD_INJECT_FAILURE on the UAV's MAVLink signal")
     q.add_argument("type", choices=tuple(FAILURE_TYPES))

@@ -64,6 +64,10 @@ def _set_result(args: argparse.Namespace, name: str, echoed: float) -> int:
     return 1
 
 
+#: HEARTBEAT of a ground station: MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID
+MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID = 6, 8
+
+
 def run_fault(args: argparse.Namespace) -> int:
     base = instance_base_port(args.base_port, args.instance)
     direct = uav_port(base, args.sysid)
@@ -77,6 +81,9 @@ def run_fault(args: argparse.Namespace) -> int:
     dec = Decoder(dialect, signing=signing)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("0.0.0.0", 0))
+        # a HEARTBEAT first: the ground streams the answers to a GCS that sent one
+        hello = dialect.MAVLink_heartbeat_message(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+        sock.sendto(encoder.encode([Other(GCS_SYSID, hello)]), (args.host, port))
         sock.sendto(encoder.encode([Other(GCS_SYSID, msg) for msg in msgs]), (args.host, port))
         deadline = time.time() + args.timeout
         got = 0
@@ -95,7 +102,10 @@ def run_fault(args: argparse.Namespace) -> int:
                 got += 1
                 if answer == "COMMAND_ACK":
                     result = MAV_RESULTS.get(msg.result, msg.result)
-                    print(f"uav {args.sysid}: command {msg.command} {result}")
+                    hint = ""
+                    if msg.result != 0 and signing is None:
+                        hint = " (a signed run takes signed commands: --signing-key KEY)"
+                    print(f"uav {args.sysid}: command {msg.command} {result}{hint}")
                     return 0 if msg.result == 0 else 1
                 name = param_name(msg.param_id)
                 print(f"uav {args.sysid}: {name} = {msg.param_value:g}")
