@@ -207,7 +207,7 @@ class GroundNode:
         if not c.first_frame <= ev.frame < c.first_frame + c.expected_frames:
             self.rejected["frame outside the run"] += 1
             return
-        if now_s < self._close_s(ev.frame) - c.frame_s - c.tdma.slot_ps / PS_PER_S:
+        if now_s < self._close_s(ev.frame) - c.tdma.early_ps / PS_PER_S:
             self.rejected["early"] += 1  # no fix exists before its frame's slots are over
             return
         if ev.frame in self._joined:

@@ -51,6 +51,19 @@ class TdmaSchedule:
     def frame_s(self) -> float:
         return self.frame_ps / PS_PER_S
 
+    @property
+    def early_ps(self) -> int:
+        """How far before its send time a datagram may reach its receiver's sim time.
+
+        In lockstep a process runs one grant ahead of what it has heard: the clock's
+        window (one frame) from the earliest pending timer, which is at most the
+        longest wait between two slots after the receiver's time. Paced, every
+        process reads one wall clock and nothing arrives early. A beacon or a fix
+        earlier than this is not the run's (docs/SECURITY.md).
+        """
+        last_to_next = self.frame_ps - (len(self.owners) - 1) * self.slot_ps
+        return self.frame_ps + max(self.slot_ps, last_to_next)
+
     def slot_of(self, sysid: int) -> int:
         try:
             return self._slot_of[sysid]

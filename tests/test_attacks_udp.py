@@ -140,7 +140,7 @@ def test_a_signed_run_is_the_default_and_counts_what_each_process_refused(
         t.join(timeout=10.0)
     assert out.returncode == 0, out.stderr[-3000:]
     key = run_dir / "signing.key"
-    assert key.stat().st_mode & 0o777 == 0o600 and len(key.read_text().strip()) == 64
+    assert key.stat().st_mode & 0o777 == 0o600 and len(key.read_text().strip()) == 32
     s = json.loads((run_dir / "summary.json").read_text())
     assert s["processes"]["uav1"]["rejected"]["unsigned"] > 0
     assert s["rejected"]["unsigned"] > 0 and s["rejected_total"]["unsigned"] > 0

@@ -204,7 +204,9 @@ def test_over_udp_a_flood_changes_nothing_and_is_counted(  # noqa: PLR0915 - one
         base = free_base_port()
         argv = ["up", "--run-dir", str(tmp_path / name), "--base-port", str(base)]
         argv += ["--gcs", f"127.0.0.1:{gcs_port(base)}", "--no-progress", "--seed", "7"]
-        argv += ["--duration", "20", "--speedup", "4"]
+        # unsigned: what the address binding and the checks at decode stop (signing
+        # would refuse every forgery as unsigned first: test_signing.py)
+        argv += ["--duration", "20", "--speedup", "4", "--no-signing"]
         stop = threading.Event()
         sent = {"n": 0}
 

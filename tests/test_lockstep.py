@@ -341,3 +341,26 @@ def test_run_auth_needs_the_key_when_there_is_one() -> None:
     assert run_auth(token, b"k" * 32, "x").key != Auth.for_run(token).key
     # no handshake: the fingerprint stands in (the same for every process of the run)
     assert run_auth(None, None, "fp") == run_auth(None, None, "fp") != run_auth(None, None, "f")
+
+
+def test_a_clock_that_hears_nobody_gives_up_naming_what_it_waited_for() -> None:
+    """Issue 19: a forged Finish made the UAVs exit and left `tsitl up` hanging on the
+    clock; the clock now ends on its own silence, saying what it waited for."""
+    import asyncio
+    import socket
+
+    from emulator.runtime.lockstep import LockstepError, serve_clock
+
+    peers = Peers.plan((1, 2, 3), 30000)
+    peers = Peers(peers.uavs, peers.ground, peers.outputs, CLOCK)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+
+    async def run() -> None:
+        await serve_clock(sock, peers, 0.1, auth=AUTH, silence_s=0.3)
+
+    with pytest.raises(
+        LockstepError,
+        match=r"no report from any process for 0 s at step -1 \(waiting for: process 0: no report",
+    ):
+        asyncio.run(run())

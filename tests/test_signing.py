@@ -247,17 +247,22 @@ def test_over_udp_a_mavutil_gcs_with_the_key_commands(tmp_path: Path) -> None:
         signed.setup_signing(key, sign_outgoing=True)
         hb = signed.recv_match(type="HEARTBEAT", blocking=True, timeout=10.0)
         assert hb is not None and hb.get_signed()  # the stream is signed
-        # a client without the key, on its own port, straight to the ground: no answer
+        # a client without the key, on its own port, straight to the ground: it may not
+        # steer (its PARAM_SET changes nothing), nor send anything but reads; never
+        # having sent a HEARTBEAT it gets no stream either
         ground = f"udpout:127.0.0.1:{ground_port(base)}"
         intruder = mavutil.mavlink_connection(ground, source_system=250)
-        intruder.mav.param_request_read_send(2, 1, b"SIM_NAV_K", -1)
+        intruder.mav.param_set_send(2, 1, b"SIM_NAV_K", 9.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        intruder.mav.mission_clear_all_send(2, 1)
+        time.sleep(0.5)
         signed.mav.param_request_read_send(2, 1, b"SIM_NAV_K", -1)
         deadline, answers = time.time() + 10.0, []
-        while time.time() < deadline and not answers:
+        while time.time() < deadline and len(answers) < 2:
             msg = signed.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
             if msg is not None and msg.get_srcSystem() == 2:
                 answers.append(msg)
-        assert answers and answers[0].param_id == "SIM_NAV_K"
+        assert [a.param_id for a in answers] == ["SIM_NAV_K"] * 2
+        assert all(a.param_value != 9.0 for a in answers)  # the set answered unchanged
         assert intruder.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0) is None
         intruder.close()
     finally:
@@ -268,6 +273,7 @@ def test_over_udp_a_mavutil_gcs_with_the_key_commands(tmp_path: Path) -> None:
 
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["availability"] == 1.0 and summary["rejected"]["unsigned"] >= 1
+    assert summary["processes"]["uav2"]["rejected"]["unsigned command"] == 1
 
 
 def test_a_process_restarted_70_s_in_takes_the_others_streams(dialect: Dialect) -> None:

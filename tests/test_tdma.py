@@ -21,3 +21,10 @@ def test_tdma_schedule() -> None:
         TdmaSchedule.from_ms(50.0, 20.0, 1.0, (1, 2, 3))
     with pytest.raises(ValueError, match="guard"):
         TdmaSchedule.from_ms(100.0, 20.0, 20.0, (1, 2))
+
+
+def test_a_datagram_is_early_beyond_a_window_and_the_longest_wait_between_slots() -> None:
+    paper = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3, 4, 5))
+    assert paper.early_ps == 120 * 10**9  # one frame and one slot
+    three = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3))  # slots 3 and 4 idle
+    assert three.early_ps == 160 * 10**9  # from slot 2 at 40 ms to the next frame's 0

@@ -144,12 +144,9 @@ class LeaderNode(TdmaNode):
         self.last_fix: FixOutput | None = None
         #: beacons that came after their frame was solved
         self.late = 0
-        #: beacons that came before their slot allows (EARLY_FRAMES_S)
+        #: beacons that came before their slot allows (TdmaSchedule.early_ps)
         self.early = 0
-        #: sim s before its send time a beacon is still taken: what lockstep's window
-        #: lets a datagram run ahead of its receiver (one frame and one slot); paced, the
-        #: processes read one wall clock and a real beacon is never early
-        self.early_s = self.tdma.frame_s + self.tdma.slot_ps / PS_PER_S
+        self.early_s = self.tdma.early_ps / PS_PER_S
         #: frames in which a member's slot was contested
         self.suspect_frames = 0
         self.fixes = 0
