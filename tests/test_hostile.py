@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
-from ground.report import digest
+from ground.report import digest, summarise
 from protocol.codec import Encoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, FixReport, Truth
@@ -145,6 +145,13 @@ def test_a_forged_beacon_in_a_members_slot_makes_the_frame_suspect(
     assert run.leader.suspect_frames == len(forged_frames)
     moved = [r.err_m for r in run.rows if r.available]
     assert max(moved) < 0.05  # no frame's fix used the forged anchor
+    # a contested slot was heard: SUSPECT frames are counted apart, no slot is lost
+    # (before: lost_slots 1 a frame, and the leader's refusals out of the summary)
+    s = summarise(
+        run.rows, expected_frames=60, members=4, seed=0, method="closed_form", first_frame=1000
+    )
+    assert s["lost_slots"] == 0 and s["suspect_frames"] == len(forged_frames)
+    assert run.leader.rejected["contested slot"] >= len(forged_frames)
 
 
 @pytest.mark.parametrize("bad", ["nan position", "nan fraction", "t_tx 2^64-1"])
