@@ -21,6 +21,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from protocol import wire
 from protocol.dialect import Dialect
 from protocol.events import (
     Beacon,
@@ -79,10 +80,20 @@ class Encoder:
     """Encodes events from one sender (sysid, compid) into datagrams."""
 
     def __init__(
-        self, dialect: Dialect, sysid: int, compid: int = 1, *, signing: Signing | None = None
+        self,
+        dialect: Dialect,
+        sysid: int,
+        compid: int = 1,
+        *,
+        signing: Signing | None = None,
+        fast: bool = True,
     ) -> None:
+        """``fast``: the hot messages through :mod:`protocol.wire` (the same bytes as
+        pymavlink's, which ``fast=False`` makes)."""
         self.sysid = sysid
         self._m = dialect
+        self._fast = fast
+        self._layouts, _ = wire.layouts(dialect)
         # three streams, each with its own sequence (pymavlink and a GCS count loss per
         # system and component): the autopilot's (HEARTBEAT, GLOBAL_POSITION_INT, command
         # answers); the ranging radio's beacons and the simulation's truth, which the
@@ -112,51 +123,31 @@ class Encoder:
         """The next sequence number of the stream a GCS sees."""
         return self._seqs[id(self._mav)]
 
-    def _message(self, ev: Event) -> Any:
-        m = self._m
+    def _args(self, ev: Event) -> tuple[str, tuple[Any, ...]] | None:
+        """A hot event's message name and its fields in declaration order (None: Other)."""
         if isinstance(ev, Beacon):
-            return m.MAVLink_ranging_beacon_message(
-                ev.t_tx_ps,
-                *ev.position,
-                ev.frame,
-                _f32(ev.accuracy_m),
-                ev.slot,
-                ev.t_rx_leader_ps,
-                ev.t_rx_leader_frac,
-            )
+            return "RANGING_BEACON", (
+                ev.t_tx_ps, *ev.position, ev.frame, _f32(ev.accuracy_m), ev.slot,
+                ev.t_rx_leader_ps, ev.t_rx_leader_frac,
+            )  # fmt: skip
         if isinstance(ev, Truth):
-            return m.MAVLink_sim_truth_message(
-                ev.t_ps, *ev.position, ev.bias_m, ev.t_frac_ps, ev.frame, *ev.velocity
-            )
+            return "SIM_TRUTH", (
+                ev.t_ps, *ev.position, ev.bias_m, ev.t_frac_ps, ev.frame, *ev.velocity,
+            )  # fmt: skip
         if isinstance(ev, FixReport):
-            return m.MAVLink_telemetric_fix_message(
-                ev.t_epoch_ps,
-                *ev.position,
-                ev.bias_m,
-                ev.frame,
-                _f32(ev.gdop),
-                _f32(ev.hdop),
-                _f32(ev.vdop),
-                _f32(ev.tdop),
-                _f32(ev.residual_m),
-                ev.status,
-                ev.members_used,
-                ev.members_heard,
-                _f32(ev.sigma_h_m),
-                _f32(ev.sigma_v_m),
-            )
+            return "TELEMETRIC_FIX", (
+                ev.t_epoch_ps, *ev.position, ev.bias_m, ev.frame, _f32(ev.gdop), _f32(ev.hdop),
+                _f32(ev.vdop), _f32(ev.tdop), _f32(ev.residual_m), ev.status, ev.members_used,
+                ev.members_heard, _f32(ev.sigma_h_m), _f32(ev.sigma_v_m),
+            )  # fmt: skip
         if isinstance(ev, Heartbeat):
-            return m.MAVLink_heartbeat_message(
-                _MAV_TYPE_FIXED_WING,
-                _MAV_AUTOPILOT_GENERIC,
-                HEARTBEAT_BASE_MODE,
-                CUSTOM_MODE_FORMATION,
-                4,  # MAV_STATE_ACTIVE
-                3,
-            )
+            return "HEARTBEAT", (
+                _MAV_TYPE_FIXED_WING, _MAV_AUTOPILOT_GENERIC, HEARTBEAT_BASE_MODE,
+                CUSTOM_MODE_FORMATION, 4, 3,  # MAV_STATE_ACTIVE, MAVLink 3
+            )  # fmt: skip
         if isinstance(ev, GlobalPosition):
             vn, ve, vd = ev.velocity_ned
-            return m.MAVLink_global_position_int_message(
+            return "GLOBAL_POSITION_INT", (
                 ev.time_boot_ms & 0xFFFFFFFF,
                 round(ev.lat_deg * 1e7),
                 round(ev.lon_deg * 1e7),
@@ -167,7 +158,16 @@ class Encoder:
                 max(-32768, min(32767, round(vd * 100.0))),
                 65535,
             )
-        return ev.msg
+        return None
+
+    def _message(self, ev: Event) -> Any:
+        """The event as pymavlink's message object (the reference the fast path equals)."""
+        hot = self._args(ev)
+        if hot is None:
+            assert isinstance(ev, Other)
+            return ev.msg
+        name, args = hot
+        return self._layouts[name].reference(*args)
 
     def encode(self, events: Iterable[Event]) -> bytes:
         """One datagram holding one MAVLink 2 frame per event."""
@@ -185,7 +185,11 @@ class Encoder:
                 else self._mav
             )
             mav.seq = self._seqs[id(mav)]
-            frames.append(self._message(ev).pack(mav))
+            hot = self._args(ev) if self._fast else None
+            if hot is not None:
+                frames.append(wire.pack(mav, self._layouts[hot[0]], hot[1]))
+            else:
+                frames.append(self._message(ev).pack(mav))
             self._seqs[id(mav)] = (mav.seq + 1) % 256
         return b"".join(frames)
 
@@ -293,10 +297,13 @@ class Decoder:
         *,
         signing: Signing | None = None,
         run_sysids: frozenset[int] = frozenset(),
+        fast: bool = True,
     ) -> None:
         """``signing``: verify every frame; ``run_sysids``: the run's UAVs, whose frames
         must be signed. Frames from others (a GCS) may come unsigned if they are one
-        of ``UNSIGNED_READ_ONLY``: they are marked ``unsigned`` and only read from."""
+        of ``UNSIGNED_READ_ONLY``: they are marked ``unsigned`` and only read from.
+        ``fast``: datagrams of hot frames through :mod:`protocol.wire` (``False``: all
+        through pymavlink, the reference it is tested against)."""
         self._m = dialect
         self.stats = DecoderStats()
         self._run_sysids = run_sysids
@@ -309,6 +316,8 @@ class Decoder:
             self._signing.secret_key = signing.key
             self._signing.timestamp = signing.timestamp_10us
             self._signing.allow_unsigned_callback = lambda _mav, msgid: msgid in UNSIGNED_READ_ONLY
+        #: whole datagrams of hot frames, signed or not, without pymavlink's objects
+        self._wire = wire.Parser(dialect, self._signing) if fast else None
 
     def decode(self, datagram: bytes) -> list[Event]:
         """Events of one datagram; [] (and a count) for anything malformed."""
@@ -336,6 +345,8 @@ class Decoder:
     def decode_raw(self, datagram: bytes) -> list[tuple[Event, bytes]]:
         """Events of one datagram, each with its MAVLink frame's bytes."""
         self.stats.datagrams += 1
+        if self._wire is not None and (hot := self._wire.parse(datagram)) is not None:
+            return self._events(hot, 0)
         if self._signing is None and (fast := self._frames(datagram)) is not None:
             return self._events(fast, 0)
         # a fresh parser per datagram: a truncated frame cannot eat the next one

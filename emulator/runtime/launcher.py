@@ -27,6 +27,7 @@ from typing import Any
 
 from emulator.node import LeaderNode
 from emulator.plan.scenario import Scenario
+from emulator.runtime import eventloop
 from emulator.runtime.counters import counters, merge_counters
 from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
 from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
@@ -149,7 +150,7 @@ def run_uav(opts: UavOptions) -> int:
     """One UAV process until its last frame (or a signal)."""
     die_with_parent()
     with profiled(opts.profile_dir, f"uav{opts.sysid}"):
-        return asyncio.run(_uav_main(opts))
+        return eventloop.run(_uav_main(opts), opts.loop)
 
 
 async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
@@ -251,7 +252,7 @@ def run_ground(opts: GroundOptions) -> dict[str, Any]:
     """The ground process until the run ends (or a signal); returns the summary."""
     die_with_parent()
     with profiled(opts.profile_dir, "ground"):
-        return asyncio.run(_ground_main(opts))
+        return eventloop.run(_ground_main(opts), opts.loop)
 
 
 def _check_signing(opts: UpOptions, scenario: Scenario) -> str | None:

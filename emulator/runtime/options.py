@@ -31,6 +31,7 @@ from emulator.fix.registry import BUILTIN, syntax_error
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.plan.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.runtime.environment import versions
+from emulator.runtime.eventloop import EventLoop
 from emulator.truth.config import build, read_toml
 from emulator.truth.trajectory import FormationFlight
 from ground.node import GroundConfig
@@ -241,6 +242,9 @@ class RunOptions(FlightOptions):
         None,
         "advance sim time by the clock's grants, as fast as the processes go, never losing "
         "a slot; --speedup is then unused (default: the scenario's [run] lockstep)",
+    )
+    loop: EventLoop = opt(
+        "auto", "event loop of every process: auto (uvloop where installed), uvloop, asyncio"
     )
 
     def __post_init__(self) -> None:

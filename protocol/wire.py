@@ -1,0 +1,258 @@
+"""MAVLink 2 frames of the hot-path messages, packed and parsed with precompiled structs.
+
+Every frame of a run is one of five messages: HEARTBEAT, GLOBAL_POSITION_INT,
+RANGING_BEACON, SIM_TRUTH and TELEMETRIC_FIX. pymavlink builds an object per
+message and parses byte by byte; here each message's layout (its id, its
+CRC_EXTRA, its fields in wire order) is read once from pymavlink's generated
+classes (so from protocol/telemetric.xml and the standard definitions) into a
+``struct.Struct``, and a frame is one ``pack`` or ``unpack``, one CRC call
+(the same fastcrc pymavlink uses) and, signed, one SHA-256.
+
+:func:`pack` is what pymavlink's ``message.pack(mav)`` writes, byte for byte,
+and advances the same state (the signing timestamp); :class:`Parser` reads a
+datagram of such frames as pymavlink's parser would, and checks signatures
+under the standard's rules, committing nothing unless the whole datagram
+passes: anything else (another message, a bad CRC or signature, a cut frame)
+goes to pymavlink's robust parser with its state untouched. The equivalence
+is tested both ways, signed and unsigned (tests/test_wire.py).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import operator
+import struct
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from fastcrc.crc16 import mcrf4xx
+
+from protocol.dialect import Dialect
+
+__all__ = ["HOT_MESSAGES", "Layout", "Parser", "layouts", "pack"]
+
+HOT_MESSAGES = ("HEARTBEAT", "GLOBAL_POSITION_INT", "RANGING_BEACON", "SIM_TRUTH", "TELEMETRIC_FIX")
+
+_STX_V2 = 0xFD
+_HEADER = struct.Struct("<BBBBBBBHB")
+#: a frame without payload or signature: the header (10 bytes) and the CRC (2)
+_BARE = 12
+_CRC = struct.Struct("<H")
+_SIGNED = 0x01
+_SIGNATURE_LEN = 13
+_LINK_TS = struct.Struct("<BQ")
+#: a new stream's first timestamp may be this far behind the receiver's (the standard: 1 min)
+_NEW_STREAM_10US = 6000 * 1000
+
+
+@dataclass(frozen=True)
+class Layout:
+    """One message's frame: id, CRC_EXTRA, payload struct, and its field orders."""
+
+    name: str
+    msgid: int
+    crc_extra: int
+    payload: struct.Struct
+    #: declaration-order arguments -> wire-order values
+    to_wire: Callable[[Sequence[Any]], tuple[Any, ...]]
+    #: wire-order values -> declaration-order values
+    to_declared: Callable[[Sequence[Any]], tuple[Any, ...]]
+    fieldnames: tuple[str, ...]
+    #: the decoded message's class (fields as attributes, pymavlink's getters)
+    message: type
+    #: pymavlink's class of the message: what pack() equals
+    reference: type
+
+    @classmethod
+    def of(cls, mavcls: Any) -> Layout:
+        declared = list(mavcls.fieldnames)
+        wire = list(mavcls.ordered_fieldnames)
+        if sum(mavcls.lengths) != len(mavcls.lengths):
+            raise ValueError(f"{mavcls.msgname}: array fields are not on the fast path")
+        to_wire = operator.itemgetter(*[declared.index(n) for n in wire])
+        to_declared = operator.itemgetter(*[wire.index(n) for n in declared])
+        return cls(
+            mavcls.msgname, mavcls.id, mavcls.crc_extra, mavcls.unpacker,
+            to_wire, to_declared, tuple(declared), _message_class(mavcls), mavcls,
+        )  # fmt: skip
+
+
+_LAYOUTS: dict[int, tuple[dict[str, Layout], dict[int, Layout]]] = {}
+
+
+def layouts(dialect: Dialect) -> tuple[dict[str, Layout], dict[int, Layout]]:
+    """The hot messages' layouts of ``dialect``, by name and by message id."""
+    key = id(dialect)
+    if key not in _LAYOUTS:
+        by_name = {
+            n: Layout.of(getattr(dialect, f"MAVLink_{n.lower()}_message")) for n in HOT_MESSAGES
+        }
+        _LAYOUTS[key] = (by_name, {lay.msgid: lay for lay in by_name.values()})
+    return _LAYOUTS[key]
+
+
+def pack(mav: Any, layout: Layout, args: Sequence[Any]) -> bytes:
+    """The frame pymavlink's ``layout.message(*args).pack(mav)`` writes, and its state
+    advanced as that would (``mav.seq`` is the caller's, as with pymavlink)."""
+    payload = layout.payload.pack(*layout.to_wire(args))
+    end = len(payload)
+    while end > 1 and payload[end - 1] == 0:  # MAVLink 2 trims trailing zeros
+        end -= 1
+    payload = payload[:end]
+    signing = mav.signing
+    signed = signing.sign_outgoing
+    msgid = layout.msgid
+    head = _HEADER.pack(
+        _STX_V2, end, _SIGNED if signed else 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+        msgid & 0xFFFF, msgid >> 16,
+    )  # fmt: skip
+    body = head + payload
+    crc = mcrf4xx(bytes((layout.crc_extra,)), mcrf4xx(body[1:], 0xFFFF))
+    frame = body + _CRC.pack(crc)
+    if not signed:
+        return frame
+    frame += _LINK_TS.pack(signing.link_id, signing.timestamp)[:7]
+    frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
+    signing.timestamp += 1
+    return frame
+
+
+class _Fast:
+    """A decoded hot message, as much of pymavlink's message interface as the codec uses."""
+
+    __slots__ = ("_buf", "_compid", "_seq", "_signed", "_sysid")
+    _type = ""
+    _buf: bytes
+    _compid: int
+    _seq: int
+    _signed: bool
+    _sysid: int
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's interface
+        return self._sysid
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self._compid
+
+    def get_seq(self) -> int:
+        return self._seq
+
+    def get_msgbuf(self) -> bytes:
+        return self._buf
+
+    def get_signed(self) -> bool:
+        return self._signed
+
+
+def _message_class(mavcls: Any) -> type:
+    return type(
+        f"Fast{mavcls.__name__}",
+        (_Fast,),
+        {"__slots__": tuple(mavcls.fieldnames), "_type": mavcls.msgname},
+    )
+
+
+class Parser:
+    """Whole datagrams of hot MAVLink 2 frames, or None (then pymavlink's parser reads it).
+
+    ``signing``: pymavlink's MAVLinkSigning the decoder keeps (its key, its own
+    timestamp and every stream's last), read and, for a datagram that passes,
+    advanced exactly as pymavlink's check_signature would; None for an unsigned run,
+    whose signed frames go to pymavlink.
+    """
+
+    def __init__(self, dialect: Dialect, signing: Any = None) -> None:
+        _, self._by_id = layouts(dialect)
+        self._signing = signing
+
+    def parse(self, datagram: bytes) -> list[Any] | None:
+        out: list[Any] = []
+        at, size = 0, len(datagram)
+        signing = self._signing
+        #: this datagram's stream timestamps, committed only if all of it passes
+        streams: dict[tuple[int, int, int], int] = {}
+        stamp = 0 if signing is None else int(signing.timestamp)
+        while at < size:
+            got = self._frame(datagram, at, streams, stamp)
+            if got is None:
+                return None
+            msg, at, stamp = got
+            out.append(msg)
+        if signing is not None:
+            signing.stream_timestamps.update(streams)
+            signing.timestamp = stamp
+            signing.sig_count += len(out)
+            signing.goodsig_count += len(out)
+        return out
+
+    def _head(self, d: bytes, at: int) -> tuple[Layout, int, bool, int] | None:
+        """The frame at ``at``: its layout, payload length, signed, end; None if it is not
+        a whole hot frame of this run's kind (signed exactly when the run is)."""
+        if len(d) - at < _BARE or d[at] != _STX_V2:
+            return None
+        plen, flags = d[at + 1], d[at + 2]
+        if flags & ~_SIGNED or d[at + 3]:
+            return None
+        signed = bool(flags)
+        end = at + _BARE + plen + (_SIGNATURE_LEN if signed else 0)
+        if end > len(d) or signed != (self._signing is not None):
+            return None
+        layout = self._by_id.get(d[at + 7] | d[at + 8] << 8 | d[at + 9] << 16)
+        return None if layout is None else (layout, plen, signed, end)
+
+    def _frame(
+        self, d: bytes, at: int, streams: dict[tuple[int, int, int], int], stamp: int
+    ) -> tuple[Any, int, int] | None:
+        """The message at ``at``, where the next frame starts, the receiver's timestamp."""
+        head = self._head(d, at)
+        if head is None:
+            return None
+        layout, plen, signed, end = head
+        crc_at = at + 10 + plen
+        crc = mcrf4xx(bytes((layout.crc_extra,)), mcrf4xx(d[at + 1 : crc_at], 0xFFFF))
+        if crc != d[crc_at] | d[crc_at + 1] << 8:
+            return None
+        sysid, compid = d[at + 5], d[at + 6]
+        if signed:
+            checked = self._signature(d, at, crc_at, (d[crc_at + 2], sysid, compid), streams, stamp)
+            if checked is None:
+                return None
+            stamp = checked
+        payload = d[at + 10 : crc_at]
+        need = layout.payload.size
+        payload = payload + bytes(need - plen) if plen < need else payload[:need]
+        msg = layout.message()
+        values = layout.to_declared(layout.payload.unpack(payload))
+        for name, value in zip(layout.fieldnames, values, strict=True):
+            setattr(msg, name, value)
+        msg._sysid, msg._compid, msg._seq = sysid, compid, d[at + 4]
+        msg._buf, msg._signed = d[at:end], signed
+        return msg, end, stamp
+
+    def _signature(
+        self,
+        d: bytes,
+        at: int,
+        crc_at: int,
+        key: tuple[int, int, int],
+        streams: dict[tuple[int, int, int], int],
+        stamp: int,
+    ) -> int | None:
+        """pymavlink's check_signature without its side effects: the receiver's new
+        timestamp if the signature and its timestamp pass, else None."""
+        signing = self._signing
+        ts = int.from_bytes(d[crc_at + 3 : crc_at + 9], "little")
+        last = streams.get(key, signing.stream_timestamps.get(key))
+        if last is not None and ts <= last:
+            return None  # a replay, or a stream gone back
+        if last is None and ts + _NEW_STREAM_10US < stamp:
+            return None  # a new stream more than a minute behind
+        digest = hashlib.sha256(signing.secret_key + d[at : crc_at + 9]).digest()
+        if digest[:6] != d[crc_at + 9 : crc_at + 15]:
+            return None
+        streams[key] = ts
+        return max(stamp, ts)

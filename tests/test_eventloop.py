@@ -1,0 +1,33 @@
+"""emulator/runtime/eventloop.py: the processes' loop is uvloop where installed, or asyncio's."""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.util
+
+import pytest
+
+from emulator.runtime import eventloop
+
+
+async def _loop_name() -> str:
+    return type(asyncio.get_running_loop()).__module__
+
+
+def test_auto_and_uvloop_run_on_uvloop_and_asyncio_on_the_standard_loop() -> None:
+    pytest.importorskip("uvloop")  # a dependency on Linux: `make` installs it
+    assert eventloop.run(_loop_name(), "auto").startswith("uvloop")
+    assert eventloop.run(_loop_name(), "uvloop").startswith("uvloop")
+    assert eventloop.run(_loop_name(), "asyncio").startswith("asyncio")
+
+
+def test_without_uvloop_auto_falls_back_and_uvloop_is_an_error(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "uvloop" else real(name, *a)
+    )
+    assert eventloop.run(_loop_name(), "auto").startswith("asyncio")
+    with pytest.raises(ValueError, match="--loop uvloop: uvloop is not installed"):
+        eventloop.loop_factory("uvloop")
