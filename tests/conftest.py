@@ -1,15 +1,24 @@
 from __future__ import annotations
 
+import os
 import socket
 from contextlib import ExitStack
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from emulator.plan.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect, load_dialect
 from protocol.ports import clock_port, ground_port, uav_port
+
+# property tests: the same examples on every machine and every run (a failure found once
+# is found again where it is cloned), and no deadline (nothing depends on this
+# machine's speed); HYPOTHESIS_PROFILE=explore draws new examples each run
+settings.register_profile("repeatable", derandomize=True, deadline=None, print_blob=True)
+settings.register_profile("explore", deadline=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 #: UAV sysids of the paper's scenario (the port plan needs their ports and the ground's)
 PAPER_SYSIDS = (1, 2, 3, 4, 5)

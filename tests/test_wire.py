@@ -139,8 +139,9 @@ def test_the_fast_decoder_reads_what_pymavlink_reads(
         s: Encoder(DIALECT, s, signing=_signing(signed, 0, base_ts + 1000 * s)) for s in range(2, 6)
     }
     datagrams = [encoders[s].encode([_as(ev, s) for ev in evs]) for s, evs in batches]
+    whole = list(datagrams)  # damage is done to the genuine ones (never empty)
     for kind, n in damage:
-        d = datagrams[n % len(datagrams)]
+        d = whole[n % len(whole)]
         if kind == "flip":
             b = bytearray(d)
             b[n % len(b)] ^= 1 << (n % 8)
