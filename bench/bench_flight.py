@@ -7,10 +7,11 @@ prints the wall time, the lost slots, the fix latency after each frame's last
 slot (median and p99, wall ms) and the CPU time of every process; with
 ``--lockstep`` the same flight in lockstep, alone and then ``--busy`` times
 with two busy loops on both cores. Asserts nothing; prints every target with
-its figure. Targets (issue 12): speedup 75 paced in at most 15 s with no
-slot lost and the demo's digest; the fix latency p99 at most 2 ms at speedup
-25; lockstep in at most 12 s, and under load no slot lost and the same digest
-every time.
+its figure and the machine. Targets (issue 20): paced at 75, no slot lost in
+3 of 3 runs (``--repeat``) and at most 16 s all in, with the highest lossless
+speedup tried; the fix latency p99 at most 2 ms at speedup 25; lockstep in at
+most 15 s; the six processes' CPU for the flight at most 17 s (1.5 ms a
+frame); under load, lockstep loses no slot and gives the paced digest.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import re
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from emulator.cli import main as tsitl
@@ -48,11 +50,11 @@ def run(
         code = tsitl(argv)
         wall = time.perf_counter() - t0
         summary = json.loads((run_dir / "summary.json").read_text())
-        cpu = {}
+        cpu = {}  # each process's CPU for the flight (not its imports and set-up)
         for log in sorted((run_dir / "logs").glob("uav*.log")):
-            m = re.search(r"cpu ([0-9.]+) s", log.read_text())
+            m = re.search(r"([0-9.]+) s flying", log.read_text())
             cpu[log.stem] = float(m.group(1)) if m else float("nan")
-        cpu["ground"] = summary.get("ground_cpu_s", float("nan"))
+        cpu["ground"] = summary.get("ground_cpu_flying_s", float("nan"))
         return {"code": code, "wall_s": wall, "summary": summary, "cpu_s": cpu}
 
 
@@ -83,7 +85,10 @@ def _show(title: str, r: dict[str, object]) -> dict[str, object]:
     cpu = r["cpu_s"]
     assert isinstance(cpu, dict)
     total = sum(cpu.values())
-    print("  cpu s: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items()) + f"; all {total:.1f}")
+    print(
+        "  cpu s for the flight: " + ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
+        + f"; all {total:.1f} ({total / max(1, int(s['frames'])) * 1e3:.2f} ms a frame)"
+    )  # fmt: skip
     return s
 
 
@@ -91,11 +96,47 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
+def _paced(args: argparse.Namespace, port: Iterator[int], digests: dict[str, str]) -> None:
+    """Every speedup of ``--speedup`` paced (the highest ``--repeat`` times), and its targets."""
+    speedups = [float(v) for v in args.speedup.split(",") if v]
+    lossless: list[float] = []
+    for sp in speedups:
+        runs = args.repeat if sp == max(speedups) else 1
+        walls, lost = [], []
+        for n in range(runs):
+            r = run(sp, next(port), duration=args.duration)
+            s = _show(f"speedup {sp:g}" + (f", run {n + 1} of {runs}" if runs > 1 else ""), r)
+            digests.setdefault(f"speedup {sp:g}", s["digest"])
+            walls.append(float(r["wall_s"]))  # type: ignore[arg-type]
+            lost.append(int(s["lost_slots"]))
+        if not any(lost):
+            lossless.append(sp)
+        if sp == 25:
+            p99 = s.get("fix_latency_p99_ms", float("nan"))
+            print(
+                f"  target fix latency p99 <= 2 ms at speedup 25: {p99:.2f} ms, "
+                f"{_verdict(p99 <= 2.0)}"
+            )
+        if sp >= 75:
+            clean = sum(1 for x in lost if x == 0)
+            ok = clean == runs and max(walls) <= 16.0
+            print(
+                f"  target speedup {sp:g}: 0 lost in {runs} of {runs} runs, <= 16 s all in: "
+                f"{clean} of {runs} lossless, walls {', '.join(f'{w:.1f}' for w in walls)} s, "
+                f"{_verdict(ok)}"
+            )
+    best = f"{max(lossless):g}" if lossless else "none"
+    print(
+        f"\nhighest lossless speedup tried: {best} (tried {', '.join(f'{x:g}' for x in speedups)})"
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--speedup", default="25,40,75", help="comma-separated speedups")
     parser.add_argument("--lockstep", action="store_true", help="also fly it in lockstep")
     parser.add_argument("--busy", type=int, default=3, help="lockstep runs under two busy loops")
+    parser.add_argument("--repeat", type=int, default=3, help="runs at the highest speedup")
     parser.add_argument(
         "--profile",
         type=Path,
@@ -111,30 +152,18 @@ def main() -> int:
         return profile_roles(float(args.speedup.split(",")[0]), args.profile, args)
     digests: dict[str, str] = {}
     port = iter(range(19600, 60000, 400))
-    for sp in (float(v) for v in args.speedup.split(",") if v):
-        r = run(sp, next(port), duration=args.duration)
-        s = _show(f"speedup {sp:g}", r)
-        digests[f"speedup {sp:g}"] = s["digest"]
-        lossless = s["lost_slots"] == 0
-        if sp == 25:
-            p99 = s.get("fix_latency_p99_ms", float("nan"))
-            print(
-                f"  target fix latency p99 <= 2 ms at speedup 25: {p99:.2f} ms, "
-                f"{_verdict(p99 <= 2.0)}"
-            )
-        if sp >= 75:
-            wall = float(r["wall_s"])  # type: ignore[arg-type]
-            ok = wall <= 15.0 and lossless and s["digest"] == digests.get("speedup 25", s["digest"])
-            print(
-                f"  target speedup >= 75 in <= 15 s, 0 lost, the demo's digest: "
-                f"{wall:.1f} s, {s['lost_slots']} lost, {_verdict(ok)}"
-            )
+    _paced(args, port, digests)
     if not args.lockstep:
         return 0
     r = run(1.0, next(port), duration=args.duration, lockstep=True)
     s = _show("lockstep", r)
     wall = float(r["wall_s"])  # type: ignore[arg-type]
-    print(f"  target lockstep whole flight <= 12 s: {wall:.1f} s, {_verdict(wall <= 12.0)}")
+    print(f"  target lockstep whole flight <= 15 s: {wall:.1f} s, {_verdict(wall <= 15.0)}")
+    cpu = sum(r["cpu_s"].values())  # type: ignore[attr-defined]
+    print(
+        f"  target six processes' CPU for the flight <= 17 s (1.5 ms a frame): {cpu:.1f} s, "
+        f"{_verdict(cpu <= 17.0)}"
+    )
     reference = digests.get("speedup 25", s["digest"])
     same = [s["digest"] == reference]
     lost = [s["lost_slots"]]

@@ -1,8 +1,9 @@
-"""The event loop a process runs on: uvloop where it is installed (Linux), else asyncio's.
+"""The event loop a process runs on: uvloop (where installed, Linux) or asyncio's.
 
 uvloop is a drop-in asyncio loop on libuv; the shells use only what both
-offer (datagram endpoints, call_later, signal handlers). ``--loop asyncio``
-keeps the standard loop, for comparison or where uvloop misbehaves.
+offer (datagram endpoints, call_later, signal handlers). Its timers are whole
+milliseconds, coarse for a paced run whose slot lasts under one, so the
+launcher's ``auto`` takes uvloop in lockstep only (emulator/runtime/launcher.py).
 """
 
 from __future__ import annotations

@@ -146,11 +146,23 @@ async def _uav_main(opts: UavOptions) -> int:
     return 0
 
 
+def _loop(opts: RunOptions) -> eventloop.EventLoop:
+    """``--loop``, where ``auto`` is uvloop in lockstep and asyncio's loop when paced.
+
+    Measured (docs/BENCHMARKS.md): in lockstep uvloop takes 3.7 % less CPU; paced
+    at 25, its timers (whole milliseconds, libuv's) made the fix latency p99 49.7 ms
+    against asyncio's 8.5 ms, where a slot is 0.8 ms of wall time.
+    """
+    if opts.loop != "auto":
+        return opts.loop
+    return "auto" if opts.is_lockstep(opts.load_scenario()) else "asyncio"
+
+
 def run_uav(opts: UavOptions) -> int:
     """One UAV process until its last frame (or a signal)."""
     die_with_parent()
     with profiled(opts.profile_dir, f"uav{opts.sysid}"):
-        return eventloop.run(_uav_main(opts), opts.loop)
+        return eventloop.run(_uav_main(opts), _loop(opts))
 
 
 async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
@@ -252,7 +264,7 @@ def run_ground(opts: GroundOptions) -> dict[str, Any]:
     """The ground process until the run ends (or a signal); returns the summary."""
     die_with_parent()
     with profiled(opts.profile_dir, "ground"):
-        return eventloop.run(_ground_main(opts), opts.loop)
+        return eventloop.run(_ground_main(opts), _loop(opts))
 
 
 def _check_signing(opts: UpOptions, scenario: Scenario) -> str | None:

@@ -244,7 +244,9 @@ class RunOptions(FlightOptions):
         "a slot; --speedup is then unused (default: the scenario's [run] lockstep)",
     )
     loop: EventLoop = opt(
-        "auto", "event loop of every process: auto (uvloop where installed), uvloop, asyncio"
+        "auto",
+        "event loop of every process: uvloop or asyncio (auto: uvloop in lockstep if "
+        "installed, asyncio's when paced, whose timers are finer)",
     )
 
     def __post_init__(self) -> None:
