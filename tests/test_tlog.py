@@ -137,13 +137,17 @@ def test_replay_names_what_is_missing(tmp_path: Path, capsys: pytest.CaptureFixt
 
 @pytest.mark.slow
 def test_a_udp_recording_replays_to_its_digest(tmp_path: Path) -> None:
+    """The ground's tlog of a run over UDP replays to its digest. In lockstep: paced, a
+    loaded machine loses slots (the run says so) and the replay, which has every
+    recorded beacon, then rightly differs; an equivalence run must lose nothing."""
     from tests.conftest import free_base_port, gcs_port
 
     port = free_base_port()
-    argv = ["up", "--duration", "10", "--speedup", "25", "--run-dir", str(tmp_path / "udp")]
+    argv = ["up", "--duration", "10", "--lockstep", "--run-dir", str(tmp_path / "udp")]
     argv += ["--base-port", str(port), "--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress"]
     assert main(argv) == 0
     assert main(["replay", str(tmp_path / "udp"), "--run-dir", str(tmp_path / "rep")]) == 0
+    assert summary(tmp_path / "udp")["lost_slots"] == 0
     assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "udp")["digest"]
 
 
