@@ -207,7 +207,7 @@ class GroundNode:
         if not c.first_frame <= ev.frame < c.first_frame + c.expected_frames:
             self.rejected["frame outside the run"] += 1
             return
-        if now_s < self._close_s(ev.frame) - c.tdma.early_ps / PS_PER_S:
+        if now_s < (c.tdma.close_ps(ev.frame) - c.tdma.early_ps) / PS_PER_S:
             self.rejected["early"] += 1  # no fix exists before its frame's slots are over
             return
         if ev.frame in self._joined:
@@ -218,10 +218,6 @@ class GroundNode:
             return
         add = self.monitor.add_truth if isinstance(ev, Truth) else self.monitor.add_fix
         self._keep(add(ev), now_s)  # type: ignore[arg-type]
-
-    def _close_s(self, frame: int) -> float:
-        """When ``frame``'s last slot is over (the leader solves it no sooner)."""
-        return (self.config.tdma.frame_end_ps(frame) + self.config.tdma.guard_ps) / PS_PER_S
 
     def _keep(self, row: FixRow | None, now_s: float) -> None:
         if row is None:

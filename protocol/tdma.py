@@ -64,6 +64,12 @@ class TdmaSchedule:
         last_to_next = self.frame_ps - (len(self.owners) - 1) * self.slot_ps
         return self.frame_ps + max(self.slot_ps, last_to_next)
 
+    def close_ps(self, frame: int) -> int:
+        """When ``frame``'s slots are over: its last slot's end plus the guard for the light
+        time (1 ms: 300 km). The leader solves a frame no sooner, the ground takes no fix
+        of it sooner: a complete set of beacons forged ahead only contests the slots."""
+        return self.frame_end_ps(frame) + self.guard_ps
+
     def slot_of(self, sysid: int) -> int:
         try:
             return self._slot_of[sysid]

@@ -28,3 +28,8 @@ def test_a_datagram_is_early_beyond_a_window_and_the_longest_wait_between_slots(
     assert paper.early_ps == 120 * 10**9  # one frame and one slot
     three = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3))  # slots 3 and 4 idle
     assert three.early_ps == 160 * 10**9  # from slot 2 at 40 ms to the next frame's 0
+
+
+def test_a_frame_closes_after_its_last_slot_and_the_light_time_guard() -> None:
+    paper = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3, 4, 5))
+    assert paper.close_ps(7) == 801 * 10**9  # 700 ms + five slots of 20 ms + 1 ms

@@ -265,10 +265,7 @@ class LeaderNode(TdmaNode):
         return self.tdma.frame_end_ps(frame) / PS_PER_S + self.config.fix_deadline_s
 
     def _close_s(self, frame: int) -> float:
-        """When ``frame``'s slots are over: its end (the last slot's), plus the guard for
-        the light time (1 ms: 300 km). No frame is solved before, so a complete set of
-        beacons forged ahead cannot pre-empt the real ones: they contest the slots."""
-        return (self.tdma.frame_end_ps(frame) + self.tdma.guard_ps) / PS_PER_S
+        return self.tdma.close_ps(frame) / PS_PER_S
 
     def _read_baro(self, frame: int, epoch: Instant) -> float:
         """The baro's reading at the instant the leader's clock reads ``epoch`` (the sensor)."""
@@ -322,8 +319,7 @@ class LeaderNode(TdmaNode):
             return True
         if not self._ready(frame, now_s, expire):
             return False
-        pend = self._pending.get(frame, _Pending())
-        self._pending.pop(frame, None)
+        pend = self._pending.pop(frame, _Pending())
         self._measured[frame] = (self.radio.receive(pend.measured()), len(pend.contested))
         return True
 
