@@ -87,12 +87,16 @@ class Encoder:
         *,
         signing: Signing | None = None,
         fast: bool = True,
+        local: bool = False,
     ) -> None:
         """``fast``: the hot messages through :mod:`protocol.wire` (the same bytes as
-        pymavlink's, which ``fast=False`` makes)."""
+        pymavlink's, which ``fast=False`` makes). ``local``: datagrams for the in-memory
+        network, :class:`wire.Datagram` objects that carry what they were made of."""
         self.sysid = sysid
         self._m = dialect
         self._fast = fast
+        #: make :class:`wire.Datagram` objects (for the in-memory network)
+        self.local = local
         self._layouts, _ = wire.layouts(dialect)
         # three streams, each with its own sequence (pymavlink and a GCS count loss per
         # system and component): the autopilot's (HEARTBEAT, GLOBAL_POSITION_INT, command
@@ -171,7 +175,8 @@ class Encoder:
 
     def encode(self, events: Iterable[Event]) -> bytes:
         """One datagram holding one MAVLink 2 frame per event."""
-        frames = []
+        frames: list[bytes] = []
+        parts: list[tuple[wire.Layout | None, bytes | None, bytes, int, int, bool]] = []
         if self._clock is not None:  # never behind the wall clock: a restarted peer's
             now = self._clock()  # decoder takes a new stream only within a minute of it
             for mav in (self._mav, self._radio, self._nav):
@@ -184,13 +189,23 @@ class Encoder:
                 if isinstance(ev, FixReport)
                 else self._mav
             )
-            mav.seq = self._seqs[id(mav)]
+            seq = mav.seq = self._seqs[id(mav)]
             hot = self._args(ev) if self._fast else None
+            layout = payload = None
             if hot is not None:
-                frames.append(wire.pack(mav, self._layouts[hot[0]], hot[1]))
+                layout = self._layouts[hot[0]]
+                payload = layout.payload.pack(*layout.to_wire(hot[1]))
+                frame = wire.framed(mav, layout, payload)
             else:
-                frames.append(self._message(ev).pack(mav))
-            self._seqs[id(mav)] = (mav.seq + 1) % 256
+                frame = self._message(ev).pack(mav)
+            if self.local:
+                parts.append(
+                    (layout, payload, frame, mav.srcComponent, seq, mav.signing.sign_outgoing)
+                )
+            frames.append(frame)
+            self._seqs[id(mav)] = (seq + 1) % 256
+        if self.local:
+            return wire.Datagram.of(self.sysid, parts)
         return b"".join(frames)
 
 
@@ -345,8 +360,13 @@ class Decoder:
     def decode_raw(self, datagram: bytes) -> list[tuple[Event, bytes]]:
         """Events of one datagram, each with its MAVLink frame's bytes."""
         self.stats.datagrams += 1
+        if self._signing is None and type(datagram) is wire.Datagram:
+            # made in this process (the in-memory network): its frames as parsed
+            local = self._local(datagram)
+            if local is not None:
+                return self._accept(*local, 0)
         if self._wire is not None and (hot := self._wire.parse(datagram)) is not None:
-            return self._events(hot, 0)
+            return self._accept(hot, False, 0)
         if self._signing is None and (fast := self._frames(datagram)) is not None:
             return self._events(fast, 0)
         # a fresh parser per datagram: a truncated frame cannot eat the next one
@@ -370,10 +390,33 @@ class Decoder:
                 self._signing.stream_timestamps = _accepted_streams(streams, msgs)
         return self._events(msgs, mav.buf_len())
 
+    def _local(self, datagram: wire.Datagram) -> tuple[list[wire.Frame], bool] | None:
+        """The frames of an unsigned datagram made in this process, or None (signed, or
+        pymavlink cannot read one of its other messages alone): then its bytes are read."""
+        out: list[wire.Frame] = []
+        bad = False
+        for frame in datagram.frames():
+            if frame[4]:
+                return None
+            if frame[0] is not None:
+                out.append(frame)
+                continue
+            msgs = self._frames(frame[1])
+            if msgs is None:
+                return None
+            got, worse = self._from_pymavlink(msgs)
+            out += got
+            bad |= worse
+        return out, bad
+
     def _events(self, msgs: list[Any], left_over: int) -> list[tuple[Event, bytes]]:
         """The parsed messages of one datagram as events, checked and counted;
         ``left_over`` the bytes of a cut-off tail."""
-        out: list[tuple[Event, bytes]] = []
+        return self._accept(*self._from_pymavlink(msgs), left_over)
+
+    def _from_pymavlink(self, msgs: list[Any]) -> tuple[list[wire.Frame], bool]:
+        """pymavlink's messages as frames; whether any was bad (and counted)."""
+        out: list[wire.Frame] = []
         bad = False
         for msg in msgs:
             kind = msg.get_type()
@@ -384,8 +427,27 @@ class Decoder:
                 self.stats.rejected["unknown message id"] += 1
                 bad = True
                 continue
-            ev = _event(msg)
-            if self._signing is not None and not msg.get_signed():
+            out.append(
+                (
+                    _event(msg),
+                    bytes(msg.get_msgbuf()),
+                    int(msg.get_srcComponent()),
+                    int(msg.get_seq()),
+                    bool(msg.get_signed()),
+                )
+            )
+        return out, bad
+
+    def _accept(
+        self, frames: list[wire.Frame], bad: bool, left_over: int
+    ) -> list[tuple[Event, bytes]]:
+        """The frames of one datagram whose events pass, checked and counted; ``bad``:
+        some were dropped already; ``left_over`` the bytes of a cut-off tail."""
+        out: list[tuple[Event, bytes]] = []
+        for made, raw, compid, seq, signed in frames:
+            assert made is not None
+            ev = made
+            if self._signing is not None and not signed:
                 if ev.sysid in self._run_sysids or not isinstance(ev, Other | Heartbeat):
                     self.stats.rejected["unsigned"] += 1
                     bad = True
@@ -396,10 +458,8 @@ class Decoder:
                 self.stats.rejected[why] += 1
                 bad = True
                 continue
-            self._count_seq(
-                (int(msg.get_srcSystem()), int(msg.get_srcComponent())), int(msg.get_seq())
-            )
-            out.append((ev, bytes(msg.get_msgbuf())))
+            self._count_seq((ev.sysid, compid), seq)
+            out.append((ev, raw))
         if bad or not out or left_over > 0:  # bad frames, nothing, or a cut-off tail
             self.stats.malformed += 1
         self.stats.frames += len(out)

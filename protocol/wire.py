@@ -29,8 +29,9 @@ from typing import Any
 from fastcrc.crc16 import mcrf4xx
 
 from protocol.dialect import Dialect
+from protocol.events import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
 
-__all__ = ["HOT_MESSAGES", "Layout", "Parser", "layouts", "pack"]
+__all__ = ["HOT_MESSAGES", "Datagram", "Frame", "Layout", "Parser", "layouts", "pack"]
 
 HOT_MESSAGES = ("HEARTBEAT", "GLOBAL_POSITION_INT", "RANGING_BEACON", "SIM_TRUTH", "TELEMETRIC_FIX")
 
@@ -46,6 +47,43 @@ _LINK_TS = struct.Struct("<BQ")
 _NEW_STREAM_10US = 6000 * 1000
 
 
+#: One decoded frame: its event (None: not a hot message, pymavlink's to read), its
+#: bytes, its component id, sequence number and whether it was signed
+Frame = tuple[Event | None, bytes, int, int, bool]
+
+
+def _beacon(sysid: int, v: Sequence[Any]) -> Event:
+    return Beacon(sysid, v[4], v[6], v[0], (v[1], v[2], v[3]), v[5], v[7], v[8])
+
+
+def _truth(sysid: int, v: Sequence[Any]) -> Event:
+    return Truth(sysid, v[6], v[0], v[5], (v[1], v[2], v[3]), (v[7], v[8], v[9]), v[4])
+
+
+def _fix(sysid: int, v: Sequence[Any]) -> Event:
+    return FixReport(sysid, v[5], v[0], (v[1], v[2], v[3]), v[4], *v[6:16])
+
+
+def _heartbeat(sysid: int, v: Sequence[Any]) -> Event:
+    return Heartbeat(sysid)
+
+
+def _global_position(sysid: int, v: Sequence[Any]) -> Event:
+    velocity = (v[5] / 100.0, v[6] / 100.0, v[7] / 100.0)
+    return GlobalPosition(sysid, v[0], v[1] / 1e7, v[2] / 1e7, v[3] / 1000.0, velocity)
+
+
+#: each hot message's event, from its fields in declaration order (as protocol/codec.py
+#: makes it of pymavlink's message)
+_EVENTS: dict[str, Callable[[int, Sequence[Any]], Event]] = {
+    "RANGING_BEACON": _beacon,
+    "SIM_TRUTH": _truth,
+    "TELEMETRIC_FIX": _fix,
+    "HEARTBEAT": _heartbeat,
+    "GLOBAL_POSITION_INT": _global_position,
+}
+
+
 @dataclass(frozen=True)
 class Layout:
     """One message's frame: id, CRC_EXTRA, payload struct, and its field orders."""
@@ -59,8 +97,8 @@ class Layout:
     #: wire-order values -> declaration-order values
     to_declared: Callable[[Sequence[Any]], tuple[Any, ...]]
     fieldnames: tuple[str, ...]
-    #: the decoded message's class (fields as attributes, pymavlink's getters)
-    message: type
+    #: (sysid, declaration-order values) -> the event the frame means
+    event: Callable[[int, Sequence[Any]], Event]
     #: pymavlink's class of the message: what pack() equals
     reference: type
 
@@ -74,7 +112,7 @@ class Layout:
         to_declared = operator.itemgetter(*[wire.index(n) for n in declared])
         return cls(
             mavcls.msgname, mavcls.id, mavcls.crc_extra, mavcls.unpacker,
-            to_wire, to_declared, tuple(declared), _message_class(mavcls), mavcls,
+            to_wire, to_declared, tuple(declared), _EVENTS[mavcls.msgname], mavcls,
         )  # fmt: skip
 
 
@@ -93,9 +131,13 @@ def layouts(dialect: Dialect) -> tuple[dict[str, Layout], dict[int, Layout]]:
 
 
 def pack(mav: Any, layout: Layout, args: Sequence[Any]) -> bytes:
-    """The frame pymavlink's ``layout.message(*args).pack(mav)`` writes, and its state
+    """The frame pymavlink's ``layout.reference(*args).pack(mav)`` writes, and its state
     advanced as that would (``mav.seq`` is the caller's, as with pymavlink)."""
-    payload = layout.payload.pack(*layout.to_wire(args))
+    return framed(mav, layout, layout.payload.pack(*layout.to_wire(args)))
+
+
+def framed(mav: Any, layout: Layout, payload: bytes) -> bytes:
+    """The frame of one whole (untrimmed) ``payload`` of ``layout``: :func:`pack`'s."""
     end = len(payload)
     while end > 1 and payload[end - 1] == 0:  # MAVLink 2 trims trailing zeros
         end -= 1
@@ -118,42 +160,41 @@ def pack(mav: Any, layout: Layout, args: Sequence[Any]) -> bytes:
     return frame
 
 
-class _Fast:
-    """A decoded hot message, as much of pymavlink's message interface as the codec uses."""
+class Datagram(bytes):
+    """A datagram made in this process, with what each of its frames was made of.
 
-    __slots__ = ("_buf", "_compid", "_seq", "_signed", "_sysid")
-    _type = ""
-    _buf: bytes
-    _compid: int
-    _seq: int
-    _signed: bool
-    _sysid: int
+    The in-memory network hands the object itself to the receiver, whose decoder
+    (unsigned, protocol/codec.py) then takes its frames from :meth:`frames`
+    instead of parsing the bytes: the same frames, events and all, as
+    :class:`Parser` and pymavlink make of the bytes (tests/test_wire.py). Any
+    other copy of it (a slice, a socket's) is plain bytes, read as ever.
+    """
 
-    def get_type(self) -> str:
-        return self._type
+    #: per frame: its layout and whole payload (None, None: another message), its
+    #: bytes, component id, sequence number and signed
+    parts: tuple[tuple[Layout | None, bytes | None, bytes, int, int, bool], ...]
+    sysid: int
 
-    def get_srcSystem(self) -> int:  # noqa: N802 - pymavlink's interface
-        return self._sysid
+    @classmethod
+    def of(
+        cls,
+        sysid: int,
+        parts: Sequence[tuple[Layout | None, bytes | None, bytes, int, int, bool]],
+    ) -> Datagram:
+        out = cls(b"".join(p[2] for p in parts))
+        out.parts, out.sysid = tuple(parts), sysid
+        return out
 
-    def get_srcComponent(self) -> int:  # noqa: N802
-        return self._compid
-
-    def get_seq(self) -> int:
-        return self._seq
-
-    def get_msgbuf(self) -> bytes:
-        return self._buf
-
-    def get_signed(self) -> bool:
-        return self._signed
-
-
-def _message_class(mavcls: Any) -> type:
-    return type(
-        f"Fast{mavcls.__name__}",
-        (_Fast,),
-        {"__slots__": tuple(mavcls.fieldnames), "_type": mavcls.msgname},
-    )
+    def frames(self) -> list[Frame]:
+        """Its frames as :meth:`Parser.parse` reads them (another message's event None)."""
+        sysid = self.sysid
+        out: list[Frame] = []
+        for lay, pay, raw, compid, seq, signed in self.parts:
+            ev = None
+            if lay is not None and pay is not None:
+                ev = lay.event(sysid, lay.to_declared(lay.payload.unpack(pay)))
+            out.append((ev, raw, compid, seq, signed))
+        return out
 
 
 class Parser:
@@ -169,8 +210,8 @@ class Parser:
         _, self._by_id = layouts(dialect)
         self._signing = signing
 
-    def parse(self, datagram: bytes) -> list[Any] | None:
-        out: list[Any] = []
+    def parse(self, datagram: bytes) -> list[Frame] | None:
+        out: list[Frame] = []
         at, size = 0, len(datagram)
         signing = self._signing
         #: this datagram's stream timestamps, committed only if all of it passes
@@ -206,8 +247,8 @@ class Parser:
 
     def _frame(
         self, d: bytes, at: int, streams: dict[tuple[int, int, int], int], stamp: int
-    ) -> tuple[Any, int, int] | None:
-        """The message at ``at``, where the next frame starts, the receiver's timestamp."""
+    ) -> tuple[Frame, int, int] | None:
+        """The frame at ``at``, where the next frame starts, the receiver's timestamp."""
         head = self._head(d, at)
         if head is None:
             return None
@@ -225,13 +266,8 @@ class Parser:
         payload = d[at + 10 : crc_at]
         need = layout.payload.size
         payload = payload + bytes(need - plen) if plen < need else payload[:need]
-        msg = layout.message()
-        values = layout.to_declared(layout.payload.unpack(payload))
-        for name, value in zip(layout.fieldnames, values, strict=True):
-            setattr(msg, name, value)
-        msg._sysid, msg._compid, msg._seq = sysid, compid, d[at + 4]
-        msg._buf, msg._signed = d[at:end], signed
-        return msg, end, stamp
+        ev = layout.event(sysid, layout.to_declared(layout.payload.unpack(payload)))
+        return (ev, d[at:end], compid, d[at + 4], signed), end, stamp
 
     def _signature(
         self,

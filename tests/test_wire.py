@@ -123,6 +123,7 @@ def _state(dec: Decoder) -> Any:
         max_size=8,
     ),
     signed=st.booleans(),
+    local=st.booleans(),
     damage=st.lists(
         st.tuples(
             st.sampled_from(["flip", "cut", "replay", "wrong key", "other msg", "none"]),
@@ -132,11 +133,17 @@ def _state(dec: Decoder) -> Any:
     ),
 )
 def test_the_fast_decoder_reads_what_pymavlink_reads(
-    batches: list[tuple[int, list[Event]]], signed: bool, damage: list[tuple[str, int]]
+    batches: list[tuple[int, list[Event]]],
+    signed: bool,
+    local: bool,
+    damage: list[tuple[str, int]],
 ) -> None:
+    """``local``: the datagrams as the in-memory network hands them over (objects that
+    carry their frames), to the fast decoder; pymavlink reads their bytes."""
     base_ts = 2_000_000_000_000
     encoders = {
-        s: Encoder(DIALECT, s, signing=_signing(signed, 0, base_ts + 1000 * s)) for s in range(2, 6)
+        s: Encoder(DIALECT, s, signing=_signing(signed, 0, base_ts + 1000 * s), local=local)
+        for s in range(2, 6)
     }
     datagrams = [encoders[s].encode([_as(ev, s) for ev in evs]) for s, evs in batches]
     whole = list(datagrams)  # damage is done to the genuine ones (never empty)
@@ -161,7 +168,7 @@ def test_the_fast_decoder_reads_what_pymavlink_reads(
     fast = Decoder(DIALECT, signing=key, run_sysids=run)
     slow = Decoder(DIALECT, signing=key, run_sysids=run, fast=False)
     for d in datagrams:
-        assert _decoded(fast, d) == _decoded(slow, d)
+        assert _decoded(fast, d) == _decoded(slow, bytes(d))
         assert _state(fast) == _state(slow)
 
 
@@ -191,7 +198,34 @@ def test_a_datagram_with_any_other_message_goes_to_pymavlink(signed: bool) -> No
     assert parser.parse(data) is None  # not all hot: untouched, pymavlink's
     assert state is None or state.stream_timestamps == {}
     hot = parser.parse(enc.encode([Heartbeat(2), Beacon(2, 5, 1, 10**12, (1.0, 2.0, 3.0), 0.5)]))
-    assert hot is not None and [m.get_type() for m in hot] == ["HEARTBEAT", "RANGING_BEACON"]
+    assert hot is not None and [type(f[0]).__name__ for f in hot] == ["Heartbeat", "Beacon"]
     assert state is None or len(state.stream_timestamps) == 2  # two streams (compids) taken
     got = Decoder(DIALECT, signing=key, run_sysids=frozenset({2})).decode(data)
     assert [type(e).__name__ for e in got] == ["Heartbeat", "Other"]
+
+
+def test_a_local_datagram_is_its_bytes_and_carries_their_frames() -> None:
+    """What the in-memory network passes: equal to the bytes, its frames read unparsed
+    (the parser is never asked), and a copy of it is plain bytes, parsed as ever."""
+    from protocol import wire
+
+    beacon = Beacon(3, 7, 1, 10**12, (3.9e6, 1.4e6, 4.7e6), 0.5, 0, 0.0)
+    hud = DIALECT.MAVLink_vfr_hud_message(1.0, 2.0, 3, 4, 5.0, 6.0)
+    events: list[Event] = [Heartbeat(3), beacon, Other(3, hud)]
+    data = Encoder(DIALECT, 3, local=True).encode(events)
+    assert isinstance(data, wire.Datagram)
+    assert data == Encoder(DIALECT, 3).encode(events)
+
+    def never(datagram: bytes) -> None:
+        raise AssertionError("a local datagram was parsed")
+
+    dec = Decoder(DIALECT)
+    assert dec._wire is not None
+    dec._wire.parse = never  # type: ignore[method-assign]
+    got = dec.decode(data)
+    assert got[:2] == events[:2] and isinstance(got[2], Other)
+    assert (
+        got[2].msg.to_dict() == DIALECT.MAVLink_vfr_hud_message(1.0, 2.0, 3, 4, 5.0, 6.0).to_dict()
+    )
+    assert type(data[:]) is bytes and type(bytes(data)) is bytes
+    assert Decoder(DIALECT).decode(bytes(data))[:2] == events[:2]

@@ -96,6 +96,8 @@ class RunPlan:
         nodes: dict[int, LeaderNode | MemberNode] = {}
         for sysid in self.scenario.sysids if uavs is None else uavs:
             nodes[sysid] = self.uav(sysid, dialect, signing)
+            # datagrams that carry their frames: a receiver here reads them unparsed
+            nodes[sysid].encoder.local = True
             net.add(self.peers.uav(sysid), nodes[sysid])
         ground = self.ground_node(dialect, signing)
         net.add(self.peers.ground, ground)
