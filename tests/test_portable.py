@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from emulator.truth import portable as P  # noqa: N812 - short, as np
 
@@ -183,3 +185,11 @@ def test_one_matrix_takes_the_float_path_to_the_same_bits() -> None:
         batch_inv, batch_det = P.inv_det(np.stack([m, np.eye(4)]))
         np.testing.assert_array_equal(one_inv, batch_inv[0])
         np.testing.assert_array_equal(one_det, batch_det[0])
+
+
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1))
+def test_dot_of_two_vectors_is_the_stacked_dot_bit_for_bit(n: int, seed: int) -> None:
+    """Two vectors take Python floats, a stack numpy's elementwise calls: the same bits."""
+    rng = np.random.default_rng(seed)
+    x, y = rng.normal(size=n) * 10.0 ** rng.integers(-8, 8, n), rng.normal(size=n)
+    assert P.dot(x, y).tobytes() == P.dot(x[None], y[None])[0].tobytes()

@@ -232,3 +232,16 @@ def test_rk4_steps_and_hermite_output_are_converged() -> None:
     mid = np.arange(0.5, 300.0) * coarse.step
     between_m = np.abs(coarse(mid)[:2] - fine(mid)[:2]).max() * r_earth
     assert between_m < 1e-6
+
+
+def test_a_track_at_one_time_is_its_value_in_a_stack_bit_for_bit() -> None:
+    """One time goes through Python floats, a stack through numpy: the same bits, inside
+    the table, at its ends and outside it (clamped to the end nodes)."""
+    from emulator.truth.tracks import HermiteTrack
+
+    rng = np.random.default_rng(7)
+    track = HermiteTrack(3.0, 0.01, rng.normal(size=(100, 3)) * 6e6, rng.normal(size=(100, 3)))
+    for t in [*rng.uniform(2.9, 4.1, 500), 3.0, 3.99, 4.0]:
+        pair = np.array([t, t])
+        assert track.position(np.array([t])).tobytes() == track.position(pair)[:1].tobytes()
+        assert track.velocity(np.array([t])).tobytes() == track.velocity(pair)[:1].tobytes()

@@ -47,6 +47,8 @@ class ClockModel:
     _rng: np.random.Generator = field(init=False, repr=False)
     _phase: F64 = field(init=False, repr=False)
     _freq: F64 = field(init=False, repr=False)
+    #: the phase as Python floats, for one reading at a time
+    _phase_py: list[float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._rng = clock_rng(self.seed, Salt.CLOCK_READING)
@@ -64,16 +66,21 @@ class ClockModel:
             l10 = c10 / l00
             l11 = math.sqrt(max(q2 * dt + 1e-60 - l10 * l10, 0.0))
             z = clock_rng(self.seed, Salt.CLOCK_OSCILLATOR).standard_normal((n - 1, 2))
-            w = np.stack([z[:, 0] * l00, z[:, 0] * l10 + z[:, 1] * l11], axis=-1)
+            w = np.stack([z[:, 0] * l00, z[:, 0] * l10 + z[:, 1] * l11], axis=-1).tolist()
+            # the random walk in Python floats: numpy's scalar steps, the same IEEE bits
+            freq, phase = [0.0] * n, [0.0] * n
             for k in range(1, n):
-                self._freq[k] = self._freq[k - 1] + w[k - 1, 1]
-                self._phase[k] = self._phase[k - 1] + self._freq[k - 1] * dt + w[k - 1, 0]
+                freq[k] = freq[k - 1] + w[k - 1][1]
+                phase[k] = phase[k - 1] + freq[k - 1] * dt + w[k - 1][0]
+            self._phase, self._freq = np.array(phase), np.array(freq)
+        self._phase_py = self._phase.tolist()
 
     def _oscillator(self, t_s: float) -> float:
         u = (t_s - self.span_s[0]) / _STEP_S
-        k = min(max(math.floor(u), 0), len(self._phase) - 2)
+        phase = self._phase_py
+        k = min(max(math.floor(u), 0), len(phase) - 2)
         a = u - k
-        return float((1.0 - a) * self._phase[k] + a * self._phase[k + 1])
+        return (1.0 - a) * phase[k] + a * phase[k + 1]
 
     def _faults(self, t_s: float) -> float:
         x = 0.0

@@ -52,6 +52,8 @@ class TdmaNode(ABC):
         sc = config.scenario
         self.tdma = schedule_of(sc)
         self.index = sc.sysids.index(config.sysid)
+        self._frame_ps = self.tdma.frame_ps
+        self._slot_offset_ps = self.tdma.send_time_ps(0, config.sysid)
         self.frames = config.frames(flight)
         self.encoder = Encoder(dialect, config.sysid, signing=signing)
         self.decoder = Decoder(dialect, signing=signing, run_sysids=frozenset(peers.uavs))
@@ -160,7 +162,8 @@ class TdmaNode(ABC):
         self._out.append((addr, self.encoder.encode(events)))
 
     def _send_time_ps(self, frame: int) -> int:
-        return self.tdma.send_time_ps(frame, self.config.sysid)
+        """``tdma.send_time_ps(frame, sysid)``, from the slot's offset in a frame."""
+        return frame * self._frame_ps + self._slot_offset_ps
 
     def _join(self, now_ps: int) -> None:
         """Skip the slots too old to matter when (re)started into a running flight.

@@ -51,7 +51,7 @@ from protocol.events import as_vec3
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
 from protocol.timebase import Instant
-from protocol.units import C_MPS
+from protocol.units import C_MPS, PS_PER_S
 
 __all__ = ["FixOutput", "FlightSoftware"]
 
@@ -151,9 +151,7 @@ class FlightSoftware:
     def _fit_rate(self) -> float:
         if not self.bias_rate or len(self._history) < self.MIN_SCATTER:
             return 0.0  # two fixes give a slope but no standard error: nothing to test
-        t_ref = self._history[-1][0]
-        t = np.array([h[0].minus(t_ref) for h in self._history])
-        b = np.array([h[2] for h in self._history])
+        t, b = self._line(self._history[-1][0])
         _, slope, se = line_fit(t, b)
         if se > 0.0 and abs(slope) < self.RATE_SIGNIFICANCE * se:
             return 0.0
@@ -170,8 +168,7 @@ class FlightSoftware:
         h = self._history
         if len(h) >= self.MIN_SCATTER:
             t_ref = h[-1][0]
-            t = np.array([x[0].minus(t_ref) for x in h])
-            b = np.array([x[2] for x in h])
+            t, b = self._line(t_ref)
             slope = self._bias_rate()
             resid = b - (b.mean() + slope * (t - t.mean()))
             predicted = b.mean() + slope * (epoch.minus(t_ref) - t.mean())
@@ -180,6 +177,14 @@ class FlightSoftware:
         h.append((epoch, position, bias))
         del h[: -self.HISTORY]
         self._rate = None
+
+    def _line(self, t_ref: Instant) -> tuple[F64, F64]:
+        """The remembered fixes' epochs less ``t_ref`` (s, as Instant.minus makes
+        them, all at once) and their biases."""
+        h = self._history
+        ps = np.array([x[0].ps for x in h], dtype=np.int64) - t_ref.ps
+        frac = np.array([x[0].frac for x in h]) - t_ref.frac
+        return (ps + frac) / PS_PER_S, np.array([x[2] for x in h])
 
     def _forget_rate(self) -> None:
         """An unusable fix after the bias rate was used: the line may be what spoiled it

@@ -66,13 +66,13 @@ class InMemoryNetwork:
 
     def step(self) -> bool:
         """Advance to the earliest timer, fire every timer due, deliver. False when done."""
-        timers = [t for n in self.nodes.values() if (t := n.next_timer()) is not None]
+        # a node's timer moves only when it handles a timer or a datagram: asked once
+        timers = [(t, n) for n in self.nodes.values() if (t := n.next_timer()) is not None]
         if not timers or all(n.done for n in self.nodes.values()):
             return False
-        self.now_s = max(self.now_s, min(timers))
-        for node in self.nodes.values():
-            t = node.next_timer()
-            if t is not None and t <= self.now_s:
+        self.now_s = max(self.now_s, min(t for t, _ in timers))
+        for t, node in timers:
+            if t <= self.now_s:
                 node.handle_timer(self.now_s)
         self.deliver()
         return True

@@ -54,6 +54,14 @@ _JACOBI_SWEEPS = 12
 def dot(a: ArrayLike, b: ArrayLike) -> F64:
     """Sum over the last axis of ``a * b``, in index order: ``(..., n) -> (...)``."""
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.ndim == 1 and x.shape == y.shape:
+        # two vectors: the same products and sums as Python floats (IEEE 754 doubles,
+        # rounded the same), without a numpy call per element
+        xs, ys = x.tolist(), y.tolist()
+        total = xs[0] * ys[0]
+        for k in range(1, len(xs)):
+            total = total + xs[k] * ys[k]
+        return np.asarray(total)
     acc = x[..., 0] * y[..., 0]
     for k in range(1, max(x.shape[-1], y.shape[-1])):
         acc = acc + x[..., k] * y[..., k]

@@ -98,8 +98,35 @@ class HermiteTrack:
         i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
         return i, u - i
 
+    def _one(self, t_s: F64) -> tuple[int, float] | None:
+        """A single finite time: its node and the fraction past it, as Python numbers
+        (the same arithmetic as :meth:`_locate`); None for anything else."""
+        t = np.asarray(t_s, dtype=float)
+        if t.size != 1:
+            return None
+        u = (float(t.reshape(())) - self.t0) / self.step
+        if not math.isfinite(u):
+            return None
+        i = min(max(math.floor(u), 0), len(self.p) - 2)
+        return i, u - i
+
     def position(self, t_s: F64) -> F64:
         """Position (T, 3) ECEF m at times ``t_s`` inside the table."""
+        one = self._one(t_s)
+        if one is not None:  # one time (most calls): each step as numpy's, per component
+            k, y = one
+            y2, y3 = y * y, y * y * y
+            g10, g01, g11, h = y3 - 2 * y2 + y, -2 * y3 + 3 * y2, y3 - y2, self.step
+            p0, p1 = self.p[k].tolist(), self.p[k + 1].tolist()
+            v0, v1 = self.v[k].tolist(), self.v[k + 1].tolist()
+            return np.array(
+                [
+                    [
+                        p0[c] + (g01 * (p1[c] - p0[c]) + h * (g10 * v0[c] + g11 * v1[c]))
+                        for c in range(3)
+                    ]
+                ]
+            )
         i, x = self._locate(t_s)
         x = x[:, None]
         x2, x3 = x * x, x * x * x
@@ -112,6 +139,22 @@ class HermiteTrack:
 
     def velocity(self, t_s: F64) -> F64:
         """Velocity (T, 3) ECEF m/s, the derivative of :meth:`position`."""
+        one = self._one(t_s)
+        if one is not None:
+            k, y = one
+            y2 = y * y
+            e00, e10 = 6 * y2 - 6 * y, 3 * y2 - 4 * y + 1
+            e01, e11 = -6 * y2 + 6 * y, 3 * y2 - 2 * y
+            p0, p1 = self.p[k].tolist(), self.p[k + 1].tolist()
+            v0, v1 = self.v[k].tolist(), self.v[k + 1].tolist()
+            return np.array(
+                [
+                    [
+                        (e00 * p0[c] + e01 * p1[c]) / self.step + e10 * v0[c] + e11 * v1[c]
+                        for c in range(3)
+                    ]
+                ]
+            )
         i, x = self._locate(t_s)
         x = x[:, None]
         x2 = x * x
