@@ -332,7 +332,20 @@ class Decoder:
             self._signing.timestamp = signing.timestamp_10us
             self._signing.allow_unsigned_callback = lambda _mav, msgid: msgid in UNSIGNED_READ_ONLY
         #: whole datagrams of hot frames, signed or not, without pymavlink's objects
-        self._wire = wire.Parser(dialect, self._signing) if fast else None
+        self._wire = wire.Parser(dialect, self._signing, self._other) if fast else None
+
+    def _other(self, frame: bytes, signed: bool) -> Event | None:
+        """A frame of a message other than the hot ones, its CRC and signature checked by
+        the fast parser, as pymavlink reads it (None: pymavlink cannot read it alone)."""
+        try:
+            msg = self._fast.decode(bytearray(frame))
+        except self._m.MAVError:
+            return None
+        if msg.get_type() == "BAD_DATA" or msg.get_type().startswith("UNKNOWN_"):
+            return None
+        if signed:  # as pymavlink's parser marks a frame whose signature it checked
+            msg._signed, msg._link_id = True, frame[-13]
+        return _event(msg)
 
     def decode(self, datagram: bytes) -> list[Event]:
         """Events of one datagram; [] (and a count) for anything malformed."""

@@ -154,38 +154,32 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-def _beacon_problems(ev: Beacon) -> list[tuple[bool, str]]:
-    return [
-        (
-            _finite(*ev.position, ev.accuracy_m) and max(map(abs, ev.position)) < MAX_ECEF_M,
-            "beacon position not finite or out of range",
-        ),
-        (0 <= ev.t_tx_ps < MAX_TIME_PS and ev.frame >= 0, "beacon time or frame out of range"),
-        (
-            0 <= ev.t_rx_leader_ps < MAX_TIME_PS and 0.0 <= ev.t_rx_leader_frac < 1.0,
-            "beacon's two-way time out of range",
-        ),
-    ]
+def _beacon_problem(ev: Beacon) -> str | None:
+    x, y, z = ev.position
+    if not (_finite(x, y, z, ev.accuracy_m) and max(abs(x), abs(y), abs(z)) < MAX_ECEF_M):
+        return "beacon position not finite or out of range"
+    if not (0 <= ev.t_tx_ps < MAX_TIME_PS and ev.frame >= 0):
+        return "beacon time or frame out of range"
+    if not (0 <= ev.t_rx_leader_ps < MAX_TIME_PS and 0.0 <= ev.t_rx_leader_frac < 1.0):
+        return "beacon's two-way time out of range"
+    return None
 
 
-def _truth_problems(ev: Truth) -> list[tuple[bool, str]]:
-    return [
-        (
-            _finite(*ev.position, *ev.velocity, ev.bias_m) and 0.0 <= ev.t_frac_ps < 1.0,
-            "truth not finite or fraction outside [0, 1)",
-        ),
-        (0 <= ev.t_ps < MAX_TIME_PS and ev.frame >= 0, "truth time or frame out of range"),
-    ]
+def _truth_problem(ev: Truth) -> str | None:
+    if not (_finite(*ev.position, *ev.velocity, ev.bias_m) and 0.0 <= ev.t_frac_ps < 1.0):
+        return "truth not finite or fraction outside [0, 1)"
+    if not (0 <= ev.t_ps < MAX_TIME_PS and ev.frame >= 0):
+        return "truth time or frame out of range"
+    return None
 
 
 def invalid(ev: Event) -> str | None:
-    """Why an event's values are impossible, or None: checked before anyone sees them."""
+    """Why an event's values are impossible, or None: checked before anyone sees them
+    (the first problem found, in the order below)."""
     if isinstance(ev, Beacon):
-        checks = _beacon_problems(ev)
-    elif isinstance(ev, Truth):
-        checks = _truth_problems(ev)
-    elif isinstance(ev, FixReport):
-        checks = [(ev.frame >= 0, "fix frame out of range")]
-    else:
-        checks = []
-    return next((why for ok, why in checks if not ok), None)
+        return _beacon_problem(ev)
+    if isinstance(ev, Truth):
+        return _truth_problem(ev)
+    if isinstance(ev, FixReport) and ev.frame < 0:
+        return "fix frame out of range"
+    return None

@@ -206,9 +206,22 @@ class Parser:
     whose signed frames go to pymavlink.
     """
 
-    def __init__(self, dialect: Dialect, signing: Any = None) -> None:
+    def __init__(
+        self,
+        dialect: Dialect,
+        signing: Any = None,
+        other: Callable[[bytes, bool], Event | None] | None = None,
+    ) -> None:
+        """``other(frame, signed)``: the event of a frame of any other message the dialect
+        knows, its CRC (and signature) checked here; None if it cannot be read alone
+        (then pymavlink's parser reads the datagram). Without it only hot frames pass."""
         _, self._by_id = layouts(dialect)
         self._signing = signing
+        self._other = other
+        #: CRC_EXTRA of every message the dialect knows, by id
+        self._crc_extra: dict[int, int] = {
+            msgid: cls.crc_extra for msgid, cls in dialect.mavlink_map.items()
+        }
 
     def parse(self, datagram: bytes) -> list[Frame] | None:
         out: list[Frame] = []
@@ -230,9 +243,10 @@ class Parser:
             signing.goodsig_count += len(out)
         return out
 
-    def _head(self, d: bytes, at: int) -> tuple[Layout, int, bool, int] | None:
-        """The frame at ``at``: its layout, payload length, signed, end; None if it is not
-        a whole hot frame of this run's kind (signed exactly when the run is)."""
+    def _head(self, d: bytes, at: int) -> tuple[Layout | None, int, int, bool, int] | None:
+        """The frame at ``at``: its layout (None: another message's), CRC_EXTRA, payload
+        length, signed, end; None if it is not a whole frame of this run's kind (signed
+        exactly when the run is) of a hot message, or with ``other`` any known one."""
         if len(d) - at < _BARE or d[at] != _STX_V2:
             return None
         plen, flags = d[at + 1], d[at + 2]
@@ -242,8 +256,12 @@ class Parser:
         end = at + _BARE + plen + (_SIGNATURE_LEN if signed else 0)
         if end > len(d) or signed != (self._signing is not None):
             return None
-        layout = self._by_id.get(d[at + 7] | d[at + 8] << 8 | d[at + 9] << 16)
-        return None if layout is None else (layout, plen, signed, end)
+        msgid = d[at + 7] | d[at + 8] << 8 | d[at + 9] << 16
+        layout = self._by_id.get(msgid)
+        if layout is not None:
+            return layout, layout.crc_extra, plen, signed, end
+        extra = self._crc_extra.get(msgid) if self._other is not None else None
+        return None if extra is None else (None, extra, plen, signed, end)
 
     def _frame(
         self, d: bytes, at: int, streams: dict[tuple[int, int, int], int], stamp: int
@@ -252,9 +270,9 @@ class Parser:
         head = self._head(d, at)
         if head is None:
             return None
-        layout, plen, signed, end = head
+        layout, extra, plen, signed, end = head
         crc_at = at + 10 + plen
-        crc = mcrf4xx(bytes((layout.crc_extra,)), mcrf4xx(d[at + 1 : crc_at], 0xFFFF))
+        crc = mcrf4xx(bytes((extra,)), mcrf4xx(d[at + 1 : crc_at], 0xFFFF))
         if crc != d[crc_at] | d[crc_at + 1] << 8:
             return None
         sysid, compid = d[at + 5], d[at + 6]
@@ -263,6 +281,14 @@ class Parser:
             if checked is None:
                 return None
             stamp = checked
+        if layout is None:
+            assert self._other is not None
+            other = self._other(d[at:end], signed)
+            return (
+                None
+                if other is None
+                else ((other, d[at:end], compid, d[at + 4], signed), end, stamp)
+            )
         payload = d[at + 10 : crc_at]
         need = layout.payload.size
         payload = payload + bytes(need - plen) if plen < need else payload[:need]
