@@ -4,7 +4,11 @@ It joins fixes with truth (:class:`~ground.monitor.GroundMonitor`),
 forwards the UAVs' MAVLink to the GCS and to every client that spoke to it,
 and routes what a GCS or client sends to the UAV named by ``target_system``
 (0: all). Answers come back from the UAV to the ground and go out like any
-UAV traffic. The GCS stream carries what a GCS shows (HEARTBEAT,
+UAV traffic. The GCS stream goes once a frame (at the end of the frame it came in),
+its frames packed into a few datagrams: a GCS sees the formation a frame late at
+most, and a run sends a datagram a frame to each output, not one per UAV datagram;
+a command's answer goes at once.
+It carries what a GCS shows (HEARTBEAT,
 GLOBAL_POSITION_INT, TELEMETRIC_FIX, command and parameter answers), not
 the ranging link's own RANGING_BEACON (its times and positions would let a
 listener forge beacons live) nor the simulation-only SIM_TRUTH, unless
@@ -41,6 +45,12 @@ log = logging.getLogger(__name__)
 #: GCS clients (besides the --out outputs) that get the stream at once; more drop the
 #: oldest (docs/SECURITY.md)
 MAX_CLIENTS = 16
+#: the UAVs' periodic messages besides the hot ones (emulator/node/vehicle.py); any
+#: other message from a UAV answers a GCS and is forwarded at once, not at the frame's end
+STREAMS = frozenset({"ATTITUDE", "VFR_HUD", "SYS_STATUS", "GPS_RAW_INT"})
+#: the GCS stream goes once a frame in datagrams of whole MAVLink frames up to this size
+#: (under an Ethernet MTU's 1472 bytes of UDP payload: no IP fragments on a real link)
+GCS_DATAGRAM_BYTES = 1400
 
 
 @dataclass(frozen=True)
@@ -133,6 +143,9 @@ class GroundNode:
         self._joined: set[int] = set()
         self._rows: list[FixRow] = []
         self._out: list[tuple[Address, bytes]] = []
+        #: frames for the GCS stream since the last flush, and when the flush is due
+        self._forward: list[bytes] = []
+        self._flush_s: float | None = None
         #: every valid frame from the UAVs, SIM_TRUTH included, with its sim time: the tlog
         self._tlog: list[tuple[float, bytes]] = []
 
@@ -143,14 +156,19 @@ class GroundNode:
         return out
 
     def next_timer(self) -> float | None:
-        return self.config.end_s + self.config.grace_s
+        end = self.config.end_s + self.config.grace_s
+        return end if self._flush_s is None else min(end, self._flush_s)
 
     def handle_timer(self, now_s: float) -> None:
+        if self._flush_s is not None and now_s >= self._flush_s:
+            self._flush()
         if now_s >= self.config.end_s + self.config.grace_s:
+            self._flush()
             self.done = True
 
     def receive_datagram(self, data: bytes, addr: Address, now_s: float) -> None:
         forward = []
+        answer = False
         for ev, raw in self.decoder.decode_raw(data):
             if ev.sysid not in self.config.sysids:
                 self._route_from_client(ev, raw, addr)
@@ -165,13 +183,35 @@ class GroundNode:
                 continue  # simulation only, and the ranging link's own: not for the GCS
             if isinstance(ev, Other):
                 self.runtime_faults.answered(ev.sysid, ev.msg, now_s)
+                answer |= ev.msg.get_type() not in STREAMS
             forward.append(raw)
         if forward:
-            stream = b"".join(forward)
-            for dest in (*self.peers.outputs, *self._clients):
-                self._out.append((dest, stream))
+            self._forward += forward
+            if answer:  # a command's answer goes at once (with what came before it)
+                self._flush()
+            elif self._flush_s is None:  # at the end of this frame
+                frame_s = self.config.frame_s
+                self._flush_s = (math.floor(now_s / frame_s + 1e-9) + 1) * frame_s
         if self.rows_made >= self.config.expected_frames:
+            self._flush()
             self.done = True
+
+    def _flush(self) -> None:
+        """The GCS stream since the last flush: once a frame, in datagrams of at most
+        ``GCS_DATAGRAM_BYTES`` of whole frames, to every output and client."""
+        frames, self._forward, self._flush_s = self._forward, [], None
+        datagrams: list[bytes] = []
+        size = 0
+        for raw in frames:
+            if datagrams and size + len(raw) <= GCS_DATAGRAM_BYTES:
+                datagrams[-1] += raw
+                size += len(raw)
+            else:
+                datagrams.append(raw)
+                size = len(raw)
+        for data in datagrams:
+            for dest in (*self.peers.outputs, *self._clients):
+                self._out.append((dest, data))
 
     def _subscribe(self, addr: Address) -> None:
         """A GCS that sent a HEARTBEAT gets the stream; the oldest of more than

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ground.monitor import GroundMonitor, lost_slots
-from ground.node import MAX_CLIENTS, GroundConfig, GroundNode
+from ground.node import GCS_DATAGRAM_BYTES, MAX_CLIENTS, STREAMS, GroundConfig, GroundNode
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, FixReport, Heartbeat, Other, Truth
@@ -141,6 +141,7 @@ def test_gcs_clients_are_heartbeat_senders_and_bounded(dialect: Dialect) -> None
     ports = {p for _, p in node.clients}
     assert len(ports) == MAX_CLIENTS and 42000 in ports and 42001 not in ports
     node.receive_datagram(Encoder(dialect, 2).encode([Heartbeat(2)]), peers.uav(2), 0.0)
+    node.handle_timer(TDMA.frame_s)  # the GCS stream goes at the frame's end
     assert len([a for a, _ in node.datagrams_to_send()]) == 1 + MAX_CLIENTS
 
 
@@ -167,11 +168,15 @@ def test_ground_takes_a_uav_only_from_its_address_and_no_fix_before_its_frame(
 
 def test_ground_forwards_uav_traffic_less_truth_and_ends_on_sim_time(dialect: Dialect) -> None:
     node, peers = ground(dialect)
-    data = Encoder(dialect, 2).encode([Heartbeat(2), truth(0)])
-    node.receive_datagram(data, peers.uav(2), 0.0)
+    encoder = Encoder(dialect, 2)
+    node.receive_datagram(encoder.encode([Heartbeat(2), truth(0)]), peers.uav(2), 0.0)
+    node.receive_datagram(encoder.encode([Heartbeat(2)]), peers.uav(2), 0.05)
+    assert node.datagrams_to_send() == []  # the GCS stream goes once a frame, at its end
+    assert node.next_timer() == pytest.approx(TDMA.frame_s)
+    node.handle_timer(TDMA.frame_s)
     out = node.datagrams_to_send()
-    assert [a for a, _ in out] == [peers.gcs]
-    assert Decoder(dialect).decode(out[0][1]) == [Heartbeat(2)]
+    assert [a for a, _ in out] == [peers.gcs]  # one datagram with both UAV datagrams' frames
+    assert Decoder(dialect).decode(out[0][1]) == [Heartbeat(2), Heartbeat(2)]
     assert node.next_timer() == pytest.approx(10.5)
     node.handle_timer(10.4)
     assert not node.done
@@ -188,6 +193,7 @@ def test_ground_forwards_to_every_output_and_ranging_only_when_asked(dialect: Di
         cfg = GroundConfig(TDMA, 2, 0, 10.0, 0, "closed_form", forward_ranging=forward)
         node = GroundNode(cfg, dialect, peers)
         node.receive_datagram(data, peers.uav(2), 0.0)
+        node.handle_timer(TDMA.frame_s)
         out = node.datagrams_to_send()
         assert [a for a, _ in out] == outputs
         assert all([type(e) for e in Decoder(dialect).decode(d)] == expected for _, d in out)
@@ -207,3 +213,37 @@ def test_ground_is_done_when_every_frame_has_its_row(dialect: Dialect) -> None:
     # from the last member's send time (81 ms into the frame) to the row, sim s
     assert node.latency_s == pytest.approx([0.919, 0.819])
     assert np.isfinite([r.err_m for r in rows]).all()
+
+
+def test_the_gcs_stream_is_packed_in_datagrams_under_the_mtu(dialect: Dialect) -> None:
+    """Many UAV datagrams in a frame: whole MAVLink frames, at most 1400 bytes a datagram,
+    every frame once and in order."""
+    node, peers = ground(dialect)
+    encoder = Encoder(dialect, 2)
+    sent = []
+    for k in range(60):
+        data = encoder.encode([Heartbeat(2), Heartbeat(2)])
+        sent.append(data)
+        node.receive_datagram(data, peers.uav(2), k * 1e-3)
+    node.handle_timer(TDMA.frame_s)
+    out = [d for _, d in node.datagrams_to_send()]
+    assert len(out) > 1 and max(map(len, out)) <= GCS_DATAGRAM_BYTES
+    assert b"".join(out) == b"".join(sent)
+    assert sum(len(Decoder(dialect).decode(d)) for d in out) == 120
+
+
+def test_the_ground_holds_back_only_the_uavs_periodic_streams(dialect: Dialect) -> None:
+    """STREAMS are the UAVs' periodic messages (emulator/node/vehicle.py); an answer goes
+    at once, with what the frame held before it."""
+    from emulator.node.vehicle import MSG_GPS_RAW_INT, STATUS_MESSAGES
+
+    names = {dialect.mavlink_map[i].msgname for i in (*STATUS_MESSAGES, MSG_GPS_RAW_INT)}
+    assert names == STREAMS
+    node, peers = ground(dialect)
+    encoder = Encoder(dialect, 2)
+    node.receive_datagram(encoder.encode([Heartbeat(2)]), peers.uav(2), 0.0)
+    assert node.datagrams_to_send() == []
+    ack = dialect.MAVLink_command_ack_message(420, 0)
+    node.receive_datagram(encoder.encode([Other(2, ack)]), peers.uav(2), 0.01)
+    (out,) = node.datagrams_to_send()
+    assert [type(e).__name__ for e in Decoder(dialect).decode(out[1])] == ["Heartbeat", "Other"]
