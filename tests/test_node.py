@@ -10,8 +10,9 @@ import pytest
 from emulator import FormationFlight, Scenario
 from emulator.devices.config import ClockConfig
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
+from protocol.codec import Decoder
 from protocol.dialect import Dialect
-from protocol.events import Beacon
+from protocol.events import Beacon, FixReport
 from protocol.ports import Peers
 from protocol.status import FixStatus
 from protocol.units import C_MPS
@@ -108,7 +109,10 @@ def test_leader_counts_garbage_and_ignores_foreign_beacons(
     # the ten frames expire with nothing usable: ten UNAVAILABLE reports, no fix
     leader.handle_timer(10.0)
     assert leader.fixes == 0
-    assert [addr for addr, _ in leader.datagrams_to_send()] == [peers.ground] * 10
+    (out,) = leader.datagrams_to_send()  # one call, one address: one datagram
+    assert out[0] == peers.ground
+    reports = [e for e in Decoder(dialect).decode(out[1]) if isinstance(e, FixReport)]
+    assert [r.frame for r in reports] == list(range(10))
     assert leader.rejected["not a member of the scenario"] == 0  # its own beacon: ignored
 
 

@@ -66,6 +66,9 @@ class TdmaNode(ABC):
         self._dialect = dialect
         self._commands: CommandHandler | None = None
         self._out: list[tuple[Address, bytes]] = []
+        #: events for one address not encoded yet: a run of sends to one address in one
+        #: call (the leader's fix and its slot, at the same instant) is one datagram
+        self._held: list[tuple[Address, list[Event]]] = []
         self._next_frame = self.frames.start  # next frame to transmit in
         self._joined = False
         #: the streams a GCS sees (and may set, but HEARTBEAT's): status once a second
@@ -100,6 +103,7 @@ class TdmaNode(ABC):
     # -- the sans-I/O interface -------------------------------------------------
 
     def datagrams_to_send(self) -> list[tuple[Address, bytes]]:
+        self._release()
         out, self._out = self._out, []
         return out
 
@@ -159,7 +163,23 @@ class TdmaNode(ABC):
     # -- for the roles ------------------------------------------------------------
 
     def _send(self, addr: Address, events: list[Event]) -> None:
-        self._out.append((addr, self.encoder.encode(events)))
+        """Queue ``events`` for ``addr``: with the events queued just before for the same
+        address, one datagram (encoded when the shell takes it, in order)."""
+        if self._held and self._held[-1][0] == addr:
+            self._held[-1][1].extend(events)
+        else:
+            self._held.append((addr, list(events)))
+
+    def _release(self) -> None:
+        """Encode what :meth:`_send` holds, in order, before anything else is encoded."""
+        held, self._held = self._held, []
+        for addr, events in held:
+            self._out.append((addr, self.encoder.encode(events)))
+
+    def _encode(self, events: list[Event]) -> bytes:
+        """One datagram of ``events`` now (what is held goes first: sequence order)."""
+        self._release()
+        return self.encoder.encode(events)
 
     def _send_time_ps(self, frame: int) -> int:
         """``tdma.send_time_ps(frame, sysid)``, from the slot's offset in a frame."""

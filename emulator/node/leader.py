@@ -256,7 +256,7 @@ class LeaderNode(TdmaNode):
         p, v = self.track.position(t)[0], self.track.velocity(t)[0]
         beacon = Beacon(sysid, frame, 0, t_ps, (0.0, 0.0, 0.0), 0.0)
         truth = Truth(sysid, frame, t_true.ps, t_true.frac, as_vec3(p), as_vec3(v), 0.0)
-        data = self.encoder.encode([beacon, truth])
+        data = self._encode([beacon, truth])
         self._out += [(self.peers.uav(m.sysid), data) for m in self.config.scenario.members]
 
     # -- the frame's fix ----------------------------------------------------------

@@ -183,7 +183,7 @@ class MemberNode(TdmaNode):
             ),
             Truth(sysid, frame, t_signal.ps, t_signal.frac, as_vec3(p_true), as_vec3(v_true), 0.0),
         ]
-        data = self.encoder.encode(events)
+        data = self._encode(events)
         if garbage:
             data = garble(data)
         leader = self.peers.uav(self.config.scenario.leader.sysid)
