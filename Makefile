@@ -89,7 +89,7 @@ test-oldest:
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_fix.py
-	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep
+	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep --simulate
 	$(BIN)/python bench/bench_navigation.py
 	$(BIN)/python bench/bench_gcs.py
 	$(BIN)/python bench/bench_campaign.py
@@ -97,7 +97,7 @@ bench: $(STAMP)
 
 # the whole paper flight paced at 25, 40 and 75, then in lockstep, alone and loaded
 bench-flight: $(STAMP)
-	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep
+	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep --simulate
 
 # formations of 4..50 members: the cost curve (one process per UAV) and the fix against N
 bench-formation: $(STAMP)

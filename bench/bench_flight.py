@@ -1,17 +1,19 @@
 """Benchmark of the networked emulator: the whole paper flight over UDP on loopback.
 
 Run with ``make bench-flight`` (or ``.venv/bin/python bench/bench_flight.py
-[--speedup 25,40,75] [--lockstep] [--busy 3]``). For each speedup it runs
+[--speedup 25,40,75] [--lockstep] [--simulate] [--busy 3]``). For each speedup it runs
 `tsitl up` over the whole flight (11,250 frames, 1125 s of sim time) and
 prints the wall time, the lost slots, the fix latency after each frame's last
 slot (median and p99, wall ms) and the CPU time of every process; with
 ``--lockstep`` the same flight in lockstep, alone and then ``--busy`` times
-with two busy loops on both cores. Asserts nothing; prints every target with
+with two busy loops on both cores; with ``--simulate`` the flight in memory
+(``tsitl simulate``, its own process, timed all in). Asserts nothing; prints every target with
 its figure and the machine. Targets (issue 20): paced at 75, no slot lost in
 3 of 3 runs (``--repeat``) and at most 16 s all in, with the highest lossless
 speedup tried; the fix latency p99 at most 2 ms at speedup 25; lockstep in at
 most 15 s; the six processes' CPU for the flight at most 17 s (1.5 ms a
-frame); under load, lockstep loses no slot and gives the paced digest.
+frame); ``tsitl simulate`` of the whole flight in at most 10 s, with the UDP runs'
+digest; under load, lockstep loses no slot and gives the paced digest.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import json
 import os
 import platform
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -131,10 +134,32 @@ def _paced(args: argparse.Namespace, port: Iterator[int], digests: dict[str, str
     )
 
 
+def _simulate(duration: float | None, digests: dict[str, str]) -> None:
+    """``tsitl simulate`` as a user runs it (its own process: imports, figures and all),
+    its target and whether its digest is the UDP runs'."""
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        argv = [sys.executable, "-m", "emulator.cli", "simulate", "--run-dir", str(run_dir)]
+        argv += [] if duration is None else ["--duration", str(duration)]
+        t0 = time.perf_counter()
+        code = subprocess.run(argv, capture_output=True, check=False).returncode
+        wall = time.perf_counter() - t0
+        summary = json.loads((run_dir / "summary.json").read_text())
+    print(f"\nsimulate (in memory, one process): exit {code}, wall {wall:.1f} s in all")
+    digest = summary["digest"]
+    print(f"  frames {summary['frames']}, fixes {summary['fixes']}, digest {digest[:16]}")
+    same = {k: v == digest for k, v in digests.items()}
+    print(f"  the same digest as over UDP: {same}")
+    print(f"  target simulate whole flight <= 10 s: {wall:.1f} s, {_verdict(wall <= 10.0)}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--speedup", default="25,40,75", help="comma-separated speedups")
     parser.add_argument("--lockstep", action="store_true", help="also fly it in lockstep")
+    parser.add_argument(
+        "--simulate", action="store_true", help="also fly it in memory (tsitl simulate)"
+    )
     parser.add_argument("--busy", type=int, default=3, help="lockstep runs under two busy loops")
     parser.add_argument("--repeat", type=int, default=3, help="runs at the highest speedup")
     parser.add_argument(
@@ -154,9 +179,14 @@ def main() -> int:
     port = iter(range(19600, 60000, 400))
     _paced(args, port, digests)
     if not args.lockstep:
+        if args.simulate:
+            _simulate(args.duration, digests)
         return 0
     r = run(1.0, next(port), duration=args.duration, lockstep=True)
     s = _show("lockstep", r)
+    digests["lockstep"] = s["digest"]
+    if args.simulate:
+        _simulate(args.duration, digests)
     wall = float(r["wall_s"])  # type: ignore[arg-type]
     print(f"  target lockstep whole flight <= 15 s: {wall:.1f} s, {_verdict(wall <= 15.0)}")
     cpu = sum(r["cpu_s"].values())  # type: ignore[attr-defined]

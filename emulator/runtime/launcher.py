@@ -255,6 +255,7 @@ async def _lockstep_ground(
     return {
         "finished": ended.finished,
         "steps": ended.steps,
+        "reports": ended.reports,
         "rejected_by_clock": ended.rejected,
         "rejected_by_ground": mine.rejected,
     }
