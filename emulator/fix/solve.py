@@ -18,7 +18,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.closed_form4 import fix4
+from emulator.fix.closed_form4 import CHUNK, fix4
 from emulator.fix.dop import Dop, crb, dop
 from emulator.fix.single import check_one, fix4_one, residuals_one
 from emulator.fix.solvers import (
@@ -153,6 +153,21 @@ def _distances_soa(p: F64, a_t: F64) -> F64:
     dy = a_t[:, 1] - p_t[1]
     dz = a_t[:, 2] - p_t[2]
     return np.asarray(np.sqrt(dx * dx + dy * dy + dz * dz).T)
+
+
+def _residual_stats(r: F64, chosen: F64, a_t: F64, s: F64) -> tuple[F64, F64]:
+    """RMS residual and chi-square of each epoch: ``rho - |p - a_i| - b`` over the anchors,
+    in chunks of epochs (the same operations, element for element, as on the whole
+    batch; a million epochs' temporaries no longer fault in fresh pages)."""
+    n = r.shape[-1]
+    r2, c2, s2 = r.reshape(-1, n), chosen.reshape(-1, 4), s.reshape(-1, n)
+    rms, chi2 = np.empty(len(r2)), np.empty(len(r2))
+    for lo in range(0, len(r2), CHUNK):
+        hi = min(lo + CHUNK, len(r2))
+        res = r2[lo:hi] - _distances_soa(c2[lo:hi, :3], a_t[..., lo:hi]) - c2[lo:hi, 3, None]
+        rms[lo:hi] = np.sqrt(np.mean(res**2, axis=-1))
+        chi2[lo:hi] = np.sum((res / s2[lo:hi]) ** 2, axis=-1)
+    return rms.reshape(r.shape[:-1]), chi2.reshape(r.shape[:-1])
 
 
 def _validate(
@@ -332,13 +347,13 @@ def solve_fix(
     bad = ~np.all(np.isfinite(chosen), axis=-1)
     status |= np.where(bad, int(FixStatus.DEGENERATE), 0)
     pos, bias = chosen[..., :3], chosen[..., 3]
-    res = r - _distances_soa(pos, a_t).reshape(r.shape) - bias[..., None]
+    residual_rms, chi2 = _residual_stats(r, chosen, a_t, s)
     return Fix(
         position=pos,
         bias=bias,
         status=status,
-        residual_rms_m=np.sqrt(np.mean(res**2, axis=-1)),
-        chi2=np.sum((res / s) ** 2, axis=-1),
+        residual_rms_m=residual_rms,
+        chi2=chi2,
         alt_position=other[..., :3],
         alt_bias=other[..., 3],
         root_separation_m=norm(chosen[..., :3] - other[..., :3]),
