@@ -15,8 +15,10 @@ Run with ``make bench-formation`` (or ``.venv/bin/python bench/bench_formation.p
    baro: ``wls_baro``) and two-way (``two-way-baro.toml``), k = 0.5 m white:
    the 3D RMS error and the availability.
 
-Asserts nothing. Target (issue 12): N = 50 in real time at 10 Hz with 0 lost
-slots on 2 cores; the accuracy against N is a figure, not a target.
+Asserts nothing. Targets: N = 50 in real time at 10 Hz with 0 lost slots on 2
+cores (issue 12); N = 50 in lockstep at least 5x real time (issue 20, its sim
+seconds over the flight's wall seconds); the accuracy against N is a figure,
+not a target.
 """
 
 from __future__ import annotations
@@ -98,6 +100,48 @@ def accuracy(args: tuple[Path, str]) -> tuple[str, dict[str, object]]:
         return key, summary
 
 
+def _cost(args: argparse.Namespace, ns: list[int], folder: Path) -> None:
+    """The cost table: each N paced at speedup 1 and in lockstep, and the N = 50 targets."""
+    print(f"\ncost: a ring of N with a baro, {args.duration:g} sim s, one process per UAV")
+    head = (
+        f"{'N':>3} {'pace':>9} {'wall s':>7} {'flight s':>9} {'lost':>5} "
+        f"{'cpu/sim-s: leader':>18} {'members':>8} {'ground':>7} {'all':>6}"
+    )
+    print(head)
+    port = iter(range(20000, 60000, 400))
+    realtime_50: dict[str, float] | None = None
+    lockstep_50: dict[str, float] | None = None
+    for n in ns:
+        path = scenario(folder, "leader-centred-baro", "leader_centred", n)
+        for lockstep in (False, True):
+            r = fly(path, next(port), args.duration, lockstep=lockstep)
+            per = {k: r[k] / args.duration for k in ("leader_cpu", "members_cpu", "ground_cpu")}
+            print(
+                f"{n:>3} {'lockstep' if lockstep else 'speedup 1':>9} {r['wall_s']:>7.1f} "
+                f"{r['flight_s']:>9.1f} {r['lost']:>5} {per['leader_cpu']:>18.3f} "
+                f"{per['members_cpu']:>8.3f} {per['ground_cpu']:>7.3f} "
+                f"{sum(per.values()):>6.3f}"
+            )
+            if n == 50 and not lockstep:
+                realtime_50 = r
+            if n == 50 and lockstep:
+                lockstep_50 = r
+    if realtime_50 is not None:
+        ok = realtime_50["lost"] == 0 and realtime_50["availability"] == 1.0
+        print(
+            f"target N = 50 in real time at 10 Hz, 0 lost slots: "
+            f"{realtime_50['lost']} lost, availability {realtime_50['availability']}, "
+            f"{'met' if ok else 'NOT met'}"
+        )
+    if lockstep_50 is not None:
+        pace = args.duration / lockstep_50["flight_s"]
+        ok = lockstep_50["lost"] == 0 and pace >= 5.0
+        print(
+            f"target N = 50 in lockstep at least 5x real time (issue 20): {pace:.2f}x, "
+            f"{lockstep_50['lost']} lost, {'met' if ok else 'NOT met'}"
+        )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--n", default="4,8,16,32,50", help="comma-separated member counts")
@@ -110,36 +154,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         if not args.no_cost:
-            print(f"\ncost: a ring of N with a baro, {args.duration:g} sim s, one process per UAV")
-            head = (
-                f"{'N':>3} {'pace':>9} {'wall s':>7} {'flight s':>9} {'lost':>5} "
-                f"{'cpu/sim-s: leader':>18} {'members':>8} {'ground':>7} {'all':>6}"
-            )
-            print(head)
-            port = iter(range(20000, 60000, 400))
-            realtime_50: dict[str, float] | None = None
-            for n in ns:
-                path = scenario(folder, "leader-centred-baro", "leader_centred", n)
-                for lockstep in (False, True):
-                    r = fly(path, next(port), args.duration, lockstep=lockstep)
-                    per = {
-                        k: r[k] / args.duration for k in ("leader_cpu", "members_cpu", "ground_cpu")
-                    }
-                    print(
-                        f"{n:>3} {'lockstep' if lockstep else 'speedup 1':>9} {r['wall_s']:>7.1f} "
-                        f"{r['flight_s']:>9.1f} {r['lost']:>5} {per['leader_cpu']:>18.3f} "
-                        f"{per['members_cpu']:>8.3f} {per['ground_cpu']:>7.3f} "
-                        f"{sum(per.values()):>6.3f}"
-                    )
-                    if n == 50 and not lockstep:
-                        realtime_50 = r
-            if realtime_50 is not None:
-                ok = realtime_50["lost"] == 0 and realtime_50["availability"] == 1.0
-                print(
-                    f"target N = 50 in real time at 10 Hz, 0 lost slots: "
-                    f"{realtime_50['lost']} lost, availability {realtime_50['availability']}, "
-                    f"{'met' if ok else 'NOT met'}"
-                )
+            _cost(args, ns, folder)
         if args.no_accuracy:
             return 0
         jobs = []
