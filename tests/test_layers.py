@@ -182,3 +182,20 @@ def test_each_module_has_its_test_module(package: str) -> None:
         if not (own.exists() if shared else (plain.exists() or own.exists())):
             missing.append(f"{package}/{path.name}")
     assert not missing, missing
+
+
+def test_a_process_of_a_run_starts_without_scipy_or_matplotlib() -> None:
+    """Six processes start for a run: what a UAV or the ground imports to fly costs each
+    of them. scipy (a quarter second) loads only for a jammed channel, matplotlib only
+    for the ground's figures at the end."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, emulator.cli, emulator.runtime.launcher, ground.service; "
+        "print(sorted(m for m in ('scipy', 'matplotlib') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.strip() == "[]"

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import erfc
 
 from emulator.devices.config import RadioConfig
 from emulator.devices.fault_plan import (
@@ -85,6 +84,8 @@ def packet_error_rate(sinr: F64 | float, radio: RadioConfig) -> F64:
     ebn0 = np.asarray(sinr, dtype=float) * radio.bandwidth_mhz * 1e3 / radio.bit_rate_kbps
     # erfc, expm1 and log1p are the C library's: they only set a loss probability, which a
     # uniform draw is compared with, so their last bit changes a decision about once in 1e16
+    from scipy.special import erfc  # here: a quarter second of import, for jammed runs only
+
     ber = 0.5 * erfc(np.sqrt(np.maximum(ebn0, 0.0)))
     return np.asarray(-np.expm1(radio.packet_bits * np.log1p(-np.minimum(ber, 0.5))))
 
