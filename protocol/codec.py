@@ -377,7 +377,7 @@ class Decoder:
             # made in this process (the in-memory network): its frames as parsed
             local = self._local(datagram)
             if local is not None:
-                return self._accept(*local, 0)
+                return self._accept(local, False, 0)
         if self._wire is not None and (hot := self._wire.parse(datagram)) is not None:
             return self._accept(hot, False, 0)
         if self._signing is None and (fast := self._frames(datagram)) is not None:
@@ -403,24 +403,17 @@ class Decoder:
                 self._signing.stream_timestamps = _accepted_streams(streams, msgs)
         return self._events(msgs, mav.buf_len())
 
-    def _local(self, datagram: wire.Datagram) -> tuple[list[wire.Frame], bool] | None:
+    def _local(self, datagram: wire.Datagram) -> list[wire.Frame] | None:
         """The frames of an unsigned datagram made in this process, or None (signed, or
         pymavlink cannot read one of its other messages alone): then its bytes are read."""
         out: list[wire.Frame] = []
-        bad = False
-        for frame in datagram.frames():
-            if frame[4]:
+        for ev, raw, compid, seq, signed in datagram.frames():
+            if signed:
                 return None
-            if frame[0] is not None:
-                out.append(frame)
-                continue
-            msgs = self._frames(frame[1])
-            if msgs is None:
+            if ev is None and (ev := self._other(raw, signed)) is None:
                 return None
-            got, worse = self._from_pymavlink(msgs)
-            out += got
-            bad |= worse
-        return out, bad
+            out.append((ev, raw, compid, seq, signed))
+        return out
 
     def _events(self, msgs: list[Any], left_over: int) -> list[tuple[Event, bytes]]:
         """The parsed messages of one datagram as events, checked and counted;

@@ -8,7 +8,7 @@ classes (so from protocol/telemetric.xml and the standard definitions) into a
 ``struct.Struct``, and a frame is one ``pack`` or ``unpack``, one CRC call
 (the same fastcrc pymavlink uses) and, signed, one SHA-256.
 
-:func:`pack` is what pymavlink's ``message.pack(mav)`` writes, byte for byte,
+:func:`framed` is what pymavlink's ``message.pack(mav)`` writes, byte for byte,
 and advances the same state (the signing timestamp); :class:`Parser` reads a
 datagram of such frames as pymavlink's parser would, and checks signatures
 under the standard's rules, committing nothing unless the whole datagram
@@ -31,7 +31,7 @@ from fastcrc.crc16 import mcrf4xx
 from protocol.dialect import Dialect
 from protocol.events import Beacon, Event, FixReport, GlobalPosition, Heartbeat, Truth
 
-__all__ = ["HOT_MESSAGES", "Datagram", "Frame", "Layout", "Parser", "layouts", "pack"]
+__all__ = ["HOT_MESSAGES", "Datagram", "Frame", "Layout", "Parser", "framed", "layouts"]
 
 HOT_MESSAGES = ("HEARTBEAT", "GLOBAL_POSITION_INT", "RANGING_BEACON", "SIM_TRUTH", "TELEMETRIC_FIX")
 
@@ -99,7 +99,7 @@ class Layout:
     fieldnames: tuple[str, ...]
     #: (sysid, declaration-order values) -> the event the frame means
     event: Callable[[int, Sequence[Any]], Event]
-    #: pymavlink's class of the message: what pack() equals
+    #: pymavlink's class of the message: what framed() equals
     reference: type
 
     @classmethod
@@ -130,14 +130,11 @@ def layouts(dialect: Dialect) -> tuple[dict[str, Layout], dict[int, Layout]]:
     return _LAYOUTS[key]
 
 
-def pack(mav: Any, layout: Layout, args: Sequence[Any]) -> bytes:
-    """The frame pymavlink's ``layout.reference(*args).pack(mav)`` writes, and its state
-    advanced as that would (``mav.seq`` is the caller's, as with pymavlink)."""
-    return framed(mav, layout, layout.payload.pack(*layout.to_wire(args)))
-
-
 def framed(mav: Any, layout: Layout, payload: bytes) -> bytes:
-    """The frame of one whole (untrimmed) ``payload`` of ``layout``: :func:`pack`'s."""
+    """The frame of one whole (untrimmed) ``payload`` of ``layout``, packed by
+    ``layout.payload.pack(*layout.to_wire(args))``: what pymavlink's
+    ``layout.reference(*args).pack(mav)`` writes, its state advanced as that would
+    (``mav.seq`` is the caller's, as with pymavlink)."""
     end = len(payload)
     while end > 1 and payload[end - 1] == 0:  # MAVLink 2 trims trailing zeros
         end -= 1
@@ -283,12 +280,9 @@ class Parser:
             stamp = checked
         if layout is None:
             assert self._other is not None
-            other = self._other(d[at:end], signed)
-            return (
-                None
-                if other is None
-                else ((other, d[at:end], compid, d[at + 4], signed), end, stamp)
-            )
+            raw = d[at:end]
+            other = self._other(raw, signed)
+            return None if other is None else ((other, raw, compid, d[at + 4], signed), end, stamp)
         payload = d[at + 10 : crc_at]
         need = layout.payload.size
         payload = payload + bytes(need - plen) if plen < need else payload[:need]
