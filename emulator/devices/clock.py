@@ -20,7 +20,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
 from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import ClockPpm, ClockRamp, ClockStep, Fault, MemberClock
@@ -29,8 +28,6 @@ from protocol.timebase import Instant
 from protocol.units import C_MPS
 
 __all__ = ["ClockModel"]
-
-F64 = NDArray[np.float64]
 
 _STEP_S = 0.1  # oscillator table step
 
@@ -45,18 +42,16 @@ class ClockModel:
     span_s: tuple[float, float] = (0.0, 0.0)
     _runtime: list[tuple[float, float, float]] = field(default_factory=list)  # (t, ppm, step_s)
     _rng: np.random.Generator = field(init=False, repr=False)
-    _phase: F64 = field(init=False, repr=False)
-    _freq: F64 = field(init=False, repr=False)
-    #: the phase as Python floats, for one reading at a time
-    _phase_py: list[float] = field(init=False, repr=False)
+    #: the oscillator's phase (s) every _STEP_S over the span, as Python floats (read one
+    #: at a time)
+    _phase: list[float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._rng = clock_rng(self.seed, Salt.CLOCK_READING)
         h0, hm2 = self.config.allan
         t0, t1 = self.span_s
         n = max(2, math.ceil((t1 - t0) / _STEP_S) + 2)
-        self._phase = np.zeros(n)
-        self._freq = np.zeros(n)
+        self._phase = [0.0] * n
         if h0 > 0.0 or hm2 > 0.0:
             q1, q2, dt = h0 / 2.0, 2.0 * math.pi * math.pi * hm2, _STEP_S
             # the 2x2 Cholesky factor of the step's covariance, written out (no LAPACK)
@@ -68,16 +63,14 @@ class ClockModel:
             z = clock_rng(self.seed, Salt.CLOCK_OSCILLATOR).standard_normal((n - 1, 2))
             w = np.stack([z[:, 0] * l00, z[:, 0] * l10 + z[:, 1] * l11], axis=-1).tolist()
             # the random walk in Python floats: numpy's scalar steps, the same IEEE bits
-            freq, phase = [0.0] * n, [0.0] * n
+            freq, phase = [0.0] * n, self._phase
             for k in range(1, n):
                 freq[k] = freq[k - 1] + w[k - 1][1]
                 phase[k] = phase[k - 1] + freq[k - 1] * dt + w[k - 1][0]
-            self._phase, self._freq = np.array(phase), np.array(freq)
-        self._phase_py = self._phase.tolist()
 
     def _oscillator(self, t_s: float) -> float:
         u = (t_s - self.span_s[0]) / _STEP_S
-        phase = self._phase_py
+        phase = self._phase
         k = min(max(math.floor(u), 0), len(phase) - 2)
         a = u - k
         return (1.0 - a) * phase[k] + a * phase[k + 1]
