@@ -98,27 +98,29 @@ class HermiteTrack:
         i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
         return i, u - i
 
-    def _one(self, t_s: F64) -> tuple[int, float] | None:
-        """A single finite time: its node and the fraction past it, as Python numbers
-        (the same arithmetic as :meth:`_locate`); None for anything else."""
+    def _one(
+        self, t_s: F64
+    ) -> tuple[float, list[float], list[float], list[float], list[float]] | None:
+        """A single finite time: the fraction past its node (the same arithmetic as
+        :meth:`_locate`) and the positions and velocities at that node and the next, as
+        Python numbers; None for anything else."""
         t = np.asarray(t_s, dtype=float)
         if t.size != 1:
             return None
         u = (float(t.reshape(())) - self.t0) / self.step
         if not math.isfinite(u):
             return None
-        i = min(max(math.floor(u), 0), len(self.p) - 2)
-        return i, u - i
+        k = min(max(math.floor(u), 0), len(self.p) - 2)
+        p, v = self.p, self.v
+        return u - k, p[k].tolist(), p[k + 1].tolist(), v[k].tolist(), v[k + 1].tolist()
 
     def position(self, t_s: F64) -> F64:
         """Position (T, 3) ECEF m at times ``t_s`` inside the table."""
         one = self._one(t_s)
         if one is not None:  # one time (most calls): each step as numpy's, per component
-            k, y = one
+            y, p0, p1, v0, v1 = one
             y2, y3 = y * y, y * y * y
             g10, g01, g11, h = y3 - 2 * y2 + y, -2 * y3 + 3 * y2, y3 - y2, self.step
-            p0, p1 = self.p[k].tolist(), self.p[k + 1].tolist()
-            v0, v1 = self.v[k].tolist(), self.v[k + 1].tolist()
             return np.array(
                 [
                     [
@@ -141,12 +143,10 @@ class HermiteTrack:
         """Velocity (T, 3) ECEF m/s, the derivative of :meth:`position`."""
         one = self._one(t_s)
         if one is not None:
-            k, y = one
+            y, p0, p1, v0, v1 = one
             y2 = y * y
             e00, e10 = 6 * y2 - 6 * y, 3 * y2 - 4 * y + 1
             e01, e11 = -6 * y2 + 6 * y, 3 * y2 - 2 * y
-            p0, p1 = self.p[k].tolist(), self.p[k + 1].tolist()
-            v0, v1 = self.v[k].tolist(), self.v[k + 1].tolist()
             return np.array(
                 [
                     [
