@@ -178,15 +178,18 @@ def main() -> int:
     digests: dict[str, str] = {}
     port = iter(range(19600, 60000, 400))
     _paced(args, port, digests)
-    if not args.lockstep:
-        if args.simulate:
-            _simulate(args.duration, digests)
-        return 0
+    if args.lockstep:
+        _lockstep(args, port, digests)
+    if args.simulate:  # last: its digest against every UDP run's
+        _simulate(args.duration, digests)
+    return 0
+
+
+def _lockstep(args: argparse.Namespace, port: Iterator[int], digests: dict[str, str]) -> None:
+    """The flight in lockstep, its targets, then ``--busy`` runs beside two busy loops."""
     r = run(1.0, next(port), duration=args.duration, lockstep=True)
     s = _show("lockstep", r)
     digests["lockstep"] = s["digest"]
-    if args.simulate:
-        _simulate(args.duration, digests)
     wall = float(r["wall_s"])  # type: ignore[arg-type]
     print(f"  target lockstep whole flight <= 15 s: {wall:.1f} s, {_verdict(wall <= 15.0)}")
     cpu = sum(r["cpu_s"].values())  # type: ignore[attr-defined]
@@ -217,7 +220,6 @@ def main() -> int:
         f"\ntarget lockstep under load: 0 lost slots and the paced digest every time: "
         f"lost {lost}, same digest {same}, {_verdict(all(same) and not any(lost))}"
     )
-    return 0
 
 
 def profile_roles(speedup: float, folder: Path, args: argparse.Namespace) -> int:
