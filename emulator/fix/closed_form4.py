@@ -24,7 +24,17 @@ from numpy.typing import NDArray
 
 from emulator.truth.geodesy import INV_A2, INV_B2
 
-__all__ = ["closed_form4", "det3", "differenced", "fix4", "line_quadratic", "newton4", "solve4"]
+__all__ = [
+    "closed_form4",
+    "cross",
+    "det3",
+    "differenced",
+    "dot_cross",
+    "fix4",
+    "line_quadratic",
+    "newton4",
+    "solve4",
+]
 
 F64 = NDArray[np.float64]
 Vec = tuple[F64, F64, F64]
@@ -32,13 +42,19 @@ Vec = tuple[F64, F64, F64]
 CHUNK = 4096
 
 
+def cross(v: Vec, w: Vec) -> Vec:
+    """v x w for 3-vectors given as component arrays."""
+    return (v[1] * w[2] - v[2] * w[1], v[2] * w[0] - v[0] * w[2], v[0] * w[1] - v[1] * w[0])
+
+
+def dot_cross(u: Vec, c: Vec) -> F64:
+    """u . c where c is a :func:`cross`: with it, :func:`det3` operation for operation."""
+    return u[0] * c[0] + u[1] * c[1] + u[2] * c[2]
+
+
 def det3(u: Vec, v: Vec, w: Vec) -> F64:
     """u . (v x w) for 3-vectors given as component arrays."""
-    return (
-        u[0] * (v[1] * w[2] - v[2] * w[1])
-        + u[1] * (v[2] * w[0] - v[0] * w[2])
-        + u[2] * (v[0] * w[1] - v[1] * w[0])
-    )
+    return dot_cross(u, cross(v, w))
 
 
 def differenced(
@@ -162,18 +178,27 @@ def _roots(a: F64, rho: F64) -> _Roots:
     cols, rhs = differenced(ax, ay, az, r, a2)
     # for each free unknown j: its determinant (the j-th null component) and,
     # by Cramer's rule, the other three unknowns with y_j = 0
+    # the sixteen determinants share seven cross products (each det3 as it is written)
+    vec = [*cols, rhs]
+    crossed: dict[tuple[int, int], Vec] = {}
+
+    def cr(i: int, k: int) -> Vec:
+        if (i, k) not in crossed:
+            crossed[i, k] = cross(vec[i], vec[k])
+        return crossed[i, k]
+
     null: list[F64] = []
     free: list[list[F64]] = []
     with np.errstate(divide="ignore", invalid="ignore"):
         for j in range(4):
             i0, i1, i2 = (k for k in range(4) if k != j)
-            c0, c1, c2 = cols[i0], cols[i1], cols[i2]
-            det = det3(c0, c1, c2)
+            c0 = cols[i0]
+            det = dot_cross(c0, cr(i1, i2))
             inv = 1.0 / det
             comp = [np.zeros_like(det)] * 4
-            comp[i0] = det3(rhs, c1, c2) * inv
-            comp[i1] = det3(c0, rhs, c2) * inv
-            comp[i2] = det3(c0, c1, rhs) * inv
+            comp[i0] = dot_cross(rhs, cr(i1, i2)) * inv
+            comp[i1] = dot_cross(c0, cr(4, i2)) * inv
+            comp[i2] = dot_cross(c0, cr(i1, 4)) * inv
             null.append(det if j % 2 == 0 else -det)
             free.append(comp)
     pivot = np.argmax(np.abs(np.stack(null)), axis=0)
