@@ -136,20 +136,26 @@ def _paced(args: argparse.Namespace, port: Iterator[int], digests: dict[str, str
 
 def _simulate(duration: float | None, digests: dict[str, str]) -> None:
     """``tsitl simulate`` as a user runs it (its own process: imports, figures and all),
-    its target and whether its digest is the UDP runs'."""
-    with tempfile.TemporaryDirectory() as tmp:
-        run_dir = Path(tmp) / "run"
-        argv = [sys.executable, "-m", "emulator.cli", "simulate", "--run-dir", str(run_dir)]
-        argv += [] if duration is None else ["--duration", str(duration)]
-        t0 = time.perf_counter()
-        code = subprocess.run(argv, capture_output=True, check=False).returncode
-        wall = time.perf_counter() - t0
-        summary = json.loads((run_dir / "summary.json").read_text())
-    print(f"\nsimulate (in memory, one process): exit {code}, wall {wall:.1f} s in all")
-    digest = summary["digest"]
-    print(f"  frames {summary['frames']}, fixes {summary['fixes']}, digest {digest[:16]}")
-    same = {k: v == digest for k, v in digests.items()}
-    print(f"  the same digest as over UDP: {same}")
+    with the ground in its own process (the default on 2 cores) and all in one; its
+    target and whether its digest is the UDP runs'."""
+    walls: dict[int, float] = {}
+    for processes in (2, 1):
+        with tempfile.TemporaryDirectory() as tmp:
+            run_dir = Path(tmp) / "run"
+            argv = [sys.executable, "-m", "emulator.cli", "simulate", "--run-dir", str(run_dir)]
+            argv += ["--processes", str(processes)]
+            argv += [] if duration is None else ["--duration", str(duration)]
+            t0 = time.perf_counter()
+            code = subprocess.run(argv, capture_output=True, check=False).returncode
+            walls[processes] = wall = time.perf_counter() - t0
+            summary = json.loads((run_dir / "summary.json").read_text())
+        print(f"\nsimulate --processes {processes}: exit {code}, wall {wall:.1f} s in all")
+        digest = summary["digest"]
+        print(f"  frames {summary['frames']}, fixes {summary['fixes']}, digest {digest[:16]}")
+        same = {k: v == digest for k, v in digests.items()}
+        print(f"  the same digest as over UDP: {same}")
+    print(f"  the ground in its own process: {walls[2] / walls[1]:.2f}x the wall of one process")
+    wall = walls[2]
     print(f"  target simulate whole flight <= 10 s: {wall:.1f} s, {_verdict(wall <= 10.0)}")
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -154,7 +155,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from emulator.runtime.simulate import simulate
 
-    _print_summary(simulate(from_args(SimulateOptions, args)))
+    _print_summary(simulate(from_args(SimulateOptions, args), processes=args.processes))
     return 0
 
 
@@ -279,7 +280,17 @@ def _run_parsers(sub: Any) -> None:
          _cmd_simulate),
     )  # fmt: skip
     for name, help, cls, func in roles:
-        add_flags(_sub(sub, name, help, func), cls)
+        p = _sub(sub, name, help, func)
+        add_flags(p, cls)
+        if name == "simulate":
+            p.add_argument(
+                "--processes",
+                type=int,
+                choices=(1, 2),
+                default=2 if (os.cpu_count() or 1) > 1 else 1,
+                help="2: the ground (store, tlog, plots) in a process of its own beside the "
+                "UAVs, the same result sooner; 1: all in one (default: 2 on 2 cores or more)",
+            )
 
     p = _sub(
         sub, "fault", "inject or clear a fault, or set SIM_* parameters, at runtime", _cmd_fault

@@ -4,4 +4,5 @@ import sys
 
 from emulator.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not again in a spawned process, which imports this module
+    sys.exit(main())
