@@ -234,14 +234,23 @@ def test_rk4_steps_and_hermite_output_are_converged() -> None:
     assert between_m < 1e-6
 
 
-def test_a_track_at_one_time_is_its_value_in_a_stack_bit_for_bit() -> None:
-    """One time goes through Python floats, a stack through numpy: the same bits, inside
-    the table, at its ends and outside it (clamped to the end nodes)."""
-    from emulator.truth.tracks import HermiteTrack
+def test_a_track_at_a_few_times_is_its_value_in_numpy_bit_for_bit() -> None:
+    """One to FEW times go through Python floats, more through numpy: the same bits,
+    inside the table, at its ends and outside it (clamped to the end nodes)."""
+    from emulator.truth.tracks import FEW, HermiteTrack
 
     rng = np.random.default_rng(7)
     track = HermiteTrack(3.0, 0.01, rng.normal(size=(100, 3)) * 6e6, rng.normal(size=(100, 3)))
-    for t in [*rng.uniform(2.9, 4.1, 500), 3.0, 3.99, 4.0]:
-        pair = np.array([t, t])
-        assert track.position(np.array([t])).tobytes() == track.position(pair)[:1].tobytes()
-        assert track.velocity(np.array([t])).tobytes() == track.velocity(pair)[:1].tobytes()
+    times = np.array([*rng.uniform(2.9, 4.1, 600), 3.0, 3.99, 4.0])
+    for n in range(1, FEW + 1):
+        for t in times.reshape(-1, 3)[:, :1].repeat(n, axis=1) + rng.uniform(0, 0.05, n):
+            assert track.position(t).tobytes() == track._position_stack(t).tobytes()
+            assert track.velocity(t).tobytes() == track._velocity_stack(t).tobytes()
+            assert track.position(t).shape == (n, 3)
+    for t in times:  # a scalar time: one row, as numpy gives it
+        assert track.position(np.float64(t)).tobytes() == track._position_stack(t).tobytes()
+    many = times[: FEW + 1]
+    assert track.position(many).shape == (FEW + 1, 3)  # more than FEW: numpy itself
+    with_nan = np.array([3.5, np.nan])  # not finite: numpy's answer, NaN and all
+    with np.errstate(invalid="ignore"):  # the cast of NaN to a node index
+        assert track.position(with_nan).tobytes() == track._position_stack(with_nan).tobytes()

@@ -20,6 +20,13 @@ log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
 
+#: A time's fraction past its node, and that node's and the next's positions and velocities.
+_Nodes = tuple[float, list[float], list[float], list[float], list[float]]
+
+#: Up to this many times a track is read in Python floats (the leader asks for one to
+#: six at a time); more go through numpy.
+FEW = 8
+
 CSV_HEADER = ("t_s", "uav", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "alt_m", "segment")
 
 
@@ -98,37 +105,44 @@ class HermiteTrack:
         i = np.clip(np.floor(u).astype(np.int64), 0, len(self.p) - 2)
         return i, u - i
 
-    def _one(
-        self, t_s: F64
-    ) -> tuple[float, list[float], list[float], list[float], list[float]] | None:
-        """A single finite time: the fraction past its node (the same arithmetic as
-        :meth:`_locate`) and the positions and velocities at that node and the next, as
-        Python numbers; None for anything else."""
+    def _few(self, t_s: F64) -> list[_Nodes] | None:
+        """At most :data:`FEW` finite times in a vector (or one): for each, the fraction
+        past its node (the same arithmetic as :meth:`_locate`) and the positions and
+        velocities at that node and the next, as Python numbers; None for anything else."""
         t = np.asarray(t_s, dtype=float)
-        if t.size != 1:
+        if t.size > FEW or t.ndim > 1 or (t.ndim == 1 and t.size == 0):
             return None
-        u = (float(t.reshape(())) - self.t0) / self.step
-        if not math.isfinite(u):
-            return None
-        k = min(max(math.floor(u), 0), len(self.p) - 2)
+        last = len(self.p) - 2
         p, v = self.p, self.v
-        return u - k, p[k].tolist(), p[k + 1].tolist(), v[k].tolist(), v[k + 1].tolist()
+        out: list[_Nodes] = []
+        for x in t.reshape(-1).tolist():
+            u = (x - self.t0) / self.step
+            if not math.isfinite(u):
+                return None
+            k = min(max(math.floor(u), 0), last)
+            out.append((u - k, p[k].tolist(), p[k + 1].tolist(), v[k].tolist(), v[k + 1].tolist()))
+        return out
 
     def position(self, t_s: F64) -> F64:
         """Position (T, 3) ECEF m at times ``t_s`` inside the table."""
-        one = self._one(t_s)
-        if one is not None:  # one time (most calls): each step as numpy's, per component
-            y, p0, p1, v0, v1 = one
+        few = self._few(t_s)
+        if few is None:
+            return self._position_stack(t_s)
+        # a few times (most calls): each step as numpy's, per component
+        h, rows = self.step, []
+        for y, p0, p1, v0, v1 in few:
             y2, y3 = y * y, y * y * y
-            g10, g01, g11, h = y3 - 2 * y2 + y, -2 * y3 + 3 * y2, y3 - y2, self.step
-            return np.array(
+            g10, g01, g11 = y3 - 2 * y2 + y, -2 * y3 + 3 * y2, y3 - y2
+            rows.append(
                 [
-                    [
-                        p0[c] + (g01 * (p1[c] - p0[c]) + h * (g10 * v0[c] + g11 * v1[c]))
-                        for c in range(3)
-                    ]
+                    p0[c] + (g01 * (p1[c] - p0[c]) + h * (g10 * v0[c] + g11 * v1[c]))
+                    for c in range(3)
                 ]
             )
+        return np.array(rows)
+
+    def _position_stack(self, t_s: F64) -> F64:
+        """:meth:`position` in numpy, for any number of times."""
         i, x = self._locate(t_s)
         x = x[:, None]
         x2, x3 = x * x, x * x * x
@@ -141,20 +155,21 @@ class HermiteTrack:
 
     def velocity(self, t_s: F64) -> F64:
         """Velocity (T, 3) ECEF m/s, the derivative of :meth:`position`."""
-        one = self._one(t_s)
-        if one is not None:
-            y, p0, p1, v0, v1 = one
+        few = self._few(t_s)
+        if few is None:
+            return self._velocity_stack(t_s)
+        h, rows = self.step, []
+        for y, p0, p1, v0, v1 in few:
             y2 = y * y
             e00, e10 = 6 * y2 - 6 * y, 3 * y2 - 4 * y + 1
             e01, e11 = -6 * y2 + 6 * y, 3 * y2 - 2 * y
-            return np.array(
-                [
-                    [
-                        (e00 * p0[c] + e01 * p1[c]) / self.step + e10 * v0[c] + e11 * v1[c]
-                        for c in range(3)
-                    ]
-                ]
+            rows.append(
+                [(e00 * p0[c] + e01 * p1[c]) / h + e10 * v0[c] + e11 * v1[c] for c in range(3)]
             )
+        return np.array(rows)
+
+    def _velocity_stack(self, t_s: F64) -> F64:
+        """:meth:`velocity` in numpy, for any number of times."""
         i, x = self._locate(t_s)
         x = x[:, None]
         x2 = x * x
