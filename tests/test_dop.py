@@ -81,3 +81,42 @@ def test_equal_sigmas_give_sigma_times_the_dops() -> None:
     enu = np.einsum("...ij,...jk,...lk->...il", rot, cov, rot)
     np.testing.assert_allclose(h, np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), rtol=1e-9)
     np.testing.assert_allclose(v, np.sqrt(enu[..., 2, 2]), rtol=1e-9)
+
+
+def _dop_numpy_one(a: np.ndarray, p: np.ndarray) -> tuple[float, ...]:
+    """The one-epoch DOP as numpy computed it before it went to floats: the reference."""
+    from emulator.truth.geodesy import enu_rotation_one
+    from emulator.truth.portable import gram, matmul, safe_inv
+
+    diff = p - a
+    h = np.empty((a.shape[0], 4))
+    h[:, :3] = diff / np.sqrt((diff * diff).sum(axis=1))[:, None]
+    h[:, 3] = 1.0
+    q = safe_inv(gram(h))
+    rot = enu_rotation_one(p)
+    with np.errstate(invalid="ignore"):
+        q_enu = matmul(matmul(rot, q[:3, :3]), rot.T)
+        e, n, u, t = q_enu[0, 0], q_enu[1, 1], q_enu[2, 2], q[3, 3]
+        return tuple(float(np.sqrt(x)) for x in (e + n + u + t, e + n + u, e + n, u, t, e, n))
+
+
+def test_one_epoch_dop_in_floats_is_numpy_bit_for_bit() -> None:
+    """Random geometries, the paper's flat one, a coplanar (singular) one and n = 4..8:
+    every DOP the same float, NaN where numpy gives NaN."""
+    rng = np.random.default_rng(11)
+    cases = []
+    for n in (4, 5, 6, 8):
+        for _ in range(300):
+            anchors = CENTRE + rng.uniform(-2e4, 2e4, size=(n, 3))
+            cases.append((anchors, CENTRE + rng.uniform(-2e4, 2e4, 3)))
+    flat = CENTRE + np.array([[0, 0, 0], [800, 0, 0], [0, 800, 0], [800, 800, 0.06]])
+    cases.append((flat, CENTRE + np.array([400.0, 400.0, 5.0])))
+    plane = CENTRE + np.array([[0, 0, 0], [800, 0, 0], [0, 800, 0], [800, 800, 0.0]])
+    cases.append((plane, CENTRE + np.array([400.0, 400.0, 0.0])))  # on the anchors' plane
+    for anchors, p in cases:
+        d = dop(anchors, p)
+        got = tuple(float(x) for x in (d.gdop, d.pdop, d.hdop, d.vdop, d.tdop, d.edop, d.ndop))
+        want = _dop_numpy_one(anchors, p)
+        assert np.array(got).tobytes() == np.array(want).tobytes()
+    on_anchor = dop(flat, flat[0])
+    assert np.isnan(float(on_anchor.gdop)) and np.isnan(float(on_anchor.hdop))

@@ -6,6 +6,7 @@ the clock bias), vectorised over leading epoch axes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from emulator.fix.solvers import line_of_sight_matrix
 from emulator.truth.geodesy import enu_rotation, enu_rotation_one
-from emulator.truth.portable import gram, matmul, outer_sandwich, safe_inv
+from emulator.truth.portable import gram, inv_det_one, outer_sandwich, safe_inv
 
 __all__ = ["Dop", "crb", "dop", "safe_inv"]
 
@@ -74,17 +75,53 @@ def dop(anchors: ArrayLike, position: ArrayLike) -> Dop:
 
 
 def _dop_one(a: F64, p: F64) -> Dop:
-    """:func:`dop` of one epoch with 4x4 and 3x3 products (no batch einsum): the
-    leader's call once a frame, about five times faster than the batch path."""
-    diff = p - a
-    h = np.empty((a.shape[0], 4))
-    h[:, :3] = diff / np.sqrt((diff * diff).sum(axis=1))[:, None]
-    h[:, 3] = 1.0
-    q = safe_inv(gram(h))
-    rot = enu_rotation_one(p)
-    with np.errstate(invalid="ignore"):  # a singular geometry: inf and NaN, as the batch's
-        q_enu = matmul(matmul(rot, q[:3, :3]), rot.T)
-        return _dop(q_enu[0, 0], q_enu[1, 1], q_enu[2, 2], q[3, 3])
+    """:func:`dop` of one epoch in Python floats: the numpy steps of the one-epoch path
+    (unit rows, ``portable.gram``, ``portable.inv_det``, ``R Q R^T`` by ``portable.matmul``)
+    operation for operation, so the same bits (tests/test_dop.py), without some forty
+    calls on 4x4 arrays; the leader's call once a frame."""
+    pl = p.tolist()
+    h: list[list[float]] = []
+    for ax, ay, az in a.tolist():
+        dx, dy, dz = pl[0] - ax, pl[1] - ay, pl[2] - az
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if r == 0.0:  # the position on an anchor: no line of sight, no DOP
+            nan = np.asarray(math.nan)
+            return Dop(nan, nan, nan, nan, nan, nan, nan)
+        h.append([dx / r, dy / r, dz / r, 1.0])
+    g = [[0.0] * 4 for _ in range(4)]
+    for j in range(4):
+        for k in range(4):
+            acc = h[0][j] * h[0][k]
+            for row in h[1:]:
+                acc = acc + row[j] * row[k]
+            g[j][k] = acc
+    q, _ = inv_det_one(g)
+    rot = enu_rotation_one(p).tolist()
+    m = [[(ri[0] * q[0][j] + ri[1] * q[1][j]) + ri[2] * q[2][j] for j in range(3)] for ri in rot]
+    e, n, u = ((m[i][0] * rot[i][0] + m[i][1] * rot[i][1]) + m[i][2] * rot[i][2] for i in range(3))
+    t = q[3][3]
+    return Dop(
+        gdop=_sqrt(e + n + u + t),
+        pdop=_sqrt(e + n + u),
+        hdop=_sqrt(e + n),
+        vdop=_sqrt(u),
+        tdop=_sqrt(t),
+        edop=_sqrt(e),
+        ndop=_sqrt(n),
+    )
+
+
+#: the NaN numpy's square root gives below zero on this machine (x86 sets its sign bit)
+with np.errstate(invalid="ignore"):
+    _DEFAULT_NAN = float(np.sqrt(np.float64(-1.0)))
+
+
+def _sqrt(x: float) -> F64:
+    """numpy's square root of one float, to the bit: a NaN passes through, and below zero
+    (a numerically singular geometry) the machine's default NaN."""
+    if x >= 0.0:
+        return np.asarray(math.sqrt(x))
+    return np.asarray(x if math.isnan(x) else _DEFAULT_NAN)
 
 
 def _dop(e: F64, n: F64, u: F64, t: F64) -> Dop:

@@ -33,6 +33,7 @@ __all__ = [
     "dot",
     "gram",
     "inv_det",
+    "inv_det_one",
     "matmul",
     "matvec",
     "norm",
@@ -154,7 +155,7 @@ def inv_det(m: ArrayLike) -> tuple[F64, F64]:
     n = a.shape[-1]
     batch = a.shape[:-2]
     if a.size == n * n:  # one matrix (the leader's, each frame): the same steps in floats
-        inv1, det1 = _inv_det_one(a.reshape(n, n).tolist())
+        inv1, det1 = inv_det_one(a.reshape(n, n).tolist())
         return np.array(inv1).reshape(*batch, n, n), np.array(det1).reshape(batch)
     flat = a.reshape(-1, n, n)
     inv = np.broadcast_to(np.eye(n), flat.shape).copy()
@@ -186,7 +187,7 @@ def inv_det(m: ArrayLike) -> tuple[F64, F64]:
     return inv.reshape(*batch, n, n), det.reshape(batch)
 
 
-def _inv_det_one(a: list[list[float]]) -> tuple[list[list[float]], float]:
+def inv_det_one(a: list[list[float]]) -> tuple[list[list[float]], float]:
     """:func:`inv_det` of one matrix in Python floats: its operations in its order, so
     the same bits (tests/test_portable.py), without a hundred calls on 1-element arrays."""
     n = len(a)
