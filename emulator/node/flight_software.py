@@ -124,6 +124,7 @@ class FlightSoftware:
         self.bias_rate = bias_rate
         self._history: list[tuple[Instant, F64, float]] = []  # epoch, position, bias
         self._rate: float | None = None  # _bias_rate of this history, once computed
+        self._last_line: tuple[F64, F64] | None = None  # _line of this history, once made
         #: frames the estimator failed (its exception or an answer the run cannot use)
         self.estimator_errors = 0
 
@@ -151,7 +152,7 @@ class FlightSoftware:
     def _fit_rate(self) -> float:
         if not self.bias_rate or len(self._history) < self.MIN_SCATTER:
             return 0.0  # two fixes give a slope but no standard error: nothing to test
-        t, b = self._line(self._history[-1][0])
+        t, b = self._line()
         _, slope, se = line_fit(t, b)
         if se > 0.0 and abs(slope) < self.RATE_SIGNIFICANCE * se:
             return 0.0
@@ -168,7 +169,7 @@ class FlightSoftware:
         h = self._history
         if len(h) >= self.MIN_SCATTER:
             t_ref = h[-1][0]
-            t, b = self._line(t_ref)
+            t, b = self._line()
             slope = self._bias_rate()
             resid = b - (b.mean() + slope * (t - t.mean()))
             predicted = b.mean() + slope * (epoch.minus(t_ref) - t.mean())
@@ -176,22 +177,26 @@ class FlightSoftware:
                 del h[:-1]
         h.append((epoch, position, bias))
         del h[: -self.HISTORY]
-        self._rate = None
+        self._rate = self._last_line = None
 
-    def _line(self, t_ref: Instant) -> tuple[F64, F64]:
-        """The remembered fixes' epochs less ``t_ref`` (s, as Instant.minus makes
-        them, all at once) and their biases."""
-        h = self._history
-        ps = np.array([x[0].ps for x in h], dtype=np.int64) - t_ref.ps
-        frac = np.array([x[0].frac for x in h]) - t_ref.frac
-        return (ps + frac) / PS_PER_S, np.array([x[2] for x in h])
+    def _line(self) -> tuple[F64, F64]:
+        """The remembered fixes' epochs less the last one's (s, as Instant.minus makes
+        them, all at once) and their biases; made once for each history (the rate's fit
+        and the clock-step test of a frame read the same)."""
+        if self._last_line is None:
+            h = self._history
+            t_ref = h[-1][0]
+            ps = np.array([x[0].ps for x in h], dtype=np.int64) - t_ref.ps
+            frac = np.array([x[0].frac for x in h]) - t_ref.frac
+            self._last_line = (ps + frac) / PS_PER_S, np.array([x[2] for x in h])
+        return self._last_line
 
     def _forget_rate(self) -> None:
         """An unusable fix after the bias rate was used: the line may be what spoiled it
         (a slope fitted to noise); it restarts from the last usable fix."""
         if len(self._history) > 1 and self._bias_rate() != 0.0:
             del self._history[:-1]
-            self._rate = None
+            self._rate = self._last_line = None
 
     # -- measurement assembly -------------------------------------------------------
 
