@@ -65,3 +65,16 @@ def test_this_machine_matches_the_shipped_references() -> None:
     assert len(lines) == sum(1 for r in load_references() if r.quick), done.stdout
     assert done.returncode == 0, done.stdout
     assert all(x.startswith("MATCH") for x in lines), done.stdout
+
+
+def test_the_blas_recorded_is_numpys_with_scipy_loaded_too() -> None:
+    """scipy brings its own OpenBLAS, listed first once scipy.linalg is loaded: a run
+    records numpy's all the same (its ground may run in a process without scipy)."""
+    import scipy.linalg  # noqa: F401 - loads scipy's BLAS beside numpy's
+
+    from emulator.runtime.environment import blas
+
+    built = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+    if "version" not in built:
+        pytest.skip(f"numpy's build names no BLAS version: {built}")
+    assert blas().split()[1] == built["version"]

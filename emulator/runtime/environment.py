@@ -33,7 +33,10 @@ def blas() -> str:
     libs = [i for i in threadpool_info() if i.get("user_api") == "blas"]
     if not libs:
         return "none found"
-    lib = libs[0]
+    # numpy's own, wherever it is listed: scipy brings another, loaded first once scipy
+    # is imported (then a process that imported scipy would report scipy's)
+    mine = [i for i in libs if "numpy" in str(i.get("filepath", ""))]
+    lib = (mine or libs)[0]
     parts = [str(lib.get("internal_api", "?")), str(lib.get("version", "?"))]
     if lib.get("architecture"):
         parts.append(str(lib["architecture"]))
