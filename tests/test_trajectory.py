@@ -205,6 +205,52 @@ def test_the_geodetic_table_reports_what_pymap3d_does(paper: Scenario) -> None:
         assert table.ned(int(i), v[i]) == pytest.approx(want_v, abs=1e-9)
 
 
+def test_the_geodetic_table_in_floats_is_its_numpy_steps_bit_for_bit(paper: Scenario) -> None:
+    """A row read in Python floats: the same bits as numpy's steps on the tabulated row
+    (the offset, portable.matvec, the radii), for small and large offsets, NaN included."""
+    from emulator.truth.elementary import sincos
+    from emulator.truth.geodesy import (
+        RAD_PER_DEG,
+        GeodeticTrack,
+        ecef2geodetic,
+        ecef2geodetic_rad,
+        enu_basis,
+        radii_of_curvature,
+    )
+    from emulator.truth.portable import matvec
+
+    flight = FormationFlight(paper)
+    p = flight.states(np.arange(0.0, 1125.0, 2.5)).position[:, 3]
+    table = GeodeticTrack(p)
+    phi, lam, h = ecef2geodetic_rad(p)
+    m, n = radii_of_curvature(phi)
+    rot = np.stack(enu_basis(phi, lam), axis=-2)
+    n_h_cos = (n + h) * sincos(phi)[1]
+    rng = np.random.default_rng(9)
+
+    def numpy_steps(i: int, q: np.ndarray) -> tuple[float, float, float]:
+        offset = q - p[i]
+        if not offset.any():
+            return float(phi[i] / RAD_PER_DEG), float(lam[i] / RAD_PER_DEG), float(h[i])
+        if not float(np.abs(offset).max()) <= 100.0:
+            return ecef2geodetic(q)
+        e, nn, u = matvec(rot[i], offset).tolist()
+        return (
+            float(phi[i] / RAD_PER_DEG + nn / (m + h)[i] / RAD_PER_DEG),
+            float(lam[i] / RAD_PER_DEG + e / n_h_cos[i] / RAD_PER_DEG),
+            float(h[i] + u),
+        )
+
+    for i in rng.integers(0, len(p), 200).tolist():
+        for q in (p[i], p[i] + rng.normal(0, 3, 3), p[i] + rng.normal(0, 60, 3), p[i] + 500.0):
+            assert np.array(table.position(i, q)).tobytes() == np.array(numpy_steps(i, q)).tobytes()
+        v = rng.normal(0, 50, 3)
+        e, nn, u = matvec(rot[i], v).tolist()
+        assert np.array(table.ned(i, v)).tobytes() == np.array((nn, e, -u)).tobytes()
+    with np.errstate(invalid="ignore"):  # a NaN offset: converted exactly, NaN out
+        assert np.isnan(table.position(0, p[0] + np.array([np.nan, 0, 0]))).all()
+
+
 def test_the_straight_leg_keeps_clairauts_constant(flight: FormationFlight) -> None:
     """On a geodesic of the constant-height surface, (N + h) cos(phi) sin(alpha) is constant."""
     from emulator.truth.geodesy import radii_of_curvature

@@ -14,14 +14,14 @@ Units: metres; angles in degrees unless a name says ``_rad``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
 from emulator.truth.elementary import atan2, atan2_f, sincos, sincos_f
-from emulator.truth.portable import cross, matvec, norm
+from emulator.truth.portable import cross, norm
 
 __all__ = [
     "INV_A2",
@@ -218,11 +218,16 @@ class GeodeticTrack:
 
     def __init__(self, p: F64) -> None:
         phi, lam, h = ecef2geodetic_rad(p)
-        self._lat, self._lon, self._alt = phi / RAD_PER_DEG, lam / RAD_PER_DEG, h
         m, n = radii_of_curvature(phi)
-        self._m_h, self._n_h_cos = m + h, (n + h) * sincos(phi)[1]
-        self._rot = np.stack(enu_basis(phi, lam), axis=-2)  # (F, 3 rows e n u, 3)
-        self._p = p
+        # each frame reads one row: as Python floats (the same IEEE steps as numpy's on
+        # the row, tests/test_trajectory.py), without a numpy call per component
+        self._lat = (phi / RAD_PER_DEG).tolist()
+        self._lon = (lam / RAD_PER_DEG).tolist()
+        self._alt = h.tolist()
+        self._m_h = (m + h).tolist()
+        self._n_h_cos = ((n + h) * sincos(phi)[1]).tolist()
+        self._rot = np.stack(enu_basis(phi, lam), axis=-2).tolist()  # (F, 3 rows e n u, 3)
+        self._p = p.tolist()
 
     def __len__(self) -> int:
         return len(self._p)
@@ -230,18 +235,33 @@ class GeodeticTrack:
     def position(self, i: int, p: F64 | None = None) -> tuple[float, float, float]:
         """Latitude, longitude (deg), height (m) of ECEF ``p`` (3,) m near tabulated
         point ``i`` (default: that point itself)."""
-        if p is None or not (offset := p - self._p[i]).any():
-            return float(self._lat[i]), float(self._lon[i]), float(self._alt[i])
-        if not float(np.abs(offset).max()) <= LINEAR_OFFSET_M:  # large, or not finite
+        if p is None:
+            return self._lat[i], self._lon[i], self._alt[i]
+        x, y, z = p.tolist()
+        x0, y0, z0 = self._p[i]
+        offset = (x - x0, y - y0, z - z0)
+        if not any(c != 0.0 for c in offset):
+            return self._lat[i], self._lon[i], self._alt[i]
+        if not all(abs(c) <= LINEAR_OFFSET_M for c in offset):  # large, or not finite
             return ecef2geodetic(p)
-        e, n, u = matvec(self._rot[i], offset).tolist()
+        e, n, u = _rotate(self._rot[i], offset)
         return (
-            float(self._lat[i] + n / self._m_h[i] / RAD_PER_DEG),
-            float(self._lon[i] + e / self._n_h_cos[i] / RAD_PER_DEG),
-            float(self._alt[i] + u),
+            self._lat[i] + n / self._m_h[i] / RAD_PER_DEG,
+            self._lon[i] + e / self._n_h_cos[i] / RAD_PER_DEG,
+            self._alt[i] + u,
         )
 
     def ned(self, i: int, v: F64) -> tuple[float, float, float]:
         """The ECEF vector ``v`` (3,) as north, east, down at tabulated point ``i``."""
-        e, n, u = matvec(self._rot[i], v).tolist()
+        e, n, u = _rotate(self._rot[i], v.tolist())
         return n, e, -u
+
+
+def _rotate(rot: list[list[float]], v: Sequence[float]) -> tuple[float, float, float]:
+    """``portable.matvec`` of one 3x3 row-major matrix and a 3-vector, in its order."""
+    r0, r1, r2 = rot
+    return (
+        (r0[0] * v[0] + r0[1] * v[1]) + r0[2] * v[2],
+        (r1[0] * v[0] + r1[1] * v[1]) + r1[2] * v[2],
+        (r2[0] * v[0] + r2[1] * v[1]) + r2[2] * v[2],
+    )
