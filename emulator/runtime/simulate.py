@@ -155,7 +155,11 @@ def _last_word(
     except (EOFError, ConnectionResetError):
         pass
     child.join(timeout=10.0)
-    raise RuntimeError(f"the ground's process ended with code {child.exitcode}") from exc
+    raise RuntimeError(
+        f"the ground's process ended with code {child.exitcode} (its traceback is above; "
+        "a script that calls simulate(processes=2) needs `if __name__ == '__main__':`, "
+        "as every spawned process does)"
+    ) from exc
 
 
 def _ground_main(
