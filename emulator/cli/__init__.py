@@ -276,7 +276,7 @@ def _run_parsers(sub: Any) -> None:
         ("uav", "one UAV process (member or leader by its sysid)", UavOptions, _cmd_uav),
         ("ground", "the ground monitor process", GroundOptions, _cmd_ground),
         ("up", "start every UAV process and the ground on this host", UpOptions, _cmd_up),
-        ("simulate", "the same run as `up`, in one process without sockets", SimulateOptions,
+        ("simulate", "the same run as `up`, in memory without sockets", SimulateOptions,
          _cmd_simulate),
     )  # fmt: skip
     for name, help, cls, func in roles:
