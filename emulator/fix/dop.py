@@ -85,8 +85,7 @@ def _dop_one(a: F64, p: F64) -> Dop:
         dx, dy, dz = pl[0] - ax, pl[1] - ay, pl[2] - az
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         if r == 0.0:  # the position on an anchor: no line of sight, no DOP
-            nan = np.asarray(math.nan)
-            return Dop(nan, nan, nan, nan, nan, nan, nan)
+            return _dop(math.nan, math.nan, math.nan, math.nan)
         h.append([dx / r, dy / r, dz / r, 1.0])
     g = [[0.0] * 4 for _ in range(4)]
     for j in range(4):
@@ -99,32 +98,12 @@ def _dop_one(a: F64, p: F64) -> Dop:
     rot = enu_rotation_one(p).tolist()
     m = [[(ri[0] * q[0][j] + ri[1] * q[1][j]) + ri[2] * q[2][j] for j in range(3)] for ri in rot]
     e, n, u = ((m[i][0] * rot[i][0] + m[i][1] * rot[i][1]) + m[i][2] * rot[i][2] for i in range(3))
-    t = q[3][3]
-    return Dop(
-        gdop=_sqrt(e + n + u + t),
-        pdop=_sqrt(e + n + u),
-        hdop=_sqrt(e + n),
-        vdop=_sqrt(u),
-        tdop=_sqrt(t),
-        edop=_sqrt(e),
-        ndop=_sqrt(n),
-    )
+    with np.errstate(invalid="ignore"):  # a singular geometry: NaN, as the batch's
+        return _dop(e, n, u, q[3][3])
 
 
-#: the NaN numpy's square root gives below zero on this machine (x86 sets its sign bit)
-with np.errstate(invalid="ignore"):
-    _DEFAULT_NAN = float(np.sqrt(np.float64(-1.0)))
-
-
-def _sqrt(x: float) -> F64:
-    """numpy's square root of one float, to the bit: a NaN passes through, and below zero
-    (a numerically singular geometry) the machine's default NaN."""
-    if x >= 0.0:
-        return np.asarray(math.sqrt(x))
-    return np.asarray(x if math.isnan(x) else _DEFAULT_NAN)
-
-
-def _dop(e: F64, n: F64, u: F64, t: F64) -> Dop:
+def _dop(e: F64 | float, n: F64 | float, u: F64 | float, t: F64 | float) -> Dop:
+    """The DOPs of the diagonal of Q in east/north/up and the bias (arrays or floats)."""
     return Dop(
         gdop=np.sqrt(e + n + u + t),
         pdop=np.sqrt(e + n + u),
