@@ -28,7 +28,7 @@ verify: $(STAMP)
 # the lock file from pyproject's bounds: the newest versions that satisfy them today
 lock: $(STAMP)
 	$(BIN)/python -m pip install --quiet pip-tools
-	$(BIN)/pip-compile -q --extra test --strip-extras --no-emit-index-url \
+	$(BIN)/pip-compile -q --extra test --extra view --strip-extras --no-emit-index-url \
 	  --no-emit-trusted-host --no-emit-find-links -o requirements.lock pyproject.toml
 
 lint: $(STAMP)
@@ -38,12 +38,17 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy --strict
 
-# what the tests need from the system: Debian's docker-compose validates the compose file
+# what the tests need from the system: Debian's docker-compose validates the compose file,
+# Debian's Chromium is the browser of the live view's test
 tools:
-	@command -v docker-compose >/dev/null 2>&1 || { \
+	@missing=""; \
+	command -v docker-compose >/dev/null 2>&1 || missing="$$missing docker-compose"; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
-	    apt-get update -q >/dev/null && apt-get install -y -q docker-compose >/dev/null; \
-	  else echo "note: docker-compose missing; its test will be skipped"; fi; }
+	    apt-get update -q >/dev/null && apt-get install -y -q $$missing >/dev/null; \
+	  else echo "note:$$missing missing; the tests that need them will be skipped"; fi; \
+	fi
 
 # pure modules, no processes, no sockets (target: under 15 s)
 UNIT := tests/test_portable.py tests/test_codec.py tests/test_events.py tests/test_tdma.py \
@@ -59,9 +64,9 @@ test-unit: $(STAMP)
 test-fast: $(STAMP) tools
 	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto --durations=5
 
-# real processes and sockets
+# real processes and sockets, two tests at a time (each run is built to hold under load)
 test-slow: $(STAMP) tools
-	$(BIN)/python -m pytest -q -ra -m slow --durations=12
+	$(BIN)/python -m pytest -q -ra -m slow -n 2 --dist loadgroup --durations=12
 
 pytest: test-fast test-slow
 
@@ -72,7 +77,7 @@ LATEST := .venv-latest
 test-latest:
 	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
-	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test,view]'
 	$(LATEST)/bin/tsitl --version
 	$(LATEST)/bin/python -m pytest -q -ra -m "not slow" -n auto -p no:cacheprovider
 	$(LATEST)/bin/tsitl verify --quick

@@ -29,6 +29,7 @@ from ground.node import GroundNode
 from ground.report import plot_run, summarise, write_summary
 from ground.store import FixStore, RunRecord
 from ground.tlog import TlogWriter
+from ground.view import LiveView
 
 __all__ = ["GroundService", "StoreFailedError"]
 
@@ -57,6 +58,7 @@ class GroundService:
         resume_at_s: float | None = None,
         plots: bool = True,
         on_failure: Callable[[], None] | None = None,
+        view: LiveView | None = None,
     ) -> None:
         """``resume_at_s``: reopen the unfinished run in ``run_dir`` at that sim time.
 
@@ -67,7 +69,12 @@ class GroundService:
         ``on_failure``: called once when the store or the tlog cannot be written (a
         full disk): the shell stops the ground; :meth:`finish` writes what it can
         and raises :class:`StoreFailedError` naming the file.
+
+        ``view``: the live view (``tsitl up --view``): gets every row and frame the
+        ground stores, sent on at most every :data:`REFRESH_S` of wall time.
         """
+        self.view = view
+        self._last_view = 0.0
         self.on_failure = on_failure
         #: why the run's files could not be written (None while they can)
         self.failed: str | None = None
@@ -140,20 +147,28 @@ class GroundService:
         if self._live is not None and wall - self._last_refresh > REFRESH_S:
             self._live.update(self._table())
             self._last_refresh = wall
+        if self.view is not None and wall - self._last_view > REFRESH_S:
+            self.view.flush()
+            self._last_view = wall
 
     def _write(self, now_s: float) -> None:
         """The rows and the tlog records made so far to their files; a write error is
         the run's end (once: logged, ``failed``, ``on_failure``), never a traceback."""
         try:
             path = self.store.path
-            self.store.add(self.node.take_rows(), now_s)
+            rows = self.node.take_rows()
+            self.store.add(rows, now_s)
             path = self.tlog.path
-            self.tlog.write(self.node.take_tlog())
+            frames = self.node.take_tlog()
+            self.tlog.write(frames)
         except (sqlite3.Error, OSError) as exc:
             self.failed = f"the ground cannot write {path}: {exc}"
             log.error("%s: the ground stops (what is stored stays)", self.failed)
             if self.on_failure is not None:
                 self.on_failure()
+            return
+        if self.view is not None:
+            self.view.add(rows, frames)
 
     def finish(
         self, now_s: float | None = None, *, extra: dict[str, Any] | None = None
@@ -168,9 +183,13 @@ class GroundService:
         now_s = self._now_s if now_s is None else now_s
         if self.failed is not None:
             return self._finish_failed(now_s)
-        self.store.add(self.node.take_rows(), now_s)
-        self.tlog.write(self.node.take_tlog())
+        rows_left, frames_left = self.node.take_rows(), self.node.take_tlog()
+        self.store.add(rows_left, now_s)
+        self.tlog.write(frames_left)
         self.tlog.close()
+        if self.view is not None:
+            self.view.add(rows_left, frames_left)
+            self.view.close()
         config = self.node.config
         rows = self.store.all()
         flown = config.expected_frames if self.node.done else config.frames_due(now_s)

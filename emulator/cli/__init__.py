@@ -461,6 +461,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--file", type=Path, default=None, help="the reference file (default: the shipped one)"
     )
+    from emulator.cli.view import parsers as view_parsers
+
+    view_parsers(sub, _sub)
     p = _sub(sub, "report", "one self-contained HTML page of a run", _cmd_report)
     p.add_argument("run_dir", type=Path, help="the run directory")
     p.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/report.html")

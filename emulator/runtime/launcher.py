@@ -23,6 +23,7 @@ import signal
 import socket
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from emulator.node import LeaderNode
@@ -38,11 +39,13 @@ from emulator.runtime.rundir import claim
 from emulator.runtime.shell import ShellStats, bind_udp, serve
 from emulator.runtime.supervisor import Child, Supervisor
 from emulator.runtime.sync import reset, run_token, synchronise
+from emulator.runtime.viewer import ViewServer
 from ground.node import GroundConfig, GroundNode
 from ground.report import write_summary
 from ground.service import GroundService
-from ground.store import unfinished_run
-from protocol.dialect import load_dialect
+from ground.store import RunRecord, unfinished_run
+from ground.view import LiveView, Scene
+from protocol.dialect import Dialect, load_dialect
 from protocol.lockstep import Auth
 from protocol.ports import Address, Peers, clock_port, ground_port, uav_port
 from protocol.signing import new_key_file, wall_10us
@@ -195,6 +198,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         progress=opts.progress,
         resume_at_s=timebase.sim(time.time()) if resume else None,
         on_failure=stop.set,  # a full disk ends the run: one error naming the file
+        view=None if opts.view_url is None else _live_view(opts.view_url, plan, dialect, record),
     )
     with service:
         extra: dict[str, Any] = {}
@@ -216,6 +220,21 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
             end_s = None if clock_sock else timebase.sim(time.time())
             summary = service.finish(end_s, extra=extra)
     return summary
+
+
+def _live_view(url: str, plan: RunPlan, dialect: Dialect, record: RunRecord) -> LiveView:
+    """The ground's live view: its scene, sent to the Rerun viewer at ``url``."""
+    from ground.rerun_view import RerunView  # rerun-sdk: only with a view
+
+    scene = Scene(
+        plan.flight,
+        dialect,
+        members=plan.ground.members,
+        faults=plan.scenario.faults,
+        start_s=record.start_s,
+    )
+    rid = f"{plan.scenario.name}-seed{record.seed}-{time.strftime('%Y%m%dT%H%M%S')}"
+    return LiveView(scene, RerunView.connect(url, scene.sysids, recording_id=rid))
 
 
 async def _lockstep_ground(
@@ -301,7 +320,14 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     sync = run_dir / "sync"
     reset(sync)
     command = opts.command or " ".join(["tsitl", *sys.argv[1:]])
-    shared = dataclasses.replace(opts, sync_dir=sync, epoch=None, command=command)
+    view = _start_view(opts, run_dir) if opts.view else None
+    shared = dataclasses.replace(
+        opts,
+        sync_dir=sync,
+        epoch=None,
+        command=command,
+        view_url=view.url if view is not None else opts.view_url,
+    )
     config = write_options(shared, run_dir / "run.toml")
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
     plan = RunPlan.of(shared)  # what every process will build from run.toml: checked here
@@ -338,6 +364,46 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     children.append(Child("ground", ground, logs / "ground.log", piped=True))
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # children die with us
     sup = Supervisor(children, env, sync)
+    try:
+        code = _fly(sup, opts, run_dir, scenario.sysids)
+        if view is not None and code < SIGNALLED:
+            _hold_view(view)
+        return code
+    finally:
+        if view is not None:
+            view.stop()
+
+
+#: an exit code at or over this is a signal's (128 + its number)
+SIGNALLED = 128
+
+
+def _start_view(opts: UpOptions, run_dir: Path) -> ViewServer:
+    """Rerun's viewer for ``--view`` (its files in RUN_DIR/view), or an error saying why not."""
+    try:
+        server = ViewServer.start(run_dir / "view", web_port=opts.view_port)
+    except ImportError as exc:
+        raise ValueError(f"--view: {exc}") from exc
+    except RuntimeError as exc:
+        raise ValueError(f"--view: {exc}") from exc
+    print(f"tsitl up: the live view is at {server.page}", flush=True)
+    return server
+
+
+def _hold_view(view: ViewServer) -> None:
+    """After the run: the view stays until Ctrl-C (or SIGTERM, SIGHUP)."""
+    print(f"tsitl up: the run is over; its view stays at {view.page} until Ctrl-C", flush=True)
+    with signals_interrupt():
+        try:
+            while view.process.poll() is None:
+                time.sleep(0.2)
+            print(f"tsitl up: the viewer exited ({view.process.returncode})", file=sys.stderr)
+        except (KeyboardInterrupt, Interrupted):
+            print("tsitl up: the view is closed", file=sys.stderr)
+
+
+def _fly(sup: Supervisor, opts: UpOptions, run_dir: Path, sysids: tuple[int, ...]) -> int:
+    """Start the children, wait for them, report; the exit code (128 + a signal's number)."""
     with signals_interrupt():
         try:
             sup.start()
@@ -345,7 +411,7 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
                 return 1
             code = sup.wait(restart_on_failure=opts.restart_on_failure)
             sup.print_output()
-            refused = merge_counters(run_dir, [f"uav{s}" for s in scenario.sysids])
+            refused = merge_counters(run_dir, [f"uav{s}" for s in sysids])
             if refused:
                 said = ", ".join(f"{k} {v}" for k, v in refused.items())
                 print(f"refused: {said} (summary.json: processes)", flush=True)
@@ -356,4 +422,4 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
             print(f"tsitl up: {name}, stopping the processes", file=sys.stderr)
             sup.stop()
             sup.print_output()
-            return 128 + signum
+            return SIGNALLED + signum

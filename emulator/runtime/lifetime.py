@@ -15,7 +15,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 
@@ -48,6 +48,17 @@ def die_with_parent() -> None:
         return
     if os.getppid() != int(parent):  # the parent died before we asked
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _death_signal() -> None:
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
+def death_signal() -> Callable[[], None] | None:
+    """For subprocess.Popen's preexec_fn: a child that is not ours (a binary) gets
+    SIGTERM when this process dies (Linux; None elsewhere)."""
+    return _death_signal if sys.platform.startswith("linux") else None
 
 
 @contextmanager

@@ -352,6 +352,17 @@ class GroundOptions(RunOptions):
     run_dir: Path | None = opt(None, "where the run goes (default: a fresh runs/<time>)")
     overwrite: bool = opt(False, "replace the run already in --run-dir")
     progress: bool = opt(True, "show the live table")
+    view_url: str | None = opt(
+        None,
+        "send the run live to the Rerun viewer at this gRPC URL "
+        "(rerun+http://HOST:PORT/proxy; `tsitl up --view` starts one and sets it)",
+    )
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        url = self.view_url
+        if url is not None and not (url.startswith("rerun+http") and url.endswith("/proxy")):
+            raise ValueError(f"--view-url {url!r}: expected rerun+http://HOST:PORT/proxy")
 
 
 @dataclass(frozen=True)
@@ -367,6 +378,17 @@ class UpOptions(GroundOptions):
         "unless --signing-key or the scenario names one; --no-signing: unsigned",
         flag="--signing",
     )
+    view: bool = opt(
+        False,
+        "show the run live in a browser: Rerun's web viewer on 127.0.0.1, offline "
+        "(the view extra); it stays up after the run until Ctrl-C",
+    )
+    view_port: int = opt(0, "the view page's port on 127.0.0.1 (0: a free one)")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0 <= self.view_port <= MAX_PORT:
+            raise ValueError(f"--view-port {self.view_port}: expected 0..{MAX_PORT}")
 
 
 def _version() -> str:

@@ -1,0 +1,102 @@
+"""`tsitl view RUN_DIR` and `tsitl export RUN_DIR --format ...`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["parsers"]
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from emulator.runtime.lifetime import Interrupted, signals_interrupt
+    from emulator.runtime.show import finished_run
+    from emulator.runtime.viewer import ViewServer
+    from ground.rerun_view import RerunView
+
+    run = finished_run(args.run_dir)
+    batch = run.batch()
+    if batch is None:
+        raise ValueError(f"{run.run_dir}: the run has no rows to show")
+    try:
+        server = ViewServer.start(run.run_dir / "view", web_port=args.port)
+    except (ImportError, RuntimeError) as exc:
+        raise ValueError(f"tsitl view: {exc}") from exc
+    with server:
+        view = RerunView.connect(server.url, batch.sysids, recording_id=run.recording_id)
+        view.send(batch)
+        view.close()
+        print(f"tsitl view: {run.run_dir}, {len(batch.t_s)} frames, at {server.page}", flush=True)
+        if args.for_s is not None:
+            time.sleep(args.for_s)
+            return 0
+        print("Ctrl-C to close the view", flush=True)
+        with signals_interrupt():
+            try:
+                while server.process.poll() is None:
+                    time.sleep(0.2)
+            except (KeyboardInterrupt, Interrupted):
+                print("tsitl view: closed", file=sys.stderr)
+                return 0
+    print(f"tsitl view: the viewer exited ({server.process.returncode})", file=sys.stderr)
+    return 1
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from emulator.runtime.show import finished_run
+    from ground.export import tracks_of, write_geojson, write_kml, write_mcap
+
+    run = finished_run(args.run_dir)
+    fmt: str = args.format
+    out: Path = args.out or run.run_dir / f"flight.{fmt}"
+    if fmt == "rrd":
+        from ground.rerun_view import RerunView
+
+        batch = run.batch()
+        if batch is None:
+            raise ValueError(f"{run.run_dir}: the run has no rows to export")
+        view = RerunView.to_file(str(out), batch.sysids, recording_id=run.recording_id)
+        view.send(batch)
+        view.close()
+    else:
+        scene = run.scene
+        tracks = tracks_of(
+            run.recording_id, run.rows, scene.flight, scene.members, run.started_unix_s
+        )
+        writers: dict[str, Callable[[Any, Path], Path]] = {
+            "geojson": write_geojson,
+            "kml": write_kml,
+            "mcap": write_mcap,
+        }
+        writers[fmt](tracks, out)
+    print(f"{fmt} -> {out}")
+    return 0
+
+
+def parsers(sub: Any, add: Callable[..., argparse.ArgumentParser]) -> None:
+    """The view and export subcommands, added with the CLI's own ``add``."""
+    from ground.export import FORMATS
+
+    p = add(sub, "view", "a finished run in Rerun's viewer, in a browser on 127.0.0.1", _cmd_view)
+    p.add_argument("run_dir", type=Path, help="the run directory (or the demo's: its flight/)")
+    p.add_argument("--port", type=int, default=0, help="the page's port (default: a free one)")
+    p.add_argument(
+        "--for",
+        dest="for_s",
+        type=float,
+        default=None,
+        help="close after this many seconds (default: at Ctrl-C)",
+    )
+    p = add(sub, "export", "a run's tracks for other tools", _cmd_export)
+    p.add_argument("run_dir", type=Path, help="the run directory (or the demo's: its flight/)")
+    p.add_argument(
+        "--format",
+        choices=FORMATS,
+        required=True,
+        help="rrd (Rerun), mcap (Foxglove), kml (Google Earth), geojson (QGIS)",
+    )
+    p.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/flight.FORMAT")
