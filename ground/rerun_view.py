@@ -27,7 +27,7 @@ import numpy as np
 
 from ground.view import SceneBatch
 
-__all__ = ["ENTITIES", "RerunView", "blueprint", "rerun_sdk"]
+__all__ = ["ENTITIES", "RerunView", "blueprint", "rerun_sdk", "rrd_rows"]
 
 log = logging.getLogger(__name__)
 
@@ -232,9 +232,26 @@ class RerunView:
             level = rr.TextLogLevel.WARN if mark.opens else rr.TextLogLevel.INFO
             rec.log("faults", rr.TextLog(mark.text, level=level))
         self.batches += 1
-        log.debug("view: %d frames sent (batch %d)", len(t), self.batches)
+        log.debug(
+            "view: %d frames sent (batch %d), beacons %s",
+            len(t),
+            self.batches,
+            {s: len(tb) for s, (tb, _) in batch.reported.items()},
+        )
 
     def close(self) -> None:
         """Flush what was sent and let go of the sink."""
         self.rec.flush()
         self.rec.disconnect()
+
+
+def rrd_rows(path: str) -> dict[str, int]:
+    """Rows over time in an .rrd file by entity path (its static data not counted):
+    what a viewer that saved it held (the browser test reads the web viewer's)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, int] = {}
+    for chunk in RrdReader(path).store().stream():
+        if not chunk.is_static:
+            out[chunk.entity_path] = out.get(chunk.entity_path, 0) + chunk.num_rows
+    return out

@@ -229,9 +229,7 @@ def test_mcap_holds_every_frame_in_time_order(run_dir: Path, tmp_path: Path) -> 
 
 
 def test_rrd_holds_the_views_entities(run_dir: Path, tmp_path: Path) -> None:
-    from rerun.chunk import RrdReader
-
-    from ground.rerun_view import ENTITIES, RerunView
+    from ground.rerun_view import ENTITIES, RerunView, rrd_rows
 
     run = finished_run(run_dir)
     batch = run.batch()
@@ -240,9 +238,13 @@ def test_rrd_holds_the_views_entities(run_dir: Path, tmp_path: Path) -> None:
     view = RerunView.to_file(str(path), batch.sysids, recording_id="t")
     view.send(batch)
     view.close()
-    paths = set(RrdReader(path).store().schema().entity_paths())
-    assert {f"/{e}" for e in ENTITIES} <= paths
-    assert {f"/formation/reported/uav{s}" for s in (2, 3, 4, 5)} <= paths
+    rows = rrd_rows(str(path))
+    assert {f"/{e}" for e in ENTITIES} <= set(rows)
+    assert {f"/formation/reported/uav{s}" for s in (2, 3, 4, 5)} <= set(rows)
+    frames, fixes = len(run.rows), sum(r.available for r in run.rows)
+    assert rows["/formation/truth"] == rows["/error/horizontal/error"] == frames
+    assert rows["/fix/error"] == fixes
+    assert rows["/faults"] == 2
 
 
 def test_the_demo_directory_finds_its_flight(tmp_path: Path, run_dir: Path) -> None:

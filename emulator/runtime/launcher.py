@@ -361,6 +361,8 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     ]
     ground = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
     ground.append("--progress" if opts.progress else "--no-progress")
+    if shared.view_url is not None:
+        ground += ["--view-url", shared.view_url]
     children.append(Child("ground", ground, logs / "ground.log", piped=True))
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # children die with us
     sup = Supervisor(children, env, sync)
