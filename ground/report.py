@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
+from ground.figures import plot_run
 from ground.monitor import FixRow, lost_slots
 from protocol.status import FixStatus
 
@@ -26,17 +26,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-
-def _pyplot() -> Any:
-    """matplotlib's pyplot on the Agg backend, imported when a plot is drawn: at the
-    top it cost every UAV process 0.3 s of start-up."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def digest(rows: list[FixRow]) -> str:
@@ -217,141 +206,3 @@ def write_summary(summary: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(summary, indent=2) + "\n")
     log.info("wrote %s", path)
-
-
-#: error.png clips its axis here: this quantile of the |error| components, times the margin
-CLIP_QUANTILE, CLIP_MARGIN = 0.99, 1.5
-#: errors below these are drawn in micrometres, millimetres
-UM_BELOW_M, MM_BELOW_M = 1e-4, 0.1
-
-
-def _units(limit_m: float) -> tuple[float, str]:
-    """The scale and unit that make an axis of +-``limit_m`` read in plain numbers."""
-    if limit_m < UM_BELOW_M:
-        return 1e6, "µm"
-    if limit_m < MM_BELOW_M:
-        return 1e3, "mm"
-    return 1.0, "m"
-
-
-def _plot_error(ok: list[FixRow], path: Path) -> Path:
-    """East, north, up error on a linear axis clipped at the steady level, the points
-    beyond it marked at the edge; below, the first 10 s at full scale (the start-up)."""
-    plt = _pyplot()
-    fig, (ax, ax0) = plt.subplots(2, 1, figsize=(10, 6.5), height_ratios=(2, 1))
-    if ok:
-        t = np.array([r.t_s for r in ok])
-        parts = [("err_e_m", "east"), ("err_n_m", "north"), ("err_u_m", "up")]
-        values = np.array([[getattr(r, n) for r in ok] for n, _ in parts])
-        limit = float(np.quantile(np.abs(values), CLIP_QUANTILE)) * CLIP_MARGIN or 1e-9
-        scale, unit = _units(limit)
-        for v, (_, lab) in zip(values, parts, strict=True):
-            (line,) = ax.plot(t, np.clip(v, -limit, limit) * scale, lw=0.8, label=lab)
-            out = np.abs(v) > limit
-            if np.any(out):
-                edge = np.sign(v[out]) * limit * scale
-                ax.plot(t[out], edge, "^", ms=3, color=line.get_color())
-        beyond = int(np.sum(np.abs(values) > limit))
-        ax.set_ylim(-1.05 * limit * scale, 1.05 * limit * scale)
-        ax.set_ylabel(f"fix error, {unit}")
-        if beyond:
-            ax.text(
-                0.01, 0.97, f"axis clipped at +-{limit:.3g} m: {beyond} values beyond (triangles)",
-                transform=ax.transAxes, va="top", fontsize=8,
-                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"},
-            )  # fmt: skip
-        start = t < t[0] + 10.0
-        for v, (_, lab) in zip(values, parts, strict=True):
-            ax0.plot(t[start], v[start], lw=0.8, label=lab)
-        ax0.set_title("the first 10 s at full scale (the start-up)")
-    ax.set_title("Telemetric fix error of the leader (like the paper's Figure 10)")
-    ax0.set_xlabel("t, s")
-    ax0.set_ylabel("m")
-    for a in (ax, ax0):
-        a.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, ncol=3, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def _plot_tracks(ok: list[FixRow], path: Path) -> Path:
-    """The track in local east/north (equal aspect), and the fix minus truth, zoomed."""
-    plt = _pyplot()
-    fig, (ax, ax_err) = plt.subplots(1, 2, figsize=(12, 5.5), width_ratios=(3, 2))
-    if ok:
-        truth = np.array([(r.true_x_m, r.true_y_m, r.true_z_m) for r in ok])
-        fix = np.array([(r.x_m, r.y_m, r.z_m) for r in ok])
-        origin = ecef2geodetic(truth[0])
-        en_truth = ecef2local_en(truth, *origin) / 1e3
-        en_fix = ecef2local_en(fix, *origin) / 1e3
-        ax.plot(en_truth[:, 0], en_truth[:, 1], "-", lw=3, color="0.6", label="truth")
-        ax.plot(en_fix[:, 0], en_fix[:, 1], "-", lw=0.8, color="tab:red", label="fix")
-        en = np.array([(r.err_e_m, r.err_n_m) for r in ok])
-        limit = float(np.quantile(np.abs(en), CLIP_QUANTILE)) * CLIP_MARGIN or 1e-9
-        scale, unit = _units(limit)
-        sc = ax_err.scatter(
-            *(np.clip(en, -limit, limit) * scale).T, c=[r.t_s for r in ok], s=3, cmap="viridis"
-        )
-        fig.colorbar(sc, ax=ax_err, label="t, s")
-        ax_err.set_xlim(-1.05 * limit * scale, 1.05 * limit * scale)
-        ax_err.set_ylim(-1.05 * limit * scale, 1.05 * limit * scale)
-        ax_err.set_aspect("equal")
-        beyond = int(np.sum(np.any(np.abs(en) > limit, axis=1)))
-        ax_err.set_title("fix minus truth" + (f" ({beyond} beyond, at the edge)" if beyond else ""))
-        ax_err.set_xlabel(f"east error, {unit}")
-        ax_err.set_ylabel(f"north error, {unit}")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("east, km")
-    ax.set_ylabel("north, km")
-    ax.set_title("Leader: truth and telemetric fix, local east/north")
-    ax.legend()
-    for a in (ax, ax_err):
-        a.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
-    """error.png, tracks.png and consistency.png of a run's rows."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    ok = [r for r in rows if r.available]
-    return [
-        _plot_error(ok, out_dir / "error.png"),
-        _plot_tracks(ok, out_dir / "tracks.png"),
-        _plot_consistency(ok, out_dir / "consistency.png"),
-    ]
-
-
-def _plot_consistency(ok: list[FixRow], path: Path) -> Path:
-    """Horizontal and vertical error against the fix's own 1- and 3-sigma, over time."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    rows = [r for r in ok if np.isfinite(r.sigma_h_m)]
-    if rows:
-        t = np.array([r.t_s for r in rows])
-        parts = (
-            (
-                _horizontal(rows),
-                "sigma_h_m",
-                "horizontal",
-            ),
-            (np.abs([r.err_u_m for r in rows]), "sigma_v_m", "vertical"),
-        )
-        for ax, (err, key, label) in zip(axes, parts, strict=True):
-            sigma = np.array([getattr(r, key) for r in rows])
-            ax.fill_between(t, 0.0, 3.0 * sigma, color="tab:blue", alpha=0.15, label="3 sigma")
-            ax.plot(t, sigma, color="tab:blue", lw=0.8, label="1 sigma")
-            ax.plot(t, err, ".", color="tab:red", ms=1.5, label=f"|{label} error|")
-            ax.set_ylabel(f"{label}, m")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, loc="upper right")
-    axes[0].set_title("The fix against its own covariance (the estimator's 1 and 3 sigma)")
-    axes[-1].set_xlabel("t, s")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

@@ -270,3 +270,38 @@ def test_the_offline_page_drops_remote_links_and_loads_the_guard_first() -> None
     assert "https://" not in out.replace(GUARD, "")
     assert "favicon.ico" in out
     assert out.index(GUARD) < out.index("re_viewer.js")
+
+
+def test_the_figures_draw_the_gap_as_a_gap(run_dir: Path, tmp_path: Path) -> None:
+    from ground.figures import gaps, plot_run
+    from ground.store import FixStore
+
+    store = FixStore(run_dir / "metrics.sqlite")
+    rows = store.all()
+    store.close()
+    t = np.array([r.t_s for r in rows])
+    ok = np.array([r.available for r in rows])
+    spans = gaps(t, ok, 0.1)
+    # one span, from the first frame without a fix to the last, half a frame each side
+    assert len(spans) == 1
+    first, last = t[~ok][0], t[~ok][-1]
+    assert spans[0] == pytest.approx((first - 0.05, last + 0.05))
+    assert 0.9 < first < 1.1 and 1.9 < last < 2.1
+    for path in plot_run(rows, tmp_path):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_along_and_cross_track_of_a_track_due_east() -> None:
+    from ground.figures import along_cross, units
+
+    truth = np.stack([np.arange(5.0) * 10.0, np.zeros(5)], axis=-1)
+    err = np.array([[1.0, 2.0]] * 5)
+    along, cross = along_cross(truth, err)
+    # along the track is east; to its right is south, so a north error is -2 m cross-track
+    np.testing.assert_allclose(along, 1.0)
+    np.testing.assert_allclose(cross, -2.0)
+    north = np.stack([np.zeros(5), np.arange(5.0)], axis=-1)
+    along, cross = along_cross(north, err)
+    np.testing.assert_allclose(along, 2.0)
+    np.testing.assert_allclose(cross, 1.0)  # east is to the right of north
+    assert units(5e-5) == (1e6, "µm") and units(0.05) == (1e3, "mm") and units(2.0) == (1.0, "m")

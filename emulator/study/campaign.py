@@ -77,6 +77,9 @@ AXES: dict[str, type] = {
     "align": bool,
 }
 #: what each row carries of its run's summary
+#: below this availability a cell is greyed out in campaign.png
+AVAILABLE_FROM = 0.9
+
 METRICS = (
     "frames",
     "fixes",
@@ -369,12 +372,14 @@ def _numeric_axis(rows: Sequence[Mapping[str, Any]]) -> str | None:
 
 def _plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     """RMS error (median over the other axes, the spread as a band) against the first
-    numeric axis that varies, a line per method and variant; a bar chart without one."""
+    numeric axis that varies, a line per method and variant, with each point's
+    availability below it; a bar chart without one. A point or bar whose availability
+    is under :data:`AVAILABLE_FROM` is grey: its error is over too few fixes to compare."""
     import matplotlib.pyplot as plt
 
     from emulator.study.figures import save_figure  # it chose the Agg backend
 
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, (ax, ax_av) = plt.subplots(2, 1, figsize=(8, 6.5), height_ratios=(2, 1), sharex=True)
     x_name = _numeric_axis(rows)
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for r in rows:
@@ -383,25 +388,41 @@ def _plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     for label, members in groups.items():
         if x_name is None:
             errs = [float(r["error_rms_m"]) for r in members if _finite(r.get("error_rms_m"))]
-            ax.bar(label, max(errs) if errs else 0.0)
+            avail = min(float(r.get("availability", 0.0)) for r in members)
+            grey = avail < AVAILABLE_FROM
+            ax.bar(label, max(errs) if errs else 0.0, color="0.75" if grey else None)
+            ax_av.bar(label, avail, color="0.75" if grey else None)
             continue
         xs = sorted({float(r[x_name]) for r in members})
-        med, lo, hi = [], [], []
+        med, lo, hi, av = [], [], [], []
         for x in xs:
-            errs = sorted(float(r["error_rms_m"]) for r in members
-                          if float(r[x_name]) == x and _finite(r.get("error_rms_m")))  # fmt: skip
+            cell = [r for r in members if float(r[x_name]) == x]
+            errs = sorted(float(r["error_rms_m"]) for r in cell if _finite(r.get("error_rms_m")))
             med.append(errs[len(errs) // 2] if errs else math.nan)
             lo.append(errs[0] if errs else math.nan)
             hi.append(errs[-1] if errs else math.nan)
-        (line,) = ax.plot(xs, med, marker="o", label=label)
+            av.append(min(float(r.get("availability", 0.0)) for r in cell))
+        (line,) = ax.plot(xs, med, "-", label=label)
         ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2)
+        low = [a < AVAILABLE_FROM for a in av]
+        for x, m, is_low in zip(xs, med, low, strict=True):
+            style = {"mfc": "white", "mec": "0.6"} if is_low else {"color": line.get_color()}
+            ax.plot([x], [m], "o", **style)
+        ax_av.plot(xs, av, "o-", color=line.get_color(), label=label)
     units = {"k": "k, m", "duration_s": "duration, s", "start_s": "start, s", "seed": "seed"}
-    ax.set_xlabel(units.get(x_name or "", "method, variant"))
+    ax_av.set_xlabel(units.get(x_name or "", "method, variant"))
     ax.set_ylabel("fix error RMS, m")
+    ax_av.set_ylabel("availability (least)")
+    ax_av.axhline(AVAILABLE_FROM, color="0.5", ls="--", lw=0.8)
+    ax_av.set_ylim(-0.03, 1.03)
     if any(_finite(r.get("error_rms_m")) and float(r["error_rms_m"]) > 0 for r in rows):
         ax.set_yscale("symlog", linthresh=1e-6)
-    ax.set_title(f"campaign: {len(rows)} runs (band: min to max over the other axes)")
-    ax.grid(True, alpha=0.3)
+    ax.set_title(
+        f"campaign: {len(rows)} runs (band: min to max over the other axes; "
+        f"grey: availability under {AVAILABLE_FROM:g})"
+    )
+    for a in (ax, ax_av):
+        a.grid(True, alpha=0.3)
     if x_name is not None:
         ax.legend(fontsize=8)
     save_figure(fig, path)

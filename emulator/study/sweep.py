@@ -33,7 +33,7 @@ from emulator.fix import solve_fix
 from emulator.truth.geodesy import enu_basis
 from emulator.truth.portable import matvec
 from emulator.truth.trajectory import FlightTruth
-from protocol.status import FixStatus
+from protocol.status import FixStatus, usable
 
 __all__ = ["SweepRow", "SweepTrace", "fly_draw", "run_sweep"]
 
@@ -65,6 +65,8 @@ class SweepRow:
     var_x_m2: float
     ambiguous_fraction: float
     complex_fraction: float
+    #: the fraction of epochs whose fix is usable (its status flags none that unusable does)
+    availability: float = 1.0
 
     def to_dict(self) -> dict[str, float | int | str]:
         return asdict(self)
@@ -139,6 +141,7 @@ def _row(
         var_x_m2=float(e[:, 0].var()),
         ambiguous_fraction=_flag_fraction(st_all, FixStatus.AMBIGUOUS),
         complex_fraction=_flag_fraction(st_all, FixStatus.COMPLEX_ROOTS),
+        availability=float(np.mean(usable(st_all))),
     )
 
 

@@ -28,6 +28,10 @@ SYMLOG_FROM_M = 1e-2
 UM_BELOW_M = 1e-4
 
 
+#: below this availability a point's error is greyed out (over too few fixes to compare)
+AVAILABLE_FROM = 0.9
+
+
 def _save(fig: Figure, path: Path) -> Path:
     return save_figure(fig, path)
 
@@ -73,8 +77,13 @@ def plot_trace(traces: Sequence[SweepTrace], names: Sequence[str], out_dir: Path
 
 
 def plot_against_k(rows: Sequence[SweepRow], out_dir: Path) -> Path:
-    """m_x, sigma_x^2, m_p and sigma_p^2 against k (Figures 16-19)."""
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    """m_x, sigma_x^2, m_p and sigma_p^2 against k (Figures 16-19), and below them each
+    method's availability: a point whose availability is under :data:`AVAILABLE_FROM`
+    is drawn hollow and grey in the error panels (its error is over few fixes)."""
+    fig = plt.figure(figsize=(11, 10.5))
+    grid = fig.add_gridspec(3, 2, height_ratios=(1, 1, 0.6))
+    axes = [fig.add_subplot(grid[i // 2, i % 2]) for i in range(4)]
+    ax_av = fig.add_subplot(grid[2, :])
     panels = [
         ("mean_x_m", "m_x, m (Fig. 16)", False),
         ("var_x_m2", "σ_x², m² (Fig. 17)", True),
@@ -85,12 +94,18 @@ def plot_against_k(rows: Sequence[SweepRow], out_dir: Path) -> Path:
     positive = [r.k for r in rows if r.k > 0]
     # k = 0 (exact data) is a point too: a symmetric-log axis, linear below the least k
     k_lin = min(positive) / 2.0 if positive else 1.0
-    for ax, (field, label, log_y) in zip(axes.flat, panels, strict=True):
+    greyed = False
+    for ax, (field, label, log_y) in zip(axes, panels, strict=True):
         for m in methods:
             sel = [r for r in rows if r.method == m]
-            ks = [r.k for r in sel]
-            vals = [getattr(r, field) for r in sel]
-            ax.plot(ks, vals, "o-", label=m)
+            ks = np.array([r.k for r in sel])
+            vals = np.array([getattr(r, field) for r in sel])
+            low = np.array([r.availability < AVAILABLE_FROM for r in sel])
+            (line,) = ax.plot(ks, vals, "-", label=m)
+            ax.plot(ks[~low], vals[~low], "o", color=line.get_color())
+            if low.any():
+                greyed = True
+                ax.plot(ks[low], vals[low], "o", mfc="white", mec="0.6", color="0.6")
         ax.set_xscale("symlog", linthresh=k_lin)
         if log_y:  # positive even for exact data (rounding): a log axis holds k = 0 too
             ax.set_yscale("log")
@@ -100,5 +115,16 @@ def plot_against_k(rows: Sequence[SweepRow], out_dir: Path) -> Path:
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("Fix error against the navigation error constant k")
+    for m in methods:
+        sel = [r for r in rows if r.method == m]
+        ax_av.plot([r.k for r in sel], [r.availability for r in sel], "o-", label=m)
+    ax_av.axhline(AVAILABLE_FROM, color="0.5", ls="--", lw=0.8)
+    ax_av.set_xscale("symlog", linthresh=k_lin)
+    ax_av.set_ylim(-0.03, 1.03)
+    ax_av.set_ylabel("availability")
+    ax_av.set_xlabel("k, m")
+    ax_av.grid(True, which="both", alpha=0.3)
+    ax_av.legend(fontsize=8, ncol=len(methods))
+    note = f" (hollow grey: availability under {AVAILABLE_FROM:g})" if greyed else ""
+    fig.suptitle("Fix error against the navigation error constant k" + note)
     return _save(fig, out_dir / "errors_vs_k.png")
