@@ -1,36 +1,157 @@
-"""`tsitl report RUN_DIR`: one self-contained HTML page of a run.
+"""`tsitl report RUN_DIR`: one self-contained HTML page of a run, its verdict first.
 
-The figures embedded (base64 PNG), the summary as a table, the fault windows,
-the run's record (what made it) and its scenario file: it opens without a
-network or any file beside it.
+The page opens with the verdict: whether the run is complete, its lost slots
+and availability, its digest against the shipped reference (MATCH, DIFFER, or
+why there is none to compare with), and each warning in words. Then the
+summary with values for people (dates, durations, units, yes/no), the fault
+windows, the figures (embedded, base64 PNG), what made the run and its
+scenario file: it opens without a network or any file beside it.
 """
 
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
+import math
 import sqlite3
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FIGURES", "write_report"]
+__all__ = ["FIGURES", "Verdict", "human", "verdict", "write_report"]
 
 #: The run's figures, in the page's order.
 FIGURES = ("error.png", "consistency.png", "tracks.png")
+#: availability under this is a warning of its own
+AVAILABLE_FROM = 0.9
+_UNITS = (("_m2", "m²"), ("_ms", "ms"), ("_m", "m"), ("_s", "s"))
+
+
+MINUTE = 60
+
+
+def duration(seconds: float) -> str:
+    """``seconds`` for people: 0.41 s, 12.3 s, 4 min 05 s, 2 h 03 min."""
+    if seconds < MINUTE:
+        return f"{seconds:.3g} s"
+    minutes, s = divmod(round(seconds), MINUTE)
+    if minutes < MINUTE:
+        return f"{minutes} min {s:02d} s"
+    hours, minutes = divmod(minutes, MINUTE)
+    return f"{hours} h {minutes:02d} min"
+
+
+def _number(key: str, value: float) -> str:
+    if key.endswith("unix_s"):
+        return time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(value))
+    if key in ("wall_s", "ground_cpu_s", "ground_cpu_flying_s"):
+        return duration(value)
+    if not math.isfinite(value) or not isinstance(value, float):
+        return str(value)
+    if key in ("availability", "within_3sigma_h"):
+        return f"{value:.1%}"
+    unit = next((u for suffix, u in _UNITS if key.endswith(suffix)), "")
+    return f"{value:.6g} {unit}".rstrip()
+
+
+def human(key: str, value: Any) -> str:
+    """One summary value for people, by its key: units, dates, durations, yes/no."""
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int | float):
+        return _number(key, value)
+    if isinstance(value, dict | list):
+        return json.dumps(value)
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the page says first."""
+
+    complete: bool
+    frames: int
+    frames_planned: int
+    lost_slots: int
+    availability: float
+    #: MATCH, DIFFER or NONE, and the sentence that says against what
+    digest_word: str
+    digest_note: str
+    warnings: tuple[str, ...]
+
+    @property
+    def ok(self) -> bool:
+        return self.complete and not self.warnings and self.digest_word != "DIFFER"
+
+
+def _reference(record: dict[str, Any], summary: dict[str, Any]) -> tuple[str, str]:
+    """The run's digest against the shipped reference of its scenario and length."""
+    from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
+    from emulator.runtime.verify import load_references
+
+    path = Path(str(record.get("scenario_path", "")))
+    name = path.name
+    shipped = DEFAULT_SCENARIO.parent / name
+    if name not in shipped_scenarios() or not shipped.is_file():
+        return "NONE", f"no shipped reference: {name or 'the scenario'} is not a shipped scenario"
+    sha = hashlib.sha256(shipped.read_bytes()).hexdigest()
+    if record.get("scenario_sha256") != sha:
+        return "NONE", f"no shipped reference: this {name} is not the shipped file"
+    scenario = load_scenario(shipped)
+    words = str(record.get("command", "")).split()
+    changed = [
+        *(["its seed"] if record.get("seed") != scenario.seed else []),
+        *(["its method"] if record.get("method") != scenario.fix.method else []),
+        *([f"it starts at {record['start_s']:g} s"] if record.get("start_s") else []),
+        *(f"it sets {f}" for f in ("--k", "--model", "--align", "--no-align") if f in words),
+    ]
+    if changed:
+        return (
+            "NONE",
+            f"no shipped reference: the run is not {name} as shipped ({', '.join(changed)})",
+        )
+    length = record.get("duration_s")
+    refs = [r for r in load_references() if r.scenario == name and r.duration_s == length]
+    if not refs:
+        span = "the whole flight" if length is None else f"{length:g} s"
+        return "NONE", f"no shipped reference for {name} flown {span}"
+    ref, got = refs[0], str(summary.get("digest", ""))
+    if got == ref.digest:
+        return "MATCH", f"digest {got[:16]} is the shipped reference for {ref.label}"
+    return "DIFFER", (
+        f"digest {got[:16]} differs from the shipped reference {ref.digest[:16]} for "
+        f"{ref.label}: see README, Troubleshooting"
+    )
+
+
+def verdict(summary: dict[str, Any], record: dict[str, Any]) -> Verdict:
+    """The verdict of a run from its summary and its record."""
+    warnings = list(summary.get("warnings", []))
+    complete = bool(summary.get("complete"))
+    frames, planned = int(summary.get("frames", 0)), int(summary.get("frames_planned", 0))
+    if not complete:
+        warnings.insert(0, f"the run is not complete: {frames} of {planned} frames flown")
+    availability = float(summary.get("availability") or 0.0)
+    if availability < AVAILABLE_FROM:
+        warnings.append(
+            f"availability {availability:.1%}: the leader had a usable fix in "
+            f"{summary.get('fixes', 0)} of {frames} frames"
+        )
+    lost = int(summary.get("lost_slots", 0))
+    if lost and not any("lost" in w for w in warnings):
+        warnings.append(f"{lost} member slots were lost (their beacon did not reach the leader)")
+    word, note = _reference(record, summary)
+    return Verdict(complete, frames, planned, lost, availability, word, note, tuple(warnings))
 
 
 def _table(rows: list[tuple[str, str]]) -> str:
     body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
     return f"<table>{body}</table>"
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, dict | list):
-        return json.dumps(v)
-    return str(v)
 
 
 def _record(run_dir: Path) -> dict[str, Any]:
@@ -43,36 +164,62 @@ def _record(run_dir: Path) -> dict[str, Any]:
         return {} if row is None else dict(zip([d[0] for d in cur.description], row, strict=True))
 
 
+def _verdict_html(v: Verdict) -> list[str]:
+    colour = "#e6f4ea;border:2px solid #2e7d32" if v.ok else "#fff3cd;border:2px solid #e0b400"
+    head = "Complete" if v.complete else "Not complete"
+    facts = (
+        f"{v.frames} of {v.frames_planned} frames, {v.lost_slots} lost slots, "
+        f"availability {v.availability:.1%}"
+    )
+    digest_colour = {"MATCH": "#2e7d32", "DIFFER": "#c62828"}.get(v.digest_word, "#555")
+    out = [
+        f"<div class='verdict' style='background:{colour};padding:0.8em'>",
+        f"<p style='font-size:1.3em;margin:0'><b>{head}</b>: {html.escape(facts)}</p>",
+        f"<p><b style='color:{digest_colour}'>{v.digest_word}</b> {html.escape(v.digest_note)}</p>",
+    ]
+    if v.warnings:
+        out.append("<ul>")
+        out += [f"<li class='warning'>{html.escape(w)}</li>" for w in v.warnings]
+        out.append("</ul>")
+    else:
+        out.append("<p>No warnings.</p>")
+    out.append("</div>")
+    return out
+
+
 def write_report(run_dir: Path, out: Path | None = None) -> Path:
-    """Write RUN_DIR/report.html (or ``out``); the path written."""
+    """Write RUN_DIR/report.html (or ``out``); the path written. ``run_dir`` may be the
+    demo's directory (its flight is in flight/)."""
+    from emulator.runtime.show import find_run
+
+    run_dir = find_run(run_dir)
     summary_path = run_dir / "summary.json"
     if not summary_path.exists():
-        raise ValueError(f"{run_dir}: no summary.json: not a finished run directory")
+        raise ValueError(f"{run_dir}: no summary.json: the run has not finished")
     summary = json.loads(summary_path.read_text())
     windows = summary.pop("fault_windows", [])
     record = _record(run_dir)
+    scenario_name = Path(str(record.get("scenario_path", "run"))).stem
+    title = f"telemetric-sitl: {scenario_name}, run {run_dir.resolve().name}"
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",
-        f"<title>telemetric-sitl run {html.escape(run_dir.name)}</title>",
+        f"<title>{html.escape(title)}</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
         "table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;"
         "padding:2px 8px;text-align:left;font-size:13px}th{background:#f4f4f4}"
         "img{max-width:100%;border:1px solid #eee}pre{background:#f8f8f8;padding:1em;"
         "overflow:auto;font-size:12px}</style></head><body>",
-        f"<h1>Run {html.escape(run_dir.name)}</h1>",
-        f"<p>{html.escape(str(record.get('command', '')))}</p>",
+        f"<h1>{html.escape(title)}</h1>",
+        *_verdict_html(verdict(summary, record)),
+        f"<p><code>{html.escape(str(record.get('command', '')))}</code></p>",
     ]
-    for warning in summary.get("warnings", []):
-        parts.append(
-            "<p class='warning' style='background:#fff3cd;border:1px solid #e0b400;"
-            f"padding:0.6em'><b>Warning.</b> {html.escape(warning)}</p>"
-        )
-    parts += ["<h2>Summary</h2>", _table([(k, _value(v)) for k, v in summary.items()])]
+    summary.pop("warnings", None)
+    parts += ["<h2>Summary</h2>", _table([(k, human(k, v)) for k, v in summary.items()])]
     if windows:
         keys = list(windows[0])
         head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
         body = "".join(
-            "<tr>" + "".join(f"<td>{html.escape(_value(w.get(k)))}</td>" for k in keys) + "</tr>"
+            "<tr>" + "".join(f"<td>{html.escape(human(k, w.get(k)))}</td>" for k in keys) + "</tr>"
             for w in windows
         )
         parts += ["<h2>Fault windows</h2>", f"<table><tr>{head}</tr>{body}</table>"]
@@ -83,7 +230,11 @@ def write_report(run_dir: Path, out: Path | None = None) -> Path:
             data = base64.b64encode(png.read_bytes()).decode()
             parts.append(f"<h3>{name}</h3><img alt='{name}' src='data:image/png;base64,{data}'>")
     if record:
-        parts += ["<h2>What made the run</h2>", _table([(k, _value(v)) for k, v in record.items()])]
+        rows = [(k, human(k, v)) for k, v in record.items() if k != "versions"]
+        parts += ["<h2>What made the run</h2>", _table(rows)]
+        if record.get("versions"):
+            versions = json.loads(str(record["versions"]))
+            parts += ["<h3>Versions</h3>", _table([(k, str(v)) for k, v in versions.items()])]
         scenario = Path(str(record.get("scenario_path", "")))
         if scenario.is_file():
             parts += [

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import matplotlib.image as mpimg
@@ -47,7 +48,7 @@ def test_report_of_a_directory_that_is_not_a_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["report", str(tmp_path)]) == 2
-    assert "not a finished run directory" in capsys.readouterr().err
+    assert "not a run directory" in capsys.readouterr().err
 
 
 def _rows(heard: list[int]) -> list[FixRow]:
@@ -87,6 +88,57 @@ def test_the_report_shows_the_warning(
     assert summary["warnings"] == []  # in memory nothing is lost
     summary["warnings"] = lost_slot_warnings(7, 7, 600)
     (lossy / "summary.json").write_text(json.dumps(summary))
+    shutil.copy(run / "metrics.sqlite", lossy / "metrics.sqlite")
     assert main(["report", str(lossy)]) == 0
     page = (lossy / "report.html").read_text()
-    assert "<b>Warning.</b> This run lost 7 of its 600 member slots" in page
+    assert "<li class='warning'>This run lost 7 of its 600 member slots" in page
+    # the verdict comes before the summary table
+    assert page.index("class='verdict'") < page.index("<h2>Summary</h2>")
+
+
+def test_the_report_leads_with_its_verdict(run: Path) -> None:
+    assert main(["report", str(run)]) == 0
+    page = (run / "report.html").read_text()
+    title = page[page.index("<title>") + 7 : page.index("</title>")]
+    assert title == f"telemetric-sitl: two-way-ekf, run {run.name}"
+    head = page[: page.index("<h2>Summary</h2>")]
+    assert "<b>Complete</b>: 150 of 150 frames, 0 lost slots, availability 99.3%" in head
+    # flown from 950 s: not the shipped reference's run, and the page says why
+    assert "NONE</b> no shipped reference: the run is not two-way-ekf.toml as shipped " in head
+    assert "(it starts at 950 s)" in head
+    assert "No warnings." in head
+
+
+def test_a_shipped_run_is_matched_against_its_reference(tmp_path: Path) -> None:
+    from ground.html import _record as record_of
+    from ground.html import verdict
+
+    out = tmp_path / "run"
+    scenario = str(DEFAULT_SCENARIO.parent / "leader-centred.toml")
+    argv = ["simulate", "--scenario", scenario, "--duration", "60", "--run-dir", str(out)]
+    assert main([*argv, "--processes", "1"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    record = record_of(out)
+    v = verdict(summary, record)
+    assert (v.digest_word, v.ok) == ("MATCH", True)
+    assert "shipped reference for leader-centred.toml 60 s" in v.digest_note
+    summary["digest"] = "0" * 64
+    v = verdict(summary, record)
+    assert (v.digest_word, v.ok) == ("DIFFER", False)
+    assert "0000000000000000 differs from the shipped reference" in v.digest_note
+    summary.update(complete=False, frames=300, availability=0.5, fixes=150)
+    v = verdict(summary, record)
+    assert v.warnings[0] == "the run is not complete: 300 of 600 frames flown"
+    assert "availability 50.0%: the leader had a usable fix in 150 of 300 frames" in v.warnings
+
+
+def test_values_are_for_people() -> None:
+    from ground.html import human
+
+    assert human("started_unix_s", 0.0) == "1970-01-01 00:00:00 UTC"
+    assert human("wall_s", 83.4) == "1 min 23 s" and human("wall_s", 7322.0) == "2 h 02 min"
+    assert human("wall_s", 0.41) == "0.41 s"
+    assert human("complete", True) == "yes" and human("duration_s", None) == "—"
+    assert human("error_rms_m", 0.0123) == "0.0123 m" and human("error_var_m2", 2.0) == "2 m²"
+    assert human("availability", 0.634) == "63.4%" and human("frames", 12) == "12"
+    assert human("fix_latency_p99_ms", 3.25) == "3.25 ms"
