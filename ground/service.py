@@ -28,7 +28,7 @@ from rich.table import Table
 from ground.node import GroundNode
 from ground.report import plot_run, summarise, write_summary
 from ground.store import FixStore, RunRecord
-from ground.tlog import TlogWriter
+from ground.tlog import TlogWriter, epoch_us
 from ground.view import LiveView
 
 __all__ = ["GroundService", "StoreFailedError"]
@@ -82,8 +82,6 @@ class GroundService:
         self.node = node
         self.run_dir = run_dir
         self.store = FixStore(run_dir / "metrics.sqlite", batch_rows=batch_rows)
-        #: every frame the ground received from the UAVs, at its sim time (ground/tlog.py)
-        self.tlog = TlogWriter(run_dir / "flight.tlog")
         now = time.time()
         self.record = dataclasses.replace(
             record,
@@ -91,7 +89,10 @@ class GroundService:
             started_unix_s=now,
         )
         if resume_at_s is not None:
-            self._resume(resume_at_s)
+            self._resume(resume_at_s)  # the run's start: the earlier ground's
+        #: every frame the ground received from the UAVs, stamped the run's start plus
+        #: its sim time (ground/tlog.py)
+        self.tlog = TlogWriter(run_dir / "flight.tlog", epoch_us(self.record.started_unix_s))
         self.store.write_run(self.record)
         self.progress = progress
         self._last_refresh = 0.0

@@ -2,9 +2,11 @@
 
 Each record is an 8-byte big-endian count of microseconds, then one raw
 MAVLink frame: what MAVProxy writes and what pymavlink's tools read
-(``mavlogdump.py``, ``mavutil.mavlink_connection("flight.tlog")``). Here the
-time is the run's sim time, so a log lines up with metrics.sqlite and with
-the scenario, not with the wall clock of the machine that ran it.
+(``mavlogdump.py``, ``mavutil.mavlink_connection("flight.tlog")``). The time
+is what those tools expect, a wall-clock instant: the run's start (its store's
+``started_unix_s``, in whole microseconds: :func:`epoch_us`) plus the frame's
+sim time. The sim time comes back exactly, to the microsecond it was written
+with: :func:`read_run_tlog` (or ``read_tlog(path, epoch_us)``) subtracts it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["TlogWriter", "read_tlog", "read_tlog_checked"]
+__all__ = ["TlogWriter", "epoch_us", "read_run_tlog", "read_tlog", "read_tlog_checked"]
 
 _STAMP = struct.Struct(">Q")
 #: A MAVLink 2 frame: magic, payload length at byte 1, incompat flags at byte 2.
@@ -22,17 +24,25 @@ _V2_MAGIC, _V2_HEADER, _V2_CRC, _V2_SIGNATURE, _SIGNED = 0xFD, 10, 2, 13, 0x01
 _V1_MAGIC, _V1_HEADER = 0xFE, 6
 
 
-class TlogWriter:
-    """Appends (sim time, frame) records to a .tlog file (append: a resumed run goes on)."""
+def epoch_us(started_unix_s: float) -> int:
+    """The whole microsecond a run's tlog counts its sim time from."""
+    return round(started_unix_s * 1e6)
 
-    def __init__(self, path: Path) -> None:
+
+class TlogWriter:
+    """Appends (sim time, frame) records to a .tlog file (append: a resumed run goes on),
+    each stamped ``epoch_us`` plus its sim time in microseconds."""
+
+    def __init__(self, path: Path, epoch_us: int = 0) -> None:
         self.path = path
+        self.epoch_us = epoch_us
         self._fh = path.open("ab")
         self.records = 0
 
     def write(self, records: Iterable[tuple[float, bytes]]) -> None:
+        at = self.epoch_us
         for t_s, frame in records:
-            self._fh.write(_STAMP.pack(max(0, round(t_s * 1e6))) + frame)
+            self._fh.write(_STAMP.pack(at + max(0, round(t_s * 1e6))) + frame)
             self.records += 1
 
     def close(self) -> None:
@@ -57,19 +67,33 @@ def _frame_length(data: bytes, at: int) -> int:
     raise ValueError(f"byte {at}: not a MAVLink frame (magic 0x{magic:02x})")
 
 
-def read_tlog(path: Path) -> Iterator[tuple[float, bytes]]:
-    """The (sim time s, raw frame) records of a .tlog file, in order.
+def read_tlog(path: Path, epoch_us: int = 0) -> Iterator[tuple[float, bytes]]:
+    """The (time s, raw frame) records of a .tlog file, in order: the stamp less
+    ``epoch_us`` (a run's: its sim time; 0: the stamp as it is).
 
     A cut-off last record (a run killed while writing) ends the log; any other
     damage is a ValueError naming the byte offset.
     """
-    records, _ = read_tlog_checked(path)
+    records, _ = read_tlog_checked(path, epoch_us)
     yield from records
 
 
-def read_tlog_checked(path: Path) -> tuple[list[tuple[float, bytes]], int]:
-    """The records of a .tlog file and how many bytes at its end were cut off (0 for a
-    whole file: a run killed while writing leaves a partial last record)."""
+def read_run_tlog(run_dir: Path) -> tuple[list[tuple[float, bytes]], int]:
+    """A run's flight.tlog in its sim time (the epoch from its store), and the bytes cut off."""
+    from ground.store import FixStore
+
+    store = FixStore(run_dir / "metrics.sqlite")
+    try:
+        record = store.run()
+    finally:
+        store.close()
+    start = 0.0 if record is None else record.started_unix_s
+    return read_tlog_checked(run_dir / "flight.tlog", epoch_us(start))
+
+
+def read_tlog_checked(path: Path, epoch_us: int = 0) -> tuple[list[tuple[float, bytes]], int]:
+    """The records of a .tlog file (times less ``epoch_us``) and how many bytes at its end
+    were cut off (0 for a whole file: a run killed while writing leaves a partial record)."""
     data = path.read_bytes()
     at = 0
     out = []
@@ -79,6 +103,6 @@ def read_tlog_checked(path: Path) -> tuple[list[tuple[float, bytes]], int]:
         end = start + _frame_length(data, start)
         if end > len(data):
             break
-        out.append((us / 1e6, data[start:end]))
+        out.append(((us - epoch_us) / 1e6, data[start:end]))
         at = end
     return out, len(data) - at

@@ -35,6 +35,7 @@ __all__ = [
     "INSTALLED_NAME",
     "Dialect",
     "cache_dir",
+    "dialect_module_path",
     "generate",
     "install",
     "installed",
@@ -95,7 +96,7 @@ def generate(out_dir: Path) -> Path:
     return final
 
 
-def _module_path() -> Path:
+def dialect_module_path() -> Path:
     """The generated module, made if missing, with its bytecode beside it.
 
     The module is 1.8 MB of Python: compiling it costs every process about
@@ -127,7 +128,7 @@ def load_dialect() -> Dialect:
     Call once per process and pass the module on; loading again returns the
     module already imported.
     """
-    path = _module_path()
+    path = dialect_module_path()
     loaded = sys.modules.get(_MODULE)
     if loaded is not None and getattr(loaded, "__file__", None) == str(path):
         return loaded
@@ -154,7 +155,7 @@ def _targets(target_dir: Path | None) -> list[Path]:
 
 def installed(target_dir: Path | None = None) -> bool:
     """Whether :func:`install` put this very dialect into pymavlink's dialect folders."""
-    module = _module_path().read_bytes()
+    module = dialect_module_path().read_bytes()
     for d in _targets(target_dir):
         py = d / f"{INSTALLED_NAME}.py"
         if not (py.exists() and py.read_bytes() == module):
@@ -174,7 +175,7 @@ def install(target_dir: Path | None = None) -> list[Path]:
     written = []
     for d in _targets(target_dir):
         for src, name in (
-            (_module_path(), f"{INSTALLED_NAME}.py"),
+            (dialect_module_path(), f"{INSTALLED_NAME}.py"),
             (DIALECT_XML, f"{INSTALLED_NAME}.xml"),
         ):
             with tempfile.NamedTemporaryFile(dir=d, delete=False, suffix=".tmp") as tmp:

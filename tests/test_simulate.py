@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import struct
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
+from ground.tlog import read_run_tlog
 from protocol.signing import new_key_file
 
 SCENARIOS = Path(DEFAULT_SCENARIO).parent
@@ -26,7 +28,9 @@ def _run(opts: SimulateOptions, processes: int) -> tuple[dict[str, object], list
         rows = db.execute("SELECT * FROM fixes ORDER BY frame").fetchall()
     assert json.loads((opts.run_dir / "summary.json").read_text())["digest"] == summary["digest"]
     kept = {k: v for k, v in summary.items() if k not in _NOT_THE_RUN}
-    return kept, rows, (opts.run_dir / "flight.tlog").read_bytes()
+    records, cut = read_run_tlog(opts.run_dir)  # sim time: each run has its own start
+    assert cut == 0
+    return kept, rows, b"".join(struct.pack(">Q", round(t * 1e6)) + raw for t, raw in records)
 
 
 @pytest.mark.slow

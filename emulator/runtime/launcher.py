@@ -21,6 +21,7 @@ import logging
 import os
 import signal
 import socket
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -30,8 +31,15 @@ from emulator.node import LeaderNode
 from emulator.plan.scenario import Scenario
 from emulator.runtime import eventloop
 from emulator.runtime.counters import counters, merge_counters
-from emulator.runtime.lifetime import PARENT_ENV, Interrupted, die_with_parent, signals_interrupt
+from emulator.runtime.lifetime import (
+    PARENT_ENV,
+    Interrupted,
+    death_signal,
+    die_with_parent,
+    signals_interrupt,
+)
 from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
+from emulator.runtime.mavproxy import MavProxyPlan, find_mavproxy
 from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
 from emulator.runtime.plan import RunPlan
 from emulator.runtime.profiling import profiled
@@ -360,20 +368,62 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
         for s in scenario.sysids
     ]
     ground = [*exe, "ground", "--config", str(config), "--run-dir", str(run_dir)]
-    ground.append("--progress" if opts.progress else "--no-progress")
+    # with MAVProxy in the terminal, the live table would write over its console
+    ground.append("--progress" if opts.progress and not opts.mavproxy else "--no-progress")
     if shared.view_url is not None:
         ground += ["--view-url", shared.view_url]
     children.append(Child("ground", ground, logs / "ground.log", piped=True))
     env = {**os.environ, PARENT_ENV: str(os.getpid())}  # children die with us
     sup = Supervisor(children, env, sync)
+    gcs = _start_mavproxy(shared, run_dir) if opts.mavproxy else None
     try:
         code = _fly(sup, opts, run_dir, scenario.sysids)
+        if gcs is not None:
+            _stop(gcs, "MAVProxy")
+            gcs = None
         if view is not None and code < SIGNALLED:
             _hold_view(view)
         return code
     finally:
+        if gcs is not None:
+            _stop(gcs, "MAVProxy")
         if view is not None:
             view.stop()
+
+
+def _start_mavproxy(opts: UpOptions, run_dir: Path) -> subprocess.Popen[bytes]:
+    """MAVProxy on the first GCS output, in this terminal (docs/EMULATOR.md, "MAVProxy")."""
+    script = find_mavproxy()
+    if script is None:
+        raise ValueError(
+            "--mavproxy: MAVProxy is not installed here or on PATH (pip install MAVProxy)"
+        )
+    key = None
+    if opts.sign and opts.signing_key_file is not None:
+        key = Path(opts.signing_key_file).read_text().strip()
+    plan = MavProxyPlan(
+        script,
+        opts.outputs[0],
+        run_dir,
+        key_hex=key,
+        console=opts.mavproxy_console,
+        map=opts.mavproxy_map,
+    )
+    print(f"tsitl up: MAVProxy ({script}) on udpin:{plan.master[0]}:{plan.master[1]}", flush=True)
+    env = {**os.environ, "MAVLINK20": "1"}
+    return subprocess.Popen(plan.command(), env=env, cwd=run_dir, preexec_fn=death_signal())  # noqa: PLW1509
+
+
+def _stop(proc: subprocess.Popen[bytes], name: str) -> None:
+    """SIGTERM, then SIGKILL after 10 s."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+    log.info("%s ended (%s)", name, proc.returncode)
 
 
 #: an exit code at or over this is a signal's (128 + its number)

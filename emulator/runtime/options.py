@@ -384,11 +384,20 @@ class UpOptions(GroundOptions):
         "(the view extra); it stays up after the run until Ctrl-C",
     )
     view_port: int = opt(0, "the view page's port on 127.0.0.1 (0: a free one)")
+    mavproxy: bool = opt(
+        False,
+        "start MAVProxy on the GCS output (as sim_vehicle.py does), the dialect loaded "
+        "from the project, nothing installed into MAVProxy's environment",
+    )
+    mavproxy_console: bool = opt(False, "--mavproxy with its console window", flag="--console")
+    mavproxy_map: bool = opt(False, "--mavproxy with its map window", flag="--map")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not 0 <= self.view_port <= MAX_PORT:
             raise ValueError(f"--view-port {self.view_port}: expected 0..{MAX_PORT}")
+        if (self.mavproxy_console or self.mavproxy_map) and not self.mavproxy:
+            raise ValueError("--console and --map are MAVProxy's: give --mavproxy too")
 
 
 def _version() -> str:

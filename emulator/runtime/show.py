@@ -18,7 +18,7 @@ from emulator.runtime.replay import _check_scenario
 from emulator.truth.trajectory import FormationFlight
 from ground.monitor import FixRow
 from ground.store import FixStore
-from ground.tlog import read_tlog_checked
+from ground.tlog import read_run_tlog
 from ground.view import Scene, SceneBatch
 from protocol.dialect import load_dialect
 
@@ -81,7 +81,7 @@ def finished_run(path: Path) -> FinishedRun:
     tlog = run_dir / "flight.tlog"
     frames: list[tuple[float, bytes]] = []
     if tlog.exists():
-        frames, cut = read_tlog_checked(tlog)
+        frames, cut = read_run_tlog(run_dir)
         if cut:
             log.warning("%s: its last %d bytes are a cut-off record", tlog, cut)
     else:
