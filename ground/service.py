@@ -42,6 +42,8 @@ class StoreFailedError(OSError):
 
 #: The live table refreshes at most this often (wall s).
 REFRESH_S = 0.25
+#: The live table's width where there is no terminal to ask (its columns fit in it)
+TABLE_WIDTH = 100
 
 
 class GroundService:
@@ -127,8 +129,11 @@ class GroundService:
 
     def __enter__(self) -> GroundService:
         if self.progress:
+            # without a terminal rich assumes 80 columns and cuts the table: give it room
+            probe = Console(stderr=True)
+            console = probe if probe.is_terminal else Console(stderr=True, width=TABLE_WIDTH)
             self._live = Live(
-                self._table(), console=Console(stderr=True), refresh_per_second=4, transient=False
+                self._table(), console=console, refresh_per_second=4, transient=False
             )
             self._live.start()
         return self
@@ -137,6 +142,8 @@ class GroundService:
         if self._live is not None:
             self._live.update(self._table())
             self._live.stop()
+            if not self._live.console.is_terminal:  # the last line of the table ends here
+                self._live.console.line()
             self._live = None
 
     def pump(self, now_s: float) -> None:

@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from emulator.cli.parsing import Help, Parser
 from emulator.devices.navigation import ErrorModel
 from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
 from emulator.runtime.options import (
@@ -192,7 +193,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _sub(
     sub: Any, name: str, help: str, func: Callable[[argparse.Namespace], int]
 ) -> argparse.ArgumentParser:
-    p: argparse.ArgumentParser = sub.add_parser(name, help=help)
+    p: argparse.ArgumentParser = sub.add_parser(name, help=help, formatter_class=Help)
     p.set_defaults(func=func)
     return p
 
@@ -419,8 +420,9 @@ class _VersionAction(argparse.Action):
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="tsitl",
+        formatter_class=Help,
         description="telemetric-sitl: a UAV formation positioning its leader without satellites",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")

@@ -37,6 +37,7 @@ from emulator.runtime.lifetime import (
     death_signal,
     die_with_parent,
     signals_interrupt,
+    stopping,
 )
 from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
 from emulator.runtime.mavproxy import MavProxyPlan, find_mavproxy
@@ -472,6 +473,7 @@ def _fly(sup: Supervisor, opts: UpOptions, run_dir: Path, sysids: tuple[int, ...
             signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
             name = signal.Signals(signum).name
             print(f"tsitl up: {name}, stopping the processes", file=sys.stderr)
-            sup.stop()
-            sup.print_output()
+            with stopping("tsitl up"):
+                sup.stop()
+                sup.print_output()
             return SIGNALLED + signum

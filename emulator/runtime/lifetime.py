@@ -80,3 +80,27 @@ def signals_interrupt() -> Iterator[None]:
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
+
+
+@contextmanager
+def stopping(name: str) -> Iterator[None]:
+    """Inside, a second Ctrl-C (or SIGTERM, SIGHUP) interrupts nothing: ``name`` is
+    stopping already, and says so once (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    told = False
+
+    def again(_signum: int, _frame: FrameType | None) -> None:
+        nonlocal told
+        if not told:
+            told = True
+            print(f"{name}: stopping already, a moment", file=sys.stderr, flush=True)
+
+    signals = (signal.SIGINT, *STOP_SIGNALS)
+    old = {s: signal.signal(s, again) for s in signals}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)

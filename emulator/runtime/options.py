@@ -468,7 +468,12 @@ def add_flags(parser: argparse.ArgumentParser, cls: type[FlightOptions]) -> None
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         tp = _base_type(hints[f.name])
-        kw: dict[str, Any] = {"dest": f.name, "default": None, "help": f.metadata.get("help")}
+        text = str(f.metadata.get("help") or "")
+        if "default" not in text.lower() and f.default not in (None, dataclasses.MISSING, ()):
+            # the flag's own default is None (a config file may set it); say the option's
+            shown = "on" if f.default is True else "off" if f.default is False else f.default
+            text = f"{text} (default: {shown})"
+        kw: dict[str, Any] = {"dest": f.name, "default": None, "help": text}
         if tp is bool:
             kw["action"] = argparse.BooleanOptionalAction
         elif get_origin(tp) is Literal:
