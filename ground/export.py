@@ -23,10 +23,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pymap3d
 from numpy.typing import NDArray
 
-from emulator.truth.trajectory import FormationFlight
+from emulator.truth.geodesy import ecef2geodetic_deg
 from ground.monitor import FixRow, lost_slots
 
 __all__ = ["FORMATS", "Tracks", "tracks_of", "write_geojson", "write_kml", "write_mcap"]
@@ -61,25 +60,34 @@ class Tracks:
 
 
 def tracks_of(
-    name: str, rows: Sequence[FixRow], flight: FormationFlight, members: int, epoch_s: float
+    name: str,
+    rows: Sequence[FixRow],
+    truth_geodetic: F64,
+    sysids: tuple[int, ...],
+    members: int,
+    epoch_s: float,
 ) -> Tracks:
-    """The tracks of ``rows`` (the store's, in frame order) with the flight's truth."""
+    """The tracks of ``rows`` (the store's, in frame order) with every UAV's truth at
+    their times (T, n, 3: latitude deg, longitude deg, height m; leader first)."""
     if not rows:
         raise ValueError(f"{name}: the run has no rows to export")
+    if truth_geodetic.shape != (len(rows), len(sysids), 3):
+        raise ValueError(
+            f"truth_geodetic: expected shape {(len(rows), len(sysids), 3)}, "
+            f"got {truth_geodetic.shape}"
+        )
     t = np.array([r.t_s for r in rows])
-    truth = flight.states(np.clip(t, 0.0, flight.duration_s)).geodetic
     xyz = np.array([[r.x_m, r.y_m, r.z_m] for r in rows])
     ok = np.array([r.available for r in rows], dtype=bool)
     fix = np.full((len(rows), 3), np.nan)
     if ok.any():
-        lat, lon, h = pymap3d.ecef2geodetic(xyz[ok, 0], xyz[ok, 1], xyz[ok, 2])
-        fix[ok] = np.stack([np.asarray(lat), np.asarray(lon), np.asarray(h)], axis=-1)
+        fix[ok] = ecef2geodetic_deg(xyz[ok])
     return Tracks(
         name,
-        tuple(flight.sysids),
+        sysids,
         np.array([r.frame for r in rows], dtype=np.int64),
         t,
-        truth,
+        truth_geodetic,
         fix,
         rows,
         members,

@@ -68,7 +68,7 @@ def along_cross(truth_en: F64, err_en: F64) -> tuple[F64, F64]:
     """Along-track and cross-track (to the right) error from east/north truth and error:
     the track's direction from the truth's central differences."""
     d = np.gradient(truth_en, axis=0)
-    norm = np.hypot(d[:, 0], d[:, 1])
+    norm = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     u = d / np.where(norm > 0.0, norm, 1.0)[:, None]
     along = err_en[:, 0] * u[:, 0] + err_en[:, 1] * u[:, 1]
     cross = err_en[:, 0] * u[:, 1] - err_en[:, 1] * u[:, 0]

@@ -11,17 +11,17 @@ scenario file: it opens without a network or any file beside it.
 from __future__ import annotations
 
 import base64
-import hashlib
 import html
 import json
 import math
 import sqlite3
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FIGURES", "Verdict", "human", "verdict", "write_report"]
+__all__ = ["FIGURES", "Reference", "Verdict", "human", "run_record", "verdict", "write_report"]
 
 #: The run's figures, in the page's order.
 FIGURES = ("error.png", "consistency.png", "tracks.png")
@@ -89,48 +89,19 @@ class Verdict:
         return self.complete and not self.warnings and self.digest_word != "DIFFER"
 
 
-def _reference(record: dict[str, Any], summary: dict[str, Any]) -> tuple[str, str]:
-    """The run's digest against the shipped reference of its scenario and length."""
-    from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
-    from emulator.runtime.verify import load_references
-
-    path = Path(str(record.get("scenario_path", "")))
-    name = path.name
-    shipped = DEFAULT_SCENARIO.parent / name
-    if name not in shipped_scenarios() or not shipped.is_file():
-        return "NONE", f"no shipped reference: {name or 'the scenario'} is not a shipped scenario"
-    sha = hashlib.sha256(shipped.read_bytes()).hexdigest()
-    if record.get("scenario_sha256") != sha:
-        return "NONE", f"no shipped reference: this {name} is not the shipped file"
-    scenario = load_scenario(shipped)
-    words = str(record.get("command", "")).split()
-    changed = [
-        *(["its seed"] if record.get("seed") != scenario.seed else []),
-        *(["its method"] if record.get("method") != scenario.fix.method else []),
-        *([f"it starts at {record['start_s']:g} s"] if record.get("start_s") else []),
-        *(f"it sets {f}" for f in ("--k", "--model", "--align", "--no-align") if f in words),
-    ]
-    if changed:
-        return (
-            "NONE",
-            f"no shipped reference: the run is not {name} as shipped ({', '.join(changed)})",
-        )
-    length = record.get("duration_s")
-    refs = [r for r in load_references() if r.scenario == name and r.duration_s == length]
-    if not refs:
-        span = "the whole flight" if length is None else f"{length:g} s"
-        return "NONE", f"no shipped reference for {name} flown {span}"
-    ref, got = refs[0], str(summary.get("digest", ""))
-    if got == ref.digest:
-        return "MATCH", f"digest {got[:16]} is the shipped reference for {ref.label}"
-    return "DIFFER", (
-        f"digest {got[:16]} differs from the shipped reference {ref.digest[:16]} for "
-        f"{ref.label}: see README, Troubleshooting"
-    )
+#: compares a run with a reference (its record and summary): MATCH, DIFFER or NONE, and why
+Reference = Callable[[dict[str, Any], dict[str, Any]], tuple[str, str]]
 
 
-def verdict(summary: dict[str, Any], record: dict[str, Any]) -> Verdict:
-    """The verdict of a run from its summary and its record."""
+def _no_reference(_record: dict[str, Any], _summary: dict[str, Any]) -> tuple[str, str]:
+    return "NONE", "not compared with a reference"
+
+
+def verdict(
+    summary: dict[str, Any], record: dict[str, Any], reference: Reference = _no_reference
+) -> Verdict:
+    """The verdict of a run from its summary and its record; ``reference`` says whether its
+    digest is the shipped one (emulator.runtime.verify.reference_verdict)."""
     warnings = list(summary.get("warnings", []))
     complete = bool(summary.get("complete"))
     frames, planned = int(summary.get("frames", 0)), int(summary.get("frames_planned", 0))
@@ -145,7 +116,7 @@ def verdict(summary: dict[str, Any], record: dict[str, Any]) -> Verdict:
     lost = int(summary.get("lost_slots", 0))
     if lost and not any("lost" in w for w in warnings):
         warnings.append(f"{lost} member slots were lost (their beacon did not reach the leader)")
-    word, note = _reference(record, summary)
+    word, note = reference(record, summary)
     return Verdict(complete, frames, planned, lost, availability, word, note, tuple(warnings))
 
 
@@ -154,7 +125,7 @@ def _table(rows: list[tuple[str, str]]) -> str:
     return f"<table>{body}</table>"
 
 
-def _record(run_dir: Path) -> dict[str, Any]:
+def run_record(run_dir: Path) -> dict[str, Any]:
     store = run_dir / "metrics.sqlite"
     if not store.exists():
         return {}
@@ -187,18 +158,16 @@ def _verdict_html(v: Verdict) -> list[str]:
     return out
 
 
-def write_report(run_dir: Path, out: Path | None = None) -> Path:
-    """Write RUN_DIR/report.html (or ``out``); the path written. ``run_dir`` may be the
-    demo's directory (its flight is in flight/)."""
-    from emulator.runtime.show import find_run
-
-    run_dir = find_run(run_dir)
+def write_report(
+    run_dir: Path, out: Path | None = None, reference: Reference = _no_reference
+) -> Path:
+    """Write RUN_DIR/report.html (or ``out``); the path written."""
     summary_path = run_dir / "summary.json"
     if not summary_path.exists():
         raise ValueError(f"{run_dir}: no summary.json: the run has not finished")
     summary = json.loads(summary_path.read_text())
     windows = summary.pop("fault_windows", [])
-    record = _record(run_dir)
+    record = run_record(run_dir)
     scenario_name = Path(str(record.get("scenario_path", "run"))).stem
     title = f"telemetric-sitl: {scenario_name}, run {run_dir.resolve().name}"
     parts = [
@@ -210,7 +179,7 @@ def write_report(run_dir: Path, out: Path | None = None) -> Path:
         "img{max-width:100%;border:1px solid #eee}pre{background:#f8f8f8;padding:1em;"
         "overflow:auto;font-size:12px}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
-        *_verdict_html(verdict(summary, record)),
+        *_verdict_html(verdict(summary, record, reference)),
         f"<p><code>{html.escape(str(record.get('command', '')))}</code></p>",
     ]
     summary.pop("warnings", None)

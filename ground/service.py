@@ -132,9 +132,7 @@ class GroundService:
             # without a terminal rich assumes 80 columns and cuts the table: give it room
             probe = Console(stderr=True)
             console = probe if probe.is_terminal else Console(stderr=True, width=TABLE_WIDTH)
-            self._live = Live(
-                self._table(), console=console, refresh_per_second=4, transient=False
-            )
+            self._live = Live(self._table(), console=console, refresh_per_second=4, transient=False)
             self._live.start()
         return self
 

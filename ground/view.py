@@ -22,23 +22,30 @@ drawn across it.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-import pymap3d
 from numpy.typing import NDArray
 
-from emulator.devices.fault_plan import NEVER_S, Fault
-from emulator.truth.trajectory import FormationFlight
+from emulator.truth.geodesy import ecef2local_enu
 from ground.monitor import FixRow, lost_slots
 from protocol.codec import Decoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon
 from protocol.units import PS_PER_S
 
-__all__ = ["FaultMark", "LiveView", "Scene", "SceneBatch", "Sink", "fault_marks"]
+__all__ = [
+    "FaultMark",
+    "LiveView",
+    "Scene",
+    "SceneBatch",
+    "Sink",
+    "Truth",
+    "Window",
+    "fault_marks",
+]
 
 F64 = NDArray[np.float64]
 
@@ -52,18 +59,32 @@ class FaultMark:
     opens: bool
 
 
-def _who(fault: Fault) -> str:
-    return "all UAVs" if not fault.sysids else "UAV " + ", ".join(str(s) for s in fault.sysids)
+class Window(Protocol):
+    """What a fault has that the view shows (emulator.devices.fault_plan.Fault)."""
+
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def start_s(self) -> float: ...
+
+    @property
+    def end_s(self) -> float: ...
+
+    @property
+    def sysids(self) -> tuple[int, ...]: ...
 
 
-def fault_marks(faults: Sequence[Fault]) -> list[FaultMark]:
-    """Each fault's window as two marks (one for a window that never closes), in time order."""
+def fault_marks(faults: Sequence[Window], never_s: float) -> list[FaultMark]:
+    """Each fault's window as two marks (one for a window that never closes: an ``end_s``
+    at ``never_s`` or later), in time order."""
     marks = []
     for i, f in enumerate(faults):
-        name = f"fault {i} ({f.kind}, {_who(f)})"
-        until = "to the end" if f.end_s >= NEVER_S else f"until {f.end_s:g} s"
+        who = "all UAVs" if not f.sysids else "UAV " + ", ".join(str(s) for s in f.sysids)
+        name = f"fault {i} ({f.kind}, {who})"
+        until = "to the end" if f.end_s >= never_s else f"until {f.end_s:g} s"
         marks.append(FaultMark(f.start_s, f"{name} opens, {until}", True))
-        if f.end_s < NEVER_S:
+        if f.end_s < never_s:
             marks.append(FaultMark(f.end_s, f"{name} closes", False))
     return sorted(marks, key=lambda m: (m.t_s, m.opens))
 
@@ -101,40 +122,30 @@ class SceneBatch:
     marks: list[FaultMark]
 
 
+#: the formation's truth: sim times (T,) to every UAV's ECEF position (T, n, 3), leader first
+Truth = Callable[[F64], F64]
+
+
 @dataclass
 class Scene:
     """Collects rows and frames; :meth:`take` gives what came since the last take."""
 
-    flight: FormationFlight
+    truth: Truth
+    sysids: tuple[int, ...]
+    #: latitude and longitude (deg) and height (m) of the track's origin
+    origin: tuple[float, float, float]
     dialect: Dialect
     members: int
-    faults: Sequence[Fault] = ()
-    #: the geodetic origin (deg, deg, m): the leader's truth at ``start_s``
-    start_s: float = 0.0
+    marks: Sequence[FaultMark] = ()
     _rows: list[FixRow] = field(default_factory=list)
     _beacons: list[Beacon] = field(default_factory=list)
     _frames: int = 0
     _fixes: int = 0
     _marks_sent: int = 0
-    _marks: list[FaultMark] = field(default_factory=list)
     _decoder: Decoder | None = None
-    _origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        t0 = min(max(self.start_s, 0.0), self.flight.duration_s)
-        lat, lon, h = self.flight.states([t0]).geodetic[0, 0]
-        self._origin = (float(lat), float(lon), float(h))
         self._decoder = Decoder(self.dialect)
-        self._marks = fault_marks(self.faults)
-
-    @property
-    def origin(self) -> tuple[float, float, float]:
-        """Latitude and longitude (deg) and height (m) of the track's origin."""
-        return self._origin
-
-    @property
-    def sysids(self) -> tuple[int, ...]:
-        return tuple(self.flight.sysids)
 
     def add_rows(self, rows: Iterable[FixRow]) -> None:
         self._rows.extend(rows)
@@ -149,9 +160,7 @@ class Scene:
 
     def enu(self, ecef: F64) -> F64:
         """ECEF points (..., 3) as east/north/up (..., 3) m from the origin."""
-        lat, lon, h = self._origin
-        e, n, u = pymap3d.ecef2enu(ecef[..., 0], ecef[..., 1], ecef[..., 2], lat, lon, h)
-        return np.stack([np.asarray(e), np.asarray(n), np.asarray(u)], axis=-1)
+        return ecef2local_enu(ecef, *self.origin)
 
     def take(self) -> SceneBatch | None:
         """What came since the last take, or None when no row came."""
@@ -160,7 +169,7 @@ class Scene:
         rows = sorted(self._rows, key=lambda r: r.frame)
         beacons, self._rows, self._beacons = self._beacons, [], []
         t = np.array([r.t_s for r in rows])
-        truth = self.flight.states(np.clip(t, 0.0, self.flight.duration_s)).position
+        truth = self.truth(t)
         # the leader's truth as the ground got it (the row's): the fix's error is the
         # monitor's, to the bit of the leader's own track
         truth[:, 0] = [(r.true_x_m, r.true_y_m, r.true_z_m) for r in rows]
@@ -177,7 +186,7 @@ class Scene:
         self._fixes, self._frames = int(fixes[-1]), int(frames[-1])
         nan_unless = np.where(available, 1.0, np.nan)
         t_end = float(t[-1])
-        marks = [m for m in self._marks[self._marks_sent :] if m.t_s <= t_end]
+        marks = [m for m in self.marks[self._marks_sent :] if m.t_s <= t_end]
         self._marks_sent += len(marks)
         return SceneBatch(
             sysids=self.sysids,
@@ -189,7 +198,7 @@ class Scene:
             fix_track=fix,
             sigma_h_m=np.array([r.sigma_h_m for r in rows]) * nan_unless,
             sigma_v_m=np.array([r.sigma_v_m for r in rows]) * nan_unless,
-            err_h_m=np.hypot(err_e, err_n) * nan_unless,
+            err_h_m=np.sqrt(err_e * err_e + err_n * err_n) * nan_unless,
             err_v_m=np.abs(err_u) * nan_unless,
             available=available,
             lost_slots=np.array(
@@ -205,7 +214,7 @@ class Scene:
         if not beacons:
             return out
         t = np.array([b.t_tx_ps / PS_PER_S for b in beacons])
-        leader = self.enu(self.flight.leader_position(np.clip(t, 0.0, self.flight.duration_s)))
+        leader = self.enu(self.truth(t)[:, 0])
         where = self.enu(np.array([b.position for b in beacons], dtype=float)) - leader
         ids = np.array([b.sysid for b in beacons])
         for s in sorted(set(ids.tolist())):

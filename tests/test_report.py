@@ -110,24 +110,24 @@ def test_the_report_leads_with_its_verdict(run: Path) -> None:
 
 
 def test_a_shipped_run_is_matched_against_its_reference(tmp_path: Path) -> None:
-    from ground.html import _record as record_of
-    from ground.html import verdict
+    from emulator.runtime.verify import reference_verdict
+    from ground.html import run_record, verdict
 
     out = tmp_path / "run"
     scenario = str(DEFAULT_SCENARIO.parent / "leader-centred.toml")
     argv = ["simulate", "--scenario", scenario, "--duration", "60", "--run-dir", str(out)]
     assert main([*argv, "--processes", "1"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    record = record_of(out)
-    v = verdict(summary, record)
+    record = run_record(out)
+    v = verdict(summary, record, reference_verdict)
     assert (v.digest_word, v.ok) == ("MATCH", True)
     assert "shipped reference for leader-centred.toml 60 s" in v.digest_note
     summary["digest"] = "0" * 64
-    v = verdict(summary, record)
+    v = verdict(summary, record, reference_verdict)
     assert (v.digest_word, v.ok) == ("DIFFER", False)
     assert "0000000000000000 differs from the shipped reference" in v.digest_note
     summary.update(complete=False, frames=300, availability=0.5, fixes=150)
-    v = verdict(summary, record)
+    v = verdict(summary, record, reference_verdict)
     assert v.warnings[0] == "the run is not complete: 300 of 600 frames flown"
     assert "availability 50.0%: the leader had a usable fix in 150 of 300 frames" in v.warnings
 

@@ -15,7 +15,7 @@ from emulator.runtime.options import SimulateOptions
 from emulator.runtime.show import find_run, finished_run
 from emulator.runtime.simulate import simulate
 from emulator.runtime.viewer import GUARD, offline_index
-from ground.export import KML_NS, tracks_of, write_geojson, write_kml, write_mcap
+from ground.export import KML_NS, write_geojson, write_kml, write_mcap
 from ground.view import LiveView, SceneBatch, fault_marks
 
 PAPER = Path(__file__).resolve().parents[1] / "emulator" / "scenarios" / "paper.toml"
@@ -43,7 +43,7 @@ def test_the_scene_is_the_flight_seen_from_the_leader(run_dir: Path) -> None:
     run = finished_run(run_dir)
     batch = run.batch()
     assert batch is not None and len(batch.t_s) == len(run.rows) == 40
-    flight = run.scene.flight
+    flight = run.flight
     truth = flight.states(batch.t_s).position
     # the leader sits at the origin of the formation frame; the others at their
     # true offsets, in the run's east/north/up (round trip through pymap3d)
@@ -94,7 +94,7 @@ def test_each_members_reported_position_is_its_truth_at_its_send_time(run_dir: P
     run = finished_run(run_dir)
     batch = run.batch()
     assert batch is not None
-    flight = run.scene.flight
+    flight = run.flight
     assert sorted(batch.reported) == [2, 3, 4, 5]
     for sysid, (t, where) in batch.reported.items():
         # k = 0: the beacon reports the member's true position at its send instant
@@ -144,9 +144,9 @@ def test_a_live_view_sends_each_frame_and_fault_mark_once(run_dir: Path) -> None
 
 
 def test_fault_marks_of_a_window_that_never_closes() -> None:
-    from emulator.devices.fault_plan import Loss
+    from emulator.devices.fault_plan import NEVER_S, Loss
 
-    marks = fault_marks([Loss(start_s=5.0, probability=0.5)])
+    marks = fault_marks([Loss(start_s=5.0, probability=0.5)], NEVER_S)
     assert [(m.t_s, m.text, m.opens) for m in marks] == [
         (5.0, "fault 0 (loss, all UAVs) opens, to the end", True)
     ]
@@ -154,11 +154,11 @@ def test_fault_marks_of_a_window_that_never_closes() -> None:
 
 def test_geojson_round_trips_the_tracks_and_keeps_the_gap(run_dir: Path, tmp_path: Path) -> None:
     run = finished_run(run_dir)
-    tracks = tracks_of("t", run.rows, run.scene.flight, run.scene.members, run.started_unix_s)
+    tracks = run.tracks()
     doc = json.loads(write_geojson(tracks, tmp_path / "f.geojson").read_text())
     truth = [f for f in doc["features"] if f["properties"]["kind"] == "truth"]
     assert [f["properties"]["sysid"] for f in truth] == [1, 2, 3, 4, 5]
-    geod = run.scene.flight.states(tracks.t_s).geodetic
+    geod = run.flight.states(tracks.t_s).geodetic
     for i, f in enumerate(truth):
         lonlat = np.array(f["geometry"]["coordinates"])
         np.testing.assert_allclose(lonlat[:, [1, 0, 2]], geod[:, i], rtol=0, atol=1e-9)
@@ -174,7 +174,7 @@ def test_geojson_round_trips_the_tracks_and_keeps_the_gap(run_dir: Path, tmp_pat
 
 def test_kml_has_a_line_per_uav_and_the_fix_in_pieces(run_dir: Path, tmp_path: Path) -> None:
     run = finished_run(run_dir)
-    tracks = tracks_of("t", run.rows, run.scene.flight, run.scene.members, run.started_unix_s)
+    tracks = run.tracks()
     root = ET.parse(write_kml(tracks, tmp_path / "f.kml")).getroot()
     ns = {"k": KML_NS}
     marks = root.findall(".//k:Placemark", ns)
@@ -189,7 +189,7 @@ def test_kml_has_a_line_per_uav_and_the_fix_in_pieces(run_dir: Path, tmp_path: P
     first = marks[0].findtext(".//k:coordinates", namespaces=ns)
     assert first is not None
     lon, lat, h = (float(v) for v in first.split()[0].split(","))
-    geod = run.scene.flight.states(tracks.t_s[:1]).geodetic[0, 0]
+    geod = run.flight.states(tracks.t_s[:1]).geodetic[0, 0]
     assert (lat, lon) == pytest.approx((geod[0], geod[1]), abs=1e-8)
     assert h == pytest.approx(geod[2], abs=1e-3)
     assert len(marks[-1].findall(".//k:LineString", ns)) == 2
@@ -199,7 +199,7 @@ def test_mcap_holds_every_frame_in_time_order(run_dir: Path, tmp_path: Path) -> 
     from mcap.reader import make_reader
 
     run = finished_run(run_dir)
-    tracks = tracks_of("t", run.rows, run.scene.flight, run.scene.members, run.started_unix_s)
+    tracks = run.tracks()
     path = write_mcap(tracks, tmp_path / "f.mcap")
     by_topic: dict[str, list[tuple[int, dict[str, object]]]] = {}
     with path.open("rb") as f:

@@ -366,9 +366,12 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from emulator.runtime.show import find_run
+    from emulator.runtime.verify import reference_verdict
     from ground.html import write_report
 
-    print(f"report -> {write_report(args.run_dir, args.out)}")
+    run_dir = find_run(args.run_dir)  # the demo's directory: its flight/
+    print(f"report -> {write_report(run_dir, args.out, reference=reference_verdict)}")
     return 0
 
 

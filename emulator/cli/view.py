@@ -48,7 +48,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from emulator.runtime.show import finished_run
-    from ground.export import tracks_of, write_geojson, write_kml, write_mcap
+    from ground.export import write_geojson, write_kml, write_mcap
 
     run = finished_run(args.run_dir)
     fmt: str = args.format
@@ -63,10 +63,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         view.send(batch)
         view.close()
     else:
-        scene = run.scene
-        tracks = tracks_of(
-            run.recording_id, run.rows, scene.flight, scene.members, run.started_unix_s
-        )
+        tracks = run.tracks()
         writers: dict[str, Callable[[Any, Path], Path]] = {
             "geojson": write_geojson,
             "kml": write_kml,

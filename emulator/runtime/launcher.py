@@ -46,6 +46,7 @@ from emulator.runtime.plan import RunPlan
 from emulator.runtime.profiling import profiled
 from emulator.runtime.rundir import claim
 from emulator.runtime.shell import ShellStats, bind_udp, serve
+from emulator.runtime.show import flight_scene
 from emulator.runtime.supervisor import Child, Supervisor
 from emulator.runtime.sync import reset, run_token, synchronise
 from emulator.runtime.viewer import ViewServer
@@ -53,7 +54,7 @@ from ground.node import GroundConfig, GroundNode
 from ground.report import write_summary
 from ground.service import GroundService
 from ground.store import RunRecord, unfinished_run
-from ground.view import LiveView, Scene
+from ground.view import LiveView
 from protocol.dialect import Dialect, load_dialect
 from protocol.lockstep import Auth
 from protocol.ports import Address, Peers, clock_port, ground_port, uav_port
@@ -235,12 +236,8 @@ def _live_view(url: str, plan: RunPlan, dialect: Dialect, record: RunRecord) -> 
     """The ground's live view: its scene, sent to the Rerun viewer at ``url``."""
     from ground.rerun_view import RerunView  # rerun-sdk: only with a view
 
-    scene = Scene(
-        plan.flight,
-        dialect,
-        members=plan.ground.members,
-        faults=plan.scenario.faults,
-        start_s=record.start_s,
+    scene = flight_scene(
+        plan.flight, dialect, plan.ground.members, plan.scenario.faults, record.start_s
     )
     rid = f"{plan.scenario.name}-seed{record.seed}-{time.strftime('%Y%m%dT%H%M%S')}"
     return LiveView(scene, RerunView.connect(url, scene.sysids, recording_id=rid))

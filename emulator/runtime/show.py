@@ -10,21 +10,58 @@ from __future__ import annotations
 
 import logging
 import sqlite3
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.devices.fault_plan import NEVER_S, Fault
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.replay import _check_scenario
 from emulator.truth.trajectory import FormationFlight
+from ground.export import Tracks, tracks_of
 from ground.monitor import FixRow
 from ground.store import FixStore
 from ground.tlog import read_run_tlog
-from ground.view import Scene, SceneBatch
-from protocol.dialect import load_dialect
+from ground.view import Scene, SceneBatch, Truth, fault_marks
+from protocol.dialect import Dialect, load_dialect
 
-__all__ = ["FinishedRun", "find_run", "finished_run"]
+__all__ = ["FinishedRun", "find_run", "finished_run", "flight_scene", "flight_truth"]
 
 log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+
+
+def flight_truth(flight: FormationFlight) -> Truth:
+    """Every UAV's true ECEF position at sim times (clipped to the flight)."""
+
+    def truth(t_s: F64) -> F64:
+        return flight.states(np.clip(t_s, 0.0, flight.duration_s)).position
+
+    return truth
+
+
+def flight_scene(
+    flight: FormationFlight,
+    dialect: Dialect,
+    members: int,
+    faults: Sequence[Fault],
+    start_s: float,
+) -> Scene:
+    """The live view's scene of a flight: its origin the leader's truth at ``start_s``."""
+    t0 = min(max(start_s, 0.0), flight.duration_s)
+    lat, lon, h = (float(v) for v in flight.states([t0]).geodetic[0, 0])
+    return Scene(
+        flight_truth(flight),
+        tuple(flight.sysids),
+        (lat, lon, h),
+        dialect,
+        members,
+        fault_marks(faults, NEVER_S),
+    )
 
 
 def find_run(path: Path) -> Path:
@@ -51,9 +88,23 @@ class FinishedRun:
     rows: list[FixRow]
     frames: list[tuple[float, bytes]]
     scene: Scene
+    flight: FormationFlight
     recording_id: str
     #: the run's wall-clock start (Unix s), 0 if unknown
     started_unix_s: float
+
+    def tracks(self) -> Tracks:
+        """The run's tracks for the exports (geodetic truth at every row's time)."""
+        t = np.array([r.t_s for r in self.rows])
+        truth = self.flight.states(np.clip(t, 0.0, self.flight.duration_s)).geodetic
+        return tracks_of(
+            self.recording_id,
+            self.rows,
+            truth,
+            self.scene.sysids,
+            self.scene.members,
+            self.started_unix_s,
+        )
 
     def batch(self) -> SceneBatch | None:
         """The whole run as one batch (a scene's take: once)."""
@@ -86,12 +137,8 @@ def finished_run(path: Path) -> FinishedRun:
             log.warning("%s: its last %d bytes are a cut-off record", tlog, cut)
     else:
         log.warning("%s: no flight.tlog: the members' reported positions are not shown", run_dir)
-    scene = Scene(
-        FormationFlight(scenario),
-        load_dialect(),
-        members=len(scenario.sysids) - 1,
-        faults=scenario.faults,
-        start_s=record.start_s,
-    )
+    flight = FormationFlight(scenario)
+    members = len(scenario.sysids) - 1
+    scene = flight_scene(flight, load_dialect(), members, scenario.faults, record.start_s)
     rid = f"{scenario.name}-seed{record.seed}-{record.started_utc or 'unstarted'}"
-    return FinishedRun(run_dir, rows, frames, scene, rid, record.started_unix_s)
+    return FinishedRun(run_dir, rows, frames, scene, flight, rid, record.started_unix_s)

@@ -13,6 +13,7 @@ equal numbers to the last bit.
 from __future__ import annotations
 
 import concurrent.futures
+import hashlib
 import importlib.resources
 import logging
 import os
@@ -20,8 +21,9 @@ import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from emulator.plan.scenario import shipped_scenarios
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.simulate import simulate
 from emulator.truth.config import ConfigError, read_toml
@@ -34,6 +36,7 @@ __all__ = [
     "digest_of",
     "digests",
     "load_references",
+    "reference_verdict",
     "verify",
     "write_references",
 ]
@@ -199,3 +202,42 @@ def write_references(path: Path = REFERENCE_FILE, *, workers: int | None = None)
     path.write_text("\n".join(lines))
     log.info("wrote %d reference digests to %s", len(refs), path)
     return refs
+
+
+def reference_verdict(record: dict[str, Any], summary: dict[str, Any]) -> tuple[str, str]:
+    """A run's digest (its store's run record and its summary) against the shipped
+    reference of its scenario and length: MATCH, DIFFER or NONE, and the sentence why."""
+
+    path = Path(str(record.get("scenario_path", "")))
+    name = path.name
+    shipped = DEFAULT_SCENARIO.parent / name
+    if name not in shipped_scenarios() or not shipped.is_file():
+        return "NONE", f"no shipped reference: {name or 'the scenario'} is not a shipped scenario"
+    sha = hashlib.sha256(shipped.read_bytes()).hexdigest()
+    if record.get("scenario_sha256") != sha:
+        return "NONE", f"no shipped reference: this {name} is not the shipped file"
+    scenario = load_scenario(shipped)
+    words = str(record.get("command", "")).split()
+    changed = [
+        *(["its seed"] if record.get("seed") != scenario.seed else []),
+        *(["its method"] if record.get("method") != scenario.fix.method else []),
+        *([f"it starts at {record['start_s']:g} s"] if record.get("start_s") else []),
+        *(f"it sets {f}" for f in ("--k", "--model", "--align", "--no-align") if f in words),
+    ]
+    if changed:
+        return (
+            "NONE",
+            f"no shipped reference: the run is not {name} as shipped ({', '.join(changed)})",
+        )
+    length = record.get("duration_s")
+    refs = [r for r in load_references() if r.scenario == name and r.duration_s == length]
+    if not refs:
+        span = "the whole flight" if length is None else f"{length:g} s"
+        return "NONE", f"no shipped reference for {name} flown {span}"
+    ref, got = refs[0], str(summary.get("digest", ""))
+    if got == ref.digest:
+        return "MATCH", f"digest {got[:16]} is the shipped reference for {ref.label}"
+    return "DIFFER", (
+        f"digest {got[:16]} differs from the shipped reference {ref.digest[:16]} for "
+        f"{ref.label}: see README, Troubleshooting"
+    )

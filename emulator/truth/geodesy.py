@@ -33,8 +33,10 @@ __all__ = [
     "GeodeticTrack",
     "ecef2enu_error",
     "ecef2geodetic",
+    "ecef2geodetic_deg",
     "ecef2geodetic_rad",
     "ecef2local_en",
+    "ecef2local_enu",
     "ecef2nedv",
     "enu_basis",
     "enu_rotation",
@@ -193,10 +195,22 @@ def ecef2enu_error(error: ArrayLike, at: ArrayLike) -> tuple[float, float, float
     return _enuv((ex, ey, ez), phi, lam)
 
 
+def ecef2local_enu(p: F64, lat0_deg: float, lon0_deg: float, h0_m: float) -> F64:
+    """East, north and up (..., 3) m of ECEF points ``p`` (..., 3) from a geodetic origin
+    (the plots' and the live view's local frame: never digested)."""
+    e, n, u = pymap3d.ecef2enu(p[..., 0], p[..., 1], p[..., 2], lat0_deg, lon0_deg, h0_m)
+    return np.stack([np.asarray(e), np.asarray(n), np.asarray(u)], axis=-1)
+
+
 def ecef2local_en(p: F64, lat0_deg: float, lon0_deg: float, h0_m: float) -> F64:
     """East and north (..., 2) m of ECEF points ``p`` (..., 3) from a geodetic origin."""
-    e, n, _ = pymap3d.ecef2enu(p[..., 0], p[..., 1], p[..., 2], lat0_deg, lon0_deg, h0_m)
-    return np.stack([np.asarray(e), np.asarray(n)], axis=-1)
+    return ecef2local_enu(p, lat0_deg, lon0_deg, h0_m)[..., :2]
+
+
+def ecef2geodetic_deg(p: F64) -> F64:
+    """Latitude, longitude (deg) and height (m), (..., 3), of ECEF points ``p`` (..., 3)."""
+    lat, lon, h = ecef2geodetic_rad(p)
+    return np.stack([np.degrees(lat), np.degrees(lon), h], axis=-1)
 
 
 #: offsets up to this size are taken to first order by :class:`GeodeticTrack` (the
