@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation clean
+.PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation bench-view clean
 
 # exact versions from the lock file (requirements.lock, made by `make lock`); pyproject
 # keeps the lower bounds, and test-latest / test-oldest run on the newest and the lowest
@@ -99,6 +99,11 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_gcs.py
 	$(BIN)/python bench/bench_campaign.py
 	$(BIN)/python bench/bench_formation.py
+	$(BIN)/python bench/bench_view.py
+
+# the live view's update rate at speedup 1 and 25 and in lockstep (about 2 minutes)
+bench-view: $(STAMP)
+	$(BIN)/python bench/bench_view.py
 
 # the whole paper flight paced at 25, 40 and 75, then in lockstep, alone and loaded
 bench-flight: $(STAMP)

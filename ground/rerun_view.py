@@ -21,6 +21,7 @@ rerun-sdk is imported here only: the package's ``view`` extra.
 from __future__ import annotations
 
 import logging
+import time
 from typing import Any
 
 import numpy as np
@@ -233,10 +234,11 @@ class RerunView:
             rec.log("faults", rr.TextLog(mark.text, level=level))
         self.batches += 1
         log.debug(
-            "view: %d frames sent (batch %d), beacons %s",
+            "view: %d frames sent (batch %d) at wall %.3f, sim %.3f",
             len(t),
             self.batches,
-            {s: len(tb) for s, (tb, _) in batch.reported.items()},
+            time.time(),
+            float(t[-1]),
         )
 
     def close(self) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
@@ -12,7 +11,8 @@ import pytest
 
 from emulator.cli import main
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from ground.tlog import TlogWriter, read_run_tlog, read_tlog
+from ground.store import FixStore
+from ground.tlog import TlogWriter, epoch_us, read_run_tlog, read_tlog
 from protocol import dialect as dialects
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect, load_dialect
@@ -60,15 +60,14 @@ def test_a_run_writes_every_uav_frame_to_its_tlog(tmp_path: Path) -> None:
     assert {"Beacon", "Truth", "FixReport", "Heartbeat", "GlobalPosition"} <= kinds
     times = [t for t, _ in records]
     assert times == sorted(times) and times[0] > 0.0 and times[-1] < 3.2  # sim time
-    # the stamps themselves are wall-clock: the run's start plus its sim time
-    summary = json.loads((run / "summary.json").read_text())
+    # the stamps themselves are wall-clock: the run's start (its store's) plus sim time
+    store = FixStore(run / "metrics.sqlite")
+    record = store.run()
+    store.close()
+    assert record is not None and time.time() - 600 < record.started_unix_s < time.time()
     stamped = list(read_tlog(run / "flight.tlog"))
-    start = time.time() - summary["wall_s"] - 60.0
-    assert all(start < t < time.time() + 1.0 for t, _ in stamped)
-    offset = stamped[0][0] - times[0]
-    assert [s - t for (s, _), t in zip(stamped, times, strict=True)] == pytest.approx(
-        [offset] * len(times), abs=2e-6
-    )
+    start = epoch_us(record.started_unix_s) / 1e6
+    assert [s - start for s, _ in stamped] == pytest.approx(times, abs=2e-6)
     assert len([1 for _, raw in records if raw[7:10] == bytes([0x5D, 0xA8, 0x00])]) == 30  # fixes
 
 
