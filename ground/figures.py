@@ -223,6 +223,7 @@ def _plot_tracks(rows: Sequence[FixRow], path: Path) -> Path:
         ax_err.set_xlim(-1.05 * limit * scale, 1.05 * limit * scale)
         ax_err.set_ylim(-1.05 * limit * scale, 1.05 * limit * scale)
         ax_err.set_aspect("equal")
+        ax_err.locator_params(axis="x", nbins=4)  # its labels side by side must not touch
         ax_err.set_xlabel(f"east error, {unit}")
         ax_err.set_ylabel(f"north error, {unit}")
         ax_err.set_title("fix minus truth, from above")

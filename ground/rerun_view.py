@@ -69,7 +69,7 @@ def rerun_sdk() -> Any:
     return rerun
 
 
-def blueprint() -> Any:
+def blueprint(members: int = 4) -> Any:
     """The layout: the formation and the fix in 3D, the track from above, the errors
     against their sigma, the link, the faults."""
     rrb = rerun_sdk().blueprint
@@ -77,6 +77,12 @@ def blueprint() -> Any:
         TIMELINE,
         start=rrb.TimeRangeBoundary.infinite(),
         end=rrb.TimeRangeBoundary.cursor_relative(),
+    )
+    # the time axis from the run's start to the cursor (Rerun's default follows the cursor)
+    whole = rrb.TimeAxis(
+        view_range=rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
+        )
     )
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -90,9 +96,25 @@ def blueprint() -> Any:
                 ),
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="error/horizontal", name="horizontal error, sigma (m)"),
-                rrb.TimeSeriesView(origin="error/vertical", name="vertical error, sigma (m)"),
-                rrb.TimeSeriesView(origin="link", name="availability and lost slots"),
+                rrb.TimeSeriesView(
+                    origin="error/horizontal",
+                    name="horizontal error, sigma (m)",
+                    time_ranges=history,
+                    axis_x=whole,
+                ),
+                rrb.TimeSeriesView(
+                    origin="error/vertical",
+                    name="vertical error, sigma (m)",
+                    time_ranges=history,
+                    axis_x=whole,
+                ),
+                rrb.TimeSeriesView(
+                    origin="link",
+                    name="availability (0 to 1) and lost slots (0 to the members)",
+                    time_ranges=history,
+                    axis_x=whole,
+                    axis_y=rrb.ScalarAxis(range=(-0.1, members + 0.1), zoom_lock=False),
+                ),
                 rrb.TextLogView(origin="faults", name="faults"),
                 row_shares=[3, 3, 2, 2],
             ),
@@ -117,7 +139,7 @@ class RerunView:
         """A view logging to the Rerun server at ``url`` (``rerun+http://…/proxy``)."""
         rr = rerun_sdk()
         rec = rr.RecordingStream("telemetric-sitl", recording_id=recording_id)
-        rec.connect_grpc(url, default_blueprint=blueprint())
+        rec.connect_grpc(url, default_blueprint=blueprint(len(sysids) - 1))
         return cls(rec, sysids)
 
     @classmethod
@@ -125,7 +147,7 @@ class RerunView:
         """A view written to an .rrd file (Rerun's viewer opens it)."""
         rr = rerun_sdk()
         rec = rr.RecordingStream("telemetric-sitl", recording_id=recording_id)
-        rec.save(path, default_blueprint=blueprint())
+        rec.save(path, default_blueprint=blueprint(len(sysids) - 1))
         return cls(rec, sysids)
 
     def _static(self) -> None:

@@ -305,3 +305,23 @@ def test_along_and_cross_track_of_a_track_due_east() -> None:
     np.testing.assert_allclose(along, 2.0)
     np.testing.assert_allclose(cross, 1.0)  # east is to the right of north
     assert units(5e-5) == (1e6, "µm") and units(0.05) == (1e3, "mm") and units(2.0) == (1.0, "m")
+
+
+def test_a_finished_run_in_batches_is_the_run_in_one(run_dir: Path) -> None:
+    whole = finished_run(run_dir).batch()
+    parts = list(finished_run(run_dir).batches(frames=7))
+    assert whole is not None and len(parts) == 6  # 40 frames: 5 of 7 and one of 5
+    np.testing.assert_array_equal(np.concatenate([b.frame for b in parts]), whole.frame)
+    np.testing.assert_array_equal(
+        np.concatenate([b.fix_formation for b in parts]), whole.fix_formation
+    )
+    np.testing.assert_array_equal(
+        np.concatenate([b.availability for b in parts]), whole.availability
+    )
+    for sysid, (t, where) in whole.reported.items():
+        got = [b.reported[sysid] for b in parts if sysid in b.reported]
+        np.testing.assert_array_equal(np.concatenate([g[0] for g in got]), t)
+        np.testing.assert_array_equal(np.concatenate([g[1] for g in got]), where)
+    assert [m.text for b in parts for m in b.marks] == [m.text for m in whole.marks]
+    with pytest.raises(ValueError, match="frames must be positive"):
+        next(finished_run(run_dir).batches(frames=0))

@@ -19,18 +19,18 @@ def _cmd_view(args: argparse.Namespace) -> int:
     from ground.rerun_view import RerunView
 
     run = finished_run(args.run_dir)
-    batch = run.batch()
-    if batch is None:
+    if not run.rows:
         raise ValueError(f"{run.run_dir}: the run has no rows to show")
     try:
         server = ViewServer.start(run.run_dir / "view", web_port=args.port)
     except (ImportError, RuntimeError) as exc:
         raise ValueError(f"tsitl view: {exc}") from exc
     with server:
-        view = RerunView.connect(server.url, batch.sysids, recording_id=run.recording_id)
-        view.send(batch)
+        view = RerunView.connect(server.url, run.scene.sysids, recording_id=run.recording_id)
+        for batch in run.batches():
+            view.send(batch)
         view.close()
-        print(f"tsitl view: {run.run_dir}, {len(batch.t_s)} frames, at {server.page}", flush=True)
+        print(f"tsitl view: {run.run_dir}, {len(run.rows)} frames, at {server.page}", flush=True)
         if args.for_s is not None:
             time.sleep(args.for_s)
             return 0
@@ -56,11 +56,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if fmt == "rrd":
         from ground.rerun_view import RerunView
 
-        batch = run.batch()
-        if batch is None:
+        if not run.rows:
             raise ValueError(f"{run.run_dir}: the run has no rows to export")
-        view = RerunView.to_file(str(out), batch.sysids, recording_id=run.recording_id)
-        view.send(batch)
+        view = RerunView.to_file(str(out), run.scene.sysids, recording_id=run.recording_id)
+        for batch in run.batches():
+            view.send(batch)
         view.close()
     else:
         tracks = run.tracks()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import sqlite3
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +28,17 @@ from ground.tlog import read_run_tlog
 from ground.view import Scene, SceneBatch, Truth, fault_marks
 from protocol.dialect import Dialect, load_dialect
 
-__all__ = ["FinishedRun", "find_run", "finished_run", "flight_scene", "flight_truth"]
+__all__ = [
+    "BATCH_FRAMES",
+    "FinishedRun",
+    "find_run",
+    "finished_run",
+    "flight_scene",
+    "flight_truth",
+]
+
+#: frames a batch of a finished run holds (the whole paper flight: 12 batches)
+BATCH_FRAMES = 1000
 
 log = logging.getLogger(__name__)
 
@@ -111,6 +121,25 @@ class FinishedRun:
         self.scene.add_rows(self.rows)
         self.scene.add_frames(self.frames)
         return self.scene.take()
+
+    def batches(self, frames: int = BATCH_FRAMES) -> Iterator[SceneBatch]:
+        """The run in batches of ``frames`` frames, in order, as the ground sent them live:
+        a viewer shows the first while the rest arrive (once, as :meth:`batch`)."""
+        if frames < 1:
+            raise ValueError(f"frames must be positive, got {frames}")
+        starts = range(0, len(self.rows), frames)
+        cut = [self.rows[i].t_s for i in starts[1:]] + [float("inf")]
+        at = 0
+        for i, end_s in zip(starts, cut, strict=True):
+            self.scene.add_rows(self.rows[i : i + frames])
+            mine = []
+            while at < len(self.frames) and self.frames[at][0] < end_s:
+                mine.append(self.frames[at])
+                at += 1
+            self.scene.add_frames(mine)
+            batch = self.scene.take()
+            if batch is not None:
+                yield batch
 
 
 def finished_run(path: Path) -> FinishedRun:
