@@ -44,6 +44,13 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(plt: Any, fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def units(limit_m: float) -> tuple[float, str]:
     """The scale and unit that make an axis of +-``limit_m`` read in plain numbers."""
     if limit_m < UM_BELOW_M:
@@ -135,10 +142,7 @@ def _plot_error(rows: Sequence[FixRow], path: Path) -> Path:
         f"{fixes} fixes in {frames} frames"
     )
     axes[-1].set_xlabel("t, s")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _plot_consistency(rows: Sequence[FixRow], path: Path) -> Path:
@@ -177,10 +181,7 @@ def _plot_consistency(rows: Sequence[FixRow], path: Path) -> Path:
         )  # fmt: skip
     axes[0].set_title("The fix against its own covariance (the estimator's 1 and 3 sigma)")
     axes[-1].set_xlabel("t, s")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _plot_tracks(rows: Sequence[FixRow], path: Path) -> Path:
@@ -229,10 +230,7 @@ def _plot_tracks(rows: Sequence[FixRow], path: Path) -> Path:
         ax_err.set_title("fix minus truth, from above")
     for a in (ax_t, ax_map, ax_err):
         a.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _track_map(ax: Any, km: F64, ok: NDArray[np.bool_]) -> None:
