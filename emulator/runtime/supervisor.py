@@ -22,8 +22,10 @@ from emulator.runtime.sync import release
 
 __all__ = ["MAX_RESTARTS", "Child", "Supervisor"]
 
-#: Wall seconds the children get to stop after SIGINT before they are killed.
-STOP_TIMEOUT_S = 10.0
+#: Wall seconds the children get to stop after SIGINT before they are killed: the ground
+#: writes its summary and draws its three figures in them (beside two busy loops and a
+#: second test, a stopped run's figures took over 10 s, and a ground killed then lost them)
+STOP_TIMEOUT_S = 30.0
 POLL_S = 0.1
 MAX_RESTARTS = 3
 
