@@ -82,6 +82,8 @@ class SweepTrace:
     range_error_m: F64  # (T, n) eq. (43)
     error_enu_m: F64  # (T, 3) east, north, up of fix minus truth
     error_ecef_m: F64  # (T, 3)
+    #: (T,) whether each epoch's fix is usable (its status flags nothing unusable)
+    usable: NDArray[np.bool_] | None = None
 
 
 def _enu_rows(truth: FlightTruth) -> F64:
@@ -178,7 +180,9 @@ def run_sweep(
                 done.append((err, range_error, st))
                 if d == 0:
                     error_enu = matvec(enu, err)
-                    traces.append(SweepTrace(k, method, truth.t_s, range_error, error_enu, err))
+                    traces.append(
+                        SweepTrace(k, method, truth.t_s, range_error, error_enu, err, usable(st))
+                    )
                 if progress is not None:
                     progress(1)
             rows.append(_row(k, method, model, done))

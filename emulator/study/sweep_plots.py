@@ -54,11 +54,16 @@ def plot_trace(traces: Sequence[SweepTrace], names: Sequence[str], out_dir: Path
     fig, axes = plt.subplots(len(traces), 1, figsize=(9, 2.8 * len(traces)), squeeze=False)
     for ax, tr in zip(axes[:, 0], traces, strict=True):
         t = tr.t_s
+        # an epoch without a usable fix is a gap (NaN breaks the line), never joined
+        ok = np.ones(len(t), dtype=bool) if tr.usable is None else tr.usable
+        enu = np.where(ok[:, None], tr.error_enu_m, np.nan)
         for j, lab in enumerate(("east", "north", "up")):
-            ax.plot(t, tr.error_enu_m[:, j], lw=0.8, label=lab)
-        ax.plot(t, np.linalg.norm(tr.error_ecef_m, axis=-1), color="red", lw=1.2, label="|error|")
-        ax.set_title(f"{tr.method}: fix error, k = {k:g} (first draw)")
-        top = float(np.nanmax(np.abs(tr.error_ecef_m))) if tr.error_ecef_m.size else 0.0
+            ax.plot(t, enu[:, j], lw=0.8, label=lab)
+        norm = np.where(ok, np.linalg.norm(tr.error_ecef_m, axis=-1), np.nan)
+        ax.plot(t, norm, color="red", lw=1.2, label="|error|")
+        left = "" if ok.all() else f"; {1.0 - ok.mean():.0%} of epochs without a usable fix: gaps"
+        ax.set_title(f"{tr.method}: fix error, k = {k:g} (first draw{left})")
+        top = float(np.nanmax(norm)) if np.isfinite(norm).any() else 0.0
         if top < SYMLOG_FROM_M:  # small errors: a linear axis in a unit that reads plainly
             scale, unit = (1e6, "µm") if top < UM_BELOW_M else (1e3, "mm")
             for line in ax.get_lines():
