@@ -96,10 +96,22 @@ def _auth(opts: RunOptions, plan: RunPlan) -> Auth:
 
 
 def _install_signals(stop: asyncio.Event) -> None:
+    """The first SIGINT, SIGTERM or SIGHUP stops the process; any after it are ignored to the
+    end (a second Ctrl-C reaches every process of the group: it must not interrupt one that
+    is closing, where asyncio would give SIGINT back to Python's KeyboardInterrupt)."""
     loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def first() -> None:
+        stop.set()
+        for sig in signals:
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                loop.remove_signal_handler(sig)  # then the loop's close leaves it ignored
+                signal.signal(sig, signal.SIG_IGN)
+
+    for sig in signals:
         with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(sig, stop.set)
+            loop.add_signal_handler(sig, first)
 
 
 async def _epoch(
