@@ -38,6 +38,7 @@ from emulator.runtime.lifetime import (
     die_with_parent,
     signals_interrupt,
     stopping,
+    terminate,
 )
 from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
 from emulator.runtime.mavproxy import MavProxyPlan, find_mavproxy
@@ -389,14 +390,14 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     try:
         code = _fly(sup, opts, run_dir, scenario.sysids)
         if gcs is not None:
-            _stop(gcs, "MAVProxy")
+            log.info("MAVProxy ended (%s)", terminate(gcs))
             gcs = None
         if view is not None and code < SIGNALLED:
             _hold_view(view)
         return code
     finally:
         if gcs is not None:
-            _stop(gcs, "MAVProxy")
+            log.info("MAVProxy ended (%s)", terminate(gcs))
         if view is not None:
             view.stop()
 
@@ -422,18 +423,6 @@ def _start_mavproxy(opts: UpOptions, run_dir: Path) -> subprocess.Popen[bytes]:
     print(f"tsitl up: MAVProxy ({script}) on udpin:{plan.master[0]}:{plan.master[1]}", flush=True)
     env = {**os.environ, "MAVLINK20": "1"}
     return subprocess.Popen(plan.command(), env=env, cwd=run_dir, preexec_fn=death_signal())  # noqa: PLW1509
-
-
-def _stop(proc: subprocess.Popen[bytes], name: str) -> None:
-    """SIGTERM, then SIGKILL after 10 s."""
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
-    log.info("%s ended (%s)", name, proc.returncode)
 
 
 #: an exit code at or over this is a signal's (128 + its number)

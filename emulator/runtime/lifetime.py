@@ -13,6 +13,7 @@ import ctypes
 import logging
 import os
 import signal
+import subprocess
 import sys
 import threading
 from collections.abc import Callable, Iterator
@@ -53,6 +54,19 @@ def die_with_parent() -> None:
 def _death_signal() -> None:
     libc = ctypes.CDLL(None, use_errno=True)
     libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
+def terminate(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> int:
+    """SIGTERM to a child still running, SIGKILL if it has not ended ``timeout_s`` later;
+    its exit code."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=timeout_s)
+    return int(proc.returncode)
 
 
 def death_signal() -> Callable[[], None] | None:

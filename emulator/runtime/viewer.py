@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
-from emulator.runtime.lifetime import death_signal
+from emulator.runtime.lifetime import death_signal, terminate
 
 __all__ = ["GUARD", "OfflinePage", "ViewServer", "free_tcp_port", "offline_index"]
 
@@ -266,13 +266,7 @@ class ViewServer:
     def stop(self) -> None:
         if self.proxy is not None:
             self.proxy.stop()
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(timeout=10)
+        terminate(self.process)
 
     def __enter__(self) -> ViewServer:
         return self
