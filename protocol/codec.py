@@ -72,6 +72,10 @@ _SEQ_HALF = 128
 _MAV_AUTOPILOT_GENERIC = 0
 
 
+#: a beacon's covariance fields when it states none
+_NO_COV = (0.0,) * 6
+
+
 def _f32(v: float) -> float:
     return float(v) if abs(v) < _F32_MAX else float("inf")
 
@@ -132,7 +136,8 @@ class Encoder:
         if isinstance(ev, Beacon):
             return "RANGING_BEACON", (
                 ev.t_tx_ps, *ev.position, ev.frame, _f32(ev.accuracy_m), ev.slot,
-                ev.t_rx_leader_ps, ev.t_rx_leader_frac,
+                ev.t_rx_leader_ps, ev.t_rx_leader_frac, int(ev.gnss_denied),
+                *(_NO_COV if ev.covariance_m2 is None else map(_f32, ev.covariance_m2)),
             )  # fmt: skip
         if isinstance(ev, Truth):
             return "SIM_TRUTH", (
@@ -209,6 +214,11 @@ class Encoder:
         return b"".join(frames)
 
 
+def _covariance(msg: Any) -> tuple[float, float, float, float, float, float] | None:
+    c = (msg.cov_xx, msg.cov_xy, msg.cov_xz, msg.cov_yy, msg.cov_yz, msg.cov_zz)
+    return None if not any(c) else c
+
+
 def _event(msg: Any) -> Event:
     sysid = int(msg.get_srcSystem())
     name = msg.get_type()
@@ -222,6 +232,8 @@ def _event(msg: Any) -> Event:
             msg.accuracy,
             msg.t_rx_leader_ps,
             msg.t_rx_leader_frac,
+            bool(msg.gnss),
+            _covariance(msg),
         )
     if name == "SIM_TRUTH":
         return Truth(

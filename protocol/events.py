@@ -51,10 +51,16 @@ class Beacon:
     #: frame, ps and fraction (0: none heard)
     t_rx_leader_ps: int = 0
     t_rx_leader_frac: float = 0.0
+    #: the sender has no GNSS: ``position`` is its own navigation solution
+    gnss_denied: bool = False
+    #: the position's covariance, m^2: xx, xy, xz, yy, yz, zz (None: accuracy_m^2 I)
+    covariance_m2: tuple[float, float, float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.t_tx_ps < 0:
             raise ValueError(f"t_tx_ps must be >= 0, got {self.t_tx_ps}")
+        if self.covariance_m2 is not None and len(self.covariance_m2) != 6:  # noqa: PLR2004
+            raise ValueError(f"covariance_m2: expected 6 values, got {len(self.covariance_m2)}")
 
 
 @dataclass(frozen=True)

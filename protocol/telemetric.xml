@@ -20,6 +20,13 @@
       <extensions/>
       <field type="uint64_t" name="t_rx_leader_ps" units="ps">Two-way ranging: when the sender's clock read the arrival of the leader's beacon of this frame, integer picoseconds (0: not heard).</field>
       <field type="float" name="t_rx_leader_frac" units="ps">The fraction of a picosecond of t_rx_leader_ps, in [0, 1).</field>
+      <field type="uint8_t" name="gnss">The reported position's source: 0 the sender's GNSS fix, 1 GNSS denied (its own navigation solution).</field>
+      <field type="float" name="cov_xx" units="m^2">Covariance of the reported ECEF position, xx (all six 0: accuracy squared on each axis, no correlation).</field>
+      <field type="float" name="cov_xy" units="m^2">Covariance, xy.</field>
+      <field type="float" name="cov_xz" units="m^2">Covariance, xz.</field>
+      <field type="float" name="cov_yy" units="m^2">Covariance, yy.</field>
+      <field type="float" name="cov_yz" units="m^2">Covariance, yz.</field>
+      <field type="float" name="cov_zz" units="m^2">Covariance, zz.</field>
     </message>
     <message id="43101" name="TELEMETRIC_FIX">
       <description>The leader's telemetric fix of one TDMA frame: position and clock bias from the members' pseudo-ranges.</description>

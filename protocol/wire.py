@@ -53,7 +53,9 @@ Frame = tuple[Event | None, bytes, int, int, bool]
 
 
 def _beacon(sysid: int, v: Sequence[Any]) -> Event:
-    return Beacon(sysid, v[4], v[6], v[0], (v[1], v[2], v[3]), v[5], v[7], v[8])
+    cov = (v[10], v[11], v[12], v[13], v[14], v[15])
+    return Beacon(sysid, v[4], v[6], v[0], (v[1], v[2], v[3]), v[5], v[7], v[8], bool(v[9]),
+                  cov if any(cov) else None)  # fmt: skip
 
 
 def _truth(sysid: int, v: Sequence[Any]) -> Event:

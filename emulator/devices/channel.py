@@ -39,7 +39,7 @@ from emulator.devices.fault_plan import (
     RangeNoise,
 )
 from emulator.devices.streams import Salt, channel_rng
-from emulator.truth.elementary import log10, log10_f, pow10_f
+from emulator.truth.elementary import exp, log10, log10_f, pow10_f
 from emulator.truth.portable import norm
 from protocol.units import C_MPS, PS_PER_S
 
@@ -47,6 +47,7 @@ __all__ = [
     "ChannelEffect",
     "RadioChannel",
     "fspl_db",
+    "link_range_sigma_m",
     "packet_error_rate",
     "thermal_noise_dbm",
     "timing_sigma_s",
@@ -54,6 +55,8 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
+#: ln(10) / 10: dB to a natural exponent
+_LN10_OVER_10 = 0.23025850929940458
 #: The fault kinds that act on the channel (the others act on clocks or members).
 CHANNEL_FAULTS = (Jammer, Loss, BurstLoss, RangeNoise, Meaconer)
 
@@ -77,6 +80,15 @@ def timing_sigma_s(sinr: F64 | float, radio: RadioConfig) -> F64:
     s = np.maximum(np.asarray(sinr, dtype=float), 1e-30)
     crb = 1.0 / (2.0 * math.pi * beta * np.sqrt(2.0 * s * gain))
     return np.asarray(np.sqrt(crb**2 + (radio.timing_floor_ps / PS_PER_S) ** 2))
+
+
+def link_range_sigma_m(distance_m: F64 | float, radio: RadioConfig) -> F64:
+    """1-sigma range error (m) of a clean link over ``distance_m``: c times the
+    timing error at the link budget's SINR (no jammer), the receiver floor included."""
+    rx_dbm = radio.tx_power_dbm - fspl_db(distance_m, radio.frequency_mhz * 1e6)
+    noise_dbm = thermal_noise_dbm(radio.bandwidth_mhz * 1e6, radio.noise_figure_db)
+    sinr = exp((rx_dbm - noise_dbm) * _LN10_OVER_10)
+    return np.asarray(C_MPS * timing_sigma_s(sinr, radio))
 
 
 def packet_error_rate(sinr: F64 | float, radio: RadioConfig) -> F64:

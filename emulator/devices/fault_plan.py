@@ -32,6 +32,7 @@ __all__ = [
     "ClockStep",
     "FalsePosition",
     "Fault",
+    "GnssJammer",
     "Jammer",
     "LeaderClockFault",
     "Loss",
@@ -259,13 +260,57 @@ class Meaconer(Fault):
         _at_least("delay_ns", self.delay_ns)
 
 
+@dataclass(frozen=True, kw_only=True)
+class GnssJammer(Fault):
+    """A GNSS jammer: every UAV within its reach loses its satellite navigation.
+
+    Its reach is a ``radius_m`` or, given its ``power_dbm`` (EIRP in the GNSS
+    band), where the jamming-to-signal ratio at the UAV exceeds
+    ``js_limit_db`` (emulator.devices.gnss). ``sysids`` (empty: every UAV)
+    limits it to some UAVs, the leader included.
+    """
+
+    kind: ClassVar[str] = "gnss_jammer"
+    acts_on: ClassVar[str] = "every UAV's GNSS receiver within reach"
+    summary: ClassVar[str] = (
+        "denies GNSS within radius_m, or where power_dbm gives J/S above js_limit_db, "
+        "of position_ecef_km or carrier_sysid"
+    )
+
+    position_ecef_km: tuple[float, float, float] | None = None
+    carrier_sysid: int | None = None
+    radius_m: float | None = None
+    power_dbm: float | None = None
+    #: the J/S a receiver tracks through, dB (C/A code tracking: about 40 dB)
+    js_limit_db: float = 40.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if (self.position_ecef_km is None) == (self.carrier_sysid is None):
+            raise ConfigError(
+                "",
+                "position_ecef_km",
+                "a gnss_jammer needs exactly one of position_ecef_km, carrier_sysid",
+            )
+        if (self.radius_m is None) == (self.power_dbm is None):
+            raise ConfigError(
+                "", "radius_m", "a gnss_jammer needs exactly one of radius_m, power_dbm"
+            )
+        if self.radius_m is not None:
+            _at_least("radius_m", self.radius_m, 1e-9)
+
+    @property
+    def carriers(self) -> tuple[int, ...]:
+        return () if self.carrier_sysid is None else (self.carrier_sysid,)
+
+
 #: Every fault kind by the name the scenario file gives it.
 FAULTS: Mapping[str, type[Fault]] = MappingProxyType(
     {
         cls.kind: cls
         for cls in (
             Jammer, Loss, BurstLoss, RangeNoise, Off, ClockStep, ClockPpm, ClockRamp,
-            MemberClock, FalsePosition, Meaconer,
+            MemberClock, FalsePosition, Meaconer, GnssJammer,
         )
     }
 )  # fmt: skip

@@ -22,6 +22,7 @@ processes happen to run.
 | inertial velocity bias | (seed, 0x1B1A) | the whole Gauss-Markov table |
 | inertial velocity noise | (seed, 0x1B1B, frame) | three normals per reading |
 | navigation study, draw s | (seed, 0x57D1, k index, model index, s) | one flight's every error |
+| a member's dead reckoning | (seed, sysid, 0x1B1C) | its inertial bias and noise, every frame |
 
 Fault indices stay below 100 (the scenario loader allows at most
 :data:`MAX_FAULTS`), so the salts never collide.
@@ -42,6 +43,7 @@ __all__ = [
     "channel_rng",
     "clock_rng",
     "inertial_noise_rng",
+    "member_inertial_rng",
     "navigation_rng",
     "navigation_study_rng",
     "runtime_link_rng",
@@ -62,6 +64,7 @@ class Salt(enum.IntEnum):
     INERTIAL_BIAS = 0x1B1A
     INERTIAL_NOISE = 0x1B1B
     NAVIGATION_STUDY = 0x57D1
+    MEMBER_INERTIAL = 0x1B1C
 
 
 def navigation_rng(seed: int, sysid: int, frame: int | None = None) -> np.random.Generator:
@@ -93,6 +96,11 @@ def baro_noise_rng(seed: int, frame: int) -> np.random.Generator:
 def inertial_noise_rng(seed: int, frame: int) -> np.random.Generator:
     """The leader's inertial velocity noise in one frame."""
     return np.random.default_rng([seed, int(Salt.INERTIAL_NOISE), frame])
+
+
+def member_inertial_rng(seed: int, sysid: int) -> np.random.Generator:
+    """A member's inertial errors for its dead reckoning (the whole run's table)."""
+    return np.random.default_rng([seed, sysid, int(Salt.MEMBER_INERTIAL)])
 
 
 def navigation_study_rng(

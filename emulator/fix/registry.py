@@ -21,16 +21,21 @@ from typing import Any
 
 from emulator.fix.api import Estimator, Needs
 from emulator.fix.builtin import EkfEstimator, Settings, Snapshot, WlsBaro
+from emulator.fix.coop_filter import DistributedFilter, FilterStart
+from emulator.fix.network import CooperativeEstimator, MotionModel
 from emulator.fix.solve import SnapshotMethod
 
 __all__ = [
     "BUILTIN",
+    "COOPERATIVE",
     "DEFAULT_METHOD",
     "ENTRY_POINT_GROUP",
     "SENSORS",
+    "CoopSpec",
     "MethodError",
     "Spec",
     "build",
+    "build_cooperative",
     "check",
     "describe",
     "names",
@@ -196,3 +201,91 @@ def describe() -> list[tuple[str, str, str]]:
         modes = ", ".join(m.value for m in sorted(spec.needs.modes, key=lambda m: m.value))
         out.append((name, modes, spec.summary))
     return out
+
+
+# -- the cooperative methods: every UAV's position from every pair's range ------------
+
+
+CoopFactory = Callable[
+    [MotionModel, FilterStart | None, Mapping[str, object]], CooperativeEstimator
+]
+
+
+@dataclass(frozen=True)
+class CoopSpec:
+    """One cooperative method (emulator.fix.network): its name, how it is built, and
+    whether one object steps a batch of formations at once (the study's seeds)."""
+
+    name: str
+    summary: str
+    factory: CoopFactory
+    batched: bool
+
+
+def _options(
+    name: str, options: Mapping[str, object], allowed: dict[str, type]
+) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for key, value in options.items():
+        kind = allowed.get(key)
+        if kind is None:
+            keys = ", ".join(sorted(allowed)) or "none"
+            raise MethodError(f"{name}: unknown option {key!r} (it takes: {keys})")
+        v = value
+        if kind is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, kind):
+            raise MethodError(f"{name}: option {key!r} expects a {kind.__name__}, got {value!r}")
+        out[key] = v
+    return out
+
+
+def _coop_ci(intersection: bool) -> CoopFactory:
+    name = "coop_ci" if intersection else "coop_naive"
+
+    def make(
+        motion: MotionModel, start: FilterStart | None, options: Mapping[str, object]
+    ) -> CooperativeEstimator:
+        _options(name, options, {})
+        return DistributedFilter(motion, intersection=intersection, start=start)
+
+    return make
+
+
+def _coop_smoother(
+    motion: MotionModel, start: FilterStart | None, options: Mapping[str, object]
+) -> CooperativeEstimator:
+    from emulator.fix.coop_graph import FactorGraphSmoother  # GTSAM: only when asked for
+
+    opts = _options("coop_smoother", options, {"window_s": float, "relinearize_threshold": float})
+    try:
+        return FactorGraphSmoother(motion, start=start, **opts)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise MethodError(f"coop_smoother: {exc}") from None
+
+
+_COOPERATIVE = (
+    CoopSpec("coop_smoother", "centralised: a sliding-window factor graph (GTSAM iSAM2)",
+             _coop_smoother, batched=False),
+    CoopSpec("coop_ci", "distributed: each UAV's filter, covariance intersection",
+             _coop_ci(True), batched=True),
+    CoopSpec("coop_naive", "distributed, neighbours taken as independent (overconfident)",
+             _coop_ci(False), batched=True),
+)  # fmt: skip
+#: Every cooperative method by name.
+COOPERATIVE: Mapping[str, CoopSpec] = MappingProxyType({s.name: s for s in _COOPERATIVE})
+
+
+def build_cooperative(
+    method: str,
+    motion: MotionModel | None = None,
+    start: FilterStart | None = None,
+    options: Mapping[str, object] | None = None,
+) -> tuple[CoopSpec, CooperativeEstimator]:
+    """The cooperative method named ``method`` and a new estimator of it."""
+    spec = COOPERATIVE.get(method)
+    if spec is None:
+        raise MethodError(
+            f"cooperative method: expected one of {', '.join(COOPERATIVE)}, got {method!r}"
+        )
+    return spec, spec.factory(motion or MotionModel(), start, options or {})

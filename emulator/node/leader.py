@@ -20,6 +20,7 @@ from emulator.devices.baro import Barometer
 from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.fault_plan import Jammer, LeaderClockFault
+from emulator.devices.gnss import denied, gnss_jammers
 from emulator.devices.inertial import InertialSensor
 from emulator.fix.ekf import EkfConfig
 from emulator.node.base import TdmaNode
@@ -165,6 +166,13 @@ class LeaderNode(TdmaNode):
         #: order from it (what GLOBAL_POSITION_INT and GPS_RAW_INT report)
         t_end = np.array([self.tdma.frame_end_ps(f) for f in self.frames]) / PS_PER_S
         self._geo = GeodeticTrack(self.track.position(t_end))
+        #: the leader's own GNSS, by frame: denied by a GNSS jammer within reach (its fix
+        #: does not use GNSS; a GCS sees the loss in SYS_STATUS)
+        jammers = gnss_jammers(sc.faults)
+        self._gnss_denied = np.zeros(len(self.frames), dtype=bool)
+        if jammers:
+            st = flight.states(np.minimum(t_end, flight.duration_s))
+            self._gnss_denied = denied(jammers, st.sysids, t_end, st.position)[:, 0]
 
     # -- TdmaNode hooks -----------------------------------------------------------
 
@@ -231,7 +239,10 @@ class LeaderNode(TdmaNode):
             t = np.array([t_true, t_true - self.tdma.frame_s])
             p, v = self.track.position(t[:1])[0], self.track.velocity(t)
             boot = round(self._send_time_ps(frame) / PS_PER_S * 1000.0)
-            extras = status_messages(self._dialect, boot, p, v[0], v[1], self.tdma.frame_s)
+            gnss = not self._gnss_denied[frame - self.frames.start]
+            extras = status_messages(
+                self._dialect, boot, p, v[0], v[1], self.tdma.frame_s, gnss=gnss
+            )
             events += self._due_status(frame, extras)
         if self._last_geo is not None:  # the last usable fix, converted once when made
             (lat, lon, alt), ned = self._last_geo

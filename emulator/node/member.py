@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
+from emulator.devices.gnss import GnssReceiver, Navigator, denied, gnss_jammers
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
@@ -70,12 +71,24 @@ class MemberNode(TdmaNode):
         )
         self.clock = ClockModel(ClockConfig(), config.seed, own, self.span_s)
         self._off = [f for f in sc.faults if isinstance(f, Off) and f.touches(sysid)]
-        self._navigation = MemberNavigation(config.k, config.model, config.seed, sysid)
+        gnss = GnssReceiver(config.k, config.model, config.seed, sysid)
+        self._navigation = gnss.errors
         # the member's truth at every send time of the run, in one vectorised call
         t_send = np.array([self._send_time_ps(f) for f in self.frames]) / PS_PER_S
         states = flight.states(t_send)
         self._truth_p = states.position[:, self.index]
         self._truth_v = states.velocity[:, self.index]
+        jammers = gnss_jammers(sc.faults)
+        mask = (
+            denied(jammers, states.sysids, t_send, states.position)[:, self.index]
+            if jammers
+            else np.zeros(len(self.frames), dtype=bool)
+        )
+        #: its GNSS, or its dead reckoning while a GNSS jammer denies it
+        self._navigator = Navigator(
+            gnss, sc.sensors.inertial, frames=self.frames, denied_mask=mask,
+            frame_s=self.tdma.frame_s, seed=config.seed, sysid=sysid,
+        )  # fmt: skip
         #: what GLOBAL_POSITION_INT reports of them, tabulated (no conversion a frame)
         self._geo = GeodeticTrack(self._truth_p)
         #: two-way ranging: when this member's clock read the leader's beacon, by frame
@@ -141,10 +154,18 @@ class MemberNode(TdmaNode):
         lost, garbage, delay_s = self.faults.effect(frame, sysid, self.config.seed)
         t_true, p_true, v_true = self._true_send(frame, t_ps)
         t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
-        reported = p_true + self._navigation.error(frame)
+        k = frame - self.frames.start
+        gnss_denied = bool(self._navigator.denied_mask[k])
+        accuracy, covariance = self.config.k, None
+        if gnss_denied:  # its own navigation solution, and how far to trust it
+            nav = self._navigator.report(frame, p_true)
+            reported, accuracy = nav.position, nav.sigma_m
+            var = accuracy * accuracy
+            covariance = (var, 0.0, 0.0, var, 0.0, var)
+        else:
+            reported = p_true + self._navigation.error(frame)
         for f in self._false_position:  # a false position, offset and ramp
             reported = reported + f.position_offset_m(t_s)
-        k = frame - self.frames.start
         if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
             lat, lon, alt = self._geo.position(k, reported)
             ned = self._geo.ned(k, v_true)
@@ -159,8 +180,9 @@ class MemberNode(TdmaNode):
         if self._status_due(frame):
             v_before = self._truth_v[k - 1] if k > 0 else v_true
             extras = status_messages(
-                self._dialect, boot_ms, p_true, v_true, v_before, self.tdma.frame_s
-            )
+                self._dialect, boot_ms, p_true, v_true, v_before, self.tdma.frame_s,
+                gnss=not gnss_denied,
+            )  # fmt: skip
             events += self._due_status(frame, extras)
         events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
         rx = self._leader_rx.pop(frame, None)
@@ -177,9 +199,11 @@ class MemberNode(TdmaNode):
                 self.tdma.slot_of(sysid),
                 t_ps,
                 as_vec3(reported),
-                self.config.k,
+                accuracy,
                 rx.ps if rx is not None else 0,
                 rx.frac if rx is not None else 0.0,
+                gnss_denied,
+                covariance,
             ),
             Truth(sysid, frame, t_signal.ps, t_signal.frac, as_vec3(p_true), as_vec3(v_true), 0.0),
         ]

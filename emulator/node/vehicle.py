@@ -42,6 +42,7 @@ UINT16_UNKNOWN = 65535
 GPS_FIX_TYPE_NO_FIX, GPS_FIX_TYPE_3D_FIX = 1, 3
 #: SYS_STATUS sensor bits: 3D gyro 1, accel 2, absolute pressure 8, GPS 32
 _SENSORS = 1 | 2 | 8 | 32
+_GPS = 32
 #: MAV_SYS_STATUS_GEOFENCE: none here, but healthy (not breached), as ArduPilot reports
 #: it; tools that read the health bit alone would otherwise announce a fence breach
 _GEOFENCE = 1 << 20
@@ -105,10 +106,11 @@ class MessageRates:
 
 
 def status_messages(
-    m: Dialect, boot_ms: int, p: F64, v: F64, v_before: F64, dt_s: float
+    m: Dialect, boot_ms: int, p: F64, v: F64, v_before: F64, dt_s: float, *, gnss: bool = True
 ) -> list[Any]:
     """ATTITUDE, VFR_HUD and SYS_STATUS of a UAV at position ``p`` with velocity ``v``
-    (ECEF), ``v_before`` its velocity ``dt_s`` earlier (for the turn rate)."""
+    (ECEF), ``v_before`` its velocity ``dt_s`` earlier (for the turn rate); ``gnss`` False:
+    its GNSS is denied (SYS_STATUS says the GPS sensor is unhealthy)."""
     lat, lon, alt = ecef2geodetic(p)  # once: both velocities turn at the same place
     vn, ve, vd = ecef2nedv(v, lat, lon)
     vn0, ve0, _ = ecef2nedv(v_before, lat, lon)
@@ -122,7 +124,19 @@ def status_messages(
         m.MAVLink_attitude_message(boot_ms, roll, pitch, heading, 0.0, 0.0, turn),
         m.MAVLink_vfr_hud_message(speed_h, speed_h, round(heading_deg) % 360, 50, alt, -vd),
         m.MAVLink_sys_status_message(
-            _SENSORS, _SENSORS, _SENSORS | _GEOFENCE, 100, 24000, -1, 100, 0, 0, 0, 0, 0, 0
+            _SENSORS,
+            _SENSORS,
+            (_SENSORS if gnss else _SENSORS & ~_GPS) | _GEOFENCE,
+            100,
+            24000,
+            -1,
+            100,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
         ),
     ]
 

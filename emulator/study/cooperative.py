@@ -1,0 +1,458 @@
+"""The cooperative study: the whole formation positioned under GNSS jamming, against its bound.
+
+A draw (:func:`draw`) flies the scenario's formation and measures what every
+UAV measures (emulator.fix.network's model): ranges between every pair at
+the radio's link-budget accuracy, each UAV's GNSS where no ``gnss_jammer``
+denies it, its baro and its inertial displacement; B draws at once (common
+truth, independent errors from the seed). The estimators
+(emulator.fix.registry's cooperative methods) are stepped over the epochs
+(:func:`run`) and scored (:func:`score`) against truth and the bounds:
+
+- the snapshot bound, each epoch's network Cramér-Rao bound from that
+  epoch's measurements alone (emulator.fix.network.snapshot_information);
+- the motion bound, the posterior Cramér-Rao bound of the whole formation
+  with the inertial model (:func:`motion_bound`): for this linear-Gaussian
+  motion with nonlinear measurements it is the Kalman recursion of the
+  information on the true trajectory (Tichavsky, Muravchik & Nehorai,
+  "Posterior Cramér-Rao bounds for discrete-time nonlinear filtering", IEEE
+  Trans. Signal Processing 46(5), 1998, eq. (21)-(22) with additive noise).
+
+Consistency is the NEES of each UAV's 3-D error under its marginal
+covariance, averaged over the draws (Bar-Shalom, Li & Kirubarajan,
+Estimation with Applications to Tracking and Navigation, sec. 5.4.2): its
+two-sided 95 % band for B draws and N UAVs is chi2(3BN) / (BN).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from emulator.devices.channel import link_range_sigma_m
+from emulator.devices.config import RadioConfig
+from emulator.devices.fault_plan import GnssJammer
+from emulator.devices.gnss import denied
+from emulator.devices.inertial import gauss_markov
+from emulator.devices.navigation import ErrorModel
+from emulator.fix.network import (
+    CooperativeEstimator,
+    MotionModel,
+    NetworkEpoch,
+    all_pairs,
+    snapshot_information,
+)
+from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
+from emulator.truth.trajectory import FlightTruth, FormationFlight
+
+__all__ = [
+    "CoopSetup",
+    "Draw",
+    "MotionBound",
+    "Score",
+    "Track",
+    "draw",
+    "jam_all_but",
+    "motion_bound",
+    "nees_band",
+    "run",
+    "score",
+    "snapshot_bound",
+]
+
+log = logging.getLogger(__name__)
+
+F64 = NDArray[np.float64]
+B8 = NDArray[np.bool_]
+
+#: the study's random streams: (seed, this salt, draw)
+SALT = 0xC00B
+#: an information matrix beyond this condition number has no bound (a free direction)
+SINGULAR_COND = 1e12
+
+
+@dataclass(frozen=True)
+class CoopSetup:
+    """What one cooperative study shares: the sensors, the jammers, the epochs."""
+
+    k_m: float = 0.5
+    model: ErrorModel = "white"
+    baro_sigma_m: float = 1.0
+    motion: MotionModel = field(default_factory=MotionModel)
+    radio: RadioConfig = field(default_factory=RadioConfig)
+    #: every range's 1-sigma, m (None: the radio's link budget, per pair and epoch)
+    range_sigma_m: float | None = None
+    jammers: tuple[GnssJammer, ...] = ()
+    rate_hz: float = 10.0
+    start_s: float = 0.0
+    duration_s: float = 300.0
+    seeds: int = 8
+    seed: int = 1
+    #: zero every error (ranges, GNSS, baro, inertial): the exact-data check
+    exact: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.k_m >= 0.0:
+            raise ValueError(f"k_m: expected >= 0, got {self.k_m}")
+        if not (self.rate_hz > 0.0 and self.duration_s > 0.0):
+            raise ValueError(f"rate_hz {self.rate_hz}, duration_s {self.duration_s}: expected > 0")
+        if self.seeds < 1:
+            raise ValueError(f"seeds: expected at least 1, got {self.seeds}")
+
+
+def jam_all_but(
+    sysids: Sequence[int], keep: Sequence[int], start_s: float, end_s: float = 1.0e9
+) -> GnssJammer:
+    """A jammer carried by the formation's first UAV that takes every UAV's GNSS but
+    ``keep``'s (a wide radius: the UAVs it names are within it) from ``start_s``."""
+    taken = tuple(s for s in sysids if s not in keep)
+    return GnssJammer(
+        carrier_sysid=sysids[0], radius_m=1.0e6, sysids=taken, start_s=start_s, end_s=end_s
+    )
+
+
+@dataclass(frozen=True)
+class Draw:
+    """B draws of one flight: the truth, and the epochs' measurements (batch axis B)."""
+
+    truth: FlightTruth
+    epochs: tuple[NetworkEpoch, ...]
+    denied: B8  # (T, N)
+    range_sigma_m: F64  # (T, P)
+
+    def one(self, b: int) -> tuple[NetworkEpoch, ...]:
+        """The epochs of draw ``b`` alone (for estimators without a batch axis)."""
+        out = []
+        for e in self.epochs:
+            out.append(
+                NetworkEpoch(
+                    e.t_s,
+                    e.dt_s,
+                    e.sysids,
+                    e.pairs,
+                    e.range_m[b],
+                    e.range_sigma_m[b],
+                    e.gnss_ecef_m[b],
+                    e.gnss_sigma_m[b],
+                    e.baro_m[b],
+                    e.baro_sigma_m,
+                    e.displacement_m[b],
+                )
+            )
+        return tuple(out)
+
+
+def draw(flight: FormationFlight, setup: CoopSetup) -> Draw:
+    """``setup.seeds`` draws of the formation's measurements (the module's model)."""
+    n_t = round(setup.duration_s * setup.rate_hz) + 1
+    t = setup.start_s + np.arange(n_t) / setup.rate_hz
+    t = t[t <= flight.duration_s]
+    n_t = len(t)
+    truth = flight.states(t)
+    pos = truth.position
+    n = pos.shape[1]
+    pairs = all_pairs(n)
+    b = setup.seeds
+    dt = 1.0 / setup.rate_hz
+    dist = np.sqrt(((pos[:, pairs[:, 0]] - pos[:, pairs[:, 1]]) ** 2).sum(axis=-1))
+    if setup.range_sigma_m is not None:
+        sig_r = np.full(dist.shape, setup.range_sigma_m)
+    else:
+        sig_r = link_range_sigma_m(dist, setup.radio)
+    off = denied(setup.jammers, truth.sysids, t, pos)
+    scale = 0.0 if setup.exact else 1.0
+    rngs = [np.random.default_rng([setup.seed, SALT, s]) for s in range(b)]
+    w_r = np.stack([r.standard_normal(dist.shape) for r in rngs])
+    if setup.model == "white":
+        w_g = np.stack([r.standard_normal(pos.shape) for r in rngs])
+    else:
+        w_g = np.stack([np.broadcast_to(r.standard_normal((1, n, 3)), pos.shape) for r in rngs])
+    w_b = np.stack([r.standard_normal((n_t, n)) for r in rngs])
+    w_v = np.stack([r.standard_normal(pos.shape) for r in rngs])
+    m = setup.motion
+    bias = np.stack(
+        [
+            gauss_markov(r, (n * 3, n_t), m.bias_sigma_mps, m.bias_tau_s, dt)
+            .reshape(n, 3, n_t)
+            .transpose(2, 0, 1)
+            for r in rngs
+        ]
+    )  # (B, T, N, 3)
+    ranges = dist[None] + scale * sig_r[None] * w_r
+    gnss = pos[None] + scale * setup.k_m * w_g
+    gnss = np.where(off[None, :, :, None], np.nan, gnss)
+    _, _, h = ecef2geodetic_rad(pos)
+    baro = h[None] + scale * setup.baro_sigma_m * w_b
+    disp = np.full((b, n_t, n, 3), np.nan)
+    disp[:, 1:] = (
+        (pos[1:] - pos[:-1])[None]
+        + scale * dt * bias[:, :-1]
+        + scale * dt * m.velocity_sigma_mps * w_v[:, 1:]
+    )
+    k_sig = np.full((b, n), setup.k_m)
+    epochs = tuple(
+        NetworkEpoch(
+            float(t[i]),
+            dt,
+            truth.sysids,
+            pairs,
+            ranges[:, i],
+            np.broadcast_to(sig_r[i], (b, len(pairs))).copy(),
+            gnss[:, i],
+            k_sig,
+            baro[:, i],
+            setup.baro_sigma_m,
+            disp[:, i],
+        )
+        for i in range(n_t)
+    )
+    return Draw(truth, epochs, off, sig_r)
+
+
+@dataclass(frozen=True)
+class Track:
+    """An estimator's answers over a draw: (B, T, N, 3) positions, (B, T, N, 3, 3)
+    covariances, and its wall time per epoch, s."""
+
+    position: F64
+    covariance: F64
+    seconds_per_epoch: float
+
+
+def run(
+    make: Callable[[], CooperativeEstimator],
+    d: Draw,
+    *,
+    batched: bool,
+    progress: Callable[[int, int], None] | None = None,
+) -> Track:
+    """Step a fresh estimator over every epoch of every draw (all at once when
+    ``batched``: the estimator takes the batch axis)."""
+    t0 = time.perf_counter()
+    b = d.epochs[0].range_m.shape[0]
+    if batched:
+        est = make()
+        fixes = [est.step(e) for e in d.epochs]
+        pos = np.stack([f.position_ecef_m for f in fixes], axis=1)
+        cov = np.stack([f.covariance for f in fixes], axis=1)
+        if progress is not None:
+            progress(b, b)
+    else:
+        ps, cs = [], []
+        for i in range(b):
+            est = make()
+            fixes = [est.step(e) for e in d.one(i)]
+            ps.append(np.stack([f.position_ecef_m for f in fixes]))
+            cs.append(np.stack([f.covariance for f in fixes]))
+            if progress is not None:
+                progress(i + 1, b)
+        pos, cov = np.stack(ps), np.stack(cs)
+    per_epoch = (time.perf_counter() - t0) / (len(d.epochs) * (1 if batched else b))
+    return Track(pos, cov, per_epoch)
+
+
+def snapshot_bound(d: Draw, setup: CoopSetup) -> F64:
+    """Each epoch's network CRB, (T, N, 3, 3) ECEF m^2 (inf where singular)."""
+    pos = d.truth.position
+    sig_g = np.where(d.denied, np.inf, setup.k_m)
+    info = snapshot_information(pos, all_pairs(pos.shape[1]), d.range_sigma_m, sig_g,
+                                setup.baro_sigma_m)  # fmt: skip
+    n = pos.shape[1]
+    out = np.full((*pos.shape[:2], 3, 3), np.inf)
+    ok = np.linalg.cond(info) < SINGULAR_COND
+    inv = np.linalg.inv(info[ok])
+    blocks = np.stack([inv[:, 3 * i : 3 * i + 3, 3 * i : 3 * i + 3] for i in range(n)], axis=1)
+    out[ok] = blocks
+    return out
+
+
+@dataclass(frozen=True)
+class MotionBound:
+    """The motion bound: each UAV's (T, N, 3, 3) ECEF m^2, and every position's joint
+    (3N, 3N) at the last epoch."""
+
+    marginal: F64
+    last_joint: F64
+
+
+def motion_bound(d: Draw, setup: CoopSetup) -> MotionBound:
+    """The posterior CRB with the inertial model (the module's text).
+
+    The state is every UAV's position and velocity bias; the first epoch's
+    prior is what the estimators start from (its GNSS where it has it).
+    """
+    pos = d.truth.position
+    n_t, n = pos.shape[:2]
+    pairs = all_pairs(n)
+    m = setup.motion
+    dt = 1.0 / setup.rate_hz
+    dim = 6 * n
+    a = m.decay(dt)
+    f = np.eye(dim)
+    q = np.zeros((dim, dim))
+    for i in range(n):
+        for k in range(3):
+            f[6 * i + k, 6 * i + 3 + k] = -dt
+            f[6 * i + 3 + k, 6 * i + 3 + k] = a
+            q[6 * i + k, 6 * i + k] = m.displacement_var(dt)
+            q[6 * i + 3 + k, 6 * i + 3 + k] = m.bias_drive_var(dt)
+    ups = enu_rotation(pos)[..., 2, :]  # (T, N, 3)
+    out = np.empty((n_t, n, 3, 3))
+    info = np.zeros((dim, dim))
+    for i in range(n):
+        k0 = 0.0 if d.denied[0, i] else 1.0 / setup.k_m**2
+        # a UAV without GNSS at the start: the estimators' start, a 1 km prior
+        info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = np.eye(3) * (k0 if k0 else 1e-6)
+        info[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = np.eye(3) / m.bias_sigma_mps**2
+    cov = np.linalg.inv(info)
+    for t in range(n_t):
+        if t > 0:
+            cov = f @ cov @ f.T + q
+            info = np.linalg.inv(cov)
+            for i in range(n):
+                if not d.denied[t, i]:
+                    info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] += np.eye(3) / setup.k_m**2
+        for i in range(n):
+            u = ups[t, i]
+            info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] += np.outer(u, u) / setup.baro_sigma_m**2
+        for qi, (i, j) in enumerate(pairs):
+            dvec = pos[t, i] - pos[t, j]
+            u = dvec / np.sqrt(dvec @ dvec)
+            blk = np.outer(u, u) / d.range_sigma_m[t, qi] ** 2
+            si, sj = slice(6 * i, 6 * i + 3), slice(6 * j, 6 * j + 3)
+            info[si, si] += blk
+            info[sj, sj] += blk
+            info[si, sj] -= blk
+            info[sj, si] -= blk
+        cov = np.linalg.inv(info)
+        cov = 0.5 * (cov + cov.T)
+        for i in range(n):
+            out[t, i] = cov[6 * i : 6 * i + 3, 6 * i : 6 * i + 3]
+    keep = np.concatenate([np.arange(6 * i, 6 * i + 3) for i in range(n)])
+    return MotionBound(out, cov[np.ix_(keep, keep)])
+
+
+def _horizontal(cov_or_err: F64, rot: F64, *, is_cov: bool) -> F64:
+    h = rot[..., :2, :]
+    if is_cov:
+        c = h @ cov_or_err @ np.swapaxes(h, -1, -2)
+        return np.asarray(c[..., 0, 0] + c[..., 1, 1])
+    e = (h @ cov_or_err[..., None])[..., 0]
+    return np.asarray((e**2).sum(axis=-1))
+
+
+def nees_band(samples: int, dim: int = 3, level: float = 0.95) -> tuple[float, float]:
+    """The two-sided band of an average of ``samples`` NEES of dimension ``dim``."""
+    from scipy.stats import chi2
+
+    lo = float(chi2.ppf((1.0 - level) / 2.0, dim * samples)) / samples
+    hi = float(chi2.ppf((1.0 + level) / 2.0, dim * samples)) / samples
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class Score:
+    """One estimator on one draw, over the epochs ``[from_s, end]``."""
+
+    #: (N,) horizontal RMS error, m; the snapshot and motion bounds' RMS, m
+    rms_h_m: F64
+    snapshot_h_m: F64
+    motion_h_m: F64
+    denied: B8  # (N,) denied over the scored span
+    #: the NEES averaged over draws and UAVs, then over the epochs; its band; share inside
+    nees: float
+    nees_band: tuple[float, float]
+    nees_inside: float
+    #: 3-D RMS of every UAV's position relative to the first UAV's, m
+    relative_rms_m: float
+    #: the formation's mean horizontal error at the last epoch (RMS over the draws), m,
+    #: and the motion bound of that mean
+    drift_end_m: float
+    drift_bound_m: float
+
+
+def score(d: Draw, track: Track, snapshot: F64, bound: MotionBound, *, from_s: float) -> Score:
+    """Errors, bounds and consistency of ``track`` from ``from_s`` on (the module's text)."""
+    t = d.truth.t_s
+    sel = t >= from_s
+    pos = d.truth.position[sel]
+    rot = enu_rotation(pos)  # (T, N, 3, 3)
+    err = track.position[:, sel] - pos[None]
+    e2 = _horizontal(err, rot[None], is_cov=False)  # (B, T, N)
+    rms = np.sqrt(e2.mean(axis=(0, 1)))
+    with np.errstate(invalid="ignore"):
+        snap = np.sqrt(_horizontal(snapshot[sel], rot, is_cov=True).mean(axis=0))
+    mot = np.sqrt(_horizontal(bound.marginal[sel], rot, is_cov=True).mean(axis=0))
+    cov = track.covariance[:, sel]
+    nees = (err[..., None, :] @ np.linalg.solve(cov, err[..., None]))[..., 0, 0]  # (B, T, N)
+    per_epoch = nees.mean(axis=(0, 2))
+    band = nees_band(nees.shape[0] * nees.shape[2])
+    inside = float(((per_epoch >= band[0]) & (per_epoch <= band[1])).mean())
+    rel = err - err[..., :1, :]
+    rel_rms = float(np.sqrt((rel[..., 1:, :] ** 2).sum(axis=-1).mean()))
+    mean_err = err[:, -1].mean(axis=1)  # (B, 3)
+    up_mean = rot[-1].mean(axis=0)
+    h_end = (up_mean[:2] @ mean_err.T).T
+    drift = float(np.sqrt((h_end**2).sum(axis=-1).mean()))
+    n = pos.shape[1]
+    avg = np.kron(np.ones((1, n)) / n, np.eye(3))  # (3, 3N): the formation's mean
+    cov_mean = avg @ bound.last_joint @ avg.T
+    drift_bound = float(np.sqrt(np.trace(up_mean[:2] @ cov_mean @ up_mean[:2].T)))
+    return Score(
+        rms,
+        snap,
+        mot,
+        d.denied[sel].any(axis=0),
+        float(per_epoch.mean()),
+        band,
+        inside,
+        rel_rms,
+        drift,
+        drift_bound,
+    )
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Every method's score on one case, with the wall time of each, s."""
+
+    name: str
+    setup: CoopSetup
+    scores: dict[str, Score]
+    seconds: dict[str, float]
+    per_epoch_s: dict[str, float]
+
+
+def evaluate(
+    name: str,
+    flight: FormationFlight,
+    setup: CoopSetup,
+    methods: Sequence[str],
+    *,
+    from_s: float,
+    options: dict[str, dict[str, object]] | None = None,
+) -> CaseResult:
+    """Draw ``setup``, run each cooperative method and score it from ``from_s`` on."""
+    from emulator.fix.registry import build_cooperative
+
+    d = draw(flight, setup)
+    snap = snapshot_bound(d, setup)
+    bound = motion_bound(d, setup)
+    scores: dict[str, Score] = {}
+    seconds: dict[str, float] = {}
+    per_epoch: dict[str, float] = {}
+    for method in methods:
+        opts = (options or {}).get(method, {})
+        spec, _ = build_cooperative(method, setup.motion, options=opts)
+        t0 = time.perf_counter()
+        track = run(lambda m=method, o=opts: build_cooperative(m, setup.motion, options=o)[1],
+                    d, batched=spec.batched)  # fmt: skip
+        seconds[method] = time.perf_counter() - t0
+        per_epoch[method] = track.seconds_per_epoch
+        scores[method] = score(d, track, snap, bound, from_s=from_s)
+        log.info("%s %s: %.1f s", name, method, seconds[method])
+    return CaseResult(name, setup, scores, seconds, per_epoch)
