@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation bench-view clean
+.PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation bench-view bench-cooperative clean
 
 # exact versions from the lock file (requirements.lock, made by `make lock`); pyproject
 # keeps the lower bounds, and test-latest / test-oldest run on the newest and the lowest
@@ -28,7 +28,7 @@ verify: $(STAMP)
 # the lock file from pyproject's bounds: the newest versions that satisfy them today
 lock: $(STAMP)
 	$(BIN)/python -m pip install --quiet pip-tools
-	$(BIN)/pip-compile -q --extra test --extra view --strip-extras --no-emit-index-url \
+	$(BIN)/pip-compile -q --extra coop --extra test --extra view --strip-extras --no-emit-index-url \
 	  --no-emit-trusted-host --no-emit-find-links -o requirements.lock pyproject.toml
 
 lint: $(STAMP)
@@ -77,7 +77,7 @@ LATEST := .venv-latest
 test-latest:
 	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
-	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test,view]'
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test,view,coop]'
 	$(LATEST)/bin/tsitl --version
 	$(LATEST)/bin/python -m pytest -q -ra -m "not slow" -n auto -p no:cacheprovider
 	$(LATEST)/bin/tsitl verify --quick
@@ -100,6 +100,11 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_campaign.py
 	$(BIN)/python bench/bench_formation.py
 	$(BIN)/python bench/bench_view.py
+	$(BIN)/python bench/bench_cooperative.py
+
+# cooperative positioning under GNSS jamming: every target of docs/COOPERATIVE.md (~20 min)
+bench-cooperative: $(STAMP)
+	$(BIN)/python bench/bench_cooperative.py
 
 # the live view's update rate at speedup 1 and 25 and in lockstep (about 2 minutes)
 bench-view: $(STAMP)

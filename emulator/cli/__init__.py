@@ -77,7 +77,17 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
     from emulator.cli.study import geometry, scenario_with
 
     scenario = scenario_with(args.scenario, args.straight)
-    return geometry(scenario, k_m=args.k, rate_hz=args.rate, plot=args.plot, json_path=args.json)
+    if args.cooperative:
+        from emulator.cli.study import cooperative_geometry
+
+        keep = None if args.keep is None else [int(x) for x in args.keep.split(",") if x]
+        return cooperative_geometry(
+            scenario, k_m=args.k, rate_hz=10.0 if args.rate is None else args.rate, keep=keep,
+            jam_at_s=args.jam_at, duration_s=args.duration, plot=args.plot,
+            json_path=args.json,
+        )  # fmt: skip
+    rate = 1.0 if args.rate is None else args.rate
+    return geometry(scenario, k_m=args.k, rate_hz=rate, plot=args.plot, json_path=args.json)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -243,9 +253,29 @@ def _study_parsers(sub: Any) -> None:
     p = _sub(sub, "geometry", "Cramér-Rao bounds along the flight, and what helps", _cmd_geometry)
     _add_scenario(p)
     p.add_argument("--k", type=float, default=0.5, help="range error, m, 1-sigma (default 0.5)")
-    p.add_argument("--rate", type=float, default=1.0, help="epochs per second (default 1)")
+    p.add_argument(
+        "--rate", type=float, default=None,
+        help="epochs per second (default 1; with --cooperative 10, the frame rate)",
+    )  # fmt: skip
     p.add_argument("--plot", type=Path, default=None, help="output PNG path")
     p.add_argument("--json", type=Path, default=None, help="output JSON path")
+    p.add_argument(
+        "--cooperative", action="store_true",
+        help="every UAV's bound from every pair's two-way range, its GNSS, baro and inertial",
+    )  # fmt: skip
+    p.add_argument(
+        "--keep", default=None, metavar="SYSIDS",
+        help="--cooperative: only these UAVs keep GNSS (comma-separated; default: the "
+        "scenario's gnss_jammer faults decide)",
+    )  # fmt: skip
+    p.add_argument("--jam-at", type=float, default=10.0,
+                   help="--keep: when the others lose GNSS, s (default 10)")  # fmt: skip
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="--cooperative: sim seconds from the start (default: the whole flight)",
+    )
 
     p = _sub(sub, "campaign", "a grid of in-memory runs on Dask, one table", _cmd_campaign)
     p.add_argument("grid", type=Path, help="the grid file (TOML; see docs/CAMPAIGNS.md)")

@@ -11,7 +11,7 @@ import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from rich.console import Console
@@ -24,7 +24,15 @@ from emulator.fix.solve import SnapshotMethod as Method
 from emulator.plan.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 
-__all__ = ["DEMO_KS", "demo", "geometry", "scenario_with", "sweep", "trajectory"]
+__all__ = [
+    "DEMO_KS",
+    "cooperative_geometry",
+    "demo",
+    "geometry",
+    "scenario_with",
+    "sweep",
+    "trajectory",
+]
 
 #: The k values of the demo's short study (the paper's 0.5 and 3, and exact data).
 DEMO_KS = (0.0, 0.5, 3.0)
@@ -298,4 +306,93 @@ def campaign(
         f"before; {result['wall_s']:.1f} s wall, {result['cpu_s']:.1f} cell CPU s"
     )
     print(f"-> {out}/results.parquet, results.csv, campaign.png")
+    return 0
+
+
+def cooperative_geometry(
+    scenario: Scenario,
+    *,
+    k_m: float,
+    rate_hz: float,
+    keep: Sequence[int] | None,
+    jam_at_s: float,
+    duration_s: float | None,
+    plot: Path | None,
+    json_path: Path | None,
+) -> int:
+    """Every UAV's cooperative bound along the flight: snapshot and with the inertial model.
+
+    Every pair ranges two-way (the radio's link budget), every UAV has the
+    scenario's baro and an inertial unit (the scenario's, or the study's when it
+    is exact); GNSS is what the scenario's gnss_jammer faults leave, or, with
+    ``keep``, only those UAVs' from ``jam_at_s`` on.
+    """
+    from emulator.fix.network import MotionModel
+    from emulator.study import cooperative as coop
+
+    if not (k_m > 0.0 and rate_hz > 0.0):
+        raise ValueError(f"--k {k_m} and --rate {rate_hz}: expected numbers > 0")
+    flight = FormationFlight(scenario)
+    ins = scenario.sensors.inertial
+    motion = (
+        MotionModel(ins.velocity_sigma_mps, ins.bias_sigma_mps, ins.bias_tau_s)
+        if ins.velocity_sigma_mps > 0.0 or ins.bias_sigma_mps > 0.0
+        else MotionModel()
+    )
+    sysids = scenario.sysids
+    if keep is not None:
+        unknown = [s for s in keep if s not in sysids]
+        if unknown:
+            raise ValueError(f"--keep {unknown}: not UAVs of the scenario {list(sysids)}")
+        jammers: tuple[Any, ...] = (coop.jam_all_but(sysids, keep, jam_at_s),)
+    else:
+        jammers = coop.gnss_jammers_of(scenario.faults)
+    duration = flight.duration_s if duration_s is None else min(duration_s, flight.duration_s)
+    setup = coop.CoopSetup(
+        k_m=k_m, baro_sigma_m=scenario.sensors.baro.sigma_m, motion=motion,
+        radio=scenario.radio, jammers=jammers, rate_hz=rate_hz, duration_s=duration, seeds=1,
+    )  # fmt: skip
+    b = coop.network_bounds(flight, setup)
+    console = Console(width=max(TABLE_WIDTH, Console().width))
+    title = (
+        f"{scenario.name}: every UAV's cooperative bound, GNSS k {k_m:g} m, baro "
+        f"{setup.baro_sigma_m:g} m, two-way ranges between all {len(b.sysids)} UAVs"
+    )
+    table = Table(title=title)
+    for col in ("UAV", "no GNSS, % of epochs", "snapshot h m (median, max)", "snapshot v m",
+                "with inertial h m (median, max)", "with inertial v m"):  # fmt: skip
+        table.add_column(col, justify="right")
+
+    def cell(x: np.ndarray) -> str:
+        finite = x[np.isfinite(x)]
+        if len(finite) < len(x) // 2:
+            return "unbounded"
+        worst = "inf" if not np.isfinite(x).all() else f"{np.max(x):.3g}"
+        return f"{np.median(x):.3g}, {worst}"
+
+    rows = []
+    for i, s in enumerate(b.sysids):
+        share = 100.0 * float(b.denied[:, i].mean())
+        table.add_row(str(s), f"{share:.0f}", cell(b.snapshot_h_m[:, i]),
+                      cell(b.snapshot_v_m[:, i]), cell(b.motion_h_m[:, i]),
+                      cell(b.motion_v_m[:, i]))  # fmt: skip
+        rows.append({
+            "sysid": s, "denied_share": share,
+            "snapshot_h_median_m": float(np.median(b.snapshot_h_m[:, i])),
+            "motion_h_median_m": float(np.median(b.motion_h_m[:, i])),
+            "motion_h_end_m": float(b.motion_h_m[-1, i]),
+        })  # fmt: skip
+    console.print(table)
+    if not np.isfinite(b.snapshot_h_m).any():
+        print("no UAV has GNSS: the snapshot leaves the formation's translation and its rotation"
+              " about the vertical free; only the inertial model bounds them")  # fmt: skip
+    if json_path is not None:
+        doc = {"scenario": scenario.name, "k_m": k_m, "rate_hz": rate_hz, "uavs": rows}
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(doc, indent=2) + "\n")
+        print(f"json -> {json_path}")
+    if plot is not None:
+        from emulator.study.cooperative_plots import plot_network_bounds
+
+        print(f"plot -> {plot_network_bounds(b, plot)}")
     return 0

@@ -46,8 +46,12 @@ __all__ = ["OMEGA_GRID", "DistributedFilter", "FilterStart"]
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
-#: the own estimate's covariance-intersection weights tried at every update
-OMEGA_GRID = (0.1, 0.3, 0.5, 0.7, 0.9)
+#: the own estimate's covariance-intersection weights tried at every update. The weights
+#: near 1 matter: every intersection divides the own covariance by its weight, in the
+#: directions the ranges do not inform too (with no GNSS anywhere: the formation's
+#: translation and rotation), so at 10 Hz a grid that stops at 0.9 inflates them by
+#: 1.11 ten times a second and the filter diverges (measured: 2.8 km in 50 s)
+OMEGA_GRID = (0.1, 0.3, 0.5, 0.7, 0.9, 0.97, 0.99, 0.999)
 #: the variance given to a range that was not measured, m^2 (its gain is nil)
 _NO_RANGE_VAR = 1e30
 
@@ -97,11 +101,11 @@ class DistributedFilter:
 
     # -- steps ---------------------------------------------------------------
 
-    def _initialise(self, epoch: NetworkEpoch) -> tuple[F64, F64, F64]:
+    def _initialise(self, epoch: NetworkEpoch) -> tuple[F64, F64]:
         g = epoch.gnss_ecef_m
         lead = g.shape[:-2]
         n = epoch.n
-        have = np.isfinite(g).all(axis=-1)
+        have = np.asarray(np.isfinite(g).all(axis=-1))
         if self.start is not None:
             p0 = np.broadcast_to(self.start.position_ecef_m, g.shape)
             s0 = np.full((*lead, n), self.start.sigma_m)
@@ -119,7 +123,7 @@ class DistributedFilter:
         for a in range(3):
             p[..., a, a] = sig**2
             p[..., 3 + a, 3 + a] = self.motion.bias_sigma_mps**2
-        return x, p, have
+        return x, p
 
     def _predict(self, x: F64, p: F64, epoch: NetworkEpoch) -> tuple[F64, F64]:
         dt = epoch.dt_s
@@ -217,7 +221,7 @@ class DistributedFilter:
 
     def step(self, epoch: NetworkEpoch) -> NetworkFix:
         if self._x is None or self._p is None:
-            x, p, _ = self._initialise(epoch)
+            x, p = self._initialise(epoch)
             x, p = self._own_sensors(x, p, epoch, skip_gnss=True)
         else:
             x, p = self._predict(self._x, self._p, epoch)

@@ -25,6 +25,7 @@ two-sided 95 % band for B draws and N UAVs is chi2(3BN) / (BN).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -53,11 +54,14 @@ __all__ = [
     "CoopSetup",
     "Draw",
     "MotionBound",
+    "NetworkBounds",
     "Score",
     "Track",
     "draw",
+    "gnss_jammers_of",
     "jam_all_but",
     "motion_bound",
+    "network_bounds",
     "nees_band",
     "run",
     "score",
@@ -102,6 +106,11 @@ class CoopSetup:
             raise ValueError(f"rate_hz {self.rate_hz}, duration_s {self.duration_s}: expected > 0")
         if self.seeds < 1:
             raise ValueError(f"seeds: expected at least 1, got {self.seeds}")
+
+
+def gnss_jammers_of(faults: Sequence[object]) -> tuple[GnssJammer, ...]:
+    """A scenario's GNSS jammers."""
+    return tuple(f for f in faults if isinstance(f, GnssJammer))
 
 
 def jam_all_but(
@@ -406,7 +415,7 @@ def score(d: Draw, track: Track, snapshot: F64, bound: MotionBound, *, from_s: f
         rms,
         snap,
         mot,
-        d.denied[sel].any(axis=0),
+        np.asarray(d.denied[sel].any(axis=0)),
         float(per_epoch.mean()),
         band,
         inside,
@@ -425,6 +434,14 @@ class CaseResult:
     scores: dict[str, Score]
     seconds: dict[str, float]
     per_epoch_s: dict[str, float]
+
+
+def _maker(
+    method: str, motion: MotionModel, options: dict[str, object]
+) -> Callable[[], CooperativeEstimator]:
+    from emulator.fix.registry import build_cooperative
+
+    return lambda: build_cooperative(method, motion, options=options)[1]
 
 
 def evaluate(
@@ -449,10 +466,43 @@ def evaluate(
         opts = (options or {}).get(method, {})
         spec, _ = build_cooperative(method, setup.motion, options=opts)
         t0 = time.perf_counter()
-        track = run(lambda m=method, o=opts: build_cooperative(m, setup.motion, options=o)[1],
-                    d, batched=spec.batched)  # fmt: skip
+        track = run(_maker(method, setup.motion, opts), d, batched=spec.batched)
         seconds[method] = time.perf_counter() - t0
         per_epoch[method] = track.seconds_per_epoch
         scores[method] = score(d, track, snap, bound, from_s=from_s)
         log.info("%s %s: %.1f s", name, method, seconds[method])
     return CaseResult(name, setup, scores, seconds, per_epoch)
+
+
+@dataclass(frozen=True)
+class NetworkBounds:
+    """Every UAV's bounds along a flight: snapshot and with the motion model, each
+    (T, N) horizontal and vertical 1-sigma, m (inf: no bound, a free direction)."""
+
+    t_s: F64
+    sysids: tuple[int, ...]
+    denied: B8
+    snapshot_h_m: F64
+    snapshot_v_m: F64
+    motion_h_m: F64
+    motion_v_m: F64
+
+
+def network_bounds(flight: FormationFlight, setup: CoopSetup) -> NetworkBounds:
+    """The cooperative Cramér-Rao bounds of every UAV along ``flight`` (no estimator run)."""
+    d = draw(flight, dataclasses.replace(setup, seeds=1, exact=True))
+    snap = snapshot_bound(d, setup)
+    mot = motion_bound(d, setup).marginal
+    rot = enu_rotation(d.truth.position)
+
+    def hv(c: F64) -> tuple[F64, F64]:
+        with np.errstate(invalid="ignore"):
+            e = rot @ np.where(np.isfinite(c), c, 0.0) @ np.swapaxes(rot, -1, -2)
+        bad = ~np.isfinite(c).all(axis=(-1, -2))
+        h = np.where(bad, np.inf, np.sqrt(e[..., 0, 0] + e[..., 1, 1]))
+        v = np.where(bad, np.inf, np.sqrt(e[..., 2, 2]))
+        return np.asarray(h), np.asarray(v)
+
+    sh, sv = hv(snap)
+    mh, mv = hv(mot)
+    return NetworkBounds(d.truth.t_s, d.truth.sysids, d.denied, sh, sv, mh, mv)

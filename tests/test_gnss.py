@@ -1,0 +1,125 @@
+"""Every UAV's GNSS in the nodes: a jammed member dead-reckons and says so in its beacon,
+a GCS sees the loss, and the shipped gnss-jammed scenario over UDP is the in-memory run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from emulator import FormationFlight, Scenario
+from emulator.cli import main
+from emulator.devices.config import InertialConfig, SensorsConfig
+from emulator.devices.fault_plan import GnssJammer
+from emulator.devices.gnss import GnssReceiver, Navigator
+from emulator.node import NodeConfig, make_node
+from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
+from protocol.codec import Decoder
+from protocol.dialect import Dialect
+from protocol.events import Beacon, Other, Truth
+from protocol.ports import Peers
+from tests.conftest import free_base_port, gcs_port
+
+JAMMED = DEFAULT_SCENARIO.parent / "gnss-jammed.toml"
+INS = InertialConfig(velocity_sigma_mps=0.05, bias_sigma_mps=0.02, bias_tau_s=300.0)
+
+
+def beacons(
+    scenario: Scenario, flight: FormationFlight, dialect: Dialect, sysid: int, seconds: float
+) -> list[tuple[Beacon, Truth, bool]]:
+    """A member's beacons, their truth sidecars and its SYS_STATUS GPS health, frame by frame."""
+    node = make_node(NodeConfig(scenario, sysid, start_s=0.0, duration_s=seconds), flight,
+                     dialect, Peers.plan(scenario.sysids))  # fmt: skip
+    out: list[tuple[Beacon, Truth, bool]] = []
+    gps_ok = True
+    decoder = Decoder(dialect)
+    while (t := node.next_timer()) is not None:
+        node.handle_timer(t)
+        for addr, data in node.datagrams_to_send():
+            if addr[1] != Peers.plan(scenario.sysids).ground[1]:
+                continue
+            events = decoder.decode(data)
+            for e in events:
+                if isinstance(e, Other) and e.msg.get_type() == "SYS_STATUS":
+                    gps_ok = bool(e.msg.onboard_control_sensors_health & 32)
+            b = next((e for e in events if isinstance(e, Beacon)), None)
+            tr = next((e for e in events if isinstance(e, Truth)), None)
+            if b is not None and tr is not None:
+                out.append((b, tr, gps_ok))
+    return out
+
+
+def test_a_jammed_member_reports_its_dead_reckoning_with_a_growing_covariance(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    jam = GnssJammer(carrier_sysid=1, radius_m=5000.0, sysids=(3,), start_s=2.0, end_s=6.0)
+    sc = dataclasses.replace(paper, faults=(jam,), sensors=SensorsConfig(inertial=INS))
+    rows = beacons(sc, flight, dialect, 3, 8.0)
+    assert len(rows) == 80
+    flags = [b.gnss_denied for b, _, _ in rows]
+    assert flags == [False] * 20 + [True] * 40 + [False] * 20
+    denied = [b for b, _, _ in rows if b.gnss_denied]
+    sig = [b.accuracy_m for b in denied]
+    assert sig[0] > paper.navigation.k and all(a < b for a, b in zip(sig, sig[1:], strict=False))
+    for b, s in zip(denied, sig, strict=True):  # float32 on the wire
+        assert b.covariance_m2 == pytest.approx((s * s, 0.0, 0.0, s * s, 0.0, s * s), rel=1e-6)
+    # never truth: the last fix's error, then the inertial drift on top of it
+    last_fix = np.subtract(rows[19][0].position, rows[19][1].position)
+    first_dr = np.subtract(rows[20][0].position, rows[20][1].position)
+    assert np.linalg.norm(first_dr - last_fix) < 0.01 and np.linalg.norm(first_dr) > 0.0
+    assert all(b.covariance_m2 is None and b.accuracy_m == pytest.approx(paper.navigation.k)
+               for b, _, _ in rows if not b.gnss_denied)  # fmt: skip
+    # a GCS sees the GPS sensor unhealthy while it is jammed (SYS_STATUS once a second)
+    assert [ok for _, _, ok in rows[::10]] == [True, True, False, False, False, False, True, True]
+
+
+def test_an_exact_inertial_unit_keeps_the_last_fix_and_its_covariance() -> None:
+    nav = Navigator(GnssReceiver(0.5, "white", 1, 2), InertialConfig(), frames=range(10),
+                    denied_mask=np.array([False] * 3 + [True] * 7), frame_s=0.1, seed=1,
+                    sysid=2)  # fmt: skip
+    truth = np.array([4e6, 1e6, 4.7e6])
+    fix = nav.report(2, truth).position
+    for f in range(3, 10):
+        r = nav.report(f, truth)
+        assert r.denied and r.sigma_m == pytest.approx(0.5)
+        np.testing.assert_allclose(r.position, fix, atol=1e-9)
+
+
+def test_dead_reckoning_variance_is_the_inertial_models() -> None:
+    # white velocity noise alone: after n frames the variance is k^2 + n (sigma_v dt)^2
+    ins = InertialConfig(velocity_sigma_mps=0.1)
+    nav = Navigator(GnssReceiver(0.5, "white", 1, 2), ins, frames=range(101),
+                    denied_mask=np.array([False] + [True] * 100), frame_s=0.1, seed=1,
+                    sysid=2)  # fmt: skip
+    r = nav.report(100, np.zeros(3))
+    assert r.sigma_m == pytest.approx(math.sqrt(0.25 + 100 * 0.01**2), rel=1e-12)
+
+
+def test_the_shipped_scenario_jams_three_members_for_two_minutes() -> None:
+    sc = load_scenario(JAMMED)
+    (jam,) = sc.faults
+    assert isinstance(jam, GnssJammer) and jam.sysids == (3, 4, 5)
+    assert (jam.start_s, jam.end_s) == (20.0, 140.0) and jam.power_dbm == 40.0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_the_gnss_jammed_scenario_over_udp_in_lockstep_is_the_in_memory_run(
+    tmp_path: Path,
+) -> None:
+    common = ["--scenario", str(JAMMED), "--start", "10", "--duration", "20"]
+    assert main(["simulate", *common, "--run-dir", str(tmp_path / "memory")]) == 0
+    port = free_base_port()
+    argv = ["up", *common, "--run-dir", str(tmp_path / "udp"), "--base-port", str(port)]
+    argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress", "--lockstep"]
+    assert main(argv) == 0
+    memory, udp = (json.loads((tmp_path / r / "summary.json").read_text())
+                   for r in ("memory", "udp"))  # fmt: skip
+    assert udp["lost_slots"] == 0 and udp["digest"] == memory["digest"]
+    (window,) = udp["fault_windows"]
+    assert window["kind"] == "gnss_jammer" and window["sysids"] == [3, 4, 5]
+    assert window["frames"] == 100  # 20 s to 30 s of the run
