@@ -38,6 +38,9 @@ from emulator.study import cooperative as coop
 
 METHODS = ("coop_smoother", "coop_ci", "coop_naive")
 JAM_AT_S, SCORE_FROM_S = 10.0, 30.0
+#: the smoother's marginal covariances once a second (each costs what an update does);
+#: its NEES is taken at those epochs
+OPTIONS: dict[str, dict[str, object]] = {"coop_smoother": {"covariance_every": 10}}
 
 
 def flight_of(geometry: str) -> FormationFlight:
@@ -88,10 +91,9 @@ def report_main(
             f"filter {worst_ci:.2f} (target <= 1.2: {verdict(max(worst, worst_ci) <= 1.2)})"
         )
         below = bool(np.all(sm.rms_h_m <= ci.rms_h_m))
-        print(
-            f"  smoother at or below the filter, every UAV: {verdict(below)} "
-            f"(smoother {np.round(sm.rms_h_m, 3).tolist()} m, filter {np.round(ci.rms_h_m, 3).tolist()} m)"
-        )
+        print(f"  smoother at or below the filter, every UAV: {verdict(below)}")
+        print(f"    smoother {np.round(sm.rms_h_m, 3).tolist()} m")
+        print(f"    filter   {np.round(ci.rms_h_m, 3).tolist()} m")
         print(
             f"  motion bound {np.round(sm.motion_h_m, 3).tolist()} m; "
             f"snapshot bound {np.round(sm.snapshot_h_m, 3).tolist()} m"
@@ -116,9 +118,8 @@ def report_main(
                 f"({100 * s.nees_inside:.0f} % of epochs inside)"
             )
         r = results[(geometry, "none keep", 0.5)]
-        print(
-            f"{geometry}, no UAV keeps GNSS, k = 0.5 (from {JAM_AT_S:g} s to {r.setup.duration_s:g} s)"
-        )
+        span = f"from {JAM_AT_S:g} s to {r.setup.duration_s:g} s"
+        print(f"{geometry}, no UAV keeps GNSS, k = 0.5 ({span})")
         from scipy.stats import chi2
 
         for name in ("coop_smoother", "coop_ci"):
@@ -175,7 +176,8 @@ def report_table(results: dict[tuple[str, str, float], coop.CaseResult]) -> list
 def cost_of_ranges() -> list[dict[str, float]]:
     """The ranges of one frame: N(N - 1) / 2 double-sided exchanges, and the smoother's
     and the filter's time per epoch against N (one seed, 20 s, exact data)."""
-    print("\nranges a frame and the estimators' cost per epoch (ring formations, 20 s):")
+    print("\nranges a frame and the estimators' cost per epoch, every covariance each epoch"
+          " (ring formations, 20 s):")  # fmt: skip
     out = []
     for members in (4, 8, 16):
         with tempfile.TemporaryDirectory() as tmp:

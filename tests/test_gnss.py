@@ -4,6 +4,7 @@ a GCS sees the loss, and the shipped gnss-jammed scenario over UDP is the in-mem
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 from pathlib import Path
@@ -64,7 +65,7 @@ def test_a_jammed_member_reports_its_dead_reckoning_with_a_growing_covariance(
     assert flags == [False] * 20 + [True] * 40 + [False] * 20
     denied = [b for b, _, _ in rows if b.gnss_denied]
     sig = [b.accuracy_m for b in denied]
-    assert sig[0] > paper.navigation.k and all(a < b for a, b in zip(sig, sig[1:], strict=False))
+    assert sig[0] > paper.navigation.k and all(a < b for a, b in itertools.pairwise(sig))
     for b, s in zip(denied, sig, strict=True):  # float32 on the wire
         assert b.covariance_m2 == pytest.approx((s * s, 0.0, 0.0, s * s, 0.0, s * s), rel=1e-6)
     # never truth: the last fix's error, then the inertial drift on top of it

@@ -40,13 +40,16 @@ from numpy.typing import NDArray
 from emulator.fix.coop_filter import FilterStart
 from emulator.fix.network import MotionModel, NetworkEpoch, NetworkFix
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation_one
+from emulator.truth.portable import norm
 
 __all__ = ["DEFAULT_WINDOW_S", "FactorGraphSmoother", "gtsam_module"]
 
 F64 = NDArray[np.float64]
 
-#: the window of the graph, s
-DEFAULT_WINDOW_S = 2.0
+#: the window of the graph, s: ten epochs at the frame rate. The estimate of the
+#: newest epoch is the same with 1, 2 or 5 s on the paper's formation (the window's
+#: older epochs improve with a longer one), and the update's cost grows with it
+DEFAULT_WINDOW_S = 1.0
 
 
 def gtsam_module() -> Any:
@@ -60,13 +63,27 @@ def gtsam_module() -> Any:
     return gtsam
 
 
-def _baro_error(height: float) -> Any:
+def _baro_error(height: float, at: F64) -> Any:
+    """height(x) - ``height``: the WGS-84 height to second order about ``at`` (the UAV's
+    dead-reckoned guess, centimetres from it): ``h0 + n.d + (|d|^2 - (n.d)^2) / 2 r``
+    with n the up at ``at`` and r its distance from the centre; the third-order rest is
+    |d|^3 / r^2, 1e-14 m a metre away. One geodetic conversion a factor, not one a call."""
+    _, _, h0 = ecef2geodetic_rad(at)
+    base = float(h0) - height
+    up = enu_rotation_one(at)[2]
+    inv_2r = 0.5 / float(norm(at))
+    ax, ay, az = (float(v) for v in at)
+    ux, uy, uz = (float(v) for v in up)
+
     def error(this: Any, values: Any, jac: list[F64] | None) -> F64:
-        p = values.atPoint3(this.keys()[0])
-        _, _, h = ecef2geodetic_rad(np.asarray(p))
-        if jac is not None:
-            jac[0] = enu_rotation_one(np.asarray(p))[2:3, :]
-        return np.array([float(h) - height])
+        x, y, z = values.atPoint3(this.keys()[0])
+        dx, dy, dz = x - ax, y - ay, z - az
+        nd = ux * dx + uy * dy + uz * dz
+        if jac is not None:  # n + (d - n (n.d)) / r
+            jac[0] = np.array([[ux + 2.0 * inv_2r * (dx - ux * nd),
+                                uy + 2.0 * inv_2r * (dy - uy * nd),
+                                uz + 2.0 * inv_2r * (dz - uz * nd)]])  # fmt: skip
+        return np.array([base + nd + inv_2r * (dx * dx + dy * dy + dz * dz - nd * nd)])
 
     return error
 
@@ -107,9 +124,15 @@ class FactorGraphSmoother:
         window_s: float = DEFAULT_WINDOW_S,
         start: FilterStart | None = None,
         relinearize_threshold: float = 0.5,
+        covariance_every: int = 1,
     ) -> None:
         if not window_s > 0.0:
             raise ValueError(f"window_s: expected > 0, got {window_s}")
+        if covariance_every < 1:
+            raise ValueError(f"covariance_every: expected at least 1, got {covariance_every}")
+        #: the marginal covariances every this many epochs (the rest reuse the last)
+        self.covariance_every = covariance_every
+        self._cov: tuple[int, F64] | None = None
         self.gtsam = gtsam_module()
         self.motion = motion or MotionModel()
         self.window_s = window_s
@@ -166,7 +189,7 @@ class FactorGraphSmoother:
             graph.add(g.CustomFactor(s_u, [self._u(k - 1, i), self._u(k, i)], _bias_error(a)))
         return p_prev + disp - dt * u_prev, a * u_prev
 
-    def _measurements(self, graph: Any, epoch: NetworkEpoch) -> None:
+    def _measurements(self, graph: Any, epoch: NetworkEpoch, guess: F64) -> None:
         """This epoch's GNSS, baro and range factors."""
         g, k, have = self.gtsam, self._k, ~epoch.denied
         for i in range(epoch.n):
@@ -175,7 +198,7 @@ class FactorGraphSmoother:
                 sigma = self._iso(3, max(float(epoch.gnss_sigma_m[i]), 1e-6))
                 graph.add(g.PriorFactorPoint3(xk, epoch.gnss_ecef_m[i], sigma))
             if np.isfinite(epoch.baro_m[i]):
-                error = _baro_error(float(epoch.baro_m[i]))
+                error = _baro_error(float(epoch.baro_m[i]), guess[i])
                 graph.add(g.CustomFactor(self._iso(1, epoch.baro_sigma_m), [xk], error))
         for q, (i, j) in enumerate(epoch.pairs):
             r = float(epoch.range_m[q])
@@ -191,7 +214,7 @@ class FactorGraphSmoother:
         self._n = self._n or n
         graph = g.NonlinearFactorGraph()
         p0, u0 = self._start(graph, epoch) if self._last is None else self._motion(graph, epoch)
-        self._measurements(graph, epoch)
+        self._measurements(graph, epoch, p0)
         values = g.Values()
         stamps = g.FixedLagSmootherKeyTimestampMap()
         for i in range(n):
@@ -204,12 +227,15 @@ class FactorGraphSmoother:
         est = self._smoother.calculateEstimate()
         pos = np.array([est.atPoint3(self._x(k, i)) for i in range(n)])
         bias = np.array([est.atPoint3(self._u(k, i)) for i in range(n)])
-        cov = np.array([self._smoother.marginalCovariance(self._x(k, i)) for i in range(n)])
+        if self._cov is None or k - self._cov[0] >= self.covariance_every:
+            cov = np.array([self._smoother.marginalCovariance(self._x(k, i)) for i in range(n)])
+            self._cov = (k, cov)
+        age, cov = k - self._cov[0], self._cov[1]
         self._last = (pos, bias)
         self._times = [(kk, t) for kk, t in self._times if t > epoch.t_s - self.window_s]
         self._times.append((k, epoch.t_s))
         self._k += 1
-        return NetworkFix(pos, cov)
+        return NetworkFix(pos, cov, age)
 
     def smoothed(self) -> dict[float, F64]:
         """The window's epochs now, by sim time: (N, 3) positions each (later ranges in)."""

@@ -145,10 +145,15 @@ class NetworkEpoch:
 
 @dataclass(frozen=True)
 class NetworkFix:
-    """Every UAV's position (N, 3) ECEF m and marginal covariance (N, 3, 3) m^2."""
+    """Every UAV's position (N, 3) ECEF m and marginal covariance (N, 3, 3) m^2.
+
+    ``covariance_age``: how many epochs ago the covariance was computed (an
+    estimator may compute it less often than it steps; 0: at this epoch).
+    """
 
     position_ecef_m: F64
     covariance: F64
+    covariance_age: int = 0
 
 
 @runtime_checkable

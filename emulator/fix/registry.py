@@ -257,7 +257,11 @@ def _coop_smoother(
 ) -> CooperativeEstimator:
     from emulator.fix.coop_graph import FactorGraphSmoother  # GTSAM: only when asked for
 
-    opts = _options("coop_smoother", options, {"window_s": float, "relinearize_threshold": float})
+    opts = _options(
+        "coop_smoother",
+        options,
+        {"window_s": float, "relinearize_threshold": float, "covariance_every": int},
+    )
     try:
         return FactorGraphSmoother(motion, start=start, **opts)  # type: ignore[arg-type]
     except ValueError as exc:

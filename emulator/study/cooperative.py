@@ -61,8 +61,8 @@ __all__ = [
     "gnss_jammers_of",
     "jam_all_but",
     "motion_bound",
-    "network_bounds",
     "nees_band",
+    "network_bounds",
     "run",
     "score",
     "snapshot_bound",
@@ -225,10 +225,12 @@ def draw(flight: FormationFlight, setup: CoopSetup) -> Draw:
 @dataclass(frozen=True)
 class Track:
     """An estimator's answers over a draw: (B, T, N, 3) positions, (B, T, N, 3, 3)
-    covariances, and its wall time per epoch, s."""
+    covariances, (T,) whether each epoch's covariance was computed at it, and the
+    wall time per epoch, s."""
 
     position: F64
     covariance: F64
+    fresh: B8
     seconds_per_epoch: float
 
 
@@ -260,8 +262,9 @@ def run(
             if progress is not None:
                 progress(i + 1, b)
         pos, cov = np.stack(ps), np.stack(cs)
+    fresh = np.array([f.covariance_age == 0 for f in fixes])
     per_epoch = (time.perf_counter() - t0) / (len(d.epochs) * (1 if batched else b))
-    return Track(pos, cov, per_epoch)
+    return Track(pos, cov, fresh, per_epoch)
 
 
 def snapshot_bound(d: Draw, setup: CoopSetup) -> F64:
@@ -396,8 +399,10 @@ def score(d: Draw, track: Track, snapshot: F64, bound: MotionBound, *, from_s: f
     with np.errstate(invalid="ignore"):
         snap = np.sqrt(_horizontal(snapshot[sel], rot, is_cov=True).mean(axis=0))
     mot = np.sqrt(_horizontal(bound.marginal[sel], rot, is_cov=True).mean(axis=0))
-    cov = track.covariance[:, sel]
-    nees = (err[..., None, :] @ np.linalg.solve(cov, err[..., None]))[..., 0, 0]  # (B, T, N)
+    fresh = track.fresh[sel]  # the NEES where the covariance is the epoch's own
+    cov = track.covariance[:, sel][:, fresh]
+    e_f = err[:, fresh]
+    nees = (e_f[..., None, :] @ np.linalg.solve(cov, e_f[..., None]))[..., 0, 0]  # (B, T', N)
     per_epoch = nees.mean(axis=(0, 2))
     band = nees_band(nees.shape[0] * nees.shape[2])
     inside = float(((per_epoch >= band[0]) & (per_epoch <= band[1])).mean())
