@@ -15,9 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
-from ground.monitor import FixRow
+from ground.monitor import FixRow, MemberRow
 
-__all__ = ["along_cross", "gaps", "plot_run", "units"]
+__all__ = ["along_cross", "gaps", "plot_members", "plot_run", "units"]
 
 F64 = NDArray[np.float64]
 
@@ -254,3 +254,38 @@ def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
         _plot_tracks(rows, out_dir / "tracks.png"),
         _plot_consistency(rows, out_dir / "consistency.png"),
     ]
+
+
+def plot_members(rows: Sequence[MemberRow], run_dir: Path) -> Path | None:
+    """members.png: every member's horizontal navigation error against time, with the
+    3-sigma it stated (horizontal: 3 sqrt(2) sigma), its GNSS-denied spans shaded;
+    None when the run has no member rows."""
+    sysids = sorted({r.sysid for r in rows})
+    if not sysids:
+        return None
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(sysids), 1, figsize=(10, 1.9 * len(sysids) + 0.8),
+                             sharex=True, squeeze=False)  # fmt: skip
+    for ax, sysid in zip(axes[:, 0], sysids, strict=True):
+        mine = [r for r in rows if r.sysid == sysid]
+        t = np.array([r.t_s for r in mine])
+        h = np.array([float(np.sqrt(r.err_e_m**2 + r.err_n_m**2)) for r in mine])
+        three = 3.0 * np.sqrt(2.0) * np.array([r.sigma_m for r in mine])
+        off = np.array([r.gnss_denied for r in mine])
+        top = float(max(np.nanmax(three), np.nanmax(h))) * 1.1
+        if off.any():
+            ax.fill_between(t, 0.0, top, where=off, color=GAP_COLOUR, step="mid")
+        ax.plot(t, h, lw=0.8, label="horizontal error")
+        ax.plot(t, three, lw=0.8, ls="--", color="C3", label="3-sigma it stated")
+        ax.set_ylim(0.0, top)
+        ax.set_ylabel(f"UAV {sysid}, m")
+        ax.grid(True, alpha=0.3)
+    from matplotlib.patches import Patch
+
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    handles.append(Patch(color=GAP_COLOUR))
+    labels.append("GNSS denied: its dead reckoning")
+    axes[0, 0].legend(handles, labels, loc="upper left", fontsize=8, ncol=3)
+    axes[0, 0].set_title("the members' reported positions against truth")
+    axes[-1, 0].set_xlabel("time, s")
+    return _save(plt, fig, run_dir / "members.png")

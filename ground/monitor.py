@@ -13,16 +13,40 @@ from dataclasses import dataclass
 import numpy as np
 
 from emulator.truth.geodesy import ecef2enu_error
-from protocol.events import FixReport, Truth
+from protocol.events import Beacon, FixReport, Truth
 from protocol.status import usable
 from protocol.units import PS_PER_S
 
-__all__ = ["Aggregates", "FixRow", "GroundMonitor", "lost_slots"]
+__all__ = ["Aggregates", "FixRow", "GroundMonitor", "MemberRow", "lost_slots", "member_row"]
 
 
 def lost_slots(members: int, members_heard: int) -> int:
     """The member slots of one frame whose beacon the leader did not get."""
     return members - min(members_heard, members)
+
+
+@dataclass(frozen=True)
+class MemberRow:
+    """One member's reported position of one frame against its truth: its GNSS fix or,
+    GNSS denied, its own navigation solution, with the 1-sigma per axis it stated."""
+
+    frame: int
+    sysid: int
+    t_s: float
+    gnss_denied: bool
+    err_e_m: float
+    err_n_m: float
+    err_u_m: float
+    sigma_m: float
+
+
+def member_row(beacon: Beacon, truth: Truth) -> MemberRow:
+    """A member's beacon joined with its truth sidecar of the same frame."""
+    true = np.asarray(truth.position)
+    e, n, u = ecef2enu_error(np.asarray(beacon.position) - true, true)
+    t_s = (truth.t_ps + truth.t_frac_ps) / PS_PER_S
+    return MemberRow(beacon.frame, beacon.sysid, t_s, beacon.gnss_denied, e, n, u,
+                     float(beacon.accuracy_m))  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
-from ground.monitor import FixRow, GroundMonitor
+from ground.monitor import FixRow, GroundMonitor, MemberRow, member_row
 from ground.runtime_faults import RuntimeFaultLog
 from protocol.codec import Decoder
 from protocol.dialect import Dialect
@@ -45,6 +45,9 @@ log = logging.getLogger(__name__)
 #: GCS clients (besides the --out outputs) that get the stream at once; more drop the
 #: oldest (docs/SECURITY.md)
 MAX_CLIENTS = 16
+#: a member's beacon or truth waiting for its other half: at most this many (a member
+#: that sends one and never the other cannot grow the ground)
+MAX_MEMBER_HALVES = 4096
 #: the UAVs' periodic messages besides the hot ones (emulator/node/vehicle.py); any
 #: other message from a UAV answers a GCS and is forwarded at once, not at the frame's end
 STREAMS = frozenset({"ATTITUDE", "VFR_HUD", "SYS_STATUS", "GPS_RAW_INT"})
@@ -148,6 +151,9 @@ class GroundNode:
         self._flush_s: float | None = None
         #: every valid frame from the UAVs, SIM_TRUTH included, with its sim time: the tlog
         self._tlog: list[tuple[float, bytes]] = []
+        #: the members' beacons and truth by (sysid, frame), until both halves are in
+        self._member_half: dict[tuple[int, int], Beacon | Truth] = {}
+        self._member_rows: list[MemberRow] = []
 
     # -- the sans-I/O interface -------------------------------------------------
 
@@ -179,6 +185,8 @@ class GroundNode:
             self._tlog.append((now_s, raw))
             if isinstance(ev, Truth | FixReport):
                 self._join(ev, now_s)
+            if isinstance(ev, Beacon | Truth) and ev.sysid != self.config.leader_sysid:
+                self._join_member(ev)
             if isinstance(ev, Truth | Beacon) and not self.config.forward_ranging:
                 continue  # simulation only, and the ranging link's own: not for the GCS
             if isinstance(ev, Other):
@@ -232,6 +240,11 @@ class GroundNode:
         out, self._rows = self._rows, []
         return out
 
+    def take_member_rows(self) -> list[MemberRow]:
+        """The members' navigation rows made since the last call, for the store."""
+        out, self._member_rows = self._member_rows, []
+        return out
+
     def take_tlog(self) -> list[tuple[float, bytes]]:
         """(sim time, frame) of every UAV frame received since the last call, for the tlog."""
         out, self._tlog = self._tlog, []
@@ -258,6 +271,21 @@ class GroundNode:
             return
         add = self.monitor.add_truth if isinstance(ev, Truth) else self.monitor.add_fix
         self._keep(add(ev), now_s)  # type: ignore[arg-type]
+
+    def _join_member(self, ev: Beacon | Truth) -> None:
+        """A member's beacon and its truth of one frame: its navigation error (once)."""
+        c = self.config
+        if not c.first_frame <= ev.frame < c.first_frame + c.expected_frames:
+            return
+        key = (ev.sysid, ev.frame)
+        other = self._member_half.pop(key, None)
+        if other is None:
+            if len(self._member_half) < MAX_MEMBER_HALVES:
+                self._member_half[key] = ev
+            return
+        beacon, truth = (ev, other) if isinstance(ev, Beacon) else (other, ev)
+        if isinstance(beacon, Beacon) and isinstance(truth, Truth):
+            self._member_rows.append(member_row(beacon, truth))
 
     def _keep(self, row: FixRow | None, now_s: float) -> None:
         if row is None:

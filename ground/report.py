@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ground.figures import plot_run
-from ground.monitor import FixRow, lost_slots
+from ground.figures import plot_members, plot_run
+from ground.monitor import FixRow, MemberRow, lost_slots
 from protocol.status import FixStatus
 
 __all__ = [
@@ -19,8 +19,10 @@ __all__ = [
     "check_invariants",
     "digest",
     "lost_slot_warnings",
+    "plot_members",
     "plot_run",
     "summarise",
+    "summarise_members",
     "unexplained_lost_slots",
     "write_summary",
 ]
@@ -200,6 +202,31 @@ def summarise(
     }
     check_invariants(summary)
     return summary
+
+
+def summarise_members(rows: list[MemberRow]) -> dict[str, dict[str, Any]]:
+    """Each member's navigation, by sysid: frames, frames GNSS-denied, the horizontal
+    RMS error with GNSS and without, the worst without, and the share of frames within
+    the 3-sigma it stated (horizontal: 3 sqrt(2) sigma)."""
+    out: dict[str, dict[str, Any]] = {}
+    for sysid in sorted({r.sysid for r in rows}):
+        mine = [r for r in rows if r.sysid == sysid]
+        h = np.array([float(np.sqrt(r.err_e_m**2 + r.err_n_m**2)) for r in mine])
+        off = np.array([r.gnss_denied for r in mine])
+        sig = np.array([r.sigma_m for r in mine])
+
+        def rms(x: np.ndarray) -> float | None:
+            return float(np.sqrt(np.mean(x**2))) if x.size else None
+
+        out[str(sysid)] = {
+            "frames": len(mine),
+            "gnss_denied_frames": int(off.sum()),
+            "error_h_rms_gnss_m": rms(h[~off]),
+            "error_h_rms_denied_m": rms(h[off]),
+            "error_h_max_denied_m": float(h[off].max()) if off.any() else None,
+            "within_3sigma_h": float(np.mean(h <= 3.0 * np.sqrt(2.0) * sig)) if h.size else None,
+        }
+    return out
 
 
 def write_summary(summary: dict[str, Any], path: Path) -> None:

@@ -26,7 +26,7 @@ from rich.live import Live
 from rich.table import Table
 
 from ground.node import GroundNode
-from ground.report import plot_run, summarise, write_summary
+from ground.report import plot_members, plot_run, summarise, summarise_members, write_summary
 from ground.store import FixStore, RunRecord
 from ground.tlog import TlogWriter, epoch_us
 from ground.view import LiveView
@@ -163,6 +163,7 @@ class GroundService:
         try:
             path = self.store.path
             rows = self.node.take_rows()
+            self.store.add_members(self.node.take_member_rows())
             self.store.add(rows, now_s)
             path = self.tlog.path
             frames = self.node.take_tlog()
@@ -190,6 +191,7 @@ class GroundService:
         if self.failed is not None:
             return self._finish_failed(now_s)
         rows_left, frames_left = self.node.take_rows(), self.node.take_tlog()
+        self.store.add_members(self.node.take_member_rows())
         self.store.add(rows_left, now_s)
         self.tlog.write(frames_left)
         self.tlog.close()
@@ -198,6 +200,7 @@ class GroundService:
             self.view.close()
         config = self.node.config
         rows = self.store.all()
+        members = self.store.members()
         flown = config.expected_frames if self.node.done else config.frames_due(now_s)
         missed = self.store.missed() - {r.frame for r in rows}
         summary = summarise(
@@ -213,6 +216,7 @@ class GroundService:
             missed=missed,
         )
         summary["complete"] = bool(summary["complete"] and self.node.done)
+        summary["members"] = summarise_members(members)
         summary["malformed_datagrams"] = self.node.decoder.stats.malformed
         latency = np.array([r.latency_s for r in rows if math.isfinite(r.latency_s)])
         if latency.size:  # every stored row's, over the whole run (restarts included)
@@ -237,6 +241,7 @@ class GroundService:
         write_summary(summary, self.run_dir / "summary.json")
         if self.plots:
             plot_run(rows, self.run_dir)
+            plot_members(members, self.run_dir)
         return summary
 
     def _finish_failed(self, now_s: float) -> dict[str, Any]:

@@ -15,12 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ground.monitor import FixRow
+from ground.monitor import FixRow, MemberRow
 from protocol.status import FixStatus
 
 __all__ = ["FixStore", "RunRecord", "unfinished_run"]
 
 _COLUMNS = [f.name for f in dataclasses.fields(FixRow)]
+_MEMBER_COLUMNS = [f.name for f in dataclasses.fields(MemberRow)]
 #: a row's values in column order (its fields are scalars: no deep copy as astuple makes)
 _VALUES = operator.attrgetter(*_COLUMNS)
 _TYPES = {"bool": "INTEGER", "int": "INTEGER", "float": "REAL"}
@@ -91,6 +92,10 @@ class FixStore:
         cols = ", ".join(f"{c} {_TYPES.get(hints[c], 'REAL')}" for c in _COLUMNS)
         self.db.execute(f"CREATE TABLE IF NOT EXISTS fixes ({cols}, PRIMARY KEY (frame))")
         self.db.execute(f"CREATE TABLE IF NOT EXISTS run ({', '.join(_RUN_COLUMNS)})")
+        # every member's reported position against its truth (GNSS or its own solution)
+        hints = {f.name: str(f.type) for f in dataclasses.fields(MemberRow)}
+        cols = ", ".join(f"{c} {_TYPES.get(hints[c], 'REAL')}" for c in _MEMBER_COLUMNS)
+        self.db.execute(f"CREATE TABLE IF NOT EXISTS members ({cols}, PRIMARY KEY (sysid, frame))")
         # frames the ground could not see (it was down): neither lost nor flown clean
         self.db.execute("CREATE TABLE IF NOT EXISTS missed (first_frame, last_frame)")
         # the status bits by name (docs/EMULATOR.md, "metrics.sqlite"): one 0/1 column per flag
@@ -156,6 +161,26 @@ class FixStore:
         ):
             self.commit(now_s)
         return len(values)
+
+    def add_members(self, rows: Iterable[MemberRow]) -> None:
+        """Insert members' navigation rows (committed with the fixes' next batch)."""
+        marks = ", ".join("?" for _ in _MEMBER_COLUMNS)
+        values = [dataclasses.astuple(r) for r in rows]
+        if values:
+            self.db.executemany(f"INSERT OR IGNORE INTO members VALUES ({marks})", values)
+
+    def members(self) -> list[MemberRow]:
+        """Every member's navigation row, by sysid then frame."""
+        self.commit()
+        cur = self.db.execute(
+            f"SELECT {', '.join(_MEMBER_COLUMNS)} FROM members ORDER BY sysid, frame"
+        )
+        nan = float("nan")
+        out = []
+        for r in cur:
+            rest = (nan if v is None else float(v) for v in r[4:])
+            out.append(MemberRow(int(r[0]), int(r[1]), float(r[2]), bool(r[3]), *rest))
+        return out
 
     def commit(self, now_s: float | None = None) -> None:
         self.db.commit()

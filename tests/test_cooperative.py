@@ -1,40 +1,23 @@
-"""Cooperative positioning: the GNSS jammer, the network bound, both estimators on exact
-data and against the bound by Monte Carlo."""
+"""The cooperative study and its command: the GNSS jammer's reach, the methods by name,
+`tsitl geometry --cooperative`."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from emulator import FormationFlight
+from emulator.cli import main
 from emulator.devices.fault_plan import GnssJammer
 from emulator.devices.gnss import GNSS_SIGNAL_DBM, denied, jamming_to_signal_db
-from emulator.fix.coop_filter import DistributedFilter, FilterStart
-from emulator.fix.network import (
-    MotionModel,
-    NetworkEpoch,
-    all_pairs,
-    horizontal_sigma,
-    snapshot_information,
-)
 from emulator.fix.registry import COOPERATIVE, MethodError, build_cooperative
 from emulator.study import cooperative as coop
 from emulator.truth.config import ConfigError
 from protocol.units import C_MPS
-
-KEEP = (4, 5)  # the two members that keep their GNSS in these tests
-
-
-def jammed(
-    flight: FormationFlight, keep: tuple[int, ...] = KEEP, start_s: float = 5.0
-) -> GnssJammer:
-    sysids = flight.states([0.0]).sysids
-    return coop.jam_all_but(sysids, keep, start_s)
-
-
-# -- the jammer ------------------------------------------------------------------------
+from tests import coop_draws
 
 
 def test_a_gnss_jammer_names_one_place_and_one_reach() -> None:
@@ -71,76 +54,12 @@ def test_denial_keeps_to_the_window_the_reach_and_the_sysids() -> None:
     ]
 
 
-# -- the bound -------------------------------------------------------------------------
-
-
-def test_pairs_are_every_pair_once() -> None:
-    pairs = all_pairs(6)
-    assert len(pairs) == 15
-    assert len({tuple(p) for p in pairs}) == 15 and (pairs[:, 0] < pairs[:, 1]).all()
-
-
-def test_gnss_alone_bounds_each_uav_by_k() -> None:
-    p = np.array([[6.4e6, 0.0, 0.0], [6.4e6, 500.0, 0.0], [6.4e6, 0.0, 700.0]])
-    info = snapshot_information(p, all_pairs(3), np.full(3, np.inf), np.full(3, 0.5), None)
-    np.testing.assert_allclose(np.linalg.inv(info), 0.25 * np.eye(9), atol=1e-15)
-
-
-def test_ranges_carry_gnss_to_a_denied_uav_along_the_lines_of_sight() -> None:
-    # the denied UAV 0 ranges to anchor 1 along x and anchor 2 along y (their own range not
-    # measured): its x is anchor 1's plus the range, its y anchor 2's, so each variance is
-    # k^2 + sigma_r^2 exactly; with no GNSS at all the information is singular
-    p = np.array([[10.0, 0.0, 6.4e6], [1010.0, 0.0, 6.4e6], [10.0, 1000.0, 6.4e6]])
-    sig_r = np.array([1e-3, 1e-3, np.inf])  # pairs (0, 1), (0, 2), (1, 2)
-    info = snapshot_information(p, all_pairs(3), sig_r, np.array([np.inf, 0.5, 0.5]), 1.0)
-    cov = np.linalg.inv(info)
-    assert cov[0, 0] == pytest.approx(0.25 + 1e-6, rel=1e-6)
-    assert cov[1, 1] == pytest.approx(0.25 + 1e-6, rel=1e-6)
-    none = snapshot_information(p, all_pairs(3), sig_r, np.full(3, np.inf), 1.0)
-    assert np.linalg.matrix_rank(none, tol=1e-6) < 9  # translation and rotation are free
-
-
-def test_horizontal_sigma_is_east_and_north_only() -> None:
-    at = np.array([6.4e6, 0.0, 0.0])  # on the equator at 0 E: up x, east y, north z
-    cov = np.diag([100.0, 4.0, 9.0])
-    assert horizontal_sigma(cov, at) == pytest.approx(math.sqrt(13.0))
-
-
-# -- exact data --------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def exact(flight: FormationFlight) -> coop.Draw:
-    setup = coop.CoopSetup(jammers=(jammed(flight),), duration_s=20.0, seeds=2, exact=True)
-    return coop.draw(flight, setup)
-
-
 @pytest.mark.parametrize("method", list(COOPERATIVE))
-def test_every_cooperative_method_is_exact_on_exact_data(method: str, exact: coop.Draw) -> None:
+def test_every_registered_method_is_exact_on_exact_data(method: str) -> None:
+    d = coop_draws.exact()
     spec, _ = build_cooperative(method)
-    track = coop.run(lambda: build_cooperative(method)[1], exact, batched=spec.batched)
-    err = np.abs(track.position - exact.truth.position[None])
-    assert exact.denied[-1].sum() == 3  # three UAVs without GNSS by the end
-    assert float(err.max()) <= 1e-6
-
-
-def test_the_filter_starts_a_uav_without_gnss_from_its_start(flight: FormationFlight) -> None:
-    sysids = flight.states([0.0]).sysids
-    f = coop.jam_all_but(sysids, KEEP, 0.0)
-    setup = coop.CoopSetup(jammers=(f,), duration_s=10.0, seeds=1, exact=True)
-    d = coop.draw(flight, setup)
-    with pytest.raises(ValueError, match="no GNSS at the first epoch"):
-        DistributedFilter().step(d.epochs[0])
-    start = FilterStart(d.truth.position[0] + 3.0, 5.0)
-    track = coop.run(lambda: DistributedFilter(start=start), d, batched=True)
-    err = np.abs(track.position[0, -1] - d.truth.position[-1])
-    assert float(err.max()) < 1e-3  # exact ranges and the two anchors pull it in
-
-
-def test_a_bad_epoch_names_its_field() -> None:
-    with pytest.raises(ValueError, match="gnss_ecef_m"):
-        NetworkEpoch(0.0, 0.1, (1, 2), all_pairs(2), np.zeros(1), np.ones(1), np.zeros((3, 3)),
-                     np.ones(2), np.zeros(2), 1.0, np.zeros((2, 3)))  # fmt: skip
+    track = coop.run(lambda: build_cooperative(method)[1], d, batched=spec.batched)
+    assert float(np.abs(track.position - d.truth.position[None]).max()) <= 1e-6
 
 
 def test_an_unknown_method_or_option_is_named() -> None:
@@ -152,54 +71,23 @@ def test_an_unknown_method_or_option_is_named() -> None:
         build_cooperative("coop_smoother", options={"window_s": "long"})
 
 
-# -- against the bound, by Monte Carlo ---------------------------------------------------
+def test_the_bound_along_the_flight_is_the_motion_recursion(tmp_path: Path) -> None:
+    """`tsitl geometry --cooperative`: the table, the JSON and the plot; the denied UAVs'
+    snapshot bound above the anchors', the motion bound below every snapshot."""
+    out = tmp_path / "bound.json"
+    argv = ["geometry", "--cooperative", "--keep", "4,5", "--duration", "40", "--json",
+            str(out), "--plot", str(tmp_path / "bound.png")]  # fmt: skip
+    assert main(argv) == 0
+    uavs = {u["sysid"]: u for u in json.loads(out.read_text())["uavs"]}
+    assert uavs[4]["denied_share"] == 0 and uavs[1]["denied_share"] > 70
+    for s in (1, 2, 3):
+        assert uavs[s]["snapshot_h_median_m"] > uavs[4]["snapshot_h_median_m"]
+        assert uavs[s]["motion_h_median_m"] < uavs[s]["snapshot_h_median_m"]
+    assert (tmp_path / "bound.png").stat().st_size > 0
 
 
-@pytest.fixture(scope="module")
-def noisy(
-    flight: FormationFlight,
-) -> tuple[coop.CoopSetup, coop.Draw, np.ndarray, coop.MotionBound]:
-    setup = coop.CoopSetup(jammers=(jammed(flight),), duration_s=40.0, seeds=6)
-    d = coop.draw(flight, setup)
-    return setup, d, coop.snapshot_bound(d, setup), coop.motion_bound(d, setup)
-
-
-def test_the_distributed_filter_is_consistent_only_with_intersection(
-    noisy: tuple[coop.CoopSetup, coop.Draw, np.ndarray, coop.MotionBound],
+def test_geometry_names_a_uav_that_is_not_in_the_scenario(
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    setup, d, snap, bound = noisy
-    ci = coop.score(d, coop.run(lambda: DistributedFilter(setup.motion), d, batched=True),
-                    snap, bound, from_s=15.0)  # fmt: skip
-    naive = coop.score(
-        d, coop.run(lambda: DistributedFilter(setup.motion, intersection=False), d, batched=True),
-        snap, bound, from_s=15.0,
-    )  # fmt: skip
-    # covariance intersection is conservative: NEES below the band's top, never above it
-    assert ci.nees < ci.nees_band[1]
-    # counting a neighbour's information twice: far overconfident
-    assert naive.nees > 10.0 * naive.nees_band[1]
-    # the denied UAVs within 1.2x their snapshot bound; nothing beats the motion bound
-    assert np.all(ci.rms_h_m[ci.denied] <= 1.2 * ci.snapshot_h_m[ci.denied])
-    assert np.all(ci.rms_h_m >= 0.7 * ci.motion_h_m)
-
-
-def test_the_smoother_sits_at_the_motion_bound_and_its_nees_in_band(
-    noisy: tuple[coop.CoopSetup, coop.Draw, np.ndarray, coop.MotionBound],
-) -> None:
-    setup, d, snap, bound = noisy
-    short = coop.Draw(d.truth, d.epochs, d.denied, d.range_sigma_m)
-    s = coop.score(short, coop.run(lambda: build_cooperative("coop_smoother", setup.motion)[1],
-                                   short, batched=False), snap, bound, from_s=15.0)  # fmt: skip
-    lo, hi = s.nees_band
-    assert lo <= s.nees <= hi
-    # Monte Carlo of 6 draws over 25 s: within a third of the bound either way
-    ratio = s.rms_h_m / s.motion_h_m
-    assert np.all((ratio > 0.67) & (ratio < 1.5)), ratio
-    assert np.all(s.rms_h_m[s.denied] <= 1.2 * s.snapshot_h_m[s.denied])
-
-
-def test_motion_model_parameters_are_checked() -> None:
-    with pytest.raises(ValueError, match="bias_tau_s"):
-        MotionModel(bias_tau_s=0.0)
-    with pytest.raises(ValueError, match="velocity_sigma_mps"):
-        MotionModel(velocity_sigma_mps=-1.0)
+    assert main(["geometry", "--cooperative", "--keep", "4,9", "--duration", "5"]) != 0
+    assert "--keep [9]: not UAVs of the scenario [1, 2, 3, 4, 5]" in capsys.readouterr().err

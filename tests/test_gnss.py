@@ -124,3 +124,9 @@ def test_the_gnss_jammed_scenario_over_udp_in_lockstep_is_the_in_memory_run(
     (window,) = udp["fault_windows"]
     assert window["kind"] == "gnss_jammer" and window["sysids"] == [3, 4, 5]
     assert window["frames"] == 100  # 20 s to 30 s of the run
+    # the ground stores every member's navigation: the jammed ones' dead reckoning
+    members = udp["members"]
+    assert members == memory["members"]
+    assert [members[s]["gnss_denied_frames"] for s in ("2", "3", "4", "5")] == [0, 100, 100, 100]
+    assert members["3"]["error_h_rms_denied_m"] > 0.0 and members["3"]["within_3sigma_h"] > 0.95
+    assert (tmp_path / "udp" / "members.png").stat().st_size > 0

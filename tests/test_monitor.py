@@ -247,3 +247,19 @@ def test_the_ground_holds_back_only_the_uavs_periodic_streams(dialect: Dialect) 
     node.receive_datagram(encoder.encode([Other(2, ack)]), peers.uav(2), 0.01)
     (out,) = node.datagrams_to_send()
     assert [type(e).__name__ for e in Decoder(dialect).decode(out[1])] == ["Heartbeat", "Other"]
+
+
+def test_a_members_row_is_its_beacon_against_its_truth_in_east_north_up() -> None:
+    from ground.monitor import member_row
+    from ground.report import summarise_members
+
+    at = (6378137.0 + 1850.0, 0.0, 0.0)  # 0 N 0 E: east is +y, north +z, up +x
+    reported = (at[0] + 3.0, 1.0, -2.0)
+    beacon = Beacon(3, 7, 3, 0, reported, 0.5, gnss_denied=True)
+    row = member_row(beacon, Truth(3, 7, 700_000_000_000, 0.0, at, (0.0, 0.0, 0.0), 0.0))
+    assert (row.frame, row.sysid, row.gnss_denied, row.t_s) == (7, 3, True, 0.7)
+    assert (row.err_e_m, row.err_n_m, row.err_u_m) == pytest.approx((1.0, -2.0, 3.0), abs=1e-9)
+    s = summarise_members([row])["3"]
+    assert s["gnss_denied_frames"] == 1 and s["error_h_rms_gnss_m"] is None
+    assert s["error_h_rms_denied_m"] == pytest.approx(5.0**0.5)
+    assert s["within_3sigma_h"] == 0.0  # sqrt(5) > 3 sqrt(2) 0.5

@@ -109,3 +109,21 @@ def test_fix_flags_view_names_every_status_bit(tmp_path: Path) -> None:
         rows = {r[0]: dict(zip(names, r[1:], strict=True)) for r in got}
     assert set(rows[0].values()) == {0}
     assert {k for k, v in rows[1].items() if v} == {"ambiguous", "excluded"}
+
+
+def test_members_rows_round_trip_and_are_kept_once(tmp_path: Path) -> None:
+    from ground.monitor import MemberRow
+
+    store = FixStore(tmp_path / "m.sqlite")
+    rows = [MemberRow(f, s, f * 0.1, f > 1, 0.1 * f, -0.2, float("nan"), 0.5 + f)
+            for s in (3, 2) for f in range(3)]  # fmt: skip
+    store.add_members(rows)
+    store.add_members(rows[:2])  # a frame that comes again is kept out
+    back = store.members()
+    assert [(r.sysid, r.frame) for r in back] == [(2, 0), (2, 1), (2, 2), (3, 0), (3, 1), (3, 2)]
+    got = {(r.sysid, r.frame): r for r in back}
+    for r in rows:
+        b = got[(r.sysid, r.frame)]
+        assert b.gnss_denied == r.gnss_denied and b.err_e_m == r.err_e_m
+        assert math.isnan(b.err_u_m) and b.sigma_m == r.sigma_m
+    store.close()
