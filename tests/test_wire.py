@@ -229,3 +229,18 @@ def test_a_local_datagram_is_its_bytes_and_carries_their_frames() -> None:
     )
     assert type(data[:]) is bytes and type(bytes(data)) is bytes
     assert Decoder(DIALECT).decode(bytes(data))[:2] == events[:2]
+
+
+def test_a_jammed_members_flag_and_covariance_cross_both_paths(dialect: Dialect) -> None:
+    """RANGING_BEACON's extensions (gnss, cov_*): the fast path and pymavlink agree, and a
+    beacon that states no covariance sends none (zeros, trimmed) and reads back None."""
+    cov = (2.25, 0.5, -0.25, 4.0, 0.125, 9.0)  # float32-exact
+    jammed = Beacon(3, 8, 2, 10**12, (3.9e6, 1.4e6, 4.7e6), 1.5, 7, 0.25, True, cov)
+    clean = Beacon(3, 9, 2, 10**12 + 10**11, (3.9e6, 1.4e6, 4.7e6), 0.5, 7, 0.25)
+    enc = Encoder(dialect, 3)
+    data = enc.encode([jammed, clean])
+    msgs = dialect.MAVLink(None).parse_buffer(data)
+    assert msgs[0].gnss == 1 and (msgs[0].cov_xx, msgs[0].cov_zz) == (2.25, 9.0)
+    assert msgs[1].gnss == 0 and msgs[1].cov_yy == 0.0
+    assert Decoder(dialect).decode(data) == [jammed, clean]
+    assert Encoder(dialect, 3, fast=False).encode([jammed, clean]) == data  # pymavlink's bytes
