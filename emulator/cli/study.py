@@ -41,6 +41,13 @@ DEMO_DRAWS = 10
 TABLE_WIDTH = 120
 
 
+def _write_json(doc: dict[str, Any], path: Path, *, say: bool = True) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2) + "\n")
+    if say:
+        print(f"json -> {path}")
+
+
 def scenario_with(
     path: Path | None, straight: Literal["geodesic", "ecef_chord"] | None = None
 ) -> Scenario:
@@ -119,8 +126,7 @@ def sweep(
         "command": command,
         "rows": [r.to_dict() for r in rows],
     }
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(doc, indent=2) + "\n")
+    _write_json(doc, json_path, say=False)
     table = Table(title=f"k sweep, model {model}, {draws} draws x {len(truth.t_s)} epochs")
     for col in ("k", "method", "mean m", "var m²", "rms m", "p95 m", "|Δd| min-max m"):
         table.add_column(col, justify="right")
@@ -191,9 +197,7 @@ def geometry(
                 for v in variants
             ],
         }
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(doc, indent=2) + "\n")
-        print(f"json -> {json_path}")
+        _write_json(doc, json_path)
     if plot is not None:
         from emulator.study.geometry_plots import plot_bounds
 
@@ -334,11 +338,8 @@ def cooperative_geometry(
         raise ValueError(f"--k {k_m} and --rate {rate_hz}: expected numbers > 0")
     flight = FormationFlight(scenario)
     ins = scenario.sensors.inertial
-    motion = (
-        MotionModel(ins.velocity_sigma_mps, ins.bias_sigma_mps, ins.bias_tau_s)
-        if ins.velocity_sigma_mps > 0.0 or ins.bias_sigma_mps > 0.0
-        else MotionModel()
-    )
+    exact = ins.velocity_sigma_mps == 0.0 and ins.bias_sigma_mps == 0.0
+    motion = MotionModel() if exact else MotionModel.of(ins)
     sysids = scenario.sysids
     if keep is not None:
         unknown = [s for s in keep if s not in sysids]
@@ -388,9 +389,7 @@ def cooperative_geometry(
               " about the vertical free; only the inertial model bounds them")  # fmt: skip
     if json_path is not None:
         doc = {"scenario": scenario.name, "k_m": k_m, "rate_hz": rate_hz, "uavs": rows}
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(doc, indent=2) + "\n")
-        print(f"json -> {json_path}")
+        _write_json(doc, json_path)
     if plot is not None:
         from emulator.study.cooperative_plots import plot_network_bounds
 

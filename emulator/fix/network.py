@@ -38,6 +38,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.fix.ekf import VelocitySensorModel
 from emulator.truth.elementary import exp_f
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.portable import norm
@@ -79,6 +80,11 @@ class MotionModel:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         if not self.bias_tau_s > 0.0:
             raise ValueError(f"bias_tau_s: expected > 0, got {self.bias_tau_s}")
+
+    @classmethod
+    def of(cls, sensor: VelocitySensorModel) -> MotionModel:
+        """The model of a configured inertial unit (emulator.devices.config.InertialConfig)."""
+        return cls(sensor.velocity_sigma_mps, sensor.bias_sigma_mps, sensor.bias_tau_s)
 
     def decay(self, dt_s: float) -> float:
         """The bias's correlation over ``dt_s``: exp(-dt / tau)."""
