@@ -272,7 +272,7 @@ def plot_members(rows: Sequence[MemberRow], run_dir: Path) -> Path | None:
         h = np.array([float(np.sqrt(r.err_e_m**2 + r.err_n_m**2)) for r in mine])
         three = 3.0 * np.sqrt(2.0) * np.array([r.sigma_m for r in mine])
         off = np.array([r.gnss_denied for r in mine])
-        top = float(max(np.nanmax(three), np.nanmax(h))) * 1.1
+        top = max(float(max(np.nanmax(three), np.nanmax(h))) * 1.1, 1e-3)
         if off.any():
             ax.fill_between(t, 0.0, top, where=off, color=GAP_COLOUR, step="mid")
         ax.plot(t, h, lw=0.8, label="horizontal error")

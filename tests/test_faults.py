@@ -241,7 +241,7 @@ def test_runtime_link_failures_act_on_that_link_only(
 def test_the_loader_builds_the_kind_it_names(tmp_path: Path) -> None:
     """[[faults]] tables: the class their kind names; a missing parameter or an unknown
     kind is an error naming the key."""
-    from emulator.devices.fault_plan import FAULTS, Meaconer
+    from emulator.devices.fault_plan import FAULTS, GnssJammer, Meaconer
 
     def load(body: str) -> object:
         path = tmp_path / "f.toml"
@@ -258,8 +258,12 @@ def test_the_loader_builds_the_kind_it_names(tmp_path: Path) -> None:
         load('kind = "off"\nprobability = 0.5\n')
     assert set(FAULTS) == {
         "jammer", "loss", "burst_loss", "range_noise", "off", "clock_step", "clock_ppm",
-        "clock_ramp", "member_clock", "false_position", "meaconer",
+        "clock_ramp", "member_clock", "false_position", "meaconer", "gnss_jammer",
     }  # fmt: skip
+    jam = load('kind = "gnss_jammer"\ncarrier_sysid = 1\npower_dbm = 30.0\nsysids = [3]\n')
+    assert jam.faults[0] == GnssJammer(carrier_sysid=1, power_dbm=30.0, sysids=(3,))  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.radius_m"):
+        load('kind = "gnss_jammer"\ncarrier_sysid = 1\n')
 
 
 def test_faults_md_has_the_registry_table() -> None:
