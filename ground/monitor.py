@@ -38,15 +38,26 @@ class MemberRow:
     err_n_m: float
     err_u_m: float
     sigma_m: float
+    #: its own cooperative fix (TELEMETRIC_FIX from its sysid) against truth, and its
+    #: horizontal (per axis) 1-sigma; NaN when it sends none
+    fix_err_e_m: float = float("nan")
+    fix_err_n_m: float = float("nan")
+    fix_err_u_m: float = float("nan")
+    fix_sigma_h_m: float = float("nan")
 
 
-def member_row(beacon: Beacon, truth: Truth) -> MemberRow:
-    """A member's beacon joined with its truth sidecar of the same frame."""
+def member_row(beacon: Beacon, truth: Truth, fix: FixReport | None = None) -> MemberRow:
+    """A member's beacon joined with its truth sidecar of the same frame (and its fix)."""
     true = np.asarray(truth.position)
     e, n, u = ecef2enu_error(np.asarray(beacon.position) - true, true)
     t_s = (truth.t_ps + truth.t_frac_ps) / PS_PER_S
+    nan = float("nan")
+    fe = fn = fu = sig = nan
+    if fix is not None and np.all(np.isfinite(fix.position)):
+        fe, fn, fu = ecef2enu_error(np.asarray(fix.position) - true, true)
+        sig = float(fix.sigma_h_m)
     return MemberRow(beacon.frame, beacon.sysid, t_s, beacon.gnss_denied, e, n, u,
-                     float(beacon.accuracy_m))  # fmt: skip
+                     float(beacon.accuracy_m), fe, fn, fu, sig)  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -154,6 +154,7 @@ class GroundNode:
         #: the members' beacons and truth by (sysid, frame), until both halves are in
         self._member_half: dict[tuple[int, int], Beacon | Truth] = {}
         self._member_rows: list[MemberRow] = []
+        self._member_fix: dict[tuple[int, int], FixReport] = {}
 
     # -- the sans-I/O interface -------------------------------------------------
 
@@ -183,9 +184,10 @@ class GroundNode:
                 self.rejected["sysid from another address"] += 1
                 continue
             self._tlog.append((now_s, raw))
-            if isinstance(ev, Truth | FixReport):
+            member = ev.sysid != self.config.leader_sysid
+            if isinstance(ev, Truth | FixReport) and not (member and isinstance(ev, FixReport)):
                 self._join(ev, now_s)
-            if isinstance(ev, Beacon | Truth) and ev.sysid != self.config.leader_sysid:
+            if isinstance(ev, Beacon | Truth | FixReport) and member:
                 self._join_member(ev)
             if isinstance(ev, Truth | Beacon) and not self.config.forward_ranging:
                 continue  # simulation only, and the ranging link's own: not for the GCS
@@ -272,12 +274,17 @@ class GroundNode:
         add = self.monitor.add_truth if isinstance(ev, Truth) else self.monitor.add_fix
         self._keep(add(ev), now_s)  # type: ignore[arg-type]
 
-    def _join_member(self, ev: Beacon | Truth) -> None:
-        """A member's beacon and its truth of one frame: its navigation error (once)."""
+    def _join_member(self, ev: Beacon | Truth | FixReport) -> None:
+        """A member's beacon and its truth of one frame (with its own fix, sent before
+        them in the datagram): its navigation error (once)."""
         c = self.config
         if not c.first_frame <= ev.frame < c.first_frame + c.expected_frames:
             return
         key = (ev.sysid, ev.frame)
+        if isinstance(ev, FixReport):
+            if len(self._member_fix) < MAX_MEMBER_HALVES:
+                self._member_fix[key] = ev
+            return
         other = self._member_half.pop(key, None)
         if other is None:
             if len(self._member_half) < MAX_MEMBER_HALVES:
@@ -285,7 +292,7 @@ class GroundNode:
             return
         beacon, truth = (ev, other) if isinstance(ev, Beacon) else (other, ev)
         if isinstance(beacon, Beacon) and isinstance(truth, Truth):
-            self._member_rows.append(member_row(beacon, truth))
+            self._member_rows.append(member_row(beacon, truth, self._member_fix.pop(key, None)))
 
     def _keep(self, row: FixRow | None, now_s: float) -> None:
         if row is None:

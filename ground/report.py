@@ -218,8 +218,19 @@ def summarise_members(rows: list[MemberRow]) -> dict[str, dict[str, Any]]:
         def rms(x: np.ndarray) -> float | None:
             return float(np.sqrt(np.mean(x**2))) if x.size else None
 
+        fix_h = np.array([float(np.sqrt(r.fix_err_e_m**2 + r.fix_err_n_m**2)) for r in mine])
+        has_fix = np.isfinite(fix_h)
+        fix_sig = np.array([r.fix_sigma_h_m for r in mine])
         out[str(sysid)] = {
             "frames": len(mine),
+            "fixes": int(has_fix.sum()),
+            "fix_error_h_rms_m": rms(fix_h[has_fix]),
+            "fix_error_h_rms_denied_m": rms(fix_h[has_fix & off]),
+            "fix_within_3sigma_h": (
+                float(np.mean(fix_h[has_fix] <= 3.0 * np.sqrt(2.0) * fix_sig[has_fix]))
+                if has_fix.any()
+                else None
+            ),
             "gnss_denied_frames": int(off.sum()),
             "error_h_rms_gnss_m": rms(h[~off]),
             "error_h_rms_denied_m": rms(h[off]),

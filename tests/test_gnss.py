@@ -7,6 +7,7 @@ import dataclasses
 import itertools
 import json
 import math
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,39 @@ from tests.conftest import free_base_port, gcs_port
 
 JAMMED = DEFAULT_SCENARIO.parent / "gnss-jammed.toml"
 INS = InertialConfig(velocity_sigma_mps=0.05, bias_sigma_mps=0.02, bias_tau_s=300.0)
+
+
+class Gcs:
+    """pymavlink's mavutil on a GCS output, read by a thread: which sysid sent what, and
+    each one's SYS_STATUS GPS health in order."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{port}", source_system=254, dialect="telemetric"
+        )
+        self.seen: set[tuple[int, str]] = set()
+        self.gps_health: dict[int, list[bool]] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._stop.is_set():
+            msg = self.conn.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            sysid, name = msg.get_srcSystem(), msg.get_type()
+            self.seen.add((sysid, name))
+            if name == "SYS_STATUS":
+                ok = bool(msg.onboard_control_sensors_health & 32)
+                self.gps_health.setdefault(sysid, []).append(ok)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.conn.close()
 
 
 def beacons(
@@ -117,7 +151,16 @@ def test_the_gnss_jammed_scenario_over_udp_in_lockstep_is_the_in_memory_run(
     port = free_base_port()
     argv = ["up", *common, "--run-dir", str(tmp_path / "udp"), "--base-port", str(port)]
     argv += ["--gcs", f"127.0.0.1:{gcs_port(port)}", "--no-progress", "--lockstep"]
-    assert main(argv) == 0
+    gcs = Gcs(gcs_port(port))  # pymavlink's mavutil on the GCS output, all along
+    try:
+        assert main(argv) == 0
+    finally:
+        gcs.close()
+    # every vehicle's GPS_RAW_INT: the leader's telemetric fix, each member's own
+    assert {s for s, name in gcs.seen if name == "GPS_RAW_INT"} == {1, 2, 3, 4, 5}
+    assert {s for s, name in gcs.seen if name == "TELEMETRIC_FIX"} == {1, 2, 3, 4, 5}
+    # and a jammed member's GPS sensor unhealthy, a clean one's healthy, after 20 s
+    assert gcs.gps_health[3][-1] is False and gcs.gps_health[2][-1] is True
     memory, udp = (json.loads((tmp_path / r / "summary.json").read_text())
                    for r in ("memory", "udp"))  # fmt: skip
     assert udp["lost_slots"] == 0 and udp["digest"] == memory["digest"]

@@ -23,9 +23,18 @@ __all__ = ["Barometer"]
 class Barometer:
     """The emulated altimeter of the leader for one run."""
 
-    def __init__(self, config: BaroConfig, seed: int, span_s: tuple[float, float], frame_s: float):
+    def __init__(
+        self,
+        config: BaroConfig,
+        seed: int,
+        span_s: tuple[float, float],
+        frame_s: float,
+        sysid: int | None = None,
+    ):
         self.config = config
         self.seed = seed
+        #: a member's own baro (None: the leader's, its streams as they always were)
+        self.sysid = sysid
         self.frame_s = frame_s
         self.t0 = span_s[0]
         n = max(2, math.ceil((span_s[1] - span_s[0]) / frame_s) + 2)
@@ -38,5 +47,10 @@ class Barometer:
         """The height (m above the WGS-84 ellipsoid) it reads in ``frame`` at true time t."""
         c = self.config
         k = min(max(round((t_true_s - self.t0) / self.frame_s), 0), len(self._walk) - 1)
-        noise = c.sigma_m * float(baro_noise_rng(self.seed, frame).standard_normal())
+        rng = (
+            baro_noise_rng(self.seed, frame)
+            if self.sysid is None
+            else np.random.default_rng([self.seed, int(Salt.BARO_NOISE), frame, self.sysid])
+        )
+        noise = c.sigma_m * float(rng.standard_normal())
         return h_true_m + c.bias_m + float(self._walk[k]) + noise

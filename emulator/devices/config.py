@@ -171,6 +171,9 @@ class NavigationConfig:
 
     k: float = 0.0
     model: Literal["fixed", "white"] = "fixed"
+    #: each member's own cooperative filter (emulator.fix.coop_filter.MemberFilter) from
+    #: the ranges to the other members: "coop_ci"; "none": a denied member dead-reckons
+    cooperative: Literal["none", "coop_ci"] = "none"
 
     def __post_init__(self) -> None:
         if not self.k >= 0.0:

@@ -160,6 +160,8 @@ class Navigator:
         c = inertial
         bias = gauss_markov(rng, (3, n), c.bias_sigma_mps, c.bias_tau_s, frame_s).T
         white = rng.standard_normal((n, 3))
+        #: the inertial velocity bias held over each frame, m/s
+        self.bias_mps = bias
         #: the dead-reckoning error accumulated up to each frame (from the run's start)
         self._drift = np.cumsum(frame_s * (bias + c.velocity_sigma_mps * white), axis=0)
         self._var: tuple[int, int, F64] | None = None  # (fix frame, steps, 2x2 [p, u])
@@ -170,6 +172,11 @@ class Navigator:
     @property
     def denied_mask(self) -> B8:
         return self._denied
+
+    def drift_m(self, frame: int) -> F64:
+        """The inertial error (3,) accumulated up to ``frame`` since the run's start, m:
+        the measured displacement between two frames is the true one plus its difference."""
+        return np.asarray(self._drift[frame - self.frames.start])
 
     def _variance(self, fix_frame: int, steps: int) -> float:
         """Per-axis variance of the position ``steps`` frames after the fix at ``fix_frame``."""
@@ -195,7 +202,8 @@ class Navigator:
         if not self._denied[k]:
             return Report(self.receiver.fix(frame, true), False, self.receiver.sigma_m)
         last = int(self._last_fix[k])
-        fix_frame = self.frames.start + last  # may precede the run: the fix before it
+        # may precede the run: the fix before it (the first frame at the flight's start)
+        fix_frame = max(self.frames.start + last, 0)
         fix_err = self.receiver.errors.error(fix_frame)
         drift = self._drift[k] - (self._drift[last] if last >= 0 else 0.0)
         var = self._variance(fix_frame, k - last)

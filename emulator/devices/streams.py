@@ -23,6 +23,8 @@ processes happen to run.
 | inertial velocity noise | (seed, 0x1B1B, frame) | three normals per reading |
 | navigation study, draw s | (seed, 0x57D1, k index, model index, s) | one flight's every error |
 | a member's dead reckoning | (seed, sysid, 0x1B1C) | its inertial bias and noise, every frame |
+| a member's baro noise | (seed, 0xBA21, frame, sysid) | one normal per reading |
+| a range between members | (seed, frame, receiver, sender, 0xC0AB) | one normal per range |
 
 Fault indices stay below 100 (the scenario loader allows at most
 :data:`MAX_FAULTS`), so the salts never collide.
@@ -44,6 +46,7 @@ __all__ = [
     "clock_rng",
     "inertial_noise_rng",
     "member_inertial_rng",
+    "member_range_rng",
     "navigation_rng",
     "navigation_study_rng",
     "runtime_link_rng",
@@ -65,6 +68,7 @@ class Salt(enum.IntEnum):
     INERTIAL_NOISE = 0x1B1B
     NAVIGATION_STUDY = 0x57D1
     MEMBER_INERTIAL = 0x1B1C
+    MEMBER_RANGE = 0xC0AB
 
 
 def navigation_rng(seed: int, sysid: int, frame: int | None = None) -> np.random.Generator:
@@ -86,6 +90,11 @@ def channel_rng(seed: int, frame: int, sysid: int, salt: int) -> np.random.Gener
 def runtime_link_rng(seed: int, frame: int, sysid: int) -> np.random.Generator:
     """The runtime link fault's draws for one beacon."""
     return np.random.default_rng([seed, frame, sysid, int(Salt.RUNTIME_LINK)])
+
+
+def member_range_rng(seed: int, frame: int, receiver: int, sender: int) -> np.random.Generator:
+    """The noise of the range ``receiver`` measures to ``sender``'s beacon of ``frame``."""
+    return np.random.default_rng([seed, frame, receiver, sender, int(Salt.MEMBER_RANGE)])
 
 
 def baro_noise_rng(seed: int, frame: int) -> np.random.Generator:

@@ -41,7 +41,16 @@ from emulator.fix.network import MotionModel, NetworkEpoch, NetworkFix
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
 from emulator.truth.portable import dot, inv_det, matmul, matvec, norm, quad_form
 
-__all__ = ["OMEGA_GRID", "DistributedFilter", "FilterStart"]
+__all__ = [
+    "OMEGA_GRID",
+    "DistributedFilter",
+    "FilterStart",
+    "MemberFilter",
+    "ci_update",
+    "own_sensors",
+    "predict",
+    "scalar_update",
+]
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -126,98 +135,23 @@ class DistributedFilter:
         return x, p
 
     def _predict(self, x: F64, p: F64, epoch: NetworkEpoch) -> tuple[F64, F64]:
-        dt = epoch.dt_s
-        a = self.motion.decay(dt)
         d = np.where(np.isfinite(epoch.displacement_m), epoch.displacement_m, 0.0)
-        x = x.copy()
-        x[..., :3] = x[..., :3] + d - dt * x[..., 3:]
-        x[..., 3:] = a * x[..., 3:]
-        f = np.zeros(p.shape)
-        for k in range(3):
-            f[..., k, k] = 1.0
-            f[..., k, 3 + k] = -dt
-            f[..., 3 + k, 3 + k] = a
-        p = matmul(matmul(f, p), np.swapaxes(f, -1, -2))
-        q_p, q_u = self.motion.displacement_var(dt), self.motion.bias_drive_var(dt)
-        for k in range(3):
-            p[..., k, k] = p[..., k, k] + q_p
-            p[..., 3 + k, 3 + k] = p[..., 3 + k, 3 + k] + q_u
-        return x, _sym(p)
-
-    @staticmethod
-    def _scalar(x: F64, p: F64, h: F64, innov: F64, var: F64) -> tuple[F64, F64]:
-        """One scalar update of every filter, Joseph form; ``var`` inf: no update."""
-        ph = matvec(p, h)
-        s = dot(h, ph) + var
-        ok = np.isfinite(s) & np.isfinite(innov)
-        k = np.where(ok[..., None], ph / np.where(ok, s, 1.0)[..., None], 0.0)
-        x = x + k * np.where(ok, innov, 0.0)[..., None]
-        ikh = np.broadcast_to(np.eye(6), p.shape) - k[..., :, None] * h[..., None, :]
-        p = matmul(matmul(ikh, p), np.swapaxes(ikh, -1, -2))
-        p = p + np.where(ok, var, 0.0)[..., None, None] * (k[..., :, None] * k[..., None, :])
-        return x, _sym(p)
+        return predict(x, p, d, epoch.dt_s, self.motion)
 
     def _own_sensors(self, x: F64, p: F64, epoch: NetworkEpoch, skip_gnss: bool) -> tuple[F64, F64]:
-        if not skip_gnss:
-            g = epoch.gnss_ecef_m
-            var = np.where(np.isfinite(g).all(axis=-1), epoch.gnss_sigma_m**2, np.inf)
-            for a in range(3):
-                h = np.zeros(x.shape)
-                h[..., a] = 1.0
-                x, p = self._scalar(x, p, h, g[..., a] - x[..., a], var)
-        _, _, height = ecef2geodetic_rad(x[..., :3])
-        up = enu_rotation(x[..., :3])[..., 2, :]
-        h = np.concatenate([up, np.zeros(up.shape)], axis=-1)
-        var = np.full(height.shape, epoch.baro_sigma_m**2)
-        var = np.where(np.isfinite(epoch.baro_m), var, np.inf)
-        return self._scalar(x, p, h, epoch.baro_m - height, var)
+        g = np.where(skip_gnss, np.nan, epoch.gnss_ecef_m)
+        return own_sensors(x, p, g, epoch.gnss_sigma_m, epoch.baro_m, epoch.baro_sigma_m)
 
     def _ranges(self, x: F64, p: F64, epoch: NetworkEpoch) -> tuple[F64, F64]:
         """Every UAV's update with the ranges to its neighbours and their broadcasts."""
         if self._nb is None:
             self._nb = _neighbours(epoch.n, epoch.pairs)
         nb, pq = self._nb
-        pos = x[..., :3]
-        sent_p, sent_cov = pos.copy(), p[..., :3, :3].copy()
-        other = sent_p[..., nb, :]  # (..., N, N-1, 3)
-        diff = pos[..., :, None, :] - other
-        dist = norm(diff)
-        u = diff / dist[..., None]
-        z = epoch.range_m[..., pq]
-        meas_var = epoch.range_sigma_m[..., pq] ** 2
-        have = np.isfinite(z)
-        m = np.maximum(have.sum(axis=-1), 1)
-        cov_nb = sent_cov[..., nb, :, :]
-        nb_var = quad_form(u, cov_nb)
-        h = np.concatenate([u, np.zeros(u.shape)], axis=-1)  # (..., N, N-1, 6)
-        innov = np.where(have, z - dist, 0.0)
-        omegas = OMEGA_GRID if self.intersection else (1.0,)
-        best: tuple[F64, F64, F64] | None = None
-        for w in omegas:
-            share = (1.0 - w) / m if self.intersection else np.ones(m.shape)
-            r = meas_var + nb_var / share[..., None]
-            r = np.where(have, r, _NO_RANGE_VAR)
-            prior = p / w
-            ph = matmul(prior, np.swapaxes(h, -1, -2))  # (..., N, 6, N-1)
-            s = matmul(h, ph)
-            idx = np.arange(s.shape[-1])
-            s[..., idx, idx] = s[..., idx, idx] + r
-            s_inv, _ = inv_det(s)
-            k = matmul(ph, s_inv)  # (..., N, 6, N-1)
-            post = prior - matmul(k, np.swapaxes(ph, -1, -2))
-            tr = post[..., 0, 0] + post[..., 1, 1] + post[..., 2, 2]
-            x_new = x + matvec(k, innov)
-            if best is None:
-                best = (tr, x_new, post)
-            else:
-                better = tr < best[0]
-                best = (
-                    np.where(better, tr, best[0]),
-                    np.where(better[..., None], x_new, best[1]),
-                    np.where(better[..., None, None], post, best[2]),
-                )
-        assert best is not None
-        return best[1], _sym(best[2])
+        sent_p, sent_cov = x[..., :3].copy(), p[..., :3, :3].copy()
+        return ci_update(
+            x, p, epoch.range_m[..., pq], epoch.range_sigma_m[..., pq] ** 2,
+            sent_p[..., nb, :], sent_cov[..., nb, :, :], intersection=self.intersection,
+        )  # fmt: skip
 
     def step(self, epoch: NetworkEpoch) -> NetworkFix:
         if self._x is None or self._p is None:
@@ -229,3 +163,145 @@ class DistributedFilter:
         x, p = self._ranges(x, p, epoch)
         self._x, self._p = x, p
         return NetworkFix(x[..., :3].copy(), p[..., :3, :3].copy())
+
+
+# -- the steps, on arrays of any leading axes (..., 6) and (..., 6, 6) ------------------
+
+
+def predict(x: F64, p: F64, d: F64, dt: float, motion: MotionModel) -> tuple[F64, F64]:
+    """The prediction over ``dt`` with the inertial displacement ``d`` (..., 3)."""
+    a = motion.decay(dt)
+    x = x.copy()
+    x[..., :3] = x[..., :3] + d - dt * x[..., 3:]
+    x[..., 3:] = a * x[..., 3:]
+    f = np.zeros(p.shape)
+    for k in range(3):
+        f[..., k, k] = 1.0
+        f[..., k, 3 + k] = -dt
+        f[..., 3 + k, 3 + k] = a
+    p = matmul(matmul(f, p), np.swapaxes(f, -1, -2))
+    q_p, q_u = motion.displacement_var(dt), motion.bias_drive_var(dt)
+    for k in range(3):
+        p[..., k, k] = p[..., k, k] + q_p
+        p[..., 3 + k, 3 + k] = p[..., 3 + k, 3 + k] + q_u
+    return x, _sym(p)
+
+
+def scalar_update(x: F64, p: F64, h: F64, innov: F64, var: F64) -> tuple[F64, F64]:
+    """One scalar update of every filter, Joseph form; ``var`` inf: no update."""
+    ph = matvec(p, h)
+    s = dot(h, ph) + var
+    ok = np.isfinite(s) & np.isfinite(innov)
+    k = np.where(ok[..., None], ph / np.where(ok, s, 1.0)[..., None], 0.0)
+    x = x + k * np.where(ok, innov, 0.0)[..., None]
+    ikh = np.broadcast_to(np.eye(6), p.shape) - k[..., :, None] * h[..., None, :]
+    p = matmul(matmul(ikh, p), np.swapaxes(ikh, -1, -2))
+    p = p + np.where(ok, var, 0.0)[..., None, None] * (k[..., :, None] * k[..., None, :])
+    return x, _sym(p)
+
+
+def own_sensors(
+    x: F64, p: F64, gnss: F64, gnss_sigma: F64, baro: F64, baro_sigma: float
+) -> tuple[F64, F64]:
+    """The update with a UAV's own GNSS fix (..., 3; NaN: none) and baro height (...)."""
+    var = np.where(np.isfinite(gnss).all(axis=-1), np.asarray(gnss_sigma) ** 2, np.inf)
+    for a in range(3):
+        h = np.zeros(x.shape)
+        h[..., a] = 1.0
+        x, p = scalar_update(x, p, h, gnss[..., a] - x[..., a], var)
+    _, _, height = ecef2geodetic_rad(x[..., :3])
+    up = enu_rotation(x[..., :3])[..., 2, :]
+    h = np.concatenate([up, np.zeros(up.shape)], axis=-1)
+    var = np.where(np.isfinite(baro), np.full(height.shape, baro_sigma**2), np.inf)
+    return scalar_update(x, p, h, baro - height, var)
+
+
+def ci_update(
+    x: F64,
+    p: F64,
+    z: F64,
+    meas_var: F64,
+    anchor: F64,
+    anchor_cov: F64,
+    *,
+    intersection: bool = True,
+) -> tuple[F64, F64]:
+    """The update of ``x`` (..., 6) with ranges ``z`` (..., M) (NaN: none) of variance
+    ``meas_var`` to neighbours broadcasting ``anchor`` (..., M, 3) with ``anchor_cov``
+    (..., M, 3, 3): all M at once, by covariance intersection (the module's text)."""
+    pos = x[..., :3]
+    diff = pos[..., None, :] - anchor
+    dist = norm(diff)
+    u = diff / dist[..., None]
+    have = np.isfinite(z)
+    m = np.maximum(have.sum(axis=-1), 1)
+    nb_var = quad_form(u, anchor_cov)
+    h = np.concatenate([u, np.zeros(u.shape)], axis=-1)  # (..., M, 6)
+    innov = np.where(have, z - dist, 0.0)
+    omegas = OMEGA_GRID if intersection else (1.0,)
+    best: tuple[F64, F64, F64] | None = None
+    for w in omegas:
+        share = (1.0 - w) / m if intersection else np.ones(m.shape)
+        r = meas_var + nb_var / share[..., None]
+        r = np.where(have, r, _NO_RANGE_VAR)
+        prior = p / w
+        ph = matmul(prior, np.swapaxes(h, -1, -2))  # (..., 6, M)
+        s = matmul(h, ph)
+        idx = np.arange(s.shape[-1])
+        s[..., idx, idx] = s[..., idx, idx] + r
+        s_inv, _ = inv_det(s)
+        k = matmul(ph, s_inv)  # (..., 6, M)
+        post = prior - matmul(k, np.swapaxes(ph, -1, -2))
+        tr = post[..., 0, 0] + post[..., 1, 1] + post[..., 2, 2]
+        x_new = x + matvec(k, innov)
+        if best is None:
+            best = (tr, x_new, post)
+        else:
+            better = tr < best[0]
+            best = (
+                np.where(better, tr, best[0]),
+                np.where(better[..., None], x_new, best[1]),
+                np.where(better[..., None, None], post, best[2]),
+            )
+    assert best is not None
+    return best[1], _sym(best[2])
+
+
+class MemberFilter:
+    """One UAV's own cooperative filter (the flight software of a member): the same
+    steps as :class:`DistributedFilter`, fed what this UAV heard since its last step."""
+
+    def __init__(self, motion: MotionModel, start: F64, start_sigma_m: float) -> None:
+        self.motion = motion
+        self.x = np.zeros(6)
+        self.x[:3] = start
+        self.p = np.zeros((6, 6))
+        for a in range(3):
+            self.p[a, a] = start_sigma_m**2
+            self.p[3 + a, 3 + a] = motion.bias_sigma_mps**2
+
+    def step(
+        self,
+        dt: float,
+        displacement: F64,
+        gnss: F64 | None,
+        gnss_sigma_m: float,
+        baro_m: float,
+        baro_sigma_m: float,
+        ranges: list[tuple[float, float, F64, F64]],
+    ) -> tuple[F64, F64]:
+        """Predict over ``dt``, take its GNSS (None: denied), baro and ``ranges``
+        ((range m, its variance m^2, the neighbour's position (3,) and covariance (3, 3))
+        each, the neighbour's position brought to this epoch); its position and covariance."""
+        x, p = (self.x, self.p) if dt <= 0.0 else predict(self.x, self.p, displacement,
+                                                          dt, self.motion)  # fmt: skip
+        g = np.full(3, np.nan) if gnss is None else gnss
+        x, p = own_sensors(x, p, g, np.asarray(gnss_sigma_m), np.asarray(baro_m), baro_sigma_m)
+        if ranges:
+            z = np.array([r[0] for r in ranges])
+            var = np.array([r[1] for r in ranges])
+            anchors = np.array([r[2] for r in ranges])
+            covs = np.array([r[3] for r in ranges])
+            x, p = ci_update(x, p, z, var, anchors, covs)
+        self.x, self.p = x, p
+        return x[:3].copy(), p[:3, :3].copy()

@@ -12,20 +12,32 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.devices.baro import Barometer
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
 from emulator.devices.gnss import GnssReceiver, Navigator, denied, gnss_jammers
 from emulator.devices.navigation import MemberNavigation
+from emulator.fix.network import MotionModel
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
-from emulator.node.vehicle import status_messages
+from emulator.node.coop_nav import CooperativeNav, sigma_hv
+from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
 from emulator.truth.portable import norm
 from emulator.truth.tracks import HermiteTrack
 from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect
-from protocol.events import Beacon, Event, GlobalPosition, Heartbeat, Truth, as_vec3
+from protocol.events import (
+    Beacon,
+    Event,
+    FixReport,
+    GlobalPosition,
+    Heartbeat,
+    Other,
+    Truth,
+    as_vec3,
+)
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.timebase import Instant
@@ -34,6 +46,7 @@ from protocol.units import C_MPS, PS_PER_S
 __all__ = ["MemberNode", "garble"]
 
 F64 = NDArray[np.float64]
+Cov6 = tuple[float, float, float, float, float, float]
 
 
 #: A two-way slot waits for the leader's beacon at most this fraction of the fix deadline.
@@ -100,6 +113,19 @@ class MemberNode(TdmaNode):
         self._two_way = sc.ranging.mode.member_replies
         #: how long a slot waits for the leader's beacon of its frame (two-way), ps
         self._hold_ps = round(HOLD_FRACTION * config.fix_deadline_s * PS_PER_S)
+        #: [navigation] cooperative: its own filter from the ranges to the other members
+        self._coop: CooperativeNav | None = None
+        if sc.navigation.cooperative != "none":
+            self._track = HermiteTrack.uav(self.flight, self.index, *self.span_s)
+            first = self.frames.start
+            self._coop = CooperativeNav(
+                sysid=sysid, seed=config.seed, navigator=self._navigator, track=self._track,
+                motion=MotionModel.of(sc.sensors.inertial),
+                baro=Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s,
+                               sysid=sysid),
+                radio=sc.radio, frame_s=self.tdma.frame_s,
+                start=gnss.fix(max(first - 1, 0), self._truth_p[0]), start_sigma_m=max(config.k, 0.01),
+            )  # fmt: skip
 
     def _hold_until_ps(self, frame: int, due_ps: int) -> int:
         if not self._two_way or frame in self._leader_rx:
@@ -124,8 +150,21 @@ class MemberNode(TdmaNode):
         st = self.flight.states([min(max(t_true.seconds, 0.0), self.flight.duration_s)])
         return t_true, st.position[0, self.index], st.velocity[0, self.index]
 
+    def _streams(self) -> dict[int, int]:
+        # cooperative: GPS_RAW_INT with every fix (called before __init__ ends: its config)
+        cooperative = self.config.scenario.navigation.cooperative != "none"
+        return {MSG_GPS_RAW_INT: 1} if cooperative else {}
+
     def _on_events(self, events: list[Event], now_s: float) -> None:
-        """The leader's beacon with its truth sidecar: this member's radio reads it (two-way)."""
+        """The leader's beacon with its truth sidecar: this member's radio reads it (two-way);
+        cooperative: every other member's beacon, a range."""
+        if self._coop is not None:
+            truths = {(e.sysid, e.frame): e for e in events if isinstance(e, Truth)}
+            for e in events:
+                if isinstance(e, Beacon) and e.sysid != self._leader:
+                    tr = truths.get((e.sysid, e.frame))
+                    if tr is not None:
+                        self._coop.hear(e, tr)
         beacon = next(
             (e for e in events if isinstance(e, Beacon) and e.sysid == self._leader), None
         )
@@ -156,14 +195,7 @@ class MemberNode(TdmaNode):
         t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
         k = frame - self.frames.start
         gnss_denied = bool(self._navigator.denied_mask[k])
-        accuracy, covariance = self.config.k, None
-        if gnss_denied:  # its own navigation solution, and how far to trust it
-            nav = self._navigator.report(frame, p_true)
-            reported, accuracy = nav.position, nav.sigma_m
-            var = accuracy * accuracy
-            covariance = (var, 0.0, 0.0, var, 0.0, var)
-        else:
-            reported = p_true + self._navigation.error(frame)
+        coop_fix, (reported, accuracy, covariance) = self._position(frame, t_s, p_true)
         for f in self._false_position:  # a false position, offset and ramp
             reported = reported + f.position_offset_m(t_s)
         if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
@@ -185,6 +217,8 @@ class MemberNode(TdmaNode):
             )  # fmt: skip
             events += self._due_status(frame, extras)
         events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
+        if coop_fix is not None:
+            events += self._fix_events(frame, t_ps, coop_fix, ned)
         rx = self._leader_rx.pop(frame, None)
         if lost:
             # a runtime link fault silences the ranging link only: the vehicle stays
@@ -212,3 +246,47 @@ class MemberNode(TdmaNode):
             data = garble(data)
         leader = self.peers.uav(self.config.scenario.leader.sysid)
         self._out += [(leader, data), (self.peers.ground, data)]
+        if self._coop is not None:  # every other member hears it too
+            others = (m.sysid for m in self.config.scenario.members if m.sysid != sysid)
+            self._out += [(self.peers.uav(s), data) for s in others]
+
+    def _position(
+        self, frame: int, t_s: float, p_true: F64
+    ) -> tuple[tuple[F64, F64] | None, tuple[F64, float, Cov6 | None]]:
+        """Its cooperative fix (None: not cooperative), and what its beacon reports: its
+        GNSS fix or, denied, its own solution (the cooperative fix, else its dead
+        reckoning), with the 1-sigma per axis and the covariance it states."""
+        gnss_denied = bool(self._navigator.denied_mask[frame - self.frames.start])
+        coop_fix: tuple[F64, F64] | None = None
+        if self._coop is not None:  # its own filter, every frame
+            fix = None if gnss_denied else p_true + self._navigation.error(frame)
+            coop_fix = self._coop.step(frame, t_s, p_true, fix)
+        if not gnss_denied:
+            return coop_fix, (p_true + self._navigation.error(frame), self.config.k, None)
+        if coop_fix is not None:
+            pos, c = coop_fix
+            sigma = float(np.sqrt(max(c[0, 0], c[1, 1], c[2, 2])))
+            cov = (c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
+            return coop_fix, (pos, sigma, cov)
+        nav = self._navigator.report(frame, p_true)
+        var = nav.sigma_m * nav.sigma_m
+        return None, (nav.position, nav.sigma_m, (var, 0.0, 0.0, var, 0.0, var))
+
+    def _fix_events(
+        self, frame: int, t_ps: int, fix: tuple[F64, F64], ned: tuple[float, float, float]
+    ) -> list[Event]:
+        """Its cooperative fix: TELEMETRIC_FIX from its own sysid, and GPS_RAW_INT of it."""
+        assert self._coop is not None
+        pos, cov = fix
+        sigma_h, sigma_v = sigma_hv(cov, pos)
+        used = self._coop.used
+        nan = float("nan")
+        report = FixReport(self.config.sysid, frame, t_ps, as_vec3(pos), nan, nan, nan, nan,
+                           nan, nan, 0, used, used, sigma_h, sigma_v)  # fmt: skip
+        out: list[Event] = [report]
+        if self.rates.due(MSG_GPS_RAW_INT, frame):
+            geo = ecef2geodetic(pos)
+            gps = gps_raw(self._dialect, t_ps // 1_000_000, geo, ned, report.status,
+                          max(used, 3), nan, nan, sigma_h, sigma_v)  # fmt: skip
+            out.append(Other(self.config.sysid, gps))
+        return out
