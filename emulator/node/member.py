@@ -124,7 +124,8 @@ class MemberNode(TdmaNode):
                 baro=Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s,
                                sysid=sysid),
                 radio=sc.radio, frame_s=self.tdma.frame_s,
-                start=gnss.fix(max(first - 1, 0), self._truth_p[0]), start_sigma_m=max(config.k, 0.01),
+                start=gnss.fix(max(first - 1, 0), self._truth_p[0]),
+                start_sigma_m=max(config.k, 0.01),
             )  # fmt: skip
 
     def _hold_until_ps(self, frame: int, due_ps: int) -> int:
