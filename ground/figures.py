@@ -275,8 +275,12 @@ def plot_members(rows: Sequence[MemberRow], run_dir: Path) -> Path | None:
         top = max(float(max(np.nanmax(three), np.nanmax(h))) * 1.1, 1e-3)
         if off.any():
             ax.fill_between(t, 0.0, top, where=off, color=GAP_COLOUR, step="mid")
-        ax.plot(t, h, lw=0.8, label="horizontal error")
+        ax.plot(t, h, lw=0.8, label="reported position's horizontal error")
         ax.plot(t, three, lw=0.8, ls="--", color="C3", label="3-sigma it stated")
+        fix = np.array([float(np.sqrt(r.fix_err_e_m**2 + r.fix_err_n_m**2)) for r in mine])
+        if np.isfinite(fix).any():  # cooperative: its own fix, also when it has GNSS
+            ax.plot(t, fix, lw=0.8, color="C2", label="its cooperative fix's")
+            top = max(top, float(np.nanmax(fix)) * 1.1)
         ax.set_ylim(0.0, top)
         ax.set_ylabel(f"UAV {sysid}, m")
         ax.grid(True, alpha=0.3)
@@ -284,8 +288,8 @@ def plot_members(rows: Sequence[MemberRow], run_dir: Path) -> Path | None:
 
     handles, labels = axes[0, 0].get_legend_handles_labels()
     handles.append(Patch(color=GAP_COLOUR))
-    labels.append("GNSS denied: its dead reckoning")
-    axes[0, 0].legend(handles, labels, loc="upper left", fontsize=8, ncol=3)
+    labels.append("GNSS denied: its own solution")
+    axes[0, 0].legend(handles, labels, loc="upper left", fontsize=8, ncol=4)
     axes[0, 0].set_title("the members' reported positions against truth")
     axes[-1, 0].set_xlabel("time, s")
     return _save(plt, fig, run_dir / "members.png")

@@ -95,3 +95,16 @@ def test_an_unknown_cooperative_method_is_named(value: str) -> None:
 
     with pytest.raises(ConfigError, match="cooperative"):
         build(NavigationConfig, {"k": 0.5, "cooperative": value}, source="s.toml")
+
+
+def test_the_channel_acts_on_the_links_between_members(
+    paper: Scenario, flight: FormationFlight, dialect: Dialect
+) -> None:
+    from emulator.devices.fault_plan import Loss
+
+    sc = dataclasses.replace(cooperative(paper), faults=(Loss(probability=1.0, sysids=(2,)),))
+    run = fly(sc, flight, dialect, start=0.0, duration=1.0, k=0.5, model="white")
+    for sysid in (3, 4, 5):
+        nav = run.uavs[sysid]._coop  # type: ignore[union-attr]
+        assert nav is not None and nav.lost == 10  # member 2's ten beacons, all lost
+        assert nav.used == 2  # the two other members only

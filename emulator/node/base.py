@@ -14,7 +14,11 @@ from abc import ABC, abstractmethod
 from collections import Counter
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from emulator.devices.clock import ClockModel
+from emulator.devices.fault_plan import Jammer
 from emulator.devices.faults import RuntimeFaults
 from emulator.devices.navigation import MemberNavigation
 from emulator.node.commands import STEERING, CommandHandler
@@ -206,6 +210,20 @@ class TdmaNode(ABC):
     def _streams(self) -> dict[int, int]:
         """The role's own streams a GCS may set: message id -> default interval in frames."""
         return {}
+
+    def jammer_positions(self, t_s: float) -> dict[int, NDArray[np.float64]]:
+        """True positions of the radio jammers active at sim time ``t_s``, by fault index."""
+        out: dict[int, NDArray[np.float64]] = {}
+        sc = self.config.scenario
+        for i, f in enumerate(sc.faults):
+            if not isinstance(f, Jammer) or not f.active(t_s):
+                continue
+            if f.position_ecef_km is not None:
+                out[i] = np.asarray(f.position_ecef_km) * 1e3
+            else:
+                k = sc.sysids.index(int(f.carrier_sysid or 0))
+                out[i] = self.flight.states([min(t_s, self.flight.duration_s)]).position[0, k]
+        return out
 
     def _status_due(self, frame: int) -> bool:
         """Whether any of ATTITUDE, VFR_HUD and SYS_STATUS goes in ``frame``."""

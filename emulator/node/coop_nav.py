@@ -22,20 +22,26 @@ this member's own inertial displacement since then (exact to the sensor's
 bias times 0.2 s, millimetres), which leaves the range a range between the
 two at the neighbour's send time.
 
-Left out for now: the channel's faults (loss, jamming) on the member-member
-links, and the leader as an anchor (its beacon carries no position).
+The channel (``[[faults]]`` jammer, loss, burst loss, range noise, meaconer)
+acts on these links too, through the same :class:`~emulator.devices.channel.RadioChannel`
+as the leader's, its SINR at this receiver; its random draws are the sender's
+of that frame (devices/streams.py), so a beacon lost is lost to every
+receiver at once, as a broadcast that failed at its source. A delay of the
+signal moves a two-way range by half of it (one message of the exchange
+late). Left out: the leader as an anchor (its beacon carries no position).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.baro import Barometer
-from emulator.devices.channel import link_range_sigma_m
+from emulator.devices.channel import RadioChannel, link_range_sigma_m
 from emulator.devices.config import RadioConfig
 from emulator.devices.gnss import Navigator
 from emulator.devices.streams import member_range_rng
@@ -84,8 +90,12 @@ class CooperativeNav:
         frame_s: float,
         start: F64,
         start_sigma_m: float,
+        channel: RadioChannel | None = None,
+        jammers: Callable[[float], dict[int, F64]] | None = None,
     ) -> None:
         self.sysid = sysid
+        self.channel = channel if channel is not None and not channel.idle else None
+        self.jammers = jammers
         self.seed = seed
         self.navigator = navigator
         self.track = track
@@ -96,8 +106,9 @@ class CooperativeNav:
         #: heard beacons by frame, then sender
         self._heard: dict[int, dict[int, Heard]] = {}
         self._last: tuple[int, float, F64] | None = None  # (frame, t_s, true position)
-        #: ranges used by the last step
+        #: ranges used by the last step; beacons the channel lost
         self.used = 0
+        self.lost = 0
 
     # -- the radio ------------------------------------------------------------------
 
@@ -112,6 +123,13 @@ class CooperativeNav:
             p_rx = self.track.position(np.array([t_tx + tau]))[0]
             tau = float(norm(p_rx - p_tx)) / C_MPS
         true_range = float(norm(p_rx - p_tx))
+        if self.channel is not None:  # the channel's faults on this link
+            jam = self.jammers(t_tx) if self.jammers is not None else {}
+            eff = self.channel.effect(beacon.frame, t_tx, beacon.sysid, p_tx, p_rx, jam)
+            if eff.lost:
+                self.lost += 1
+                return
+            true_range += 0.5 * C_MPS * eff.delay_s
         sigma = float(link_range_sigma_m(true_range, self.radio))
         noise = float(
             member_range_rng(self.seed, beacon.frame, self.sysid, beacon.sysid).standard_normal()

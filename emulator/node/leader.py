@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from emulator.devices.baro import Barometer
 from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
-from emulator.devices.fault_plan import Jammer, LeaderClockFault
+from emulator.devices.fault_plan import LeaderClockFault
 from emulator.devices.gnss import denied, gnss_jammers
 from emulator.devices.inertial import InertialSensor
 from emulator.fix.ekf import EkfConfig
@@ -113,7 +113,7 @@ class LeaderNode(TdmaNode):
             self.clock,
             channel=RadioChannel(sc.faults, sc.radio, config.seed, self.tdma.frame_s),
             runtime=self.faults,
-            jammers=self._jammers,
+            jammers=self.jammer_positions,
             seed=config.seed,
         )
         self.baro = Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s)
@@ -283,20 +283,6 @@ class LeaderNode(TdmaNode):
         t_true = self.clock.true_of(epoch).seconds
         _, _, h_true = ecef2geodetic(self.track.position(np.array([t_true]))[0])
         return self.baro.read(frame, t_true, h_true)
-
-    def _jammers(self, t_s: float) -> dict[int, F64]:
-        """True positions of the jammers active at sim time ``t_s``, by fault index."""
-        out: dict[int, F64] = {}
-        sc = self.config.scenario
-        for i, f in enumerate(sc.faults):
-            if not isinstance(f, Jammer) or not f.active(t_s):
-                continue
-            if f.position_ecef_km is not None:
-                out[i] = np.asarray(f.position_ecef_km) * 1e3
-            else:
-                k = sc.sysids.index(int(f.carrier_sysid or 0))
-                out[i] = self.flight.states([min(t_s, self.flight.duration_s)]).position[0, k]
-        return out
 
     def _collect(self, ev: Event, now_s: float) -> None:
         if not isinstance(ev, Beacon | Truth):

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.baro import Barometer
+from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
@@ -126,6 +127,8 @@ class MemberNode(TdmaNode):
                 radio=sc.radio, frame_s=self.tdma.frame_s,
                 start=gnss.fix(max(first - 1, 0), self._truth_p[0]),
                 start_sigma_m=max(config.k, 0.01),
+                channel=RadioChannel(sc.faults, sc.radio, config.seed, self.tdma.frame_s),
+                jammers=self.jammer_positions,
             )  # fmt: skip
 
     def _hold_until_ps(self, frame: int, due_ps: int) -> int:
