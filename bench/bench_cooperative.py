@@ -117,17 +117,26 @@ def report_main(
                 f"  NEES {name}: {s.nees:.2f} in [{lo:.2f}, {hi:.2f}]: {verdict(ok)} "
                 f"({100 * s.nees_inside:.0f} % of epochs inside)"
             )
+    return rows + report_none(results, seeds)
+
+
+def report_none(
+    results: dict[tuple[str, str, float], coop.CaseResult], seeds: int
+) -> list[dict[str, object]]:
+    """The targets with no UAV keeping GNSS: relative positions, drift, NEES."""
+    from scipy.stats import chi2
+
+    rows: list[dict[str, object]] = []
+    for geometry in ("paper", "ring of 8"):
         r = results[(geometry, "none keep", 0.5)]
         span = f"from {JAM_AT_S:g} s to {r.setup.duration_s:g} s"
         print(f"{geometry}, no UAV keeps GNSS, k = 0.5 ({span})")
-        from scipy.stats import chi2
-
         for name in ("coop_smoother", "coop_ci"):
             s = r.scores[name]
             limit = s.drift_bound_m * float(np.sqrt(chi2.ppf(0.975, 2 * seeds) / (2 * seeds)))
             print(
-                f"  {name}: relative positions 3-D RMS {s.relative_rms_m:.3f} m "
-                f"(target <= 1 m: {verdict(s.relative_rms_m <= 1.0)}); "
+                f"  {name}: relative positions 3-D RMS {s.relative_rms_m:.3f} m, their bound "
+                f"{s.relative_bound_m:.3f} m (target <= 1 m: {verdict(s.relative_rms_m <= 1.0)}); "
                 f"formation drift at the end {s.drift_end_m:.2f} m, the inertial model's bound "
                 f"{s.drift_bound_m:.2f} m (within its 97.5 % point {limit:.2f} m: "
                 f"{verdict(s.drift_end_m <= limit)})"
@@ -138,6 +147,7 @@ def report_main(
                 {
                     "case": f"{geometry}, none keep, {name}",
                     "relative_rms_m": s.relative_rms_m,
+                    "relative_bound_m": s.relative_bound_m,
                     "drift_end_m": s.drift_end_m,
                     "drift_bound_m": s.drift_bound_m,
                     "nees": s.nees,
@@ -208,11 +218,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=300.0, help="sim seconds (default 300)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--json", type=Path, default=None, help="write the figures here too")
+    p.add_argument(
+        "--only", choices=("all", "none-keep"), default="all",
+        help="none-keep: only the cases where no UAV keeps GNSS (their targets alone)",
+    )  # fmt: skip
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     jobs = [(g, "two keep", k, args.seeds, args.duration)
             for g in ("paper", "ring of 8") for k in (0.5, 0.1, 3.0)]  # fmt: skip
     jobs += [(g, "none keep", 0.5, args.seeds, args.duration) for g in ("paper", "ring of 8")]
+    if args.only == "none-keep":
+        jobs = [j for j in jobs if j[1] == "none keep"]
     results: dict[tuple[str, str, float], coop.CaseResult] = {}
     with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = {pool.submit(case, j): j for j in jobs}
@@ -225,8 +241,11 @@ def main(argv: list[str] | None = None) -> int:
         f"\n{args.seeds} draws a case, {args.duration:g} s at 10 Hz, jammer at {JAM_AT_S:g} s, "
         f"scored from {SCORE_FROM_S:g} s"
     )
-    doc = {"main": report_main(results, args.seeds), "table": report_table(results),
-           "cost": cost_of_ranges()}  # fmt: skip
+    if args.only == "none-keep":
+        doc: dict[str, object] = {"main": report_none(results, args.seeds)}
+    else:
+        doc = {"main": report_main(results, args.seeds), "table": report_table(results),
+               "cost": cost_of_ranges()}  # fmt: skip
     wall = time.perf_counter() - t0
     print(
         f"\nwall {wall:.0f} s; machine: {platform.machine()}, {os.cpu_count()} cores; "

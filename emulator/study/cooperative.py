@@ -284,11 +284,13 @@ def snapshot_bound(d: Draw, setup: CoopSetup) -> F64:
 
 @dataclass(frozen=True)
 class MotionBound:
-    """The motion bound: each UAV's (T, N, 3, 3) ECEF m^2, and every position's joint
-    (3N, 3N) at the last epoch."""
+    """The motion bound: each UAV's (T, N, 3, 3) ECEF m^2, every position's joint
+    (3N, 3N) at the last epoch, and (T,) the bound of the positions relative to the
+    first UAV's, the 3-D RMS over the others, m."""
 
     marginal: F64
     last_joint: F64
+    relative_m: F64
 
 
 def motion_bound(d: Draw, setup: CoopSetup) -> MotionBound:
@@ -314,6 +316,7 @@ def motion_bound(d: Draw, setup: CoopSetup) -> MotionBound:
             q[6 * i + 3 + k, 6 * i + 3 + k] = m.bias_drive_var(dt)
     ups = enu_rotation(pos)[..., 2, :]  # (T, N, 3)
     out = np.empty((n_t, n, 3, 3))
+    relative = np.empty(n_t)
     info = np.zeros((dim, dim))
     for i in range(n):
         k0 = 0.0 if d.denied[0, i] else 1.0 / setup.k_m**2
@@ -344,8 +347,13 @@ def motion_bound(d: Draw, setup: CoopSetup) -> MotionBound:
         cov = 0.5 * (cov + cov.T)
         for i in range(n):
             out[t, i] = cov[6 * i : 6 * i + 3, 6 * i : 6 * i + 3]
+        rel = 0.0
+        for i in range(1, n):  # var(p_i - p_0) = C_ii + C_00 - C_i0 - C_0i
+            c_i0 = cov[6 * i : 6 * i + 3, 0:3]
+            rel += float(np.trace(out[t, i] + out[t, 0] - c_i0 - c_i0.T))
+        relative[t] = np.sqrt(rel / max(n - 1, 1))
     keep = np.concatenate([np.arange(6 * i, 6 * i + 3) for i in range(n)])
-    return MotionBound(out, cov[np.ix_(keep, keep)])
+    return MotionBound(out, cov[np.ix_(keep, keep)], relative)
 
 
 def _horizontal(cov_or_err: F64, rot: F64, *, is_cov: bool) -> F64:
@@ -379,8 +387,9 @@ class Score:
     nees: float
     nees_band: tuple[float, float]
     nees_inside: float
-    #: 3-D RMS of every UAV's position relative to the first UAV's, m
+    #: 3-D RMS of every UAV's position relative to the first UAV's, m, and its bound's
     relative_rms_m: float
+    relative_bound_m: float
     #: the formation's mean horizontal error at the last epoch (RMS over the draws), m,
     #: and the motion bound of that mean
     drift_end_m: float
@@ -425,6 +434,7 @@ def score(d: Draw, track: Track, snapshot: F64, bound: MotionBound, *, from_s: f
         band,
         inside,
         rel_rms,
+        float(np.sqrt(np.mean(bound.relative_m[sel] ** 2))),
         drift,
         drift_bound,
     )
