@@ -12,12 +12,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from emulator.truth.geodesy import ecef2enu_error
+from emulator.truth.geodesy import ecef2enu_error, enu_rotation
 from protocol.events import Beacon, FixReport, Truth
 from protocol.status import usable
 from protocol.units import PS_PER_S
 
-__all__ = ["Aggregates", "FixRow", "GroundMonitor", "MemberRow", "lost_slots", "member_row"]
+__all__ = [
+    "Aggregates",
+    "FixRow",
+    "GroundMonitor",
+    "MemberRow",
+    "lost_slots",
+    "member_row",
+    "member_rows",
+]
 
 
 def lost_slots(members: int, members_heard: int) -> int:
@@ -46,18 +54,38 @@ class MemberRow:
     fix_sigma_h_m: float = float("nan")
 
 
+def member_rows(joined: list[tuple[Beacon, Truth, FixReport | None]]) -> list[MemberRow]:
+    """Members' beacons joined with their truth sidecars of the same frame (and their own
+    fixes), in one vectorised pass: the errors in east/north/up at the truth."""
+    if not joined:
+        return []
+    true = np.array([t.position for _, t, _ in joined], dtype=float)
+    rot = enu_rotation(true)  # (n, 3, 3) rows east, north, up
+    reported = np.array([b.position for b, _, _ in joined], dtype=float)
+    nan3 = (float("nan"),) * 3
+    fixes = np.array([f.position if f is not None else nan3 for _, _, f in joined], dtype=float)
+    d, fd = reported - true, fixes - true
+    # rot @ d, one product and sum at a time (no BLAS: the same bits everywhere)
+    err = rot[:, :, 0] * d[:, None, 0] + rot[:, :, 1] * d[:, None, 1] + rot[:, :, 2] * d[:, None, 2]
+    fix_err = (
+        rot[:, :, 0] * fd[:, None, 0]
+        + rot[:, :, 1] * fd[:, None, 1]
+        + rot[:, :, 2] * fd[:, None, 2]
+    )
+    out = []
+    for k, (b, t, f) in enumerate(joined):
+        e, n, u = (float(v) for v in err[k])
+        fe, fn, fu = (float(v) for v in fix_err[k])
+        sig = float(f.sigma_h_m) if f is not None else float("nan")
+        t_s = (t.t_ps + t.t_frac_ps) / PS_PER_S
+        out.append(MemberRow(b.frame, b.sysid, t_s, b.gnss_denied, e, n, u,
+                             float(b.accuracy_m), fe, fn, fu, sig))  # fmt: skip
+    return out
+
+
 def member_row(beacon: Beacon, truth: Truth, fix: FixReport | None = None) -> MemberRow:
-    """A member's beacon joined with its truth sidecar of the same frame (and its fix)."""
-    true = np.asarray(truth.position)
-    e, n, u = ecef2enu_error(np.asarray(beacon.position) - true, true)
-    t_s = (truth.t_ps + truth.t_frac_ps) / PS_PER_S
-    nan = float("nan")
-    fe = fn = fu = sig = nan
-    if fix is not None and np.all(np.isfinite(fix.position)):
-        fe, fn, fu = ecef2enu_error(np.asarray(fix.position) - true, true)
-        sig = float(fix.sigma_h_m)
-    return MemberRow(beacon.frame, beacon.sysid, t_s, beacon.gnss_denied, e, n, u,
-                     float(beacon.accuracy_m), fe, fn, fu, sig)  # fmt: skip
+    """One member's beacon joined with its truth sidecar (and its fix): :func:`member_rows`."""
+    return member_rows([(beacon, truth, fix)])[0]
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
-from ground.monitor import FixRow, GroundMonitor, MemberRow, member_row
+from ground.monitor import FixRow, GroundMonitor, MemberRow, member_rows
 from ground.runtime_faults import RuntimeFaultLog
 from protocol.codec import Decoder
 from protocol.dialect import Dialect
@@ -153,7 +153,8 @@ class GroundNode:
         self._tlog: list[tuple[float, bytes]] = []
         #: the members' beacons and truth by (sysid, frame), until both halves are in
         self._member_half: dict[tuple[int, int], Beacon | Truth] = {}
-        self._member_rows: list[MemberRow] = []
+        #: the members' joined beacons, truth and fixes, made into rows when taken
+        self._member_joined: list[tuple[Beacon, Truth, FixReport | None]] = []
         self._member_fix: dict[tuple[int, int], FixReport] = {}
 
     # -- the sans-I/O interface -------------------------------------------------
@@ -244,8 +245,8 @@ class GroundNode:
 
     def take_member_rows(self) -> list[MemberRow]:
         """The members' navigation rows made since the last call, for the store."""
-        out, self._member_rows = self._member_rows, []
-        return out
+        joined, self._member_joined = self._member_joined, []
+        return member_rows(joined)
 
     def take_tlog(self) -> list[tuple[float, bytes]]:
         """(sim time, frame) of every UAV frame received since the last call, for the tlog."""
@@ -292,7 +293,7 @@ class GroundNode:
             return
         beacon, truth = (ev, other) if isinstance(ev, Beacon) else (other, ev)
         if isinstance(beacon, Beacon) and isinstance(truth, Truth):
-            self._member_rows.append(member_row(beacon, truth, self._member_fix.pop(key, None)))
+            self._member_joined.append((beacon, truth, self._member_fix.pop(key, None)))
 
     def _keep(self, row: FixRow | None, now_s: float) -> None:
         if row is None:
