@@ -56,8 +56,10 @@ def _scenario(tmp_path: Path) -> Path:
     return path
 
 
-def _look(page_url: str, tmp_path: Path, frames: int) -> dict[str, Any]:
-    """Open the page; wait until the viewer holds ``frames`` frames; what it shows."""
+def _look(page_url: str, tmp_path: Path, frames: int, fixes: int) -> dict[str, Any]:
+    """Open the page; wait until the viewer holds ``frames`` frames and ``fixes`` fixes
+    (a batch's entities stream one after another: its truth can be in before its fixes);
+    what it shows."""
     from playwright.sync_api import Error as PageError
     from playwright.sync_api import Route, sync_playwright
 
@@ -92,8 +94,8 @@ def _look(page_url: str, tmp_path: Path, frames: int) -> dict[str, Any]:
                 except (PageError, ValueError, RuntimeError, OSError) as exc:
                     print(f"no recording yet: {type(exc).__name__}: {exc}", file=sys.stderr)
                     rows = {}
-                # the fault marks go last in a batch: with them, the whole batch is in
-                if rows.get("/formation/truth", 0) >= frames and rows.get("/faults", 0) >= 2:
+                truth, fix = rows.get("/formation/truth", 0), rows.get("/fix/error", 0)
+                if truth >= frames and fix >= fixes and rows.get("/faults", 0) >= 2:
                     break
                 time.sleep(0.5)
             time.sleep(2.0)  # let the viewer draw what it holds
@@ -154,7 +156,8 @@ def test_up_with_view_shows_the_formation_in_a_real_browser(tmp_path: Path) -> N
             text = Path(log.name).read_text()
         match = re.search(r"the live view is at (http://127\.0\.0\.1:\d+/\S+)", text)
         assert match, text
-        seen = _look(match.group(1), tmp_path, frames=80)
+        # the run is over: its store is whole, and what the viewer must come to hold
+        seen = _look(match.group(1), tmp_path, *_fixes(run_dir))
         up.send_signal(signal.SIGINT)
         assert up.wait(timeout=60) == 0
     finally:
@@ -186,7 +189,7 @@ def test_view_of_a_finished_run_in_a_real_browser(tmp_path: Path) -> None:
         line = view.stdout.readline()
         match = re.search(r"at (http://127\.0\.0\.1:\d+/\S+)", line)
         assert match, line
-        seen = _look(match.group(1), tmp_path, frames=60)
+        seen = _look(match.group(1), tmp_path, *_fixes(run_dir))
     finally:
         view.send_signal(signal.SIGTERM)
         view.wait(timeout=60)
