@@ -64,13 +64,12 @@ def member_rows(joined: list[tuple[Beacon, Truth, FixReport | None]]) -> list[Me
     reported = np.array([b.position for b, _, _ in joined], dtype=float)
     nan3 = (float("nan"),) * 3
     fixes = np.array([f.position if f is not None else nan3 for _, _, f in joined], dtype=float)
-    d, fd = reported - true, fixes - true
+    d = np.stack([reported, fixes]) - true  # (2, n, 3): the report's error, the fix's
     # rot @ d, one product and sum at a time (no BLAS: the same bits everywhere)
-    err = rot[:, :, 0] * d[:, None, 0] + rot[:, :, 1] * d[:, None, 1] + rot[:, :, 2] * d[:, None, 2]
-    fix_err = (
-        rot[:, :, 0] * fd[:, None, 0]
-        + rot[:, :, 1] * fd[:, None, 1]
-        + rot[:, :, 2] * fd[:, None, 2]
+    err, fix_err = (
+        rot[..., 0] * d[..., None, 0]
+        + rot[..., 1] * d[..., None, 1]
+        + rot[..., 2] * d[..., None, 2]
     )
     out = []
     for k, (b, t, f) in enumerate(joined):

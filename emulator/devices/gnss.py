@@ -27,6 +27,7 @@ Units: metres, seconds, dBm, dB; positions (..., 3) ECEF m.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -154,29 +155,42 @@ class Navigator:
         self.inertial = inertial
         self.frames = frames
         self.frame_s = frame_s
+        self.seed = seed
+        self.sysid = sysid
         self._denied = np.asarray(denied_mask, dtype=bool)
         n = len(frames)
-        rng = member_inertial_rng(seed, sysid)
-        c = inertial
-        bias = gauss_markov(rng, (3, n), c.bias_sigma_mps, c.bias_tau_s, frame_s).T
-        white = rng.standard_normal((n, 3))
-        #: the inertial velocity bias held over each frame, m/s
-        self.bias_mps = bias
-        #: the dead-reckoning error accumulated up to each frame (from the run's start)
-        self._drift = np.cumsum(frame_s * (bias + c.velocity_sigma_mps * white), axis=0)
         self._var: tuple[int, int, F64] | None = None  # (fix frame, steps, 2x2 [p, u])
         #: the last frame (index) with a GNSS fix at or before each frame (-1: none yet)
         have = np.where(self._denied, -1, np.arange(n))
         self._last_fix = np.maximum.accumulate(have) if n else have
 
+    @functools.cached_property
+    def _tables(self) -> tuple[F64, F64]:
+        """The inertial velocity bias held over each frame (m/s) and the dead-reckoning
+        error accumulated up to each frame from the run's start (m), (F, 3) each: drawn
+        when first asked for (a member that never loses GNSS and does not cooperate
+        never needs them, nor scipy's filter for the bias)."""
+        n = len(self.frames)
+        rng = member_inertial_rng(self.seed, self.sysid)
+        c = self.inertial
+        bias = gauss_markov(rng, (3, n), c.bias_sigma_mps, c.bias_tau_s, self.frame_s).T
+        white = rng.standard_normal((n, 3))
+        drift = np.cumsum(self.frame_s * (bias + c.velocity_sigma_mps * white), axis=0)
+        return bias, drift
+
     @property
     def denied_mask(self) -> B8:
         return self._denied
 
+    @property
+    def bias_mps(self) -> F64:
+        """The inertial velocity bias held over each frame, (F, 3) m/s."""
+        return self._tables[0]
+
     def drift_m(self, frame: int) -> F64:
         """The inertial error (3,) accumulated up to ``frame`` since the run's start, m:
         the measured displacement between two frames is the true one plus its difference."""
-        return np.asarray(self._drift[frame - self.frames.start])
+        return np.asarray(self._tables[1][frame - self.frames.start])
 
     def _variance(self, fix_frame: int, steps: int) -> float:
         """Per-axis variance of the position ``steps`` frames after the fix at ``fix_frame``."""
@@ -205,6 +219,7 @@ class Navigator:
         # may precede the run: the fix before it (the first frame at the flight's start)
         fix_frame = max(self.frames.start + last, 0)
         fix_err = self.receiver.errors.error(fix_frame)
-        drift = self._drift[k] - (self._drift[last] if last >= 0 else 0.0)
+        drift = self._tables[1]
+        drift = drift[k] - (drift[last] if last >= 0 else 0.0)
         var = self._variance(fix_frame, k - last)
         return Report(np.asarray(true + fix_err + drift), True, float(np.sqrt(var)))

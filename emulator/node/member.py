@@ -92,15 +92,10 @@ class MemberNode(TdmaNode):
         states = flight.states(t_send)
         self._truth_p = states.position[:, self.index]
         self._truth_v = states.velocity[:, self.index]
-        jammers = gnss_jammers(sc.faults)
-        mask = (
-            denied(jammers, states.sysids, t_send, states.position)[:, self.index]
-            if jammers
-            else np.zeros(len(self.frames), dtype=bool)
-        )
+        mask = denied(gnss_jammers(sc.faults), states.sysids, t_send, states.position)
         #: its GNSS, or its dead reckoning while a GNSS jammer denies it
         self._navigator = Navigator(
-            gnss, sc.sensors.inertial, frames=self.frames, denied_mask=mask,
+            gnss, sc.sensors.inertial, frames=self.frames, denied_mask=mask[:, self.index],
             frame_s=self.tdma.frame_s, seed=config.seed, sysid=sysid,
         )  # fmt: skip
         #: what GLOBAL_POSITION_INT reports of them, tabulated (no conversion a frame)
@@ -199,7 +194,7 @@ class MemberNode(TdmaNode):
         t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
         k = frame - self.frames.start
         gnss_denied = bool(self._navigator.denied_mask[k])
-        coop_fix, (reported, accuracy, covariance) = self._position(frame, t_s, p_true)
+        coop_fix, (reported, accuracy, covariance) = self._position(frame, t_s, p_true, gnss_denied)
         for f in self._false_position:  # a false position, offset and ramp
             reported = reported + f.position_offset_m(t_s)
         if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
@@ -255,18 +250,15 @@ class MemberNode(TdmaNode):
             self._out += [(self.peers.uav(s), data) for s in others]
 
     def _position(
-        self, frame: int, t_s: float, p_true: F64
+        self, frame: int, t_s: float, p_true: F64, gnss_denied: bool
     ) -> tuple[tuple[F64, F64] | None, tuple[F64, float, Cov6 | None]]:
         """Its cooperative fix (None: not cooperative), and what its beacon reports: its
         GNSS fix or, denied, its own solution (the cooperative fix, else its dead
         reckoning), with the 1-sigma per axis and the covariance it states."""
-        gnss_denied = bool(self._navigator.denied_mask[frame - self.frames.start])
-        coop_fix: tuple[F64, F64] | None = None
-        if self._coop is not None:  # its own filter, every frame
-            fix = None if gnss_denied else p_true + self._navigation.error(frame)
-            coop_fix = self._coop.step(frame, t_s, p_true, fix)
-        if not gnss_denied:
-            return coop_fix, (p_true + self._navigation.error(frame), self.config.k, None)
+        fix = None if gnss_denied else p_true + self._navigation.error(frame)
+        coop_fix = None if self._coop is None else self._coop.step(frame, t_s, p_true, fix)
+        if fix is not None:
+            return coop_fix, (fix, self.config.k, None)
         if coop_fix is not None:
             pos, c = coop_fix
             sigma = float(np.sqrt(max(c[0, 0], c[1, 1], c[2, 2])))
