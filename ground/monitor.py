@@ -47,7 +47,7 @@ class MemberRow:
     err_u_m: float
     sigma_m: float
     #: its own cooperative fix (TELEMETRIC_FIX from its sysid) against truth, and its
-    #: horizontal (per axis) 1-sigma; NaN when it sends none
+    #: horizontal 1-sigma sqrt(east^2 + north^2), as the leader's; NaN when it sends none
     fix_err_e_m: float = float("nan")
     fix_err_n_m: float = float("nan")
     fix_err_u_m: float = float("nan")

@@ -227,9 +227,7 @@ def summarise_members(rows: list[MemberRow]) -> dict[str, dict[str, Any]]:
             "fix_error_h_rms_m": rms(fix_h[has_fix]),
             "fix_error_h_rms_denied_m": rms(fix_h[has_fix & off]),
             "fix_within_3sigma_h": (
-                float(np.mean(fix_h[has_fix] <= 3.0 * np.sqrt(2.0) * fix_sig[has_fix]))
-                if has_fix.any()
-                else None
+                float(np.mean(fix_h[has_fix] <= 3.0 * fix_sig[has_fix])) if has_fix.any() else None
             ),
             "gnss_denied_frames": int(off.sum()),
             "error_h_rms_gnss_m": rms(h[~off]),

@@ -50,6 +50,7 @@ __all__ = [
     "own_sensors",
     "predict",
     "scalar_update",
+    "start_state",
 ]
 
 F64 = NDArray[np.float64]
@@ -92,8 +93,6 @@ def _neighbours(n: int, pairs: I64) -> tuple[I64, I64]:
 class DistributedFilter:
     """N filters, one a UAV, with covariance intersection between them (the module's text)."""
 
-    needs_gtsam = False
-
     def __init__(
         self,
         motion: MotionModel | None = None,
@@ -126,13 +125,7 @@ class DistributedFilter:
             p0, s0 = g, np.zeros((*lead, n))
         pos = np.where(have[..., None], g, p0)
         sig = np.where(have, np.broadcast_to(epoch.gnss_sigma_m, have.shape), s0)
-        x = np.zeros((*lead, n, 6))
-        x[..., :3] = pos
-        p = np.zeros((*lead, n, 6, 6))
-        for a in range(3):
-            p[..., a, a] = sig**2
-            p[..., 3 + a, 3 + a] = self.motion.bias_sigma_mps**2
-        return x, p
+        return start_state(pos, sig, self.motion)
 
     def _predict(self, x: F64, p: F64, epoch: NetworkEpoch) -> tuple[F64, F64]:
         d = np.where(np.isfinite(epoch.displacement_m), epoch.displacement_m, 0.0)
@@ -166,6 +159,18 @@ class DistributedFilter:
 
 
 # -- the steps, on arrays of any leading axes (..., 6) and (..., 6, 6) ------------------
+
+
+def start_state(pos: F64, sigma_m: F64, motion: MotionModel) -> tuple[F64, F64]:
+    """Filters started at ``pos`` (..., 3) with ``sigma_m`` (...) per axis, their bias
+    at 0 with its own variance: x (..., 6), P (..., 6, 6)."""
+    x = np.zeros((*pos.shape[:-1], 6))
+    x[..., :3] = pos
+    p = np.zeros((*pos.shape[:-1], 6, 6))
+    for a in range(3):
+        p[..., a, a] = sigma_m**2
+        p[..., 3 + a, 3 + a] = motion.bias_sigma_mps**2
+    return x, p
 
 
 def predict(x: F64, p: F64, d: F64, dt: float, motion: MotionModel) -> tuple[F64, F64]:
@@ -273,12 +278,7 @@ class MemberFilter:
 
     def __init__(self, motion: MotionModel, start: F64, start_sigma_m: float) -> None:
         self.motion = motion
-        self.x = np.zeros(6)
-        self.x[:3] = start
-        self.p = np.zeros((6, 6))
-        for a in range(3):
-            self.p[a, a] = start_sigma_m**2
-            self.p[3 + a, 3 + a] = motion.bias_sigma_mps**2
+        self.x, self.p = start_state(np.asarray(start), np.asarray(start_sigma_m), motion)
 
     def step(
         self,

@@ -50,6 +50,7 @@ __all__ = [
     "NetworkFix",
     "all_pairs",
     "horizontal_sigma",
+    "sigma_hv",
     "snapshot_information",
 ]
 
@@ -212,15 +213,24 @@ def snapshot_information(
     return j
 
 
-def horizontal_sigma(covariance: F64, position: F64) -> F64:
-    """sqrt(east^2 + north^2) 1-sigma (...,) m of ECEF covariances (..., 3, 3) at
-    ``position`` (..., 3)."""
+def sigma_hv(covariance: F64, position: F64) -> tuple[F64, F64]:
+    """Horizontal sqrt(east^2 + north^2) and vertical 1-sigma (...,) m of ECEF covariances
+    (..., 3, 3) at ``position`` (..., 3): the figures the leader's fix states
+    (emulator.fix.solve.Fix.sigma_hv_m)."""
     rot = enu_rotation(np.asarray(position, dtype=float))
     c = np.asarray(covariance, dtype=float)
-    total = np.zeros(c.shape[:-2])
-    for r in range(2):
+    var = []
+    for r in range(3):
         row = rot[..., r, :]
+        total = np.zeros(c.shape[:-2])
         for a in range(3):
             for b in range(3):
                 total = total + row[..., a] * c[..., a, b] * row[..., b]
-    return np.asarray(np.sqrt(total))
+        var.append(total)
+    return np.asarray(np.sqrt(var[0] + var[1])), np.asarray(np.sqrt(var[2]))
+
+
+def horizontal_sigma(covariance: F64, position: F64) -> F64:
+    """sqrt(east^2 + north^2) 1-sigma (...,) m of ECEF covariances (..., 3, 3) at
+    ``position`` (..., 3)."""
+    return sigma_hv(covariance, position)[0]

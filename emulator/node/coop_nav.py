@@ -33,7 +33,6 @@ late). Left out: the leader as an anchor (its beacon carries no position).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -177,13 +176,3 @@ class CooperativeNav:
         p = self.track.position(np.array([t0_s, t1_s]))
         k = min(max(frame - self.navigator.frames.start, 0), len(self.navigator.bias_mps) - 1)
         return np.asarray(p[1] - p[0] + (t1_s - t0_s) * self.navigator.bias_mps[k])
-
-
-def sigma_hv(cov: F64, at: F64) -> tuple[float, float]:
-    """Horizontal (per axis, as the leader's fix states it) and vertical 1-sigma, m."""
-    from emulator.truth.geodesy import enu_rotation_one
-
-    rot = enu_rotation_one(at)
-    enu = [[sum(rot[i][a] * cov[a][b] * rot[j][b] for a in range(3) for b in range(3))
-            for j in range(3)] for i in range(3)]  # fmt: skip
-    return math.sqrt(0.5 * (enu[0][0] + enu[1][1])), math.sqrt(enu[2][2])

@@ -19,10 +19,10 @@ from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
 from emulator.devices.gnss import GnssReceiver, Navigator, denied, gnss_jammers
 from emulator.devices.navigation import MemberNavigation
-from emulator.fix.network import MotionModel
+from emulator.fix.network import MotionModel, sigma_hv
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
-from emulator.node.coop_nav import CooperativeNav, sigma_hv
+from emulator.node.coop_nav import CooperativeNav
 from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
 from emulator.truth.portable import norm
@@ -274,7 +274,8 @@ class MemberNode(TdmaNode):
         """Its cooperative fix: TELEMETRIC_FIX from its own sysid, and GPS_RAW_INT of it."""
         assert self._coop is not None
         pos, cov = fix
-        sigma_h, sigma_v = sigma_hv(cov, pos)
+        h, v = sigma_hv(cov, pos)  # as the leader's fix states them
+        sigma_h, sigma_v = float(h), float(v)
         used = self._coop.used
         nan = float("nan")
         report = FixReport(self.config.sysid, frame, t_ps, as_vec3(pos), nan, nan, nan, nan,
