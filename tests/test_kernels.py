@@ -46,7 +46,12 @@ def _digests(env: dict[str, str]) -> dict[str, str]:
 
 @pytest.mark.slow
 def test_every_scenario_has_one_digest_under_every_kernel() -> None:
-    seen = {name: _digests(env) for name, env in SETTINGS.items()}
+    from concurrent.futures import ThreadPoolExecutor
+
+    # the settings' runs are processes of their own: two at a time, one a core
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        digests = list(pool.map(_digests, SETTINGS.values()))
+    seen = dict(zip(SETTINGS, digests, strict=True))
     first = seen["Haswell"]
     assert sorted(first) == shipped_scenarios()
     for name, got in seen.items():

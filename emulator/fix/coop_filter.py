@@ -243,33 +243,24 @@ def ci_update(
     nb_var = quad_form(u, anchor_cov)
     h = np.concatenate([u, np.zeros(u.shape)], axis=-1)  # (..., M, 6)
     innov = np.where(have, z - dist, 0.0)
-    omegas = OMEGA_GRID if intersection else (1.0,)
-    best: tuple[F64, F64, F64] | None = None
-    for w in omegas:
-        share = (1.0 - w) / m if intersection else np.ones(m.shape)
-        r = meas_var + nb_var / share[..., None]
-        r = np.where(have, r, _NO_RANGE_VAR)
-        prior = p / w
-        ph = matmul(prior, np.swapaxes(h, -1, -2))  # (..., 6, M)
-        s = matmul(h, ph)
-        idx = np.arange(s.shape[-1])
-        s[..., idx, idx] = s[..., idx, idx] + r
-        s_inv, _ = inv_det(s)
-        k = matmul(ph, s_inv)  # (..., 6, M)
-        post = prior - matmul(k, np.swapaxes(ph, -1, -2))
-        tr = post[..., 0, 0] + post[..., 1, 1] + post[..., 2, 2]
-        x_new = x + matvec(k, innov)
-        if best is None:
-            best = (tr, x_new, post)
-        else:
-            better = tr < best[0]
-            best = (
-                np.where(better, tr, best[0]),
-                np.where(better[..., None], x_new, best[1]),
-                np.where(better[..., None, None], post, best[2]),
-            )
-    assert best is not None
-    return best[1], _sym(best[2])
+    # every weight of the grid at once, on a leading axis (W, ...): the weight whose
+    # posterior position covariance has the least trace (the first of equal ones)
+    w = np.asarray(OMEGA_GRID if intersection else (1.0,)).reshape(-1, *([1] * m.ndim))
+    share = (1.0 - w) / m if intersection else np.ones(w.shape) * np.ones(m.shape)
+    r = np.where(have, meas_var + nb_var / share[..., None], _NO_RANGE_VAR)
+    prior = p / w[..., None, None]
+    ph = matmul(prior, np.swapaxes(h, -1, -2))  # (W, ..., 6, M)
+    s = matmul(h, ph)
+    idx = np.arange(s.shape[-1])
+    s[..., idx, idx] = s[..., idx, idx] + r
+    s_inv, _ = inv_det(s)
+    k = matmul(ph, s_inv)  # (W, ..., 6, M)
+    post = prior - matmul(k, np.swapaxes(ph, -1, -2))
+    tr = post[..., 0, 0] + post[..., 1, 1] + post[..., 2, 2]
+    best = np.argmin(np.where(np.isnan(tr), np.inf, tr), axis=0)[None]
+    k_best = np.take_along_axis(k, best[..., None, None], axis=0)[0]
+    p_best = np.take_along_axis(post, best[..., None, None], axis=0)[0]
+    return x + matvec(k_best, innov), _sym(p_best)
 
 
 class MemberFilter:
