@@ -135,24 +135,13 @@ class Draw:
 
     def one(self, b: int) -> tuple[NetworkEpoch, ...]:
         """The epochs of draw ``b`` alone (for estimators without a batch axis)."""
-        out = []
-        for e in self.epochs:
-            out.append(
-                NetworkEpoch(
-                    e.t_s,
-                    e.dt_s,
-                    e.sysids,
-                    e.pairs,
-                    e.range_m[b],
-                    e.range_sigma_m[b],
-                    e.gnss_ecef_m[b],
-                    e.gnss_sigma_m[b],
-                    e.baro_m[b],
-                    e.baro_sigma_m,
-                    e.displacement_m[b],
-                )
-            )
-        return tuple(out)
+        return tuple(
+            dataclasses.replace(e, **{f: getattr(e, f)[b] for f in _BATCHED}) for e in self.epochs
+        )
+
+
+#: the fields of a NetworkEpoch that carry the draws' batch axis
+_BATCHED = ("range_m", "range_sigma_m", "gnss_ecef_m", "gnss_sigma_m", "baro_m", "displacement_m")
 
 
 def draw(flight: FormationFlight, setup: CoopSetup) -> Draw:
