@@ -3,11 +3,15 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+EXTRAS := $(VENV)/.installed-extras
 
 .PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation bench-view bench-cooperative clean
 
-# exact versions from the lock file (requirements.lock, made by `make lock`); pyproject
-# keeps the lower bounds, and test-latest / test-oldest run on the newest and the lowest
+# exact versions from the lock files (made by `make lock`); pyproject keeps the lower
+# bounds, and test-latest / test-oldest run on the newest and the lowest.
+# requirements.lock: what `make demo` needs, nothing more (the core);
+# requirements-extras.lock: every extra (tests, view, smoother, campaigns, GCSs) on top,
+# without MAVProxy's map and image modules (vtk, opencv: 850 MB that no test uses)
 $(STAMP): pyproject.toml requirements.lock Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -15,6 +19,10 @@ $(STAMP): pyproject.toml requirements.lock Makefile protocol/telemetric.xml
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/tsitl dialect --install >/dev/null   # pymavlink's tools decode the dialect by name
 	touch $(STAMP)
+
+$(EXTRAS): $(STAMP) requirements-extras.lock
+	$(BIN)/python -m pip install --quiet --no-deps -r requirements-extras.lock
+	touch $(EXTRAS)
 
 # the demo flies in lockstep (no slot can be lost); `make demo PACE=25` paces it at 25x
 PACE ?=
@@ -25,17 +33,22 @@ demo: $(STAMP)
 verify: $(STAMP)
 	$(BIN)/tsitl verify
 
-# the lock file from pyproject's bounds: the newest versions that satisfy them today
-lock: $(STAMP)
+# the lock files from pyproject's bounds: the newest versions that satisfy them today
+LOCK_FLAGS := -q --strip-extras --no-emit-index-url --no-emit-trusted-host --no-emit-find-links
+lock: $(EXTRAS)
 	$(BIN)/python -m pip install --quiet pip-tools
-	$(BIN)/pip-compile -q --extra coop --extra test --extra view --strip-extras --no-emit-index-url \
-	  --no-emit-trusted-host --no-emit-find-links -o requirements.lock pyproject.toml
+	$(BIN)/pip-compile $(LOCK_FLAGS) -o requirements.lock pyproject.toml
+	$(BIN)/pip-compile $(LOCK_FLAGS) -c requirements.lock \
+	  --extra test --extra view --extra coop --extra campaign --extra gcs \
+	  --unsafe-package vtk --unsafe-package opencv-python \
+	  --unsafe-package quantized-mesh-tile --unsafe-package shapely \
+	  -o requirements-extras.lock pyproject.toml
 
-lint: $(STAMP)
+lint: $(EXTRAS)
 	$(BIN)/ruff check emulator ground protocol tests bench docs/examples
 	$(BIN)/ruff format --check emulator ground protocol tests bench docs/examples
 
-typecheck: $(STAMP)
+typecheck: $(EXTRAS)
 	$(BIN)/mypy --strict
 
 # what the tests need from the system: Debian's docker-compose validates the compose file,
@@ -57,15 +70,15 @@ UNIT := tests/test_portable.py tests/test_codec.py tests/test_events.py tests/te
 	tests/test_closed_form4.py tests/test_bounds.py tests/test_single.py tests/test_api.py \
 	tests/test_measurements.py tests/test_plan_check.py tests/test_clock.py tests/test_channel.py \
 	tests/test_layers.py tests/test_store.py tests/test_config.py tests/test_geometry.py
-test-unit: $(STAMP)
+test-unit: $(EXTRAS)
 	$(BIN)/python -m pytest -q -ra -n auto $(UNIT)
 
 # the fast suite: everything in memory, on every core (target: under 60 s on 2 cores)
-test-fast: $(STAMP) tools
+test-fast: $(EXTRAS) tools
 	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto --durations=5
 
 # real processes and sockets, two tests at a time (each run is built to hold under load)
-test-slow: $(STAMP) tools
+test-slow: $(EXTRAS) tools
 	$(BIN)/python -m pytest -q -ra -m slow -n 2 --dist loadgroup --durations=12
 
 pytest: test-fast test-slow
@@ -77,7 +90,7 @@ LATEST := .venv-latest
 test-latest:
 	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
-	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test,view,coop]'
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test,view,coop,campaign,gcs]'
 	$(LATEST)/bin/tsitl --version
 	$(LATEST)/bin/python -m pytest -q -ra -m "not slow" -n auto -p no:cacheprovider
 	$(LATEST)/bin/tsitl verify --quick
@@ -92,7 +105,7 @@ test-oldest:
 	$(OLDEST)/bin/tsitl --version
 	$(OLDEST)/bin/tsitl verify --quick
 
-bench: $(STAMP)
+bench: $(EXTRAS)
 	$(BIN)/python bench/bench_fix.py
 	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep --simulate
 	$(BIN)/python bench/bench_navigation.py
@@ -103,31 +116,31 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_cooperative.py
 
 # cooperative positioning under GNSS jamming: every target of docs/COOPERATIVE.md (~20 min)
-bench-cooperative: $(STAMP)
+bench-cooperative: $(EXTRAS)
 	$(BIN)/python bench/bench_cooperative.py
 
 # the live view's update rate at speedup 1 and 25 and in lockstep (about 2 minutes)
-bench-view: $(STAMP)
+bench-view: $(EXTRAS)
 	$(BIN)/python bench/bench_view.py
 
 # the whole paper flight paced at 25, 40 and 75, then in lockstep, alone and loaded
-bench-flight: $(STAMP)
+bench-flight: $(EXTRAS)
 	$(BIN)/python bench/bench_flight.py --speedup 25,40,75 --lockstep --simulate
 
 # formations of 4..50 members: the cost curve (one process per UAV) and the fix against N
-bench-formation: $(STAMP)
+bench-formation: $(EXTRAS)
 	$(BIN)/python bench/bench_formation.py
 
 # a campaign on one Dask worker and on every core: the speed-up (about a minute)
-bench-campaign: $(STAMP)
+bench-campaign: $(EXTRAS)
 	$(BIN)/python bench/bench_campaign.py
 
 # MAVProxy on a 90 s run: parameter fetch times, link loss, replay of its tlog (~2 minutes)
-bench-gcs: $(STAMP)
+bench-gcs: $(EXTRAS)
 	$(BIN)/python bench/bench_gcs.py
 
 # the navigation study alone (about 10 minutes on 2 cores): docs/NAVIGATION.md
-bench-navigation: $(STAMP)
+bench-navigation: $(EXTRAS)
 	$(BIN)/python bench/bench_navigation.py --out runs/navigation
 
 clean:

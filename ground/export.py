@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from emulator.truth.geodesy import ecef2geodetic_deg
 from ground.monitor import FixRow, lost_slots
+from protocol.extras import require
 
 __all__ = ["FORMATS", "Tracks", "tracks_of", "write_geojson", "write_kml", "write_mcap"]
 
@@ -209,7 +210,7 @@ def _finite(x: float) -> float | None:
 
 
 def write_mcap(tracks: Tracks, path: Path) -> Path:
-    from mcap.writer import Writer
+    Writer = require("mcap.writer", "view").Writer
 
     with path.open("wb") as out:
         w = Writer(out)

@@ -18,6 +18,7 @@ __all__ = [
     "SummaryError",
     "check_invariants",
     "digest",
+    "frames_touched",
     "lost_slot_warnings",
     "plot_members",
     "plot_run",
@@ -38,10 +39,20 @@ def digest(rows: list[FixRow]) -> str:
     return h.hexdigest()
 
 
+def frames_touched(start_s: float, end_s: float, frame_s: float) -> range:
+    """The frames a fault window [start, end) touches: every frame whose span
+    [f T, (f + 1) T) overlaps it, so the frame a fault starts or ends inside counts
+    (a command taken mid-frame drops the rest of that frame's slots). An instant
+    (start == end, a clock step) touches the frame it falls in."""
+    first = int(np.floor(start_s / frame_s + 1e-9))
+    last = int(np.ceil(end_s / frame_s - 1e-9))
+    return range(first, max(last, first + 1))
+
+
 def _window(rows: list[FixRow], frame_s: float, start_s: float, end_s: float) -> dict[str, Any]:
-    """Availability and error over the frames whose epoch lies in [start, end)."""
-    first, last = int(np.ceil(start_s / frame_s - 1e-9)), int(np.ceil(end_s / frame_s - 1e-9))
-    inside = [r for r in rows if first <= r.frame < last]
+    """Availability and error over the frames the window touches (``frames_touched``)."""
+    touched = frames_touched(start_s, end_s, frame_s)
+    inside = [r for r in rows if r.frame in touched]
     ok = np.array([r.err_m for r in inside if r.available])
     bias = np.array([r.bias_err_m for r in inside if r.available])
     return {
@@ -57,18 +68,17 @@ def _window(rows: list[FixRow], frame_s: float, start_s: float, end_s: float) ->
 def unexplained_lost_slots(
     rows: list[FixRow], members: int, frame_s: float, windows: list[dict[str, Any]]
 ) -> int:
-    """Member slots lost in frames that no fault window of the run covers.
+    """Member slots lost in frames that no fault window of the run touches.
 
     The scenario's faults (jamming, a lost member, a link failure) drop beacons
     on purpose, the same in every run of one seed; a slot lost outside every
     window was lost by the host (a paced run that fell behind, a full socket
     buffer). Frames without any row are not counted here (see ``lost_slots``).
     """
-    spans = [(float(w["start_s"]), float(w["end_s"])) for w in windows]
+    spans = [frames_touched(float(w["start_s"]), float(w["end_s"]), frame_s) for w in windows]
     lost = 0
     for r in rows:
-        t = r.frame * frame_s
-        if not any(a <= t < b for a, b in spans):
+        if not any(r.frame in touched for touched in spans):
             lost += lost_slots(members, r.members_heard)
     return lost
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ground.view import SceneBatch
+from protocol.extras import require
 
 __all__ = ["ENTITIES", "RerunView", "blueprint", "rerun_sdk", "rrd_rows"]
 
@@ -61,12 +62,8 @@ SIGMA3 = (200, 160, 20, 60)
 
 
 def rerun_sdk() -> Any:
-    """The rerun module, or an ImportError saying how to install it."""
-    try:
-        import rerun
-    except ImportError as exc:
-        raise ImportError("the view needs rerun-sdk: pip install 'telemetric-sitl[view]'") from exc
-    return rerun
+    """The rerun module, or a MissingExtraError saying how to install it."""
+    return require("rerun", "view")
 
 
 def blueprint(members: int = 4) -> Any:

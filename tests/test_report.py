@@ -15,7 +15,7 @@ from emulator.cli import main
 from emulator.plan.scenario import DEFAULT_SCENARIO
 from ground.html import FIGURES
 from ground.monitor import FixRow
-from ground.report import lost_slot_warnings, summarise
+from ground.report import frames_touched, lost_slot_warnings, summarise
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +77,32 @@ def test_slots_lost_outside_every_fault_window_are_a_warning() -> None:
     # a frame whose fix never came lost every slot, whatever the windows
     gap = summarise(_rows(heard)[:-1], windows=jam, **kw)  # type: ignore[arg-type]
     assert gap["lost_slots_unexplained"] == 4 and len(gap["warnings"]) == 1
+
+
+def test_a_fault_window_counts_every_frame_it_touches() -> None:
+    # `tsitl fault --sysid 3 link off`, then `link ok`, at speedup 1: the ground
+    # recorded the window 13.7269-19.5973 s from the answers, member 3 lost its slot in
+    # frames 137-195, the first and the last of them touched mid-frame
+    heard = [4] * 137 + [3] * (196 - 137) + [4] * 10
+    kw = {"expected_frames": len(heard), "members": 4, "seed": 1, "method": "paper"}
+    link = [
+        {
+            "index": "runtime-0",
+            "kind": "runtime link off",
+            "start_s": 13.7269,
+            "end_s": 19.5973,
+            "sysids": [3],
+        }
+    ]
+    s = summarise(_rows(heard), windows=link, frame_s=0.1, **kw)  # type: ignore[arg-type]
+    assert s["lost_slots"] == 59 and s["lost_slots_unexplained"] == 0 and s["warnings"] == []
+    assert s["fault_windows"][0]["frames"] == 59
+    # the frames around it stay outside: a slot lost there is still the host's
+    heard[136] = heard[196] = 3
+    s = summarise(_rows(heard), windows=link, frame_s=0.1, **kw)  # type: ignore[arg-type]
+    assert s["lost_slots_unexplained"] == 2
+    assert list(frames_touched(1.0, 1.5, 0.1)) == [10, 11, 12, 13, 14]
+    assert list(frames_touched(2.05, 2.05, 0.1)) == [20]  # a clock step: its own frame
 
 
 def test_the_report_shows_the_warning(

@@ -24,6 +24,7 @@ from emulator.runtime.options import (
 )
 from emulator.runtime.sync import HandshakeError
 from emulator.truth.config import ConfigError
+from protocol.extras import MissingExtraError
 from protocol.mav import FAILURE_TYPES
 from protocol.ports import DEFAULT_BASE_PORT
 
@@ -533,6 +534,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"tsitl: error: {exc}", file=sys.stderr)
         return 2
     except HandshakeError as exc:
+        print(f"tsitl: error: {exc}", file=sys.stderr)
+        return 2
+    except MissingExtraError as exc:  # an optional extra this command needs
         print(f"tsitl: error: {exc}", file=sys.stderr)
         return 2
     except ValueError as exc:

@@ -41,6 +41,7 @@ from emulator.fix.coop_filter import FilterStart
 from emulator.fix.network import MotionModel, NetworkEpoch, NetworkFix
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation_one
 from emulator.truth.portable import norm
+from protocol.extras import require
 
 __all__ = ["DEFAULT_WINDOW_S", "FactorGraphSmoother", "gtsam_module"]
 
@@ -53,14 +54,8 @@ DEFAULT_WINDOW_S = 1.0
 
 
 def gtsam_module() -> Any:
-    """GTSAM, or an ImportError saying how to install it."""
-    try:
-        import gtsam
-    except ImportError as exc:  # pragma: no cover - the test extra installs it
-        raise ImportError(
-            "the factor-graph smoother needs GTSAM: pip install 'telemetric-sitl[coop]'"
-        ) from exc
-    return gtsam
+    """GTSAM, or a MissingExtraError saying how to install it."""
+    return require("gtsam", "coop")
 
 
 def _baro_error(height: float, at: F64) -> Any:

@@ -407,7 +407,8 @@ def _start_mavproxy(opts: UpOptions, run_dir: Path) -> subprocess.Popen[bytes]:
     script = find_mavproxy()
     if script is None:
         raise ValueError(
-            "--mavproxy: MAVProxy is not installed here or on PATH (pip install MAVProxy)"
+            "--mavproxy: MAVProxy is not installed here or on PATH "
+            "(pip install 'telemetric-sitl[gcs]', or make test, which installs every extra)"
         )
     key = None
     if opts.sign and opts.signing_key_file is not None:

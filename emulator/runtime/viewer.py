@@ -34,6 +34,7 @@ from pathlib import Path
 from types import TracebackType
 
 from emulator.runtime.lifetime import death_signal, terminate
+from protocol.extras import require
 
 __all__ = ["GUARD", "OfflinePage", "ViewServer", "free_tcp_port", "offline_index"]
 
@@ -191,12 +192,7 @@ class ViewServer:
         Raises RuntimeError naming the port or the exit code when it does not come up,
         and ImportError when rerun-sdk is not installed.
         """
-        try:
-            import rerun_cli  # the viewer binary ships in rerun-sdk
-        except ImportError as exc:
-            raise ImportError(
-                "the view needs rerun-sdk: pip install 'telemetric-sitl[view]'"
-            ) from exc
+        rerun_cli = require("rerun_cli", "view")  # the viewer binary ships in rerun-sdk
         grpc_port = grpc_port or free_tcp_port()
         rerun_web = free_tcp_port()
         for name, port in (("--view-port", web_port), ("gRPC", grpc_port)):
@@ -217,7 +213,7 @@ class ViewServer:
             )
         )
         env = dict(os.environ, XDG_CONFIG_HOME=str(config_dir), XDG_DATA_HOME=str(config_dir))
-        binary = Path(rerun_cli.__file__).parent / "rerun"
+        binary = Path(str(rerun_cli.__file__)).parent / "rerun"
         cmd = [
             str(binary),
             "--serve-web",

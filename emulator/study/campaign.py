@@ -51,6 +51,7 @@ import tomli_w
 
 from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.truth.config import ConfigError, read_toml
+from protocol.extras import require
 
 __all__ = [
     "AXES",
@@ -276,7 +277,8 @@ def _write_row(cells_dir: Path, row: dict[str, Any]) -> None:
 
 
 def _client(scheduler: str | None, workers: int | None) -> Any:
-    from distributed import Client, LocalCluster
+    distributed = require("distributed", "campaign")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
 
     logging.getLogger("distributed").setLevel(logging.WARNING)  # its INFO is not the user's
     if scheduler is not None:
@@ -304,7 +306,7 @@ def run_campaign(
 
     ``on_row(row, done, total)`` is called as each cell finishes (progress).
     """
-    from distributed import as_completed
+    as_completed = require("distributed", "campaign").as_completed
 
     cells = grid.cells()
     keys = {c.key for c in cells}
@@ -349,8 +351,8 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 def write_table(rows: Sequence[Mapping[str, Any]], out_dir: Path) -> None:
     """results.parquet, results.csv and campaign.png of the campaign's rows."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    pa = require("pyarrow", "campaign")
+    pq = require("pyarrow.parquet", "campaign")
 
     columns = _columns(rows)
     table = pa.Table.from_pylist([{c: r.get(c) for c in columns} for r in rows])
