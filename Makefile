@@ -11,17 +11,19 @@ EXTRAS := $(VENV)/.installed-extras
 # bounds, and test-latest / test-oldest run on the newest and the lowest.
 # requirements.lock: what `make demo` needs, nothing more (the core);
 # requirements-extras.lock: every extra (tests, view, smoother, campaigns, GCSs) on top,
-# without MAVProxy's map and image modules (vtk, opencv: 850 MB that no test uses)
+# without MAVProxy's map and image modules (vtk, opencv: 850 MB that no test uses).
+# --no-compile: Python compiles a module when it is first imported; the many modules
+# nothing here imports (pymavlink's other dialects, most of MAVProxy and Dask) stay source
 $(STAMP): pyproject.toml requirements.lock Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-compile -r requirements.lock
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/tsitl dialect --install >/dev/null   # pymavlink's tools decode the dialect by name
 	touch $(STAMP)
 
 $(EXTRAS): $(STAMP) requirements-extras.lock
-	$(BIN)/python -m pip install --quiet --no-deps -r requirements-extras.lock
+	$(BIN)/python -m pip install --quiet --no-deps --no-compile -r requirements-extras.lock
 	touch $(EXTRAS)
 
 # the demo flies in lockstep (no slot can be lost); `make demo PACE=25` paces it at 25x

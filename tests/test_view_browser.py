@@ -1,11 +1,12 @@
-"""The live view in a real browser: Debian's Chromium, headless, driven by Playwright.
+"""The live view in a real browser: Debian's Chromium, headless, driven over its
+DevTools pipe (tests/cdp.py).
 
 `tsitl up --view` flies a short run (a fault window in it) in lockstep and
 keeps its view up; `tsitl view RUN_DIR` shows a finished one. Each time the
 page is opened as a user would, and the test asks the web viewer itself what
 it holds (its WebHandle saves the recording it shows) and looks at a
 screenshot. Every request the page makes is checked: nothing may leave
-loopback (the page's guard refuses it; the route below would catch it).
+loopback (the page's guard refuses it; the page's route would catch it).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 import pytest
 
 from ground.rerun_view import ENTITIES, rrd_rows
+from tests.cdp import Browser, CdpError
 from tests.conftest import free_base_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("browser")]
@@ -37,7 +39,6 @@ sysids = [3]
 start_s = 2.0
 end_s = 4.0
 """
-LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}
 CHROMIUM = shutil.which("chromium")
 #: saves the recording the web viewer holds, as base64 (the page's own API)
 SAVE = """() => {
@@ -60,49 +61,30 @@ def _look(page_url: str, tmp_path: Path, frames: int, fixes: int) -> dict[str, A
     """Open the page; wait until the viewer holds ``frames`` frames and ``fixes`` fixes
     (a batch's entities stream one after another: its truth can be in before its fixes);
     what it shows."""
-    from playwright.sync_api import Error as PageError
-    from playwright.sync_api import Route, sync_playwright
-
     assert CHROMIUM is not None
-    outside: list[str] = []
-
-    def only_loopback(route: Route) -> None:
-        if urllib.parse.urlsplit(route.request.url).hostname in LOOPBACK:
-            route.continue_()
-        else:
-            outside.append(route.request.url)
-            route.abort()
-
     rrd = tmp_path / "from_browser.rrd"
-    with sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            args=["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
-        )
-        try:
-            context = browser.new_context(viewport={"width": 1400, "height": 900})
-            context.route("**/*", only_loopback)
-            page = context.new_page()
-            page.goto(page_url, timeout=120_000)
-            page.wait_for_function("window._handle !== undefined", timeout=120_000)
-            rows: dict[str, int] = {}
-            deadline = time.monotonic() + 120.0
-            while time.monotonic() < deadline:
-                try:
-                    rrd.write_bytes(base64.b64decode(page.evaluate(SAVE)))
-                    rows = rrd_rows(str(rrd))
-                except (PageError, ValueError, RuntimeError, OSError) as exc:
-                    print(f"no recording yet: {type(exc).__name__}: {exc}", file=sys.stderr)
-                    rows = {}
-                truth, fix = rows.get("/formation/truth", 0), rows.get("/fix/error", 0)
-                if truth >= frames and fix >= fixes and rows.get("/faults", 0) >= 2:
-                    break
-                time.sleep(0.5)
-            time.sleep(2.0)  # let the viewer draw what it holds
-            shot = tmp_path / "view.png"
-            page.screenshot(path=str(shot))
-        finally:
-            browser.close()
+    args = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+    with Browser(CHROMIUM, args) as browser:
+        page = browser.new_page(1400, 900)
+        page.goto(page_url, timeout_s=120.0)
+        page.wait_for("window._handle !== undefined", timeout_s=120.0)
+        rows: dict[str, int] = {}
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            try:
+                rrd.write_bytes(base64.b64decode(page.evaluate(f"({SAVE})()")))
+                rows = rrd_rows(str(rrd))
+            except (CdpError, ValueError, RuntimeError, OSError) as exc:
+                print(f"no recording yet: {type(exc).__name__}: {exc}", file=sys.stderr)
+                rows = {}
+            truth, fix = rows.get("/formation/truth", 0), rows.get("/fix/error", 0)
+            if truth >= frames and fix >= fixes and rows.get("/faults", 0) >= 2:
+                break
+            time.sleep(0.5)
+        time.sleep(2.0)  # let the viewer draw what it holds
+        shot = tmp_path / "view.png"
+        page.screenshot(shot)
+        outside = page.outside
     return {"rows": rows, "shot": shot, "outside": outside}
 
 
