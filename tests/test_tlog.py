@@ -104,18 +104,29 @@ def summary(run: Path) -> dict:  # type: ignore[type-arg]
     return json.loads((run / "summary.json").read_text())  # type: ignore[no-any-return]
 
 
-def test_replay_reproduces_the_recording_and_runs_another_estimator(tmp_path: Path) -> None:
+def test_replay_reproduces_the_recording_and_runs_another_estimator(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A 20 s run recorded in memory, replayed: the same digest with its method; with
-    wls_baro, the digest of a run flown with wls_baro from the start."""
+    wls_baro, the digest of a run flown with wls_baro from the start. A demo's directory
+    (its flight in DIR/flight) is taken as its flight."""
     flags = ["--duration", "20", "--k", "0.5", "--model", "white"]
-    assert main(["simulate", *flags, "--run-dir", str(tmp_path / "rec")]) == 0
-    assert main(["replay", str(tmp_path / "rec"), "--run-dir", str(tmp_path / "rep")]) == 0
-    assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "rec")["digest"]
+    assert main(["simulate", *flags, "--run-dir", str(tmp_path / "demo" / "flight")]) == 0
+    rec = tmp_path / "demo" / "flight"
+    capsys.readouterr()
+    assert main(["replay", str(tmp_path / "demo"), "--run-dir", str(tmp_path / "rep")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"tsitl replay: {rec}/flight.tlog through 'closed_form', in memory\n")
+    assert "the same flight bit for bit" in out
+    assert summary(tmp_path / "rep")["digest"] == summary(rec)["digest"]
     other = ["--method", "wls_baro"]
-    assert main(["replay", str(tmp_path / "rec"), *other, "--run-dir", str(tmp_path / "b")]) == 0
+    assert main(["replay", str(rec), *other, "--run-dir", str(tmp_path / "b")]) == 0
+    assert "a new one, as expected: the recording flew 'closed_form', this 'wls_baro'" in (
+        capsys.readouterr().out
+    )
     assert main(["simulate", *flags, *other, "--run-dir", str(tmp_path / "flown")]) == 0
     replayed, flown = summary(tmp_path / "b"), summary(tmp_path / "flown")
-    assert replayed["digest"] == flown["digest"] != summary(tmp_path / "rec")["digest"]
+    assert replayed["digest"] == flown["digest"] != summary(rec)["digest"]
     assert replayed["replay_sim_s_per_wall_s"] > 0.0  # its speed is bench_gcs.py's figure
 
 

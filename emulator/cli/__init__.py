@@ -351,20 +351,31 @@ def _run_parsers(sub: Any) -> None:
 def _cmd_replay(args: argparse.Namespace) -> int:
     import json
 
-    from emulator.runtime.replay import recorded_options, replay
+    from emulator.runtime.replay import recorded_options, replay, run_of
 
+    source = run_of(args.source)
     opts = recorded_options(
-        args.source, method=args.method, scenario=args.scenario, run_dir=args.run_dir,
+        source, method=args.method, scenario=args.scenario, run_dir=args.run_dir,
         overwrite=args.overwrite, command="tsitl replay " + " ".join(args.argv),
     )  # fmt: skip
-    summary = replay(args.source, opts, tlog=args.tlog)
+    said = source / "summary.json"
+    recorded = json.loads(said.read_text()) if said.exists() else {}
+    print(f"tsitl replay: {source}/flight.tlog through {opts.method!r}, in memory", flush=True)
+    summary = replay(source, opts, tlog=args.tlog, progress=sys.stdout.isatty())
     _print_summary(summary)
     print(f"replay: {summary['replay_sim_s_per_wall_s']:.0f} sim seconds per wall second")
-    recorded = args.source / "summary.json"
-    if recorded.exists():
-        before = json.loads(recorded.read_text()).get("digest")
-        same = "the same as" if before == summary["digest"] else "not"
-        print(f"digest {same} the recording's ({str(before)[:16]})")
+    before, flown, now = recorded.get("digest"), recorded.get("method"), summary["method"]
+    if before is None:
+        print("digest: the recording has no summary.json to compare with")
+    elif before == summary["digest"]:
+        print(f"digest: the recording's ({before[:16]}), the same flight bit for bit")
+    elif flown != now:
+        print(f"digest: a new one, as expected: the recording flew {flown!r}, this {now!r}")
+    else:
+        print(
+            f"digest DIFFERS from the recording's ({str(before)[:16]}) with its own method "
+            f"{flown!r}: a bug, please report it"
+        )
     return 0
 
 

@@ -30,6 +30,8 @@ from protocol.signing import Signing, load_key, timestamp_10us
 __all__ = ["run_fault"]
 
 GCS_SYSID = 255
+#: why a signed run refused an unsigned command (tsitl up signs by default)
+SIGNED_ONLY = "a signed run takes signed commands: --signing-key RUN_DIR/signing.key"
 
 
 def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
@@ -50,16 +52,22 @@ def _messages(m: Dialect, args: argparse.Namespace) -> tuple[list[Any], str]:
 
 
 def _set_result(args: argparse.Namespace, name: str, echoed: float) -> int:
-    """0 when the UAV took the value; 1, with its refusal, when it kept another."""
+    """0 when the UAV took the value; 1, with the reason it kept another, when not."""
     low, high = PARAMS[args.name]
+    in_range = low <= args.value <= high
     # SIM_CLK_STEP reads back the sum of the steps: judge it by its range
-    step = name == "SIM_CLK_STEP"
-    took = low <= args.value <= high if step else same_float32(echoed, args.value)
+    took = in_range if name == "SIM_CLK_STEP" else same_float32(echoed, args.value)
     if took:
         return 0
+    if not in_range:
+        why = f"(allowed {low:g}..{high:g})"
+    elif args.signing_key is None:
+        # a signed run answers an unsigned PARAM_SET with the value it keeps
+        why = f"({SIGNED_ONLY})"
+    else:
+        why = "(the key is not the run's, or the UAV refused it: see its log)"
     print(
-        f"tsitl fault: uav {args.sysid} refused {name} = {args.value:g} "
-        f"(allowed {low:g}..{high:g}); it stays {echoed:g}"
+        f"tsitl fault: uav {args.sysid} refused {name} = {args.value:g} {why}; it stays {echoed:g}"
     )
     return 1
 
@@ -104,7 +112,7 @@ def run_fault(args: argparse.Namespace) -> int:
                     result = MAV_RESULTS.get(msg.result, msg.result)
                     hint = ""
                     if msg.result != 0 and signing is None:
-                        hint = " (a signed run takes signed commands: --signing-key KEY)"
+                        hint = f" ({SIGNED_ONLY})"
                     print(f"uav {args.sysid}: command {msg.command} {result}{hint}")
                     return 0 if msg.result == 0 else 1
                 name = param_name(msg.param_id)

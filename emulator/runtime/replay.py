@@ -43,7 +43,7 @@ from protocol.events import Beacon, Truth
 from protocol.ports import Address
 from protocol.units import PS_PER_S
 
-__all__ = ["RecordedMembers", "recorded_options", "replay"]
+__all__ = ["RecordedMembers", "recorded_options", "replay", "run_of"]
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +76,16 @@ class RecordedMembers:
         return out
 
 
+def run_of(source: Path) -> Path:
+    """The run directory ``source`` names: itself, or the flight of a demo's directory
+    (``tsitl demo`` keeps the flight in DIR/flight, beside its study), else a ValueError."""
+    if (source / "metrics.sqlite").exists():
+        return source
+    if (source / "flight" / "metrics.sqlite").exists():
+        return source / "flight"
+    raise ValueError(f"{source}: no metrics.sqlite: not a run directory (nor a demo's)")
+
+
 def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
     """The options that made the run in ``source`` (its store's run table), overridden.
 
@@ -84,9 +94,7 @@ def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
     ``--method`` names it; its scenario must be the file it was flown with (its
     SHA-256), else ``--scenario`` names the file to replay with.
     """
-    store = source / "metrics.sqlite"
-    if not store.exists():
-        raise ValueError(f"{source}: no metrics.sqlite: not a run directory")
+    store = run_of(source) / "metrics.sqlite"
     with sqlite3.connect(store) as db:
         row = db.execute(
             "SELECT scenario_path, scenario_sha256, seed, method, start_s, duration_s FROM run"
@@ -163,9 +171,12 @@ def _check_times(tlog: Path, frames: dict[int, list[tuple[float, bytes]]], plan:
                 )
 
 
-def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dict[str, Any]:
+def replay(
+    source: Path, opts: SimulateOptions, tlog: Path | None = None, *, progress: bool = False
+) -> dict[str, Any]:
     """Replay ``tlog`` (default ``source``'s flight.tlog) through the leader of ``opts``;
-    the new run's summary."""
+    the new run's summary. ``progress``: the ground's live table while it runs."""
+    source = run_of(source)
     if tlog is None:
         tlog = source / "flight.tlog"
         if not tlog.exists():
@@ -191,7 +202,7 @@ def replay(source: Path, opts: SimulateOptions, tlog: Path | None = None) -> dic
         net.add(peers.uav(sysid), RecordedMembers(own, peers.uav(leader)))
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     record = opts.record(scenario)
-    with GroundService(ground, run_dir, record) as service:
+    with GroundService(ground, run_dir, record, progress=progress) as service:
         while net.step():
             service.pump(net.now_s)
         summary = service.finish()
