@@ -7,6 +7,8 @@ drawn across it. Each axis has one unit, and its notes use it too.
 
 from __future__ import annotations
 
+import logging
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,8 @@ from ground.monitor import FixRow, MemberRow
 __all__ = ["along_cross", "gaps", "plot_members", "plot_run", "units"]
 
 F64 = NDArray[np.float64]
+
+log = logging.getLogger(__name__)
 
 #: axes are clipped at this quantile of |error| times the margin (the start-up and
 #: rare outliers beyond it are marked at the edge)
@@ -44,7 +48,10 @@ def _pyplot() -> Any:
     return plt
 
 
-def _save(plt: Any, fig: Any, path: Path) -> Path:
+def _save(plt: Any, fig: Any, path: Path, note: str = "") -> Path:
+    """Write ``fig``; ``note`` (what the members' error was) heads it in small grey."""
+    if note:
+        fig.suptitle(f"members' navigation error: {note}", fontsize=9, color="0.35")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -108,7 +115,7 @@ def _clipped(ax: Any, t: F64, v: F64, limit: float, scale: float, colour: str) -
     return int(out.sum())
 
 
-def _plot_error(rows: Sequence[FixRow], path: Path) -> Path:
+def _plot_error(rows: Sequence[FixRow], path: Path, note: str = "") -> Path:
     """East, north and up error, each on its own axis clipped at its steady level."""
     plt = _pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
@@ -138,14 +145,14 @@ def _plot_error(rows: Sequence[FixRow], path: Path) -> Path:
         axes[0].legend(fontsize=8, loc="upper right")
     fixes, frames = int(ok.sum()), len(rows)
     axes[0].set_title(
-        f"Telemetric fix error of the leader (like the paper's Figure 10): "
-        f"{fixes} fixes in {frames} frames"
+        f"Telemetric fix error of the leader: {fixes} fixes in {frames} frames\n"
+        "(the paper's Figure 10 is k = 0: its method's own error, 0.044 m mean; Figure 13, k = 0.5)"
     )
     axes[-1].set_xlabel("t, s")
-    return _save(plt, fig, path)
+    return _save(plt, fig, path, note)
 
 
-def _plot_consistency(rows: Sequence[FixRow], path: Path) -> Path:
+def _plot_consistency(rows: Sequence[FixRow], path: Path, note: str = "") -> Path:
     """Horizontal and vertical error against the fix's own 1- and 3-sigma, on a log axis
     (the start-up's sigma is orders of magnitude above the steady state's)."""
     plt = _pyplot()
@@ -181,10 +188,10 @@ def _plot_consistency(rows: Sequence[FixRow], path: Path) -> Path:
         )  # fmt: skip
     axes[0].set_title("The fix against its own covariance (the estimator's 1 and 3 sigma)")
     axes[-1].set_xlabel("t, s")
-    return _save(plt, fig, path)
+    return _save(plt, fig, path, note)
 
 
-def _plot_tracks(rows: Sequence[FixRow], path: Path) -> Path:
+def _plot_tracks(rows: Sequence[FixRow], path: Path, note: str = "") -> Path:
     """Where fix and truth differ: along- and cross-track error over time, the track
     with the frames without a fix in red, and the fix minus truth from above."""
     plt = _pyplot()
@@ -208,7 +215,12 @@ def _plot_tracks(rows: Sequence[FixRow], path: Path) -> Path:
         scale, unit = units(limit)
         _shade(ax_t, gaps(t, ok, _frame_s(t)), label=True)
         ax_t.plot(t, np.clip(along, -limit, limit) * scale, lw=0.8, label="along-track")
-        ax_t.plot(t, np.clip(cross, -limit, limit) * scale, lw=0.8, label="cross-track (right)")
+        ax_t.plot(
+            t,
+            np.clip(cross, -limit, limit) * scale,
+            lw=0.8,
+            label="cross-track (+ right of the track)",
+        )
         ax_t.set_ylim(-1.05 * limit * scale, 1.05 * limit * scale)
         ax_t.set_ylabel(f"error, {unit}")
         ax_t.set_xlabel("t, s")
@@ -230,7 +242,7 @@ def _plot_tracks(rows: Sequence[FixRow], path: Path) -> Path:
         ax_err.set_title("fix minus truth, from above")
     for a in (ax_t, ax_map, ax_err):
         a.grid(True, alpha=0.3)
-    return _save(plt, fig, path)
+    return _save(plt, fig, path, note)
 
 
 def _track_map(ax: Any, km: F64, ok: NDArray[np.bool_]) -> None:
@@ -246,13 +258,14 @@ def _track_map(ax: Any, km: F64, ok: NDArray[np.bool_]) -> None:
     ax.legend(fontsize=8)
 
 
-def plot_run(rows: list[FixRow], out_dir: Path) -> list[Path]:
-    """error.png, tracks.png and consistency.png of a run's rows (every frame)."""
+def plot_run(rows: list[FixRow], out_dir: Path, members_error: str = "") -> list[Path]:
+    """error.png, tracks.png and consistency.png of a run's rows (every frame);
+    ``members_error`` (the members' navigation error in words) under each title."""
     out_dir.mkdir(parents=True, exist_ok=True)
     return [
-        _plot_error(rows, out_dir / "error.png"),
-        _plot_tracks(rows, out_dir / "tracks.png"),
-        _plot_consistency(rows, out_dir / "consistency.png"),
+        _plot_error(rows, out_dir / "error.png", members_error),
+        _plot_tracks(rows, out_dir / "tracks.png", members_error),
+        _plot_consistency(rows, out_dir / "consistency.png", members_error),
     ]
 
 
@@ -262,6 +275,9 @@ def plot_members(rows: Sequence[MemberRow], run_dir: Path) -> Path | None:
     None when the run has no member rows."""
     sysids = sorted({r.sysid for r in rows})
     if not sysids:
+        return None
+    if not any(math.isfinite(r.fix_err_e_m) or r.err_e_m or r.err_n_m for r in rows):
+        log.info("members.png: every member reported its true position, nothing to draw")
         return None
     plt = _pyplot()
     fig, axes = plt.subplots(len(sysids), 1, figsize=(10, 1.9 * len(sysids) + 0.8),

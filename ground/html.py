@@ -11,6 +11,7 @@ scenario file: it opens without a network or any file beside it.
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import json
 import math
@@ -21,7 +22,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FIGURES", "Reference", "Verdict", "human", "run_record", "verdict", "write_report"]
+__all__ = [
+    "FIGURES",
+    "Reference",
+    "Verdict",
+    "cell",
+    "human",
+    "run_record",
+    "verdict",
+    "write_report",
+]
 
 #: The run's figures, in the page's order.
 FIGURES = ("error.png", "consistency.png", "tracks.png")
@@ -65,7 +75,7 @@ def human(key: str, value: Any) -> str:
         return "yes" if value else "no"
     if isinstance(value, int | float):
         return _number(key, value)
-    if isinstance(value, dict | list):
+    if isinstance(value, dict | list):  # a table of its own on the page: ``cell``
         return json.dumps(value)
     return str(value)
 
@@ -120,8 +130,30 @@ def verdict(
     return Verdict(complete, frames, planned, lost, availability, word, note, tuple(warnings))
 
 
-def _table(rows: list[tuple[str, str]]) -> str:
-    body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
+def cell(key: str, value: Any) -> str:
+    """One value as HTML: a mapping as a table of its own, a list of mappings as a table
+    with a column per key, any other list joined, a scalar by :func:`human`."""
+    if isinstance(value, str) and value[:1] in "{[":  # the record keeps its JSON as text
+        with contextlib.suppress(ValueError):
+            value = json.loads(value)
+    if isinstance(value, dict) and value:
+        return _table(list(value.items()))
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        keys = list(dict.fromkeys(k for v in value for k in v))
+        head = "".join(f"<th>{html.escape(str(k))}</th>" for k in keys)
+        body = "".join(
+            "<tr>" + "".join(f"<td>{cell(k, v.get(k))}</td>" for k in keys) + "</tr>" for v in value
+        )
+        return f"<table><tr>{head}</tr>{body}</table>"
+    if isinstance(value, list):
+        return html.escape(", ".join(human(key, v) for v in value))
+    return html.escape(human(key, value))
+
+
+def _table(rows: list[tuple[str, Any]]) -> str:
+    body = "".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{cell(str(k), v)}</td></tr>" for k, v in rows
+    )
     return f"<table>{body}</table>"
 
 
@@ -183,15 +215,9 @@ def write_report(
         f"<p><code>{html.escape(str(record.get('command', '')))}</code></p>",
     ]
     summary.pop("warnings", None)
-    parts += ["<h2>Summary</h2>", _table([(k, human(k, v)) for k, v in summary.items()])]
+    parts += ["<h2>Summary</h2>", _table(list(summary.items()))]
     if windows:
-        keys = list(windows[0])
-        head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
-        body = "".join(
-            "<tr>" + "".join(f"<td>{html.escape(human(k, w.get(k)))}</td>" for k in keys) + "</tr>"
-            for w in windows
-        )
-        parts += ["<h2>Fault windows</h2>", f"<table><tr>{head}</tr>{body}</table>"]
+        parts += ["<h2>Fault windows</h2>", cell("fault_windows", windows)]
     parts.append("<h2>Figures</h2>")
     for name in FIGURES:
         png = run_dir / name
@@ -199,11 +225,10 @@ def write_report(
             data = base64.b64encode(png.read_bytes()).decode()
             parts.append(f"<h3>{name}</h3><img alt='{name}' src='data:image/png;base64,{data}'>")
     if record:
-        rows = [(k, human(k, v)) for k, v in record.items() if k != "versions"]
+        rows = [(k, v) for k, v in record.items() if k != "versions"]
         parts += ["<h2>What made the run</h2>", _table(rows)]
         if record.get("versions"):
-            versions = json.loads(str(record["versions"]))
-            parts += ["<h3>Versions</h3>", _table([(k, str(v)) for k, v in versions.items()])]
+            parts += ["<h3>Versions</h3>", cell("versions", record["versions"])]
         scenario = Path(str(record.get("scenario_path", "")))
         if scenario.is_file():
             parts += [

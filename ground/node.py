@@ -79,6 +79,9 @@ class GroundConfig:
     windows: tuple[dict[str, Any], ...] = ()
     #: forward RANGING_BEACON and SIM_TRUTH to the GCS outputs too (a replayable recording)
     forward_ranging: bool = False
+    #: the members' navigation error in words (the scenario's [navigation] k and model),
+    #: for the summary and the figures' titles
+    members_error: str = ""
 
     @property
     def sysids(self) -> tuple[int, ...]:

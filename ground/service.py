@@ -217,6 +217,7 @@ class GroundService:
         )
         summary["complete"] = bool(summary["complete"] and self.node.done)
         summary["members"] = summarise_members(members)
+        summary["members_error"] = config.members_error
         summary["malformed_datagrams"] = self.node.decoder.stats.malformed
         latency = np.array([r.latency_s for r in rows if math.isfinite(r.latency_s)])
         if latency.size:  # every stored row's, over the whole run (restarts included)
@@ -240,7 +241,7 @@ class GroundService:
         self.store.close()
         write_summary(summary, self.run_dir / "summary.json")
         if self.plots:
-            plot_run(rows, self.run_dir)
+            plot_run(rows, self.run_dir, members_error=config.members_error)
             plot_members(members, self.run_dir)
         return summary
 

@@ -34,5 +34,5 @@ def test_the_wheel_installs_and_flies_from_an_empty_directory(tmp_path: Path) ->
         cwd=empty, env=env, capture_output=True, text=True, timeout=300, check=False,
     )  # fmt: skip
     assert run.returncode == 0, run.stderr
-    assert "summary: frames 100, fixes 100, lost_slots 0, availability 1.0" in run.stdout
+    assert "summary: frames 100, fixes 100, lost_slots 0, availability 100.0%" in run.stdout
     assert (empty / "runs" / "latest" / "summary.json").exists()

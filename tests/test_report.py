@@ -168,3 +168,29 @@ def test_values_are_for_people() -> None:
     assert human("error_rms_m", 0.0123) == "0.0123 m" and human("error_var_m2", 2.0) == "2 m²"
     assert human("availability", 0.634) == "63.4%" and human("frames", 12) == "12"
     assert human("fix_latency_p99_ms", 3.25) == "3.25 ms"
+
+
+def test_the_report_shows_nested_values_as_tables_not_json(run: Path) -> None:
+    assert main(["report", str(run)]) == 0
+    page = (run / "report.html").read_text()
+    summary = json.loads((run / "summary.json").read_text())
+    assert isinstance(summary["members"], dict) and summary["members"]
+    # the members, the rejections and the versions: tables, never a JSON dump
+    assert '{"' not in page and "{&quot;" not in page
+    assert "<th>fix_error_h_rms_m</th>" in page and "<th>numpy</th>" in page
+
+
+def test_the_summary_says_what_the_members_error_was(run: Path) -> None:
+    summary = json.loads((run / "summary.json").read_text())
+    # two-way-ekf.toml flies k = 0.5 m, a new draw every frame
+    assert summary["members_error"] == "k = 0.5 m per ECEF axis, a new draw every frame (white)"
+
+
+def test_cell_renders_each_kind_of_value() -> None:
+    from ground.html import cell
+
+    assert cell("error_rms_m", 0.125) == "0.125 m"
+    assert cell("sysids", [2, 3]) == "2, 3"
+    assert cell("x", {"a": 1}) == "<table><tr><th>a</th><td>1</td></tr></table>"
+    assert cell("v", '{"numpy": "2.4"}').count("<td>2.4</td>") == 1  # the record's JSON text
+    assert cell("w", [{"k": 1}, {"k": 2, "j": None}]).count("<tr>") == 3

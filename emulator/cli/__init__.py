@@ -131,11 +131,16 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
-    print("summary: " + ", ".join(f"{k} {summary[k]}" for k in SUMMARY_KEYS))
+    from ground.html import human
+
+    print("summary: " + ", ".join(f"{k} {human(k, summary[k])}" for k in SUMMARY_KEYS))
+    if summary.get("members_error"):
+        print(f"  the members' navigation error: {summary['members_error']}")
     for w in summary["fault_windows"]:
         print(
             f"  fault {w['index']} {w['kind']} {w['start_s']:g}-{w['end_s']:g} s: "
-            f"availability {w['availability']}, error mean {w['error_mean_m']}"
+            f"availability {human('availability', w['availability'])}, "
+            f"error mean {human('error_mean_m', w['error_mean_m'])}"
         )
     print(f"digest {summary['digest']}")
     if not summary["complete"]:

@@ -224,7 +224,10 @@ def demo(
 
     scenario = scenario_with(scenario_path)
     run_dir = claim(run_dir, overwrite=overwrite)
+    from emulator.runtime.options import members_error
+
     print(f"tsitl demo: everything goes to {run_dir}", flush=True)
+    print(f"tsitl demo: {scenario.name}, the members' error {members_error(scenario)}")
     code = trajectory(
         scenario, rate_hz=10.0, csv=run_dir / "truth.csv", plot=run_dir / "tracks.png"
     )
@@ -252,6 +255,13 @@ def demo(
         json_path=run_dir / "sweep.json",
         plots=run_dir / "sweep",
         command=f"tsitl sweep --k {','.join(f'{k:g}' for k in DEMO_KS)} --draws {DEMO_DRAWS}",
+    )
+    print(
+        f"what it shows: {run_dir}/flight/error.png and tracks.png, the leader's fix minus "
+        "truth over the flight; consistency.png, that error against the fix's own sigma; "
+        f"{run_dir}/sweep/, the same geometry with member errors of k = "
+        f"{', '.join(f'{k:g}' for k in DEMO_KS)} m, where the paper's one-way ranging "
+        "amplifies them (README: which configuration to pick)"
     )
     if scenario_path is None:  # the shipped paper flight: it has a reference digest
         _say_reference(run_dir / "flight" / "summary.json")

@@ -319,6 +319,20 @@ def _check_signing(opts: UpOptions, scenario: Scenario) -> str | None:
     return None if named is None else str(named)
 
 
+#: a paced run longer than this in wall seconds says how to make it shorter
+LONG_WAIT_S = 120.0
+LOCKSTEP_PACE = "in lockstep (as fast as the processes go)"
+
+
+def _pace(speedup: float, sim_s: float) -> str:
+    """How long a paced run will take, and how to make it shorter when that is long."""
+    wall_s = sim_s / speedup
+    pace = f"at speedup {speedup:g} (~{wall_s:.0f} s after start-up"
+    if wall_s > LONG_WAIT_S:  # the whole flight at speedup 1 is 19 minutes
+        pace += f", {wall_s / 60:.0f} min: --lockstep or --duration S for less"
+    return pace + ")"
+
+
 def up(opts: UpOptions, *, verbose: bool = False) -> int:
     """Start the UAV processes and the ground, wait for them, report; returns the exit code."""
     scenario = opts.load_scenario()
@@ -352,10 +366,7 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     plan = RunPlan.of(shared)  # what every process will build from run.toml: checked here
     frames = plan.leader.frames(plan.flight)
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
-    if opts.is_lockstep(scenario):
-        pace = "in lockstep (as fast as the processes go)"
-    else:
-        pace = f"at speedup {opts.speedup:g} (~{sim_s / opts.speedup:.0f} s after start-up)"
+    pace = _pace(opts.speedup, sim_s) if not opts.is_lockstep(scenario) else LOCKSTEP_PACE
     print(
         f"tsitl up: {scenario.name}, {len(frames)} frames ({sim_s:.1f} s of flight) {pace}, "
         f"run dir {run_dir}",

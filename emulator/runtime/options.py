@@ -429,7 +429,20 @@ def ground_config(
         speedup=speedup,
         deadline_s=leader.fix_deadline_s,
         windows=fault_windows(scenario, flight.duration_s),
+        members_error=members_error(scenario),
     )
+
+
+def members_error(scenario: Scenario) -> str:
+    """The members' navigation error in words: what a run's figures and summary show."""
+    nav = scenario.navigation
+    if nav.k == 0.0:
+        return (
+            "k = 0 m: the members report their true positions and the ranges are exact, so "
+            "the fix error is the solver's rounding (the paper's Figure 10 case)"
+        )
+    drawn = "a new draw every frame" if nav.model == "white" else "held for the whole flight"
+    return f"k = {nav.k:g} m per ECEF axis, {drawn} ({nav.model})"
 
 
 def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any], ...]:
