@@ -115,15 +115,18 @@ bench: $(EXTRAS)
 	$(BIN)/python bench/bench_campaign.py
 	$(BIN)/python bench/bench_formation.py
 	$(BIN)/python bench/bench_view.py
+	$(BIN)/python bench/bench_view_browser.py
 	$(BIN)/python bench/bench_cooperative.py
 
 # cooperative positioning under GNSS jamming: every target of docs/COOPERATIVE.md (~20 min)
 bench-cooperative: $(EXTRAS)
 	$(BIN)/python bench/bench_cooperative.py
 
-# the live view's update rate at speedup 1 and 25 and in lockstep (about 2 minutes)
-bench-view: $(EXTRAS)
+# the live view's update rate at speedup 1 and 25 and in lockstep, then how far the page
+# lags the run in headless Chromium at speedup 1 (about 4 minutes)
+bench-view: $(EXTRAS) tools
 	$(BIN)/python bench/bench_view.py
+	$(BIN)/python bench/bench_view_browser.py
 
 # the whole paper flight paced at 25, 40 and 75, then in lockstep, alone and loaded
 bench-flight: $(EXTRAS)

@@ -74,13 +74,19 @@ class Window(Protocol):
     @property
     def sysids(self) -> tuple[int, ...]: ...
 
+    @property
+    def acts_on(self) -> str: ...
+
 
 def fault_marks(faults: Sequence[Window], never_s: float) -> list[FaultMark]:
     """Each fault's window as two marks (one for a window that never closes: an ``end_s``
     at ``never_s`` or later), in time order."""
     marks = []
     for i, f in enumerate(faults):
-        who = "all UAVs" if not f.sysids else "UAV " + ", ".join(str(s) for s in f.sysids)
+        # what it acts on, in the fault registry's words (docs/FAULTS.md), then whom
+        who = f.acts_on
+        if f.sysids:
+            who += ", UAV " + ", ".join(str(s) for s in f.sysids)
         name = f"fault {i} ({f.kind}, {who})"
         until = "to the end" if f.end_s >= never_s else f"until {f.end_s:g} s"
         marks.append(FaultMark(f.start_s, f"{name} opens, {until}", True))

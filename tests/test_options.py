@@ -112,6 +112,14 @@ def test_base_port_plan_must_fit(tmp_path: Path) -> None:
 
 def test_parse_address() -> None:
     assert parse_address("uav3:14630") == ("uav3", 14630)
+    # MAVProxy's spellings of an output, as its --out takes them
+    assert parse_address("udp:127.0.0.1:14550") == ("127.0.0.1", 14550)
+    assert parse_address("udpout:localhost:14551") == ("localhost", 14551)
+    assert parse_address("[::1]:14550") == ("::1", 14550)
+    with pytest.raises(ValueError, match="the ground sends UDP to its outputs"):
+        parse_address("udpin:127.0.0.1:14550")
+    with pytest.raises(ValueError, match=r"expected HOST:PORT \(or udp:HOST:PORT\)"):
+        parse_address("bogus:127.0.0.1:14550")
     with pytest.raises(ValueError, match="expected HOST:PORT"):
         parse_address("14630")
 

@@ -134,8 +134,8 @@ def test_a_live_view_sends_each_frame_and_fault_mark_once(run_dir: Path) -> None
     assert frames.tolist() == [r.frame for r in run.rows]
     marks = [m for b in sink.batches for m in b.marks]
     assert [m.text for m in marks] == [
-        "fault 0 (off, UAV 2, 3) opens, until 2 s",
-        "fault 0 (off, UAV 2, 3) closes",
+        "fault 0 (off, a member's transmitter, UAV 2, 3) opens, until 2 s",
+        "fault 0 (off, a member's transmitter, UAV 2, 3) closes",
     ]
     # the availability runs on across batches
     assert sink.batches[1].availability[-1] == pytest.approx(
@@ -148,8 +148,17 @@ def test_fault_marks_of_a_window_that_never_closes() -> None:
 
     marks = fault_marks([Loss(start_s=5.0, probability=0.5)], NEVER_S)
     assert [(m.t_s, m.text, m.opens) for m in marks] == [
-        (5.0, "fault 0 (loss, all UAVs) opens, to the end", True)
+        (5.0, "fault 0 (loss, the members' links) opens, to the end", True)
     ]
+
+
+def test_fault_marks_name_what_the_fault_acts_on() -> None:
+    from emulator.devices.fault_plan import ClockPpm, Off
+
+    marks = fault_marks([ClockPpm(start_s=1.0, end_s=2.0, ppm=1.0), Off(start_s=3.0, end_s=4.0,
+                         sysids=(3,))], 100.0)  # fmt: skip
+    assert marks[0].text == "fault 0 (clock_ppm, the leader's clock) opens, until 2 s"
+    assert marks[2].text == "fault 1 (off, a member's transmitter, UAV 3) opens, until 4 s"
 
 
 def test_geojson_round_trips_the_tracks_and_keeps_the_gap(run_dir: Path, tmp_path: Path) -> None:
@@ -325,3 +334,22 @@ def test_a_finished_run_in_batches_is_the_run_in_one(run_dir: Path) -> None:
     assert [m.text for b in parts for m in b.marks] == [m.text for m in whole.marks]
     with pytest.raises(ValueError, match="frames must be positive"):
         next(finished_run(run_dir).batches(frames=0))
+
+
+def test_the_error_panels_ceiling_ignores_the_start_up() -> None:
+    """The paper's flight: a vertical sigma of 1e3-1e6 m over its first 4 s (the bias
+    rate's start), then about 1.2 km; the ceiling is 5 times the median 3 sigma, so the
+    start-up cannot set the axis once the run has flown a little longer than it."""
+    from ground.rerun_view import CLIP_FACTOR, Ceiling
+
+    ceiling = Ceiling()
+    ramp = np.geomspace(2.4e3, 2.3e6, 35)
+    assert ceiling.take(ramp, np.zeros(35)) == pytest.approx(CLIP_FACTOR * 3 * np.median(ramp))
+    steady = np.full(100, 1.2e3)
+    top = ceiling.take(steady, np.zeros(100))
+    assert top == pytest.approx(CLIP_FACTOR * 3 * 1.2e3)
+    assert top < ramp.max()
+    # no sigma stated (a method without a covariance): the errors set it
+    bare = Ceiling()
+    assert bare.take(np.full(4, np.nan), np.array([1.0, 2.0, 3.0, np.nan])) == CLIP_FACTOR * 2.0
+    assert Ceiling().take(np.array([np.nan]), np.array([np.nan])) == float("inf")

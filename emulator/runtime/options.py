@@ -82,12 +82,26 @@ def opt(default: Any, help: str, *, flag: str | tuple[str, ...] | None = None) -
     return field(default=default, metadata={"help": help, "flag": flag})
 
 
+#: MAVProxy's spellings of an address the ground sends to (``--out udp:HOST:PORT``)
+SEND_PREFIXES = ("udp:", "udpout:")
+
+
 def parse_address(text: str) -> Address:
-    """``HOST:PORT`` into an address; ValueError naming the text otherwise."""
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) <= MAX_PORT:
+    """``HOST:PORT`` (or MAVProxy's ``udp:HOST:PORT``, ``udpout:HOST:PORT``) into an
+    address; ValueError naming the text otherwise."""
+    prefix = next((p for p in SEND_PREFIXES if text.startswith(p)), "")
+    body = text[len(prefix) :]
+    if not prefix and text.partition(":")[0] in ("udpin", "tcp", "tcpin", "serial"):
+        raise ValueError(
+            f"{text!r}: the ground sends UDP to its outputs; give HOST:PORT "
+            "(or udp:HOST:PORT), where the GCS listens with udpin:"
+        )
+    host, _, port = body.rpartition(":")
+    if not host or ":" in host.strip("[]") and not host.startswith("["):
+        raise ValueError(f"expected HOST:PORT (or udp:HOST:PORT), got {text!r}")
+    if not port.isdigit() or not 0 < int(port) <= MAX_PORT:
         raise ValueError(f"expected HOST:PORT with a port in 1..65535, got {text!r}")
-    return host, int(port)
+    return host.strip("[]"), int(port)
 
 
 @dataclass(frozen=True)
