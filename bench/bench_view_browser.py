@@ -107,8 +107,9 @@ def main() -> int:
         print("no look at the page succeeded")
         return 1
     worst = max(lags[1:] or lags)  # the first look comes while the page still loads
+    median = statistics.median(lags)
     print(
-        f"| speedup {args.speedup:g} | {len(lags)} looks | median lag {statistics.median(lags):.1f} s "
+        f"| speedup {args.speedup:g} | {len(lags)} looks | median lag {median:.1f} s "
         f"| worst {worst:.1f} s | {'met' if worst <= TARGET_S else 'NOT met'} |"
     )
     return 0

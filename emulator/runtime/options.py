@@ -97,7 +97,7 @@ def parse_address(text: str) -> Address:
             "(or udp:HOST:PORT), where the GCS listens with udpin:"
         )
     host, _, port = body.rpartition(":")
-    if not host or ":" in host.strip("[]") and not host.startswith("["):
+    if not host or (":" in host.strip("[]") and not host.startswith("[")):
         raise ValueError(f"expected HOST:PORT (or udp:HOST:PORT), got {text!r}")
     if not port.isdigit() or not 0 < int(port) <= MAX_PORT:
         raise ValueError(f"expected HOST:PORT with a port in 1..65535, got {text!r}")
