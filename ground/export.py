@@ -251,7 +251,7 @@ def write_mcap(tracks: Tracks, path: Path) -> Path:
                     "lost_slots": lost_slots(tracks.members, row.members_heard),
                 },
             )
-        w.finish()  # type: ignore[no-untyped-call]
+        w.finish()
     return path
 
 

@@ -105,3 +105,21 @@ def test_a_campaign_on_a_local_cluster_matches_its_runs_and_resumes(tmp_path: Pa
     kept = json.loads((out / "cells" / f"{row['key']}.json").read_text())
     assert kept["digest"] == row["digest"]
     assert len(pq.read_table(out / "results.parquet")) == 8
+
+
+def test_the_campaign_figure_keeps_an_rms_above_zero(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import emulator.study.figures as figures
+    from emulator.study.campaign import _plot
+
+    kept: list[object] = []
+    monkeypatch.setattr(figures, "save_figure", lambda fig, path: kept.append(fig))
+    rows = [
+        {"method": "paper", "k": k, "error_rms_m": rms, "availability": 1.0}
+        for k, rms in ((0.0, 2e-6), (0.5, 90.0), (3.0, 400.0))
+    ]
+    _plot(rows, tmp_path / "campaign.png")
+    (fig,) = kept
+    ax = fig.axes[0]  # type: ignore[attr-defined]
+    assert ax.get_yscale() == "symlog" and ax.get_ylim()[0] == 0.0

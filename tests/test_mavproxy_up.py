@@ -17,7 +17,9 @@ from protocol.events import FixReport, Heartbeat
 from tests.conftest import free_base_port, gcs_port
 
 
-def test_the_command_is_mavproxys_own_under_its_own_python(tmp_path: Path) -> None:
+def test_the_command_is_mavproxys_own_under_its_own_python(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     script = tmp_path / "mavproxy.py"
     script.write_text(f"#!{sys.executable}\nprint('hello')\n")
     plan = MavProxyPlan(script, ("127.0.0.1", 14550), tmp_path, key_hex="ab" * 32, console=True)
@@ -27,6 +29,11 @@ def test_the_command_is_mavproxys_own_under_its_own_python(tmp_path: Path) -> No
     assert cmd[cmd.index("--logfile") + 1] == str(tmp_path / "mavproxy.tlog")
     assert f"signing key {'ab' * 32}" in cmd[cmd.index("--cmd") + 1]
     assert "--console" in cmd and "--map" not in cmd
+    # a relative run directory: MAVProxy runs inside it and would nest a relative path
+    monkeypatch.chdir(tmp_path)
+    relative = MavProxyPlan(script, ("127.0.0.1", 14550), Path("runs/x")).command()
+    assert relative[relative.index("--logfile") + 1] == str(tmp_path / "runs/x/mavproxy.tlog")
+    assert relative[relative.index("--state-basedir") + 1] == str(tmp_path / "runs/x/mavproxy")
     env_script = tmp_path / "env.py"
     env_script.write_text("#!/usr/bin/env python3\n")
     assert Path(_interpreter(env_script)).name.startswith("python3")

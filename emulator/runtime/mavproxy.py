@@ -62,8 +62,11 @@ class MavProxyPlan:
         cmd = [_interpreter(self.script), str(BOOT), str(dialect_module_path()), str(self.script)]
         cmd += ["--master", f"udpin:{host}:{port}", "--dialect", "telemetric"]
         cmd += ["--source-system", "255", "--nowait"]
-        cmd += ["--logfile", str(self.run_dir / "mavproxy.tlog")]
-        cmd += ["--state-basedir", str(self.run_dir / "mavproxy")]
+        # absolute: MAVProxy runs in the run directory and puts a relative --logfile
+        # under its --state-basedir (runs/X/runs/X/mavproxy/runs/X/mavproxy.tlog)
+        run_dir = self.run_dir.resolve()
+        cmd += ["--logfile", str(run_dir / "mavproxy.tlog")]
+        cmd += ["--state-basedir", str(run_dir / "mavproxy")]
         init = ["set flushlogs 1"]
         if self.key_hex is not None:
             init.append(f"signing key {self.key_hex}")  # MAVProxy loads its signing module

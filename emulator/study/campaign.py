@@ -419,6 +419,7 @@ def _plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
     ax_av.set_ylim(-0.03, 1.03)
     if any(_finite(r.get("error_rms_m")) and float(r["error_rms_m"]) > 0 for r in rows):
         ax.set_yscale("symlog", linthresh=1e-6)
+    ax.set_ylim(bottom=0.0)  # an RMS: the symlog's auto limits would run below zero
     ax.set_title(
         f"campaign: {len(rows)} runs (band: min to max over the other axes; "
         f"grey: availability under {AVAILABLE_FROM:g})"
