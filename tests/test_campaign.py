@@ -110,7 +110,7 @@ def test_a_campaign_on_a_local_cluster_matches_its_runs_and_resumes(tmp_path: Pa
 def test_the_campaign_figure_keeps_an_rms_above_zero(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import emulator.study.figures as figures
+    from emulator.study import figures
     from emulator.study.campaign import _plot
 
     kept: list[object] = []

@@ -45,12 +45,17 @@ class ClockConfig:
     process with Allan parameters h0 and h_minus2 (TCXO values unless given).
     """
 
+    #: constant offset from true time (2.5 us is a bias b of 749.5 m)
     offset_s: float = 0.0
     #: fractional frequency offset (1e-6 is 1 ppm; b then moves 300 m/s)
     drift: float = 0.0
+    #: white timing noise of a reading, 1-sigma
     noise_s: float = 0.0
+    #: "tcxo": the two-state phase and frequency random walk of a TCXO (h0, h_minus2)
     oscillator: Literal["ideal", "tcxo"] = "ideal"
+    #: white frequency noise, Allan h0 (none: 2e-21 for a tcxo, 0 for ideal)
     h0: float | None = None
+    #: random-walk frequency noise, Allan h-2 (none: 2e-20 for a tcxo, 0 for ideal)
     h_minus2: float | None = None
 
     def __post_init__(self) -> None:
@@ -77,13 +82,19 @@ class ClockConfig:
 class RadioConfig:
     """The ranging radio's link budget (used where a jammer is active)."""
 
+    #: carrier frequency (the Friis path loss of every link and of a jammer)
     frequency_mhz: float = 2400.0
+    #: each UAV's transmit power
     tx_power_dbm: float = 40.0
+    #: receiver bandwidth (thermal noise kTB)
     bandwidth_mhz: float = 10.0
+    #: receiver noise figure
     noise_figure_db: float = 5.0
     #: coherent integration of the ranging preamble (the processing gain B * T)
     integration_us: float = 100.0
+    #: data rate of a beacon (its packet error rate at a given SINR)
     bit_rate_kbps: float = 1000.0
+    #: bits of a beacon datagram (a jammed packet is lost when any bit is)
     packet_bits: int = 1200
     #: timing-noise floor of the receiver (1-sigma), ps: 33 ps is 1 cm
     timing_floor_ps: float = 33.0
@@ -128,6 +139,7 @@ class RangingConfig:
     difference of the two cancels the members' navigation error), which also
     exposes a meaconer (a delayed signal moves the one-way range twice as much)."""
 
+    #: "one_way" (the paper's), "two_way" or "both" (the class docstring above)
     mode: RangingMode = RangingMode.ONE_WAY
 
 
@@ -169,7 +181,9 @@ class SensorsConfig:
 class NavigationConfig:
     """The members' navigation error: k * N(0, 1) per ECEF axis (paper eq. (34)-(41))."""
 
+    #: the members' reported-position error: k * N(0, 1) m per ECEF axis (eq. (34)-(41))
     k: float = 0.0
+    #: "fixed": one draw per member for the whole flight; "white": a new draw every frame
     model: Literal["fixed", "white"] = "fixed"
     #: each member's own cooperative filter (emulator.fix.coop_filter.MemberFilter) from
     #: the ranges to the other members: "coop_ci"; "none": a denied member dead-reckons

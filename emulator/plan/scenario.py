@@ -72,8 +72,11 @@ START_HEIGHT_SLACK_M = 5.0
 class TdmaConfig:
     """The TDMA frame: slot 0 is the leader's, slots 1..n the members'."""
 
+    #: one frame: slot 0 the leader's, then the members' in file order
     frame_ms: float = 100.0
+    #: one UAV's slot
     slot_ms: float = 20.0
+    #: how far into its slot a UAV sends (light time: 1 ms is 300 km)
     guard_ms: float = 1.0
 
     def __post_init__(self) -> None:
@@ -104,11 +107,13 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class Scenario:
+    #: the scenario's name (runs and digests are labelled with it)
     name: str
     flight: FlightConfig
     leader: UavConfig
     members: tuple[UavConfig, ...]
     turns: tuple[TurnConfig, ...] = field(default=())
+    #: the seed of every random stream: equal seeds, equal runs
     seed: int = 0
     tdma: TdmaConfig = field(default_factory=TdmaConfig)
     leader_clock: ClockConfig = field(default_factory=ClockConfig)

@@ -36,8 +36,11 @@ SURFACE_RADIUS_KM = (6300.0, 6450.0)
 class UavConfig:
     """One UAV of the formation: its MAVLink sysid and its Table 1/2 points."""
 
+    #: its MAVLink system id, 1..255 (the leader is usually 1)
     sysid: int
+    #: a label (the paper's ZP_V, ZP_1 ...)
     name: str
+    #: Table 1: where it starts, WGS-84 ECEF
     start_ecef_km: tuple[float, float, float]
     #: The paper's Table 2 point: informative, compared with the model, not forced.
     end_ecef_km: tuple[float, float, float] | None = None
@@ -65,8 +68,11 @@ class UavConfig:
 class TurnConfig:
     """A coordinated, constant-height turn of the leader (the formation follows)."""
 
+    #: which way the leader turns
     direction: Literal["left", "right"]
+    #: heading change, > 0
     angle_deg: float
+    #: turn radius, > 0 (bank 30 degrees at 86.1 m/s: about 1.3 km)
     radius_m: float
     #: Roll-in and roll-out time: the curvature ramps linearly over it, so that
     #: the members' velocities stay continuous (a rigid formation cannot start
@@ -84,7 +90,9 @@ class TurnConfig:
 
 @dataclass(frozen=True)
 class FlightConfig:
+    #: the leader's ground speed
     speed_mps: float
+    #: above the WGS-84 ellipsoid
     height_m: float
     #: "geodesic": constant height above the ellipsoid along the geodesic
     #: (default); "ecef_chord": the paper's eq. (1)-(2), a straight ECEF line.

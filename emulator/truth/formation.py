@@ -61,10 +61,15 @@ GUARD_SHARE = 0.5
 class FormationConfig:
     """N members in a pattern around the leader (module docstring)."""
 
+    #: the members' places around the leader (docs/FORMATIONS.md); it replaces [[members]]
     pattern: Pattern = "vee"
+    #: how many members
     members: int = 4
+    #: distance between neighbours
     spacing_m: float = 300.0
+    #: heights alternate by +- this around the leader's
     height_stagger_m: float = 0.0
+    #: the first member's sysid; the others follow
     first_sysid: int = 2
 
     def __post_init__(self) -> None:
