@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 EXTRAS := $(VENV)/.installed-extras
 
-.PHONY: demo test test-unit test-fast test-slow test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation bench-view bench-cooperative clean
+.PHONY: demo test test-unit test-fast test-slow test-compose wheelhouse base-image test-latest test-oldest lock verify tools lint typecheck pytest bench bench-navigation bench-gcs bench-campaign bench-flight bench-formation bench-view bench-cooperative clean
 
 # exact versions from the lock files (made by `make lock`); pyproject keeps the lower
 # bounds, and test-latest / test-oldest run on the newest and the lowest.
@@ -59,6 +59,8 @@ tools:
 	@missing=""; \
 	command -v docker-compose >/dev/null 2>&1 || missing="$$missing docker-compose"; \
 	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	$(if $(COMPOSE_TOOLS),command -v dockerd >/dev/null 2>&1 || missing="$$missing docker.io"; \
+	command -v debootstrap >/dev/null 2>&1 || missing="$$missing debootstrap";) \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	    apt-get update -q >/dev/null && apt-get install -y -q $$missing >/dev/null; \
@@ -81,7 +83,46 @@ test-fast: $(EXTRAS) tools
 
 # real processes and sockets, two tests at a time (each run is built to hold under load)
 test-slow: $(EXTRAS) tools
-	$(BIN)/python -m pytest -q -ra -m slow -n 2 --dist loadgroup --durations=12
+	$(BIN)/python -m pytest -q -ra -m "slow and not compose" -n 2 --dist loadgroup --durations=12
+
+# the image from a wheelhouse of the lock (no index inside the build)
+WHEELHOUSE := build/wheelhouse
+wheelhouse: $(STAMP)
+	rm -rf $(WHEELHOUSE) && mkdir -p $(WHEELHOUSE)
+	$(BIN)/python -m pip wheel --quiet -r requirements.lock -w $(WHEELHOUSE)
+	$(BIN)/python -m pip wheel --quiet --no-deps -w $(WHEELHOUSE) .
+	cp requirements.lock $(WHEELHOUSE)/
+
+# a base image without a registry: Debian's minimal root with Python, by debootstrap from
+# the mirror apt uses here (MIRROR=... to name another), made an image by docker import;
+# kept in the engine between runs
+BASE_IMAGE := tsitl-base:bookworm
+MIRROR ?= $(shell (sed -n 's/^URIs: *//p' /etc/apt/sources.list.d/*.sources; \
+	awk '$$1 == "deb" {print $$2}' /etc/apt/sources.list) 2>/dev/null | grep -v security | head -n 1)
+base-image:
+	@if docker image inspect $(BASE_IMAGE) >/dev/null 2>&1; then echo "$(BASE_IMAGE): cached"; else \
+	  test -n "$(MIRROR)" || { echo "base-image: no Debian mirror in apt's sources: MIRROR=..."; exit 2; }; \
+	  root=$$(mktemp -d) && \
+	  debootstrap --variant=minbase --include=python3,python3-venv bookworm $$root "$(MIRROR)" >build/debootstrap.log 2>&1 && \
+	  tar -C $$root -c . | docker import - $(BASE_IMAGE) >/dev/null && rm -rf $$root && \
+	  echo "$(BASE_IMAGE): made by debootstrap"; fi
+
+# the five UAVs and the ground as containers on a real engine (started here if none runs,
+# stopped after if this started it); skipped only where no engine can start, and in CI
+# (CI set) that fails instead
+test-compose: $(EXTRAS)
+	$(MAKE) tools COMPOSE_TOOLS=1
+	@mkdir -p build; code=0; .ci/engine start || code=$$?; \
+	if [ $$code = 3 ]; then \
+	  if [ -n "$${CI:-}" ]; then echo "test-compose: no Docker engine can start here (CI)"; exit 1; fi; \
+	  echo "test-compose: SKIPPED: no Docker engine can start on this machine"; exit 0; \
+	elif [ $$code != 0 ]; then exit $$code; fi; \
+	trap '.ci/engine stop' EXIT; \
+	start=$$(date +%s); \
+	$(MAKE) base-image wheelhouse && \
+	TSITL_BASE=$(BASE_IMAGE) docker-compose build --quiet && \
+	echo "image: $$(docker image inspect telemetric-sitl --format '{{.Size}}') bytes, made in $$(( $$(date +%s) - start )) s" && \
+	$(BIN)/python -m pytest -q -ra -m compose --durations=5 tests/test_compose_engine.py
 
 pytest: test-fast test-slow
 

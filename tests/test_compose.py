@@ -49,6 +49,11 @@ def test_compose_file_is_valid() -> None:
     assert flat.count("condition: service_completed_successfully") == 7
     assert flat.count("formation: null") == 7
     assert flat.count("--speedup 25 ") == 6
+    # every process that sends to the GCS on the host can resolve it
+    assert flat.count("--out host.docker.internal:14550") == 6
+    assert flat.count("host.docker.internal:host-gateway") >= 6
+    # the image's base is a build argument, python:3.11-slim unless TSITL_BASE names one
+    assert flat.count("BASE: python:3.11-slim") == 8
     # TSITL_PACE=--lockstep: every process in lockstep, the clock's port exposed
     env = {**os.environ, "TSITL_PACE": "--lockstep"}
     locked = subprocess.run(

@@ -122,6 +122,8 @@ ALLOWED = {
     "emulator/devices/channel.py": {("np", "expm1"), ("np", "log1p")},
     # the plots' local frame, east and north from a fixed origin: never digested
     "emulator/truth/geodesy.py": {("pymap3d", "ecef2enu")},
+    # the live view's sigma_h circles: drawn in the browser, never stored or digested
+    "ground/rerun_view.py": {("np", "cos"), ("np", "sin")},
 }
 FORBIDDEN_IMPORTS = {"scipy.integrate", "scipy.optimize", "scipy.linalg", "numpy.linalg"}
 
