@@ -53,7 +53,7 @@ services:
     expose: ["14605/udp"]
   ground:
     <<: *tsitl
-    command: ground --run-dir runs/compose --no-progress ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync --signing-key /sync/signing.key ${TSITL_FLAGS:-}
+    command: ground --run-dir runs/compose --overwrite --no-progress ${TSITL_PACE:---speedup 25} --bind 0.0.0.0 --uav-host "uav{sysid}" --ground-host ground --out host.docker.internal:14550 --sync-dir /sync --signing-key /sync/signing.key ${TSITL_FLAGS:-}
     expose: ["14900/udp", "14901/udp"]
   sync:
     <<: *tsitl
