@@ -106,11 +106,17 @@ def main() -> int:
     if not lags:
         print("no look at the page succeeded")
         return 1
-    worst = max(lags[1:] or lags)  # the first look comes while the page still loads
+    # the page loads Rerun's viewer, then takes what the run sent meanwhile: from the
+    # first look at which it is within the target, the worst lag
+    caught = next((i for i, lag in enumerate(lags) if lag <= TARGET_S), len(lags))
+    after = lags[caught:]
+    worst = max(after) if after else float("inf")
     median = statistics.median(lags)
     print(
-        f"| speedup {args.speedup:g} | {len(lags)} looks | median lag {median:.1f} s "
-        f"| worst {worst:.1f} s | {'met' if worst <= TARGET_S else 'NOT met'} |"
+        f"| speedup {args.speedup:g} | {len(lags)} looks every {args.every:g} s | caught up at "
+        f"look {caught + 1} (lags before it: {', '.join(f'{v:.1f}' for v in lags[:caught])} s) "
+        f"| then worst {worst:.1f} s, median {median:.1f} s "
+        f"| {'met' if worst <= TARGET_S else 'NOT met'} |"
     )
     return 0
 

@@ -63,8 +63,10 @@ SIGMA_DRAWN_M = 10_000.0
 CLIP_FACTOR = 5.0
 #: points of a sigma circle
 CIRCLE_POINTS = 49
-#: the view's layout is sent again when a panel's ceiling moved by this factor
+#: the view's layout is sent again when a panel's ceiling moved by this factor, once
+#: this many frames are in (the start-up's sigma moves the median for its first seconds)
 RESCALE = 2.0
+RESCALE_AFTER = 50
 INF = float("inf")
 LEADER = (230, 80, 40)
 MEMBER = (40, 120, 230)
@@ -158,9 +160,12 @@ class Ceiling:
 
     def __init__(self) -> None:
         self._seen: list[np.ndarray] = []
+        #: frames taken so far
+        self.frames = 0
 
     def take(self, sigma: np.ndarray, error: np.ndarray) -> float:
         """Add a batch's sigma (its errors when it has none); the ceiling so far, m."""
+        self.frames += len(sigma)
         finite = sigma[np.isfinite(sigma)]
         self._seen.append(3.0 * finite if finite.size else np.abs(error[np.isfinite(error)]))
         seen = np.concatenate(self._seen)
@@ -319,6 +324,8 @@ class RerunView:
             old, new = self._tops.get(panel, INF), tops[panel]
             return new < INF and (old == INF or not 1 / RESCALE < new / old < RESCALE)
 
+        if self._ceilings["horizontal"].frames < RESCALE_AFTER:
+            return
         if any(moved(p) for p in tops):
             self._tops = dict(tops)
             self.rec.send_blueprint(blueprint(len(self.sysids) - 1, self._tops))

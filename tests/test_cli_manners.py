@@ -93,3 +93,13 @@ def test_the_final_table_fits_without_a_terminal(tmp_path: Path) -> None:
     ).stdout
     assert "availability" in out and "…" not in out  # no column cut
     assert "┘\n" in out and "┘summary" not in out  # the table's last line ends
+
+
+def test_a_long_paced_run_says_how_to_shorten_it() -> None:
+    from emulator.runtime.launcher import _pace
+
+    # the whole paper flight at speedup 1: 19 minutes, and the way out is named
+    assert _pace(1.0, 1125.0) == (
+        "at speedup 1 (~1125 s after start-up, 19 min: --lockstep or --duration S for less)"
+    )
+    assert _pace(25.0, 1125.0) == "at speedup 25 (~45 s after start-up)"

@@ -165,3 +165,19 @@ def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
     from emulator.truth.trajectory import FormationFlight
 
     assert lockstep.ground_config(paper, FormationFlight(paper)).grace_s == 0.0
+
+
+def test_members_error_says_what_the_figures_show() -> None:
+    import dataclasses
+
+    from emulator.devices.config import NavigationConfig
+    from emulator.plan.scenario import load_scenario
+    from emulator.runtime.options import members_error
+
+    paper = load_scenario()
+    assert paper.navigation.k == 0.0  # the demo's flight
+    said = members_error(paper)
+    assert said.startswith("k = 0 m: the members report their true positions")
+    assert "Figure 10" in said
+    white = dataclasses.replace(paper, navigation=NavigationConfig(k=0.5, model="white"))
+    assert members_error(white) == "k = 0.5 m per ECEF axis, a new draw every frame (white)"
