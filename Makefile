@@ -12,18 +12,24 @@ EXTRAS := $(VENV)/.installed-extras
 # requirements.lock: what `make demo` needs, nothing more (the core);
 # requirements-extras.lock: every extra (tests, view, smoother, campaigns, GCSs) on top,
 # without MAVProxy's map and image modules (vtk, opencv: 850 MB that no test uses).
-# --no-compile: Python compiles a module when it is first imported; the many modules
-# nothing here imports (pymavlink's other dialects, most of MAVProxy and Dask) stay source
+# --no-compile, then compileall of all but what nothing here imports (the packages' own
+# tests, pymavlink's other dialects: 85 MB of bytecode): a process must not compile at
+# every start where PYTHONDONTWRITEBYTECODE is set
+PYC_SKIP := /tests?/|/pymavlink/dialects/v10/(?!ardupilotmega)|/pymavlink/dialects/v20/(?!ardupilotmega|common|minimal|standard|telemetric)
+COMPILE = $(BIN)/python -m compileall -q -j 0 -x '$(PYC_SKIP)' \
+	"$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" >/dev/null
 $(STAMP): pyproject.toml requirements.lock Makefile protocol/telemetric.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet --no-compile -r requirements.lock
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/tsitl dialect --install >/dev/null   # pymavlink's tools decode the dialect by name
+	$(COMPILE)
 	touch $(STAMP)
 
 $(EXTRAS): $(STAMP) requirements-extras.lock
 	$(BIN)/python -m pip install --quiet --no-deps --no-compile -r requirements-extras.lock
+	$(COMPILE)
 	touch $(EXTRAS)
 
 # the demo flies in lockstep (no slot can be lost); `make demo PACE=25` paces it at 25x

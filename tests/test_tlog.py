@@ -227,3 +227,23 @@ def test_replay_refuses_a_record_outside_the_run_and_warns_of_a_cut_tlog(
     assert main(argv) == 0
     warned = summary(tmp_path / "y")["warnings"]
     assert any("cut-off record" in w for w in warned)
+
+
+@pytest.mark.slow
+def test_replay_of_another_recording_that_misses_frames_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A GCS that started late holds fewer beacons than the ground's own flight.tlog:
+    its replay's digest is another, and that is what the verdict says (not a bug)."""
+    rec = tmp_path / "rec"
+    assert main(["simulate", "--duration", "5", "--run-dir", str(rec)]) == 0
+    late = tmp_path / "late.tlog"
+    records = list(read_tlog(rec / "flight.tlog"))
+    with TlogWriter(late) as w:
+        w.write(records[len(records) // 10 :])  # the first half-second missed
+    capsys.readouterr()
+    argv = ["replay", str(rec), "--tlog", str(late), "--run-dir", str(tmp_path / "r")]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"{late} holds other frames than the ground's flight.tlog" in out
+    assert "a bug" not in out

@@ -376,6 +376,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"digest: the recording's ({before[:16]}), the same flight bit for bit")
     elif flown != now:
         print(f"digest: a new one, as expected: the recording flew {flown!r}, this {now!r}")
+    elif args.tlog is not None:
+        print(
+            f"digest: not the run's own ({str(before)[:16]}): {args.tlog} holds other "
+            "frames than the ground's flight.tlog (a GCS that started late, or lost some)"
+        )
     else:
         print(
             f"digest DIFFERS from the recording's ({str(before)[:16]}) with its own method "
