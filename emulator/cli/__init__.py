@@ -356,9 +356,10 @@ def _run_parsers(sub: Any) -> None:
 def _cmd_replay(args: argparse.Namespace) -> int:
     import json
 
-    from emulator.runtime.replay import recorded_options, replay, run_of
+    from emulator.runtime.replay import recorded_options, replay
+    from emulator.runtime.rundir import find_run
 
-    source = run_of(args.source)
+    source = find_run(args.source)  # a demo's directory: its flight/
     opts = recorded_options(
         source, method=args.method, scenario=args.scenario, run_dir=args.run_dir,
         overwrite=args.overwrite, command="tsitl replay " + " ".join(args.argv),

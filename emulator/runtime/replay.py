@@ -33,7 +33,7 @@ from typing import Any
 from emulator.fix.registry import names
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.plan import RunPlan
-from emulator.runtime.rundir import claim
+from emulator.runtime.rundir import claim, find_run
 from ground.report import write_summary
 from ground.service import GroundService
 from ground.tlog import read_tlog_checked
@@ -43,7 +43,7 @@ from protocol.events import Beacon, Truth
 from protocol.ports import Address
 from protocol.units import PS_PER_S
 
-__all__ = ["RecordedMembers", "recorded_options", "replay", "run_of"]
+__all__ = ["RecordedMembers", "recorded_options", "replay"]
 
 log = logging.getLogger(__name__)
 
@@ -76,16 +76,6 @@ class RecordedMembers:
         return out
 
 
-def run_of(source: Path) -> Path:
-    """The run directory ``source`` names: itself, or the flight of a demo's directory
-    (``tsitl demo`` keeps the flight in DIR/flight, beside its study), else a ValueError."""
-    if (source / "metrics.sqlite").exists():
-        return source
-    if (source / "flight" / "metrics.sqlite").exists():
-        return source / "flight"
-    raise ValueError(f"{source}: no metrics.sqlite: not a run directory (nor a demo's)")
-
-
 def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
     """The options that made the run in ``source`` (its store's run table), overridden.
 
@@ -94,7 +84,7 @@ def recorded_options(source: Path, **overrides: Any) -> SimulateOptions:
     ``--method`` names it; its scenario must be the file it was flown with (its
     SHA-256), else ``--scenario`` names the file to replay with.
     """
-    store = run_of(source) / "metrics.sqlite"
+    store = find_run(source) / "metrics.sqlite"
     with sqlite3.connect(store) as db:
         row = db.execute(
             "SELECT scenario_path, scenario_sha256, seed, method, start_s, duration_s FROM run"
@@ -176,7 +166,7 @@ def replay(
 ) -> dict[str, Any]:
     """Replay ``tlog`` (default ``source``'s flight.tlog) through the leader of ``opts``;
     the new run's summary. ``progress``: the ground's live table while it runs."""
-    source = run_of(source)
+    source = find_run(source)  # a demo's directory: its flight/
     if tlog is None:
         tlog = source / "flight.tlog"
         if not tlog.exists():

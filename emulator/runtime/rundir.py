@@ -15,7 +15,7 @@ import shutil
 import time
 from pathlib import Path
 
-__all__ = ["RUNS_ROOT", "RUN_FILES", "RunDirError", "claim", "fresh_run_dir"]
+__all__ = ["RUNS_ROOT", "RUN_FILES", "RunDirError", "claim", "find_run", "fresh_run_dir"]
 
 log = logging.getLogger(__name__)
 
@@ -109,3 +109,19 @@ def claim(
         log.info("--overwrite: removed the earlier run's files in %s", run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     return run_dir
+
+
+def find_run(path: Path) -> Path:
+    """The run directory at ``path``: itself, or the demo's flight inside it (``flight/``).
+
+    A ValueError names what is there when neither holds a store.
+    """
+    if (path / "metrics.sqlite").exists():
+        return path
+    for inner in ("flight",):
+        if (path / inner / "metrics.sqlite").exists():
+            log.info("%s: the run is in %s", path, path / inner)
+            return path / inner
+    if not path.exists():
+        raise ValueError(f"{path}: no such run directory")
+    raise ValueError(f"{path}: no metrics.sqlite here or in {path / 'flight'}: not a run directory")

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from emulator.devices.fault_plan import NEVER_S, Fault
 from emulator.runtime.options import SimulateOptions
 from emulator.runtime.replay import _check_scenario
+from emulator.runtime.rundir import find_run
 from emulator.truth.trajectory import FormationFlight
 from ground.export import Tracks, tracks_of
 from ground.monitor import FixRow
@@ -72,22 +73,6 @@ def flight_scene(
         members,
         fault_marks(faults, NEVER_S),
     )
-
-
-def find_run(path: Path) -> Path:
-    """The run directory at ``path``: itself, or the demo's flight inside it (``flight/``).
-
-    A ValueError names what is there when neither holds a store.
-    """
-    if (path / "metrics.sqlite").exists():
-        return path
-    for inner in ("flight",):
-        if (path / inner / "metrics.sqlite").exists():
-            log.info("%s: the run is in %s", path, path / inner)
-            return path / inner
-    if not path.exists():
-        raise ValueError(f"{path}: no such run directory")
-    raise ValueError(f"{path}: no metrics.sqlite here or in {path / 'flight'}: not a run directory")
 
 
 @dataclass(frozen=True)
