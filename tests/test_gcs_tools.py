@@ -70,6 +70,9 @@ def test_mavproxy_sees_five_healthy_vehicles_and_records_a_replayable_flight(
     second = free_udp_port()
     listener = Listener(second)
     mp = MavProxy(gcs_port(base), tmp_path, logfile=tmp_path / "mavproxy.tlog")
+    # its link and its log open before the run starts (seconds, on a busy machine): its
+    # recording must hold the run's first frame too
+    mp.expect(r"Telemetry log:", timeout=60.0)
     run_dir = tmp_path / "run"
     argv = ["up", "--run-dir", str(run_dir), "--base-port", str(base), "--no-progress"]
     argv += ["--out", f"127.0.0.1:{gcs_port(base)}", "--out", f"127.0.0.1:{second}"]

@@ -434,7 +434,26 @@ def _start_mavproxy(opts: UpOptions, run_dir: Path) -> subprocess.Popen[bytes]:
     )
     print(f"tsitl up: MAVProxy ({script}) on udpin:{plan.master[0]}:{plan.master[1]}", flush=True)
     env = {**os.environ, "MAVLINK20": "1"}
-    return subprocess.Popen(plan.command(), env=env, cwd=run_dir, preexec_fn=death_signal())  # noqa: PLW1509
+    proc = subprocess.Popen(plan.command(), env=env, cwd=run_dir, preexec_fn=death_signal())  # noqa: PLW1509
+    # MAVProxy opens its tlog after its link: once the file is there it takes every
+    # frame, the run's first included (its start-up takes seconds on a busy machine)
+    tlog = plan.tlog
+    deadline = time.monotonic() + MAVPROXY_READY_S
+    while not tlog.exists():
+        if proc.poll() is not None:
+            raise ValueError(f"--mavproxy: MAVProxy exited with code {proc.returncode} at start")
+        if time.monotonic() > deadline:
+            log.warning(
+                "MAVProxy opened no tlog in %.0f s; the run starts anyway", MAVPROXY_READY_S
+            )
+            break
+        time.sleep(0.05)
+    print(f"tsitl up: MAVProxy records {tlog}", flush=True)
+    return proc
+
+
+#: how long `up --mavproxy` waits for MAVProxy to open its link and its tlog, s
+MAVPROXY_READY_S = 60.0
 
 
 #: an exit code at or over this is a signal's (128 + its number)

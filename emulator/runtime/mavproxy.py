@@ -57,6 +57,11 @@ class MavProxyPlan:
     console: bool = False
     map: bool = False
 
+    @property
+    def tlog(self) -> Path:
+        """Where MAVProxy records the run (absolute)."""
+        return self.run_dir.resolve() / "mavproxy.tlog"
+
     def command(self) -> list[str]:
         host, port = self.master
         cmd = [_interpreter(self.script), str(BOOT), str(dialect_module_path()), str(self.script)]
@@ -64,9 +69,8 @@ class MavProxyPlan:
         cmd += ["--source-system", "255", "--nowait"]
         # absolute: MAVProxy runs in the run directory and puts a relative --logfile
         # under its --state-basedir (runs/X/runs/X/mavproxy/runs/X/mavproxy.tlog)
-        run_dir = self.run_dir.resolve()
-        cmd += ["--logfile", str(run_dir / "mavproxy.tlog")]
-        cmd += ["--state-basedir", str(run_dir / "mavproxy")]
+        cmd += ["--logfile", str(self.tlog)]
+        cmd += ["--state-basedir", str(self.run_dir.resolve() / "mavproxy")]
         init = ["set flushlogs 1"]
         if self.key_hex is not None:
             init.append(f"signing key {self.key_hex}")  # MAVProxy loads its signing module
