@@ -12,12 +12,12 @@ from types import ModuleType
 
 __all__ = ["EXTRAS", "MissingExtraError", "require"]
 
-#: extra -> (what it is for, the modules it brings)
-EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "view": ("the live view and `tsitl export --format rrd|mcap`", ("rerun", "rerun_cli", "mcap")),
-    "coop": ("the factor-graph smoother (coop_smoother)", ("gtsam",)),
-    "campaign": ("`tsitl campaign` (Dask and its Parquet table)", ("distributed", "pyarrow")),
-    "gcs": ("`tsitl up --mavproxy` and the GCS tests", ("MAVProxy", "mavsdk")),
+#: extra (pyproject.toml's optional-dependencies) -> what needs it
+EXTRAS: dict[str, str] = {
+    "view": "the live view and `tsitl export --format rrd|mcap`",
+    "coop": "the factor-graph smoother (coop_smoother)",
+    "campaign": "`tsitl campaign` (Dask and its Parquet table)",
+    "gcs": "`tsitl up --mavproxy` and the GCS tests",
 }
 
 
@@ -27,7 +27,7 @@ class MissingExtraError(ImportError):
 
 def require(module: str, extra: str) -> ModuleType:
     """``module``, imported; or :class:`MissingExtraError` naming ``extra`` and its install line."""
-    purpose, _ = EXTRAS[extra]
+    purpose = EXTRAS[extra]
     try:
         return importlib.import_module(module)
     except ImportError as exc:
