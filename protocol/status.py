@@ -40,7 +40,7 @@ class FixStatus(enum.IntFlag):
     #: frame: that member was left out and the frame is not trusted (set by the leader).
     SUSPECT = 32
     #: The residual (chi-square) test of the fix failed and no member could be
-    #: excluded to pass it: a fault is present and not located (emulator.fix.integrity).
+    #: excluded to pass it: a fault is present and not located (emulator.fix.snapshot.integrity).
     INTEGRITY = 64
     #: The residual test failed with every member and passed with one left
     #: out: that member was excluded and the fix solved without it. A warning.

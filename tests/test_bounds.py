@@ -1,4 +1,4 @@
-"""emulator/fix/bounds.py: the Cramer-Rao bound of each measurement set on Table 1."""
+"""emulator/fix/snapshot/bounds.py: the Cramer-Rao bound of each measurement set on Table 1."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from emulator import Scenario
-from emulator.fix.bounds import Configuration, enu_sigma
+from emulator.fix.snapshot.bounds import Configuration, enu_sigma
 
 
 def table1(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:

@@ -91,3 +91,61 @@ def test_geometry_names_a_uav_that_is_not_in_the_scenario(
 ) -> None:
     assert main(["geometry", "--cooperative", "--keep", "4,9", "--duration", "5"]) != 0
     assert "--keep [9]: not UAVs of the scenario [1, 2, 3, 4, 5]" in capsys.readouterr().err
+
+
+def _old_motion_bound(d: coop.Draw, setup: coop.CoopSetup) -> np.ndarray:
+    """The motion bound as the study wrote it before the one Fisher builder: each UAV's
+    (T, N, 3, 3), its information blocks made inline (the old figures)."""
+    from emulator.truth.geodesy import enu_rotation
+
+    pos = d.truth.position
+    n_t, n = pos.shape[:2]
+    pairs = coop.all_pairs(n)
+    m, dt, dim = setup.motion, 1.0 / setup.rate_hz, 6 * n
+    a = m.decay(dt)
+    f, q = np.eye(dim), np.zeros((dim, dim))
+    for i in range(n):
+        for k in range(3):
+            f[6 * i + k, 6 * i + 3 + k] = -dt
+            f[6 * i + 3 + k, 6 * i + 3 + k] = a
+            q[6 * i + k, 6 * i + k] = m.displacement_var(dt)
+            q[6 * i + 3 + k, 6 * i + 3 + k] = m.bias_drive_var(dt)
+    ups = enu_rotation(pos)[..., 2, :]
+    out = np.empty((n_t, n, 3, 3))
+    info = np.zeros((dim, dim))
+    for i in range(n):
+        k0 = 0.0 if d.denied[0, i] else 1.0 / setup.k_m**2
+        info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = np.eye(3) * (k0 if k0 else 1e-6)
+        info[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = np.eye(3) / m.bias_sigma_mps**2
+    cov = np.linalg.inv(info)
+    for t in range(n_t):
+        if t > 0:
+            cov = f @ cov @ f.T + q
+            info = np.linalg.inv(cov)
+            for i in range(n):
+                if not d.denied[t, i]:
+                    info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] += np.eye(3) / setup.k_m**2
+        for i in range(n):
+            u = ups[t, i]
+            info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] += np.outer(u, u) / setup.baro_sigma_m**2
+        for qi, (i, j) in enumerate(pairs):
+            dvec = pos[t, i] - pos[t, j]
+            u = dvec / np.sqrt(dvec @ dvec)
+            blk = np.outer(u, u) / d.range_sigma_m[t, qi] ** 2
+            si, sj = slice(6 * i, 6 * i + 3), slice(6 * j, 6 * j + 3)
+            info[si, si] += blk
+            info[sj, sj] += blk
+            info[si, sj] -= blk
+            info[sj, si] -= blk
+        cov = np.linalg.inv(info)
+        cov = 0.5 * (cov + cov.T)
+        for i in range(n):
+            out[t, i] = cov[6 * i : 6 * i + 3, 6 * i : 6 * i + 3]
+    return out
+
+
+def test_the_motion_bound_keeps_its_old_figures_with_the_one_fisher_builder() -> None:
+    setup = coop.CoopSetup(jammers=(coop_draws.jammed(start_s=1.0),), duration_s=3.0, seeds=1)
+    d = coop.draw(coop_draws.paper_flight(), setup)
+    new = coop.motion_bound(d, setup).marginal
+    np.testing.assert_allclose(new, _old_motion_bound(d, setup), rtol=1e-8, atol=1e-12)

@@ -1,4 +1,4 @@
-"""emulator/fix/dop.py: dilution of precision and the Cramer-Rao bound."""
+"""emulator/fix/snapshot/dop.py: dilution of precision and the Cramer-Rao bound."""
 
 from __future__ import annotations
 
@@ -66,7 +66,7 @@ def test_cramer_rao_matches_monte_carlo() -> None:
 def test_equal_sigmas_give_sigma_times_the_dops() -> None:
     """sigma_hv_m by the DOPs (equal range sigmas) is the Cramér-Rao bound rotated to
     east/north/up, the general path, to 1e-9."""
-    from emulator.fix.dop import crb
+    from emulator.fix.snapshot.dop import crb
     from emulator.truth.geodesy import enu_rotation
 
     rng = np.random.default_rng(3)

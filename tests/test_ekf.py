@@ -1,4 +1,4 @@
-"""The tracking filter (emulator.fix.ekf): exact data, consistency, clock jumps, the gate."""
+"""The tracking filter (emulator.fix.filter.ekf): exact data, consistency, clock jumps, the gate."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import pytest
 from scipy import stats
 
 from emulator import FormationFlight
-from emulator.devices.config import ClockConfig, InertialConfig
-from emulator.fix.ekf import Ekf, EkfConfig
+from emulator.devices.config import ClockConfig
+from emulator.fix.filter.ekf import Ekf, EkfConfig
+from emulator.models.inertial import InertialConfig
 from emulator.study import navigation as nav
 from emulator.study import navigation_score as score_mod
 from emulator.truth.trajectory import FlightTruth
@@ -48,7 +49,7 @@ def test_exact_data_tracks_the_truth_to_a_micrometre(flight: FormationFlight) ->
             for j in range(rho.shape[2]):
                 ekf.update_range(d.anchors[:, i, j], rho[:, i, j], 0.01, one_way=one_way)
             ekf.update_height(d.baro_m[:, i], 1e-3)
-            ekf.update_velocity(d.velocity[:, i], cfg.ins_sigma_mps)
+            ekf.update_velocity(d.velocity[:, i], cfg.inertial.velocity_sigma_mps)
             worst = max(worst, float(np.max(np.abs(ekf.position - leader[i]))))
         assert worst <= 1e-6, f"one_way={one_way}: {worst:.2e} m"
 

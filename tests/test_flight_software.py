@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from emulator.devices.clock import ClockModel
-from emulator.devices.config import ClockConfig, InertialConfig
+from emulator.devices.config import ClockConfig
 from emulator.devices.inertial import InertialSensor
+from emulator.models.inertial import InertialConfig
 from emulator.node.clock_line import line_fit
 from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import RangeMeasurement
@@ -34,10 +35,10 @@ MEMBERS = LEADER + np.array(
 
 def _software(method: str = "closed_form", **kw: object) -> FlightSoftware:
     clock = ClockModel(ClockConfig(), 0, (), (0.0, 100.0))
-    ins = InertialSensor(
-        lambda t: np.broadcast_to(LEADER, (len(t), 3)).copy(), clock, InertialConfig(),
+    ins = InertialSensor.leader(
+        InertialConfig(), lambda t: np.broadcast_to(LEADER, (len(t), 3)).copy(), clock,
         seed=0, span_s=(0.0, 100.0), frame_s=0.1,
-        leader_velocity=lambda t: np.zeros((len(t), 3)),
+        velocity=lambda t: np.zeros((len(t), 3)),
     )  # fmt: skip
     return FlightSoftware(ins, method=method, **kw)  # type: ignore[arg-type]
 

@@ -10,7 +10,7 @@ import pytest
 
 from emulator import Scenario, load_scenario
 from emulator.cli import main
-from emulator.fix.bounds import Configuration, enu_sigma
+from emulator.fix.snapshot.bounds import Configuration, enu_sigma
 from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.study.geometry import formation_variants
 from emulator.truth.geodesy import enu_rotation

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
-import math
 import threading
 from pathlib import Path
 
@@ -15,9 +14,9 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from emulator.cli import main
-from emulator.devices.config import InertialConfig, SensorsConfig
+from emulator.devices.config import SensorsConfig
 from emulator.devices.fault_plan import GnssJammer
-from emulator.devices.gnss import GnssReceiver, Navigator
+from emulator.models.inertial import InertialConfig
 from emulator.node import NodeConfig, make_node
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from protocol.codec import Decoder
@@ -110,28 +109,6 @@ def test_a_jammed_member_reports_its_dead_reckoning_with_a_growing_covariance(
                for b, _, _ in rows if not b.gnss_denied)  # fmt: skip
     # a GCS sees the GPS sensor unhealthy while it is jammed (SYS_STATUS once a second)
     assert [ok for _, _, ok in rows[::10]] == [True, True, False, False, False, False, True, True]
-
-
-def test_an_exact_inertial_unit_keeps_the_last_fix_and_its_covariance() -> None:
-    nav = Navigator(GnssReceiver(0.5, "white", 1, 2), InertialConfig(), frames=range(10),
-                    denied_mask=np.array([False] * 3 + [True] * 7), frame_s=0.1, seed=1,
-                    sysid=2)  # fmt: skip
-    truth = np.array([4e6, 1e6, 4.7e6])
-    fix = nav.report(2, truth).position
-    for f in range(3, 10):
-        r = nav.report(f, truth)
-        assert r.denied and r.sigma_m == pytest.approx(0.5)
-        np.testing.assert_allclose(r.position, fix, atol=1e-9)
-
-
-def test_dead_reckoning_variance_is_the_inertial_models() -> None:
-    # white velocity noise alone: after n frames the variance is k^2 + n (sigma_v dt)^2
-    ins = InertialConfig(velocity_sigma_mps=0.1)
-    nav = Navigator(GnssReceiver(0.5, "white", 1, 2), ins, frames=range(101),
-                    denied_mask=np.array([False] + [True] * 100), frame_s=0.1, seed=1,
-                    sysid=2)  # fmt: skip
-    r = nav.report(100, np.zeros(3))
-    assert r.sigma_m == pytest.approx(math.sqrt(0.25 + 100 * 0.01**2), rel=1e-12)
 
 
 def test_the_shipped_scenario_jams_three_members_for_two_minutes() -> None:

@@ -11,8 +11,8 @@ import pytest
 from emulator import FormationFlight, Scenario, load_scenario
 from emulator.devices.baro import Barometer
 from emulator.devices.config import BaroConfig, ClockConfig
-from emulator.fix.bounds import Configuration, enu_sigma
-from emulator.fix.height import height_aided
+from emulator.fix.snapshot.bounds import Configuration, enu_sigma
+from emulator.fix.snapshot.height import height_aided
 from emulator.plan.scenario import DEFAULT_SCENARIO
 from emulator.truth.geodesy import enu_rotation
 from protocol.dialect import Dialect

@@ -12,7 +12,7 @@ from emulator import FormationFlight, Scenario
 from emulator.devices.config import ClockConfig, RangingConfig
 from emulator.devices.fault_plan import ClockPpm, FalsePosition, Fault, Meaconer
 from emulator.fix.config import FixConfig
-from emulator.fix.integrity import raim
+from emulator.fix.snapshot.integrity import raim
 from emulator.plan.scenario import load_scenario
 from emulator.study import navigation as nav
 from emulator.study import navigation_checks as checks

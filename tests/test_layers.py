@@ -1,6 +1,6 @@
 """The layers' imports point one way only, and no module imports itself back.
 
-protocol <- emulator.truth <- emulator.devices, emulator.fix <- emulator.plan
+protocol <- emulator.truth <- emulator.models <- emulator.devices, emulator.fix <- emulator.plan
 <- emulator.node <- emulator.runtime <- emulator.study <- emulator.cli. ground sits beside the
 node layer: it may import protocol and emulator.truth.geodesy (the one ENU
 source) and nothing else of the emulator; of the emulator only runtime and cli
@@ -22,15 +22,16 @@ LAYERS: dict[str, int] = {
     "protocol": 0,
     "emulator.truth": 1,
     "emulator.scenarios": 1,  # data: the scenario files shipped with the package
-    "emulator.devices": 2,
-    "emulator.fix": 2,
-    "emulator.plan": 3,  # the scenario loader: composes the devices' and the fix's configs
-    "emulator.node": 4,
-    "ground": 4,
-    "emulator.runtime": 5,
-    "emulator.study": 6,
-    "emulator.cli": 7,
-    "emulator": 8,  # the package's facade, emulator/__init__.py
+    "emulator.models": 2,  # the sensors' error models, read by devices, fix, bounds
+    "emulator.devices": 3,
+    "emulator.fix": 3,
+    "emulator.plan": 4,  # the scenario loader: composes the devices' and the fix's configs
+    "emulator.node": 5,
+    "ground": 5,
+    "emulator.runtime": 6,
+    "emulator.study": 7,
+    "emulator.cli": 8,
+    "emulator": 9,  # the package's facade, emulator/__init__.py
 }
 #: the one exception to "ground imports only protocol"
 GROUND_MAY_IMPORT = ("emulator.truth.geodesy",)
@@ -147,9 +148,11 @@ def test_no_import_cycles() -> None:
 def test_the_checks_catch_what_they_forbid() -> None:
     graph = {
         "protocol.codec": {"emulator.node.base"},  # upwards
-        "emulator.fix.solve": {"emulator.devices.clock"},  # sideways between two layers of rank 2
+        "emulator.fix.snapshot.solve": {
+            "emulator.devices.clock"
+        },  # sideways between two layers of rank 2
         "emulator.plan.scenario": {"ground.monitor"},  # the emulator into ground
-        "ground.monitor": {"emulator.fix.solve"},  # ground into the emulator
+        "ground.monitor": {"emulator.fix.snapshot.solve"},  # ground into the emulator
         "emulator.node.a": {"emulator.node.b"},
         "emulator.node.b": {"emulator.node.a"},  # a cycle inside one layer
     }
@@ -163,7 +166,15 @@ def test_runtime_modules_are_where_the_code_map_says(name: str) -> None:
 
 
 #: the packages whose every module has a test module of its own name
-TESTED_ONE_BY_ONE = ("emulator/node", "emulator/fix", "protocol")
+TESTED_ONE_BY_ONE = (
+    "emulator/node",
+    "emulator/fix",
+    "emulator/fix/snapshot",
+    "emulator/fix/filter",
+    "emulator/fix/coop",
+    "emulator/models",
+    "protocol",
+)
 
 
 @pytest.mark.parametrize("package", TESTED_ONE_BY_ONE)

@@ -6,6 +6,7 @@ from emulator import FormationFlight
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
 from emulator.devices.inertial import InertialSensor
+from emulator.models.inertial import InertialConfig
 from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import RangeMeasurement
 from protocol.timebase import Instant
@@ -13,7 +14,7 @@ from protocol.timebase import Instant
 
 def test_flight_software_needs_four_ranges(flight: FormationFlight) -> None:
     clock = ClockModel(ClockConfig())
-    fsw = FlightSoftware(InertialSensor(flight.leader_position, clock))
+    fsw = FlightSoftware(InertialSensor.leader(InertialConfig(), flight.leader_position, clock))
     three = [RangeMeasurement(s, 0, 0, Instant(10**9 * s), (0.0, 0.0, float(s))) for s in (2, 3, 4)]
     out = fsw.solve(0, three)
     assert out.fix is None and out.members_heard == 3

@@ -12,9 +12,9 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from emulator.cli import main
-from emulator.devices.config import ClockConfig, InertialConfig, RangingConfig, SensorsConfig
-from emulator.devices.inertial import gauss_markov
+from emulator.devices.config import ClockConfig, RangingConfig, SensorsConfig
 from emulator.fix.config import FixConfig
+from emulator.models.inertial import InertialConfig
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.study import navigation as nav
 from emulator.study import navigation_checks as checks
@@ -109,7 +109,8 @@ def test_targets_report_what_misses() -> None:
 
 
 def test_gauss_markov_has_its_sigma_and_correlation() -> None:
-    x = gauss_markov(np.random.default_rng(0), (4000, 400), 0.02, 30.0, 0.1)
+    model = InertialConfig(bias_sigma_mps=0.02, bias_tau_s=30.0)
+    x = model.draw_bias(np.random.default_rng(0), (4000, 400), 0.1)
     assert x.std() == pytest.approx(0.02, rel=0.03)
     lag = 300  # 30 s: one correlation time
     r = np.mean(x[:, 0] * x[:, lag]) / np.mean(x[:, 0] ** 2)

@@ -1,4 +1,4 @@
-"""emulator/fix/network.py: every pair, the network Fisher information, the epoch."""
+"""emulator/fix/coop/network.py: every pair, the network Fisher information, the epoch."""
 
 from __future__ import annotations
 
@@ -7,13 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from emulator.fix.network import (
-    MotionModel,
+from emulator.fix.coop.network import (
     NetworkEpoch,
     all_pairs,
-    horizontal_sigma,
     snapshot_information,
 )
+from emulator.truth.geodesy import sigma_hv
 
 
 def test_pairs_are_every_pair_once() -> None:
@@ -42,20 +41,13 @@ def test_ranges_carry_gnss_to_a_denied_uav_along_the_lines_of_sight() -> None:
     assert np.linalg.matrix_rank(none, tol=1e-6) < 9  # translation and rotation are free
 
 
-def test_horizontal_sigma_is_east_and_north_only() -> None:
+def test_sigma_hv_horizontal_is_east_and_north_only() -> None:
     at = np.array([6.4e6, 0.0, 0.0])  # on the equator at 0 E: up x, east y, north z
     cov = np.diag([100.0, 4.0, 9.0])
-    assert horizontal_sigma(cov, at) == pytest.approx(math.sqrt(13.0))
+    assert sigma_hv(cov, at)[0] == pytest.approx(math.sqrt(13.0))
 
 
 def test_a_bad_epoch_names_its_field() -> None:
     with pytest.raises(ValueError, match="gnss_ecef_m"):
         NetworkEpoch(0.0, 0.1, (1, 2), all_pairs(2), np.zeros(1), np.ones(1), np.zeros((3, 3)),
                      np.ones(2), np.zeros(2), 1.0, np.zeros((2, 3)))  # fmt: skip
-
-
-def test_motion_model_parameters_are_checked() -> None:
-    with pytest.raises(ValueError, match="bias_tau_s"):
-        MotionModel(bias_tau_s=0.0)
-    with pytest.raises(ValueError, match="velocity_sigma_mps"):
-        MotionModel(velocity_sigma_mps=-1.0)

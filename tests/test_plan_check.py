@@ -1,10 +1,10 @@
-"""emulator/fix/plan_check.py: a fix held to the bound of the formation's planned geometry."""
+"""emulator/fix/snapshot/plan_check.py: a fix held to the bound of the planned geometry."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from emulator.fix.plan_check import check, planned_geometry
+from emulator.fix.snapshot.plan_check import check, planned_geometry
 from emulator.truth.geodesy import enu_rotation_one
 
 LEADER = np.array([4_000_000.0, 1_400_000.0, 4_800_000.0])

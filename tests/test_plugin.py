@@ -130,3 +130,33 @@ def test_fix_options_come_from_the_scenario_file(tmp_path: Path) -> None:
     path.write_text('extends = "paper.toml"\n[fix]\nmethod = "a:B"\n[fix.options]\nn = 3\n')
     assert dict(load_scenario(path).fix.options) == {"n": 3}
     assert FixStatus.ESTIMATOR_ERROR & ~FixStatus(0)
+
+
+def test_a_cooperative_plug_in_is_built_through_the_same_registry(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """docs/examples/coop_snapshot.py, named like a leader's plug-in: built with its
+    options, exact on exact data, and refused by name where a member would fly it."""
+    from emulator.devices.config import NavigationConfig
+    from emulator.fix.registry import MethodError, build_cooperative, resolve
+    from emulator.truth.config import ConfigError
+    from tests import coop_draws
+
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    name = "coop_snapshot:SnapshotNetwork"
+    spec = resolve(name, "cooperative")
+    assert spec.kind == "cooperative" and not spec.builtin and not spec.batched
+    assert spec.summary.startswith("Snapshot network least squares")
+    _, est = build_cooperative(name, options={"iterations": 6})
+    assert est.iterations == 6  # type: ignore[attr-defined]
+    d = coop_draws.exact()
+    epochs = d.one(0)[45:57]  # across the jammer's start at 5 s: three UAVs lose GNSS
+    fixes = [est.step(e) for e in epochs]
+    err = np.abs(np.array([f.position_ecef_m for f in fixes]) - d.truth.position[45:57])
+    assert float(err.max()) <= 1e-6
+    with pytest.raises(MethodError, match="its options do not build SnapshotNetwork"):
+        build_cooperative(name, options={"iterationz": 3})
+    with pytest.raises(MethodError, match="cooperative method 'coop_snapshot:Nope'"):
+        resolve("coop_snapshot:Nope", "cooperative")
+    with pytest.raises(ConfigError, match="no member's own estimator"):
+        dataclasses.replace(load_scenario(), navigation=NavigationConfig(k=0.5, cooperative=name))

@@ -8,7 +8,7 @@ import pytest
 from emulator import FormationFlight, Scenario
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
-from emulator.node.radio import LeaderRadio, RangeMeasurement
+from emulator.node.radio import LeaderRadio, RangeMeasurement, light_time
 from protocol.events import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS, PS_PER_S
@@ -22,9 +22,12 @@ def test_light_time_solves_for_the_moving_leader() -> None:
 
     radio = LeaderRadio(leader, ClockModel(ClockConfig()))
     p_tx = np.array([[-600.0, 0.0, 0.0]])
-    tau = radio.arrival_delays(np.array([0.0]), p_tx, iterations=2)
+    tau = radio.arrival_delays(np.array([0.0]), p_tx)
     # |v tau + 600| = c tau  ->  tau = 600 / (c - v), the leader running away
     assert float(tau[0]) == pytest.approx(600.0 / (C_MPS - 86.1), rel=1e-12)
+    # the one function, any receiver: a member's scalar track gives the same tau
+    one, at = light_time(lambda dt: leader(np.atleast_1d(dt))[0], p_tx[0])
+    assert float(one) == float(tau[0]) and at[0] == pytest.approx(86.1 * float(one))
 
 
 def test_radio_hands_measurements_without_truth(paper: Scenario, flight: FormationFlight) -> None:

@@ -51,6 +51,6 @@ def test_the_reference_says_what_is_required_and_the_true_defaults() -> None:
     assert by[("leader_clock", "offset_s")].default == "0"
     assert by[("leader_clock", "h0")].default == "none"
     assert by[("turns", "roll_s")].default == "3"
-    assert by[("navigation", "cooperative")].type == '"none" or "coop_ci"'
+    assert by[("navigation", "cooperative")].type == '"none", "coop_ci" or package.module:Class'
     assert by[("security", "signing_key_file")].default == "none"
     assert {k.name for k in keys() if k.table == "radio"} >= {"frequency_mhz", "timing_floor_ps"}

@@ -1,4 +1,4 @@
-"""The one-epoch closed form (emulator/fix/single.py) is the batch path to the last bit."""
+"""The one-epoch closed form (emulator/fix/snapshot/single.py) is the batch path to the last bit."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from emulator import FormationFlight
 from emulator.fix import Fix, dop, solve_fix
-from emulator.fix.solvers import line_of_sight_matrix
+from emulator.fix.snapshot.solvers import line_of_sight_matrix
 from protocol.status import FixStatus
 
 CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])
@@ -153,7 +153,7 @@ def test_one_epoch_dop_is_the_batch_dop() -> None:
 def test_safe_inv_of_one_matrix_is_the_stacks() -> None:
     """One matrix takes safe_inv's short way: the stack's inverse exactly, and inf when
     singular (or not finite), as the stack gives."""
-    from emulator.fix.dop import safe_inv
+    from emulator.fix.snapshot.dop import safe_inv
 
     rng = np.random.default_rng(3)
     for _ in range(50):

@@ -1,4 +1,4 @@
-"""emulator/fix/solve.py: solve_fix, its methods, roots and errors."""
+"""emulator/fix/snapshot/solve.py: solve_fix, its methods, roots and errors."""
 
 from __future__ import annotations
 

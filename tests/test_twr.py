@@ -10,8 +10,8 @@ import pytest
 from emulator import FormationFlight, Scenario
 from emulator.devices.config import ClockConfig, RangingConfig
 from emulator.devices.fault_plan import ClockPpm, ClockStep
-from emulator.fix.bounds import Configuration, enu_sigma
 from emulator.fix.config import FixConfig
+from emulator.fix.snapshot.bounds import Configuration, enu_sigma
 from emulator.node.radio import RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
 from protocol.dialect import Dialect

@@ -12,7 +12,7 @@ from typing import Any
 
 from emulator.cli.parsing import Help, Parser
 from emulator.devices.navigation import ErrorModel
-from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
+from emulator.fix.snapshot.solve import SNAPSHOT_METHODS as METHODS
 from emulator.runtime.options import (
     FlightOptions,
     GroundOptions,

@@ -19,8 +19,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from emulator.devices.navigation import ErrorModel
-from emulator.fix.solve import SNAPSHOT_METHODS as METHODS
-from emulator.fix.solve import SnapshotMethod as Method
+from emulator.fix.snapshot.solve import SNAPSHOT_METHODS as METHODS
+from emulator.fix.snapshot.solve import SnapshotMethod as Method
 from emulator.plan.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 
@@ -341,15 +341,15 @@ def cooperative_geometry(
     is exact); GNSS is what the scenario's gnss_jammer faults leave, or, with
     ``keep``, only those UAVs' from ``jam_at_s`` on.
     """
-    from emulator.fix.network import MotionModel
+    from emulator.devices.gnss import gnss_jammers
+    from emulator.models.inertial import MODELLED
     from emulator.study import cooperative as coop
 
     if not (k_m > 0.0 and rate_hz > 0.0):
         raise ValueError(f"--k {k_m} and --rate {rate_hz}: expected numbers > 0")
     flight = FormationFlight(scenario)
     ins = scenario.sensors.inertial
-    exact = ins.velocity_sigma_mps == 0.0 and ins.bias_sigma_mps == 0.0
-    motion = MotionModel() if exact else MotionModel.of(ins)
+    motion = MODELLED if ins.exact else ins
     sysids = scenario.sysids
     if keep is not None:
         unknown = [s for s in keep if s not in sysids]
@@ -357,7 +357,7 @@ def cooperative_geometry(
             raise ValueError(f"--keep {unknown}: not UAVs of the scenario {list(sysids)}")
         jammers: tuple[Any, ...] = (coop.jam_all_but(sysids, keep, jam_at_s),)
     else:
-        jammers = coop.gnss_jammers_of(scenario.faults)
+        jammers = gnss_jammers(scenario.faults)
     duration = flight.duration_s if duration_s is None else min(duration_s, flight.duration_s)
     setup = coop.CoopSetup(
         k_m=k_m, baro_sigma_m=scenario.sensors.baro.sigma_m, motion=motion,

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from emulator.models.inertial import InertialConfig
 from emulator.truth.config import ConfigError
 from protocol.ranging import RangingMode
 
@@ -19,7 +20,6 @@ __all__ = [
     "TCXO_H_MINUS2",
     "BaroConfig",
     "ClockConfig",
-    "InertialConfig",
     "NavigationConfig",
     "RadioConfig",
     "RangingConfig",
@@ -144,32 +144,6 @@ class RangingConfig:
 
 
 @dataclass(frozen=True)
-class InertialConfig:
-    """The leader's inertial velocity: truth + bias + white noise, per ECEF axis.
-
-    The bias is a first-order Gauss-Markov process (standard deviation
-    ``bias_sigma_mps``, correlation time ``bias_tau_s``): the slowly wandering
-    velocity error of an inertial unit aided by air data. All zero (the
-    default) is exact dead reckoning, the special case the snapshot fix's
-    epoch alignment has always used.
-    """
-
-    #: white noise of a velocity reading, 1-sigma per axis, m/s
-    velocity_sigma_mps: float = 0.0
-    #: bias instability, 1-sigma per axis, m/s
-    bias_sigma_mps: float = 0.0
-    #: the bias's correlation time, s
-    bias_tau_s: float = 300.0
-
-    def __post_init__(self) -> None:
-        for name in ("velocity_sigma_mps", "bias_sigma_mps"):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError("", name, f"expected >= 0, got {getattr(self, name)}")
-        if not self.bias_tau_s > 0.0:
-            raise ConfigError("", "bias_tau_s", f"expected > 0, got {self.bias_tau_s}")
-
-
-@dataclass(frozen=True)
 class SensorsConfig:
     """The leader's own sensors."""
 
@@ -185,9 +159,10 @@ class NavigationConfig:
     k: float = 0.0
     #: "fixed": one draw per member for the whole flight; "white": a new draw every frame
     model: Literal["fixed", "white"] = "fixed"
-    #: each member's own cooperative filter (emulator.fix.coop_filter.MemberFilter) from
-    #: the ranges to the other members: "coop_ci"; "none": a denied member dead-reckons
-    cooperative: Literal["none", "coop_ci"] = "none"
+    #: each member's own estimator from the ranges to the other members: a cooperative
+    #: method of the registry that a member can fly ("coop_ci": emulator.fix.coop.ci,
+    #: or a plug-in's); "none": a denied member dead-reckons. Checked by the scenario.
+    cooperative: str = "none"
 
     def __post_init__(self) -> None:
         if not self.k >= 0.0:

@@ -25,6 +25,7 @@ processes happen to run.
 | a member's dead reckoning | (seed, sysid, 0x1B1C) | its inertial bias and noise, every frame |
 | a member's baro noise | (seed, 0xBA21, frame, sysid) | one normal per reading |
 | a range between members | (seed, frame, receiver, sender, 0xC0AB) | one normal per range |
+| cooperative study, draw s | (seed, 0xC00B, s) | one flight's every error, every UAV |
 
 Fault indices stay below 100 (the scenario loader allows at most
 :data:`MAX_FAULTS`), so the salts never collide.
@@ -44,6 +45,7 @@ __all__ = [
     "baro_noise_rng",
     "channel_rng",
     "clock_rng",
+    "cooperative_study_rng",
     "inertial_noise_rng",
     "member_inertial_rng",
     "member_range_rng",
@@ -69,6 +71,7 @@ class Salt(enum.IntEnum):
     NAVIGATION_STUDY = 0x57D1
     MEMBER_INERTIAL = 0x1B1C
     MEMBER_RANGE = 0xC0AB
+    COOPERATIVE_STUDY = 0xC00B
 
 
 def navigation_rng(seed: int, sysid: int, frame: int | None = None) -> np.random.Generator:
@@ -122,3 +125,8 @@ def navigation_study_rng(
 def study_rng(seed: int, k_index: int, draw: int) -> np.random.Generator:
     """One draw of the k study (:func:`emulator.study.sweep.run_sweep`)."""
     return np.random.default_rng([seed, k_index, draw])
+
+
+def cooperative_study_rng(seed: int, draw: int) -> np.random.Generator:
+    """One draw of the cooperative study (:func:`emulator.study.cooperative.draw`)."""
+    return np.random.default_rng([seed, int(Salt.COOPERATIVE_STUDY), draw])

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from protocol.ranging import RangingMode
 
 if TYPE_CHECKING:
-    from emulator.fix.solve import Fix
+    from emulator.fix.snapshot.solve import Fix
 
 __all__ = [
     "RANGES_BOUND",
@@ -173,7 +173,7 @@ class Needs:
     #: the fewest ranges a frame needs for a fix (None: the mode's, protocol.ranging)
     min_ranges: int | None = None
     #: a filter: its covariance carries the past, so the leader does not hold it to the
-    #: bound of one frame's planned geometry (emulator.fix.plan_check); a snapshot is
+    #: bound of one frame's planned geometry (emulator.fix.snapshot.plan_check); a snapshot is
     tracking: bool = False
 
     def ranges_needed(self, mode: RangingMode) -> int:

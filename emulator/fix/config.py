@@ -7,7 +7,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal
 
+from emulator.fix.filter.ekf import EkfConfig
+from emulator.fix.snapshot.integrity import DEFAULT_FALSE_ALARM
 from emulator.truth.config import ConfigError
+from protocol.ranging import RangingMode
 
 __all__ = ["FixConfig"]
 
@@ -35,3 +38,19 @@ class FixConfig:
             raise ConfigError(
                 "", "false_alarm", f"expected a probability in (0, 1), got {self.false_alarm}"
             )
+
+
+#: A range's weight never exceeds that of this sigma, m (members stating k = 0).
+RANGE_SIGMA_FLOOR_M = 0.01
+#: Every ranging mode: a method that runs in all of them.
+ALL_MODES = frozenset(RangingMode)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the built-ins are built from: the scenario's ``[fix]`` and the leader's models."""
+
+    #: the residual test of wls_baro, the innovation gate of ekf
+    integrity: bool = True
+    false_alarm: float = DEFAULT_FALSE_ALARM
+    ekf: EkfConfig = field(default_factory=EkfConfig)

@@ -22,7 +22,7 @@ from emulator.fix.api import (
     FrameInput,
     checked_covariance,
 )
-from emulator.fix.solve import Fix
+from emulator.fix.snapshot.solve import Fix
 from emulator.truth.portable import norm
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus

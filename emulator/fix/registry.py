@@ -1,11 +1,22 @@
-"""Every fix method by name: the built-ins, and plug-ins through the same door.
+"""Every estimator by name, of both kinds: the built-ins, and plug-ins through the same door.
 
-``[fix] method`` (or ``--method``, a campaign's grid, a replay) names one of
-:data:`BUILTIN` or a plug-in, ``package.module:Class`` or the name of an entry
-point in the group :data:`ENTRY_POINT_GROUP`. :func:`resolve` finds it,
-:func:`check` says whether a scenario can run it (one error, worded once,
-wherever the name came from) and :func:`build` makes the object the leader,
-replay and the study drive (:mod:`emulator.fix.api`).
+Two kinds share one registry and one way in (aioquic's congestion/ is the
+model: each algorithm one file, one registration line here):
+
+- ``leader``: the leader's fix. ``[fix] method`` (or ``--method``, a
+  campaign's grid, a replay) names one of :data:`BUILTIN`, a plug-in class
+  ``package.module:Class`` or an entry point of :data:`ENTRY_POINT_GROUP`;
+  :func:`check` says whether a scenario can run it and :func:`build` makes
+  the object the leader, replay and the study drive (:mod:`emulator.fix.api`).
+- ``cooperative``: the whole formation's positions from the ranges between
+  its UAVs (:mod:`emulator.fix.coop.network`): one of :data:`COOPERATIVE`, a
+  ``package.module:Class`` or an entry point of :data:`COOPERATIVE_GROUP`;
+  :func:`build_cooperative` makes it for the study and the bench, and
+  ``[navigation] cooperative`` flies the member's own estimator of one that
+  has it (:func:`member_estimator`).
+
+:func:`resolve` finds either kind; a name it does not know gets the one
+error text, worded once, wherever the name came from (docs/PLUGINS.md).
 """
 
 from __future__ import annotations
@@ -15,29 +26,38 @@ import importlib.metadata
 import inspect
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Literal
 
 from emulator.fix.api import Estimator, Needs
-from emulator.fix.builtin import EkfEstimator, Settings, Snapshot, WlsBaro
-from emulator.fix.coop_filter import DistributedFilter, FilterStart
-from emulator.fix.network import CooperativeEstimator, MotionModel
-from emulator.fix.solve import SnapshotMethod
+from emulator.fix.config import Settings
+from emulator.fix.coop.ci import DistributedFilter, FilterStart, MemberFilter
+from emulator.fix.coop.dead_reckoning import DeadReckoning
+from emulator.fix.coop.network import CooperativeEstimator, MemberEstimator
+from emulator.fix.filter.ekf_estimator import EkfEstimator
+from emulator.fix.snapshot.estimators import Snapshot, WlsBaro
+from emulator.fix.snapshot.solve import SnapshotMethod
+from emulator.models.inertial import MODELLED, InertialConfig
 
 __all__ = [
     "BUILTIN",
     "COOPERATIVE",
+    "COOPERATIVE_GROUP",
     "DEFAULT_METHOD",
     "ENTRY_POINT_GROUP",
+    "NO_COOPERATION",
     "SENSORS",
-    "CoopSpec",
+    "Kind",
     "MethodError",
     "Spec",
     "build",
     "build_cooperative",
     "check",
+    "check_member",
     "describe",
+    "member_estimator",
+    "member_methods",
     "names",
     "resolve",
     "syntax_error",
@@ -46,14 +66,30 @@ __all__ = [
 #: The default everywhere: on the paper's geometry least squares slides along the
 #: valley of the merged roots (docs/NAVIGATION.md, "Why closed_form and not wls").
 DEFAULT_METHOD = "closed_form"
-#: Installed packages may offer estimators under this entry-point group.
+#: Installed packages may offer leader's estimators under this entry-point group ...
 ENTRY_POINT_GROUP = "telemetric_sitl.estimators"
+#: ... and cooperative ones under this one.
+COOPERATIVE_GROUP = "telemetric_sitl.cooperative"
+#: ``[navigation] cooperative``: no cooperation, a denied member dead-reckons.
+NO_COOPERATION = "none"
 #: The leader's sensors a scenario fits today (both always: emulator.devices).
 SENSORS = ("baro", "inertial")
 
 _SPEC = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
 
+#: The two kinds of estimator.
+Kind = Literal["leader", "cooperative"]
+_KIND_WORD: dict[Kind, str] = {"leader": "method", "cooperative": "cooperative method"}
+_GROUP: dict[Kind, str] = {"leader": ENTRY_POINT_GROUP, "cooperative": COOPERATIVE_GROUP}
+
+#: A leader's method is built from the built-ins' settings and ``[fix.options]`` ...
 Factory = Callable[[Settings, Mapping[str, object]], Estimator]
+#: ... a cooperative one from the inertial model, its start and its options ...
+CoopFactory = Callable[
+    [InertialConfig, FilterStart | None, Mapping[str, object]], CooperativeEstimator
+]
+#: ... and a member's own estimator from the model, its start (3,) and its 1-sigma, m.
+MemberFactory = Callable[[InertialConfig, Any, float], MemberEstimator]
 
 
 class MethodError(ValueError):
@@ -62,12 +98,21 @@ class MethodError(ValueError):
 
 @dataclass(frozen=True)
 class Spec:
-    """One method: its name, what it needs, how it is built."""
+    """One estimator: its name and kind, what it needs, how it is built.
+
+    ``factory`` is a :data:`Factory` (leader) or a :data:`CoopFactory`
+    (cooperative); a cooperative one may also have ``member``, the member's own
+    estimator that flies it, and be ``batched`` (one object steps a batch of
+    formations at once: the study's seeds).
+    """
 
     name: str
-    needs: Needs
+    kind: Kind
     summary: str
-    factory: Factory
+    factory: Callable[..., Any]
+    needs: Needs = field(default_factory=Needs)
+    batched: bool = False
+    member: MemberFactory | None = None
     builtin: bool = True
 
 
@@ -96,130 +141,20 @@ def _ekf(settings: Settings, options: Mapping[str, object]) -> Estimator:
 
 
 _BUILTINS = (
-    Spec("paper", Snapshot.needs, "the paper's closed form (eq. 7-33), Earth-radius root test",
-         _snapshot("paper")),
-    Spec("closed_form", Snapshot.needs, "the closed form, centred, root by prior or geometry",
-         _snapshot("closed_form")),
-    Spec("wls", Snapshot.needs, "weighted least squares of the ranges (Gauss-Newton)",
-         _snapshot("wls")),
-    Spec("wls_baro", WlsBaro.needs, "height-aided least squares with the baro, residual test",
-         _wls_baro),
-    Spec("ekf", EkfEstimator.needs, "extended Kalman filter: ranges, baro, inertial velocity",
-         _ekf),
+    Spec("paper", "leader", "the paper's closed form (eq. 7-33), Earth-radius root test",
+         _snapshot("paper"), Snapshot.needs),
+    Spec("closed_form", "leader", "the closed form, centred, root by prior or geometry",
+         _snapshot("closed_form"), Snapshot.needs),
+    Spec("wls", "leader", "weighted least squares of the ranges (Gauss-Newton)",
+         _snapshot("wls"), Snapshot.needs),
+    Spec("wls_baro", "leader", "height-aided least squares with the baro, residual test",
+         _wls_baro, WlsBaro.needs),
+    Spec("ekf", "leader", "extended Kalman filter: ranges, baro, inertial velocity",
+         _ekf, EkfEstimator.needs),
 )  # fmt: skip
-REGISTRY: Mapping[str, Spec] = MappingProxyType({s.name: s for s in _BUILTINS})
-#: The built-in methods' names, in the order the docs list them.
-BUILTIN: tuple[str, ...] = tuple(REGISTRY)
-
-
-def names() -> tuple[str, ...]:
-    """The built-ins, then the installed entry points' names."""
-    eps = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
-    return (*BUILTIN, *sorted(ep.name for ep in eps if ep.name not in REGISTRY))
-
-
-def syntax_error(method: str) -> str | None:
-    """Why ``method`` cannot name a method at all (None: it may), without importing it."""
-    if method in REGISTRY or _SPEC.fullmatch(method) is not None:
-        return None
-    if method in names():
-        return None
-    return f"expected one of {', '.join(names())} or package.module:Class, got {method!r}"
-
-
-def _plugin(spec: str, target: str) -> Spec:
-    module_name, _, name = target.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise MethodError(f"method {spec!r}: cannot import {module_name}: {exc}") from None
-    cls = getattr(module, name, None)
-    if cls is None:
-        raise MethodError(f"method {spec!r}: {module_name} has no {name}")
-    if not inspect.isclass(cls):  # os:system, sys:exit: never called
-        what = type(cls).__name__
-        raise MethodError(f"method {spec!r}: {name} is a {what}, not an estimator class")
-    if not callable(getattr(cls, "fix", None)):
-        raise MethodError(f"method {spec!r}: {name} has no fix(frame) method")
-    needs = getattr(cls, "needs", Needs())
-    if not isinstance(needs, Needs):
-        raise MethodError(f"method {spec!r}: {name}.needs is not an emulator.fix.api.Needs")
-
-    def make(settings: Settings, options: Mapping[str, object]) -> Estimator:
-        try:
-            estimator = cls(**options)
-        except TypeError as exc:
-            raise MethodError(
-                f"method {spec!r}: [fix.options] do not build {name}: {exc}"
-            ) from None
-        if not isinstance(estimator, Estimator):
-            raise MethodError(f"method {spec!r}: {name}(...) has no fix(frame) method")
-        return estimator
-
-    doc = (cls.__doc__ or "").strip().splitlines()
-    return Spec(spec, needs, doc[0] if doc else "", make, builtin=False)
-
-
-def resolve(method: str) -> Spec:
-    """The method named ``method``: a built-in, a ``package.module:Class``, an entry point."""
-    if method in REGISTRY:
-        return REGISTRY[method]
-    if _SPEC.fullmatch(method) is not None:
-        return _plugin(method, method)
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name == method:
-            return _plugin(method, ep.value)
-    raise MethodError(f"method: {syntax_error(method)}")
-
-
-def check(method: str, mode: Any, sensors: Sequence[str] = SENSORS) -> Spec:
-    """The method, when a scenario ranging in ``mode`` with ``sensors`` can run it; else a
-    MethodError that names the method and what is missing (the one wording)."""
-    spec = resolve(method)
-    why = spec.needs.missing(mode, sensors)
-    if why is not None:
-        raise MethodError(f"method {method!r} cannot run here: {why}")
-    return spec
-
-
-def build(
-    method: str,
-    mode: Any,
-    settings: Settings | None = None,
-    options: Mapping[str, object] | None = None,
-) -> tuple[Spec, Estimator]:
-    """The checked method's spec and a new estimator object, built from ``options``."""
-    spec = check(method, mode)
-    return spec, spec.factory(settings or Settings(), options or {})
-
-
-def describe() -> list[tuple[str, str, str]]:
-    """(name, ranging modes, summary) of every method, for docs and ``--help``."""
-    out = []
-    for name in names():
-        spec = resolve(name)
-        modes = ", ".join(m.value for m in sorted(spec.needs.modes, key=lambda m: m.value))
-        out.append((name, modes, spec.summary))
-    return out
 
 
 # -- the cooperative methods: every UAV's position from every pair's range ------------
-
-
-CoopFactory = Callable[
-    [MotionModel, FilterStart | None, Mapping[str, object]], CooperativeEstimator
-]
-
-
-@dataclass(frozen=True)
-class CoopSpec:
-    """One cooperative method (emulator.fix.network): its name, how it is built, and
-    whether one object steps a batch of formations at once (the study's seeds)."""
-
-    name: str
-    summary: str
-    factory: CoopFactory
-    batched: bool
 
 
 def _options(
@@ -244,7 +179,7 @@ def _coop_ci(intersection: bool) -> CoopFactory:
     name = "coop_ci" if intersection else "coop_naive"
 
     def make(
-        motion: MotionModel, start: FilterStart | None, options: Mapping[str, object]
+        motion: InertialConfig, start: FilterStart | None, options: Mapping[str, object]
     ) -> CooperativeEstimator:
         _options(name, options, {})
         return DistributedFilter(motion, intersection=intersection, start=start)
@@ -253,9 +188,9 @@ def _coop_ci(intersection: bool) -> CoopFactory:
 
 
 def _coop_smoother(
-    motion: MotionModel, start: FilterStart | None, options: Mapping[str, object]
+    motion: InertialConfig, start: FilterStart | None, options: Mapping[str, object]
 ) -> CooperativeEstimator:
-    from emulator.fix.coop_graph import FactorGraphSmoother  # GTSAM: only when asked for
+    from emulator.fix.coop.smoother import FactorGraphSmoother  # GTSAM: only when asked for
 
     opts = _options(
         "coop_smoother",
@@ -269,27 +204,202 @@ def _coop_smoother(
 
 
 _COOPERATIVE = (
-    CoopSpec("coop_smoother", "centralised: a sliding-window factor graph (GTSAM iSAM2)",
-             _coop_smoother, batched=False),
-    CoopSpec("coop_ci", "distributed: each UAV's filter, covariance intersection",
-             _coop_ci(True), batched=True),
-    CoopSpec("coop_naive", "distributed, neighbours taken as independent (overconfident)",
-             _coop_ci(False), batched=True),
+    Spec("coop_smoother", "cooperative",
+         "centralised: a sliding-window factor graph (GTSAM iSAM2)", _coop_smoother),
+    Spec("coop_ci", "cooperative", "distributed: each UAV's filter, covariance intersection",
+         _coop_ci(True), batched=True, member=MemberFilter),
+    Spec("coop_naive", "cooperative",
+         "distributed, neighbours taken as independent (overconfident)", _coop_ci(False),
+         batched=True),
 )  # fmt: skip
-#: Every cooperative method by name.
-COOPERATIVE: Mapping[str, CoopSpec] = MappingProxyType({s.name: s for s in _COOPERATIVE})
+
+_REGISTRY: dict[Kind, Mapping[str, Spec]] = {
+    "leader": MappingProxyType({s.name: s for s in _BUILTINS}),
+    "cooperative": MappingProxyType({s.name: s for s in _COOPERATIVE}),
+}
+#: The leader's built-in methods by name, in the order the docs list them.
+REGISTRY: Mapping[str, Spec] = _REGISTRY["leader"]
+BUILTIN: tuple[str, ...] = tuple(REGISTRY)
+#: The cooperative built-ins by name.
+COOPERATIVE: Mapping[str, Spec] = _REGISTRY["cooperative"]
+
+
+# -- one way in for both kinds -----------------------------------------------------------
+
+
+def names(kind: Kind = "leader") -> tuple[str, ...]:
+    """The built-ins of ``kind``, then the installed entry points' names."""
+    eps = importlib.metadata.entry_points(group=_GROUP[kind])
+    builtin = _REGISTRY[kind]
+    return (*builtin, *sorted(ep.name for ep in eps if ep.name not in builtin))
+
+
+def syntax_error(method: str, kind: Kind = "leader") -> str | None:
+    """Why ``method`` cannot name an estimator of ``kind`` at all (None: it may), without
+    importing it."""
+    if method in _REGISTRY[kind] or _SPEC.fullmatch(method) is not None:
+        return None
+    if method in names(kind):
+        return None
+    return f"expected one of {', '.join(names(kind))} or package.module:Class, got {method!r}"
+
+
+def _load_class(spec: str, target: str, kind: Kind) -> type:
+    word = _KIND_WORD[kind]
+    module_name, _, name = target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise MethodError(f"{word} {spec!r}: cannot import {module_name}: {exc}") from None
+    cls = getattr(module, name, None)
+    if cls is None:
+        raise MethodError(f"{word} {spec!r}: {module_name} has no {name}")
+    if not inspect.isclass(cls):  # os:system, sys:exit: never called
+        what = type(cls).__name__
+        raise MethodError(f"{word} {spec!r}: {name} is a {what}, not an estimator class")
+    method = "fix" if kind == "leader" else "step"
+    if not callable(getattr(cls, method, None)):
+        raise MethodError(f"{word} {spec!r}: {name} has no {method}(...) method")
+    return cls
+
+
+def _plugin(spec: str, target: str, kind: Kind) -> Spec:
+    cls = _load_class(spec, target, kind)
+    doc = (cls.__doc__ or "").strip().splitlines()
+    summary = doc[0] if doc else ""
+    name = cls.__name__
+    if kind == "cooperative":
+        return _coop_plugin(spec, cls, summary)
+    needs = getattr(cls, "needs", Needs())
+    if not isinstance(needs, Needs):
+        raise MethodError(f"method {spec!r}: {name}.needs is not an emulator.fix.api.Needs")
+
+    def make(settings: Settings, options: Mapping[str, object]) -> Estimator:
+        try:
+            estimator = cls(**options)
+        except TypeError as exc:
+            raise MethodError(
+                f"method {spec!r}: [fix.options] do not build {name}: {exc}"
+            ) from None
+        if not isinstance(estimator, Estimator):
+            raise MethodError(f"method {spec!r}: {name}(...) has no fix(frame) method")
+        return estimator
+
+    return Spec(spec, "leader", summary, make, needs, builtin=False)
+
+
+def _coop_plugin(spec: str, cls: type, summary: str) -> Spec:
+    """A cooperative plug-in: ``cls(motion, start=..., **options)`` (docs/PLUGINS.md)."""
+    name = cls.__name__
+
+    def make(
+        motion: InertialConfig, start: FilterStart | None, options: Mapping[str, object]
+    ) -> CooperativeEstimator:
+        try:
+            estimator = cls(motion, start=start, **options)
+        except TypeError as exc:
+            raise MethodError(
+                f"cooperative method {spec!r}: its options do not build {name}: {exc}"
+            ) from None
+        if not isinstance(estimator, CooperativeEstimator):
+            raise MethodError(f"cooperative method {spec!r}: {name}(...) has no step(epoch)")
+        return estimator
+
+    member = getattr(cls, "member", None)
+    if member is not None and not callable(member):
+        raise MethodError(f"cooperative method {spec!r}: {name}.member is not callable")
+    batched = getattr(cls, "batched", False)
+    if not isinstance(batched, bool):
+        raise MethodError(f"cooperative method {spec!r}: {name}.batched is not a bool")
+    return Spec(spec, "cooperative", summary, make, batched=batched, member=member,
+                builtin=False)  # fmt: skip
+
+
+def resolve(method: str, kind: Kind = "leader") -> Spec:
+    """The estimator of ``kind`` named ``method``: a built-in, a ``package.module:Class``,
+    an entry point."""
+    builtin = _REGISTRY[kind]
+    if method in builtin:
+        return builtin[method]
+    if _SPEC.fullmatch(method) is not None:
+        return _plugin(method, method, kind)
+    for ep in importlib.metadata.entry_points(group=_GROUP[kind]):
+        if ep.name == method:
+            return _plugin(method, ep.value, kind)
+    raise MethodError(f"{_KIND_WORD[kind]}: {syntax_error(method, kind)}")
+
+
+def check(method: str, mode: Any, sensors: Sequence[str] = SENSORS) -> Spec:
+    """The leader's method, when a scenario ranging in ``mode`` with ``sensors`` can run
+    it; else a MethodError that names the method and what is missing (the one wording)."""
+    spec = resolve(method)
+    why = spec.needs.missing(mode, sensors)
+    if why is not None:
+        raise MethodError(f"method {method!r} cannot run here: {why}")
+    return spec
+
+
+def build(
+    method: str,
+    mode: Any,
+    settings: Settings | None = None,
+    options: Mapping[str, object] | None = None,
+) -> tuple[Spec, Estimator]:
+    """The checked method's spec and a new estimator object, built from ``options``."""
+    spec = check(method, mode)
+    estimator: Estimator = spec.factory(settings or Settings(), options or {})
+    return spec, estimator
 
 
 def build_cooperative(
     method: str,
-    motion: MotionModel | None = None,
+    motion: InertialConfig | None = None,
     start: FilterStart | None = None,
     options: Mapping[str, object] | None = None,
-) -> tuple[CoopSpec, CooperativeEstimator]:
+) -> tuple[Spec, CooperativeEstimator]:
     """The cooperative method named ``method`` and a new estimator of it."""
-    spec = COOPERATIVE.get(method)
-    if spec is None:
+    spec = resolve(method, "cooperative")
+    estimator: CooperativeEstimator = spec.factory(motion or MODELLED, start, options or {})
+    return spec, estimator
+
+
+def check_member(method: str) -> Spec | None:
+    """The cooperative method ``[navigation] cooperative`` names, when a member can fly it
+    (None: ``"none"``); else the MethodError that says why not."""
+    if method == NO_COOPERATION:
+        return None
+    spec = resolve(method, "cooperative")
+    if spec.member is None:
         raise MethodError(
-            f"cooperative method: expected one of {', '.join(COOPERATIVE)}, got {method!r}"
+            f"cooperative method {method!r} has no member's own estimator to fly "
+            f"(a member flies one of: {', '.join(member_methods())})"
         )
-    return spec, spec.factory(motion or MotionModel(), start, options or {})
+    return spec
+
+
+def member_methods() -> tuple[str, ...]:
+    """What ``[navigation] cooperative`` takes of the built-ins: "none" and every
+    cooperative method with a member's own estimator."""
+    return (NO_COOPERATION, *(s.name for s in _COOPERATIVE if s.member is not None))
+
+
+def member_estimator(
+    method: str, motion: InertialConfig, start: Any, start_sigma_m: float
+) -> MemberEstimator:
+    """A member's own estimator for ``[navigation] cooperative = method``, started at
+    ``start`` (3,) ECEF m with ``start_sigma_m`` per axis: dead reckoning for ``"none"``."""
+    spec = check_member(method)
+    if spec is None or spec.member is None:
+        return DeadReckoning(motion, start, start_sigma_m)
+    return spec.member(motion, start, start_sigma_m)
+
+
+def describe(kind: Kind = "leader") -> list[tuple[str, str, str]]:
+    """(name, ranging modes or "-", summary) of every estimator of ``kind``, for docs and
+    ``--help``."""
+    out = []
+    for name in names(kind):
+        spec = resolve(name, kind)
+        modes = ", ".join(m.value for m in sorted(spec.needs.modes, key=lambda m: m.value))
+        out.append((name, modes if kind == "leader" else "-", spec.summary))
+    return out

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.builtin import RANGE_SIGMA_FLOOR_M
-from emulator.fix.integrity import MIN_DOF_EXCLUSION, chi2_isf
+from emulator.fix.config import RANGE_SIGMA_FLOOR_M
+from emulator.fix.snapshot.integrity import MIN_DOF_EXCLUSION, chi2_isf
 from emulator.node.radio import RangeMeasurement
 from emulator.truth.portable import dot
 from protocol.timebase import Instant

@@ -31,7 +31,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.inertial import InertialSensor
-from emulator.fix import plan_check
 from emulator.fix.api import (
     EstimatorError,
     EstimatorFix,
@@ -39,12 +38,13 @@ from emulator.fix.api import (
     RangeInput,
     SensorReading,
 )
-from emulator.fix.builtin import RANGE_SIGMA_FLOOR_M, Settings
-from emulator.fix.ekf import EkfConfig
-from emulator.fix.integrity import DEFAULT_FALSE_ALARM
+from emulator.fix.config import RANGE_SIGMA_FLOOR_M, Settings
+from emulator.fix.filter.ekf import EkfConfig
 from emulator.fix.measurements import checked_fix
 from emulator.fix.registry import DEFAULT_METHOD, build
-from emulator.fix.solve import Fix
+from emulator.fix.snapshot import plan_check
+from emulator.fix.snapshot.integrity import DEFAULT_FALSE_ALARM
+from emulator.fix.snapshot.solve import Fix
 from emulator.node.clock_line import ClockLine, clock_from_both, epoch_of, line_fit
 from emulator.node.radio import RangeMeasurement
 from protocol.events import as_vec3
@@ -278,7 +278,7 @@ class FlightSoftware:
 
     def _against_plan(self, frame: int, epoch: Instant, inputs: FrameInput, fix: Fix) -> Fix:
         """A snapshot fix whose planned geometry is singular: DEGENERATE, with the planned
-        bound as its covariance (emulator.fix.plan_check)."""
+        bound as its covariance (emulator.fix.snapshot.plan_check)."""
         assert self.plan is not None
         velocity = self.ins.velocity(frame, epoch)
         out = plan_check.hold_to_plan(

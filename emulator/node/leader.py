@@ -22,7 +22,7 @@ from emulator.devices.clock import ClockModel
 from emulator.devices.fault_plan import LeaderClockFault
 from emulator.devices.gnss import denied, gnss_jammers
 from emulator.devices.inertial import InertialSensor
-from emulator.fix.ekf import EkfConfig
+from emulator.fix.filter.ekf import EkfConfig
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.flight_software import FixOutput, FlightSoftware
@@ -119,14 +119,14 @@ class LeaderNode(TdmaNode):
         self.baro = Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s)
         ins = sc.sensors.inertial
         self.fsw = FlightSoftware(
-            InertialSensor(
+            InertialSensor.leader(
+                ins,
                 self.track.position,
                 self.clock,
-                ins,
                 seed=config.seed,
                 span_s=self.span_s,
                 frame_s=self.tdma.frame_s,
-                leader_velocity=self.track.velocity,
+                velocity=self.track.velocity,
             ),
             method=config.method,
             mode=sc.ranging.mode,

@@ -4,10 +4,18 @@ Every frame, one datagram to the leader and the ground: HEARTBEAT (first
 frame of each second), GLOBAL_POSITION_INT (for any GCS), RANGING_BEACON
 (the send timestamp on the member's clock and the full-precision reported
 position) and SIM_TRUTH (the true send instant and state, which only the
-leader's emulated radio may read).
+emulated radios may read).
+
+A node like the leader: its devices (clock, GNSS receiver, inertial sensor,
+baro: emulator.devices), its emulated radio (truth in, what it heard out:
+emulator.node.member_radio) and its flight software (its own estimator,
+emulator.node.member_software). The node alone holds truth: it reads the
+devices with it and hands the flight software their measurements.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,15 +25,16 @@ from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
-from emulator.devices.gnss import GnssReceiver, Navigator, denied, gnss_jammers
+from emulator.devices.gnss import GnssReceiver, denied, gnss_jammers
+from emulator.devices.inertial import InertialSensor
 from emulator.devices.navigation import MemberNavigation
-from emulator.fix.network import MotionModel, sigma_hv
+from emulator.fix.registry import member_estimator
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
-from emulator.node.coop_nav import CooperativeNav
+from emulator.node.member_radio import MemberRadio
+from emulator.node.member_software import MemberFlightSoftware, Reported
 from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
-from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv
-from emulator.truth.portable import norm
+from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic, ecef2nedv, sigma_hv
 from emulator.truth.tracks import HermiteTrack
 from emulator.truth.trajectory import FormationFlight
 from protocol.dialect import Dialect
@@ -42,12 +51,11 @@ from protocol.events import (
 from protocol.ports import Address, Peers
 from protocol.signing import Signing
 from protocol.timebase import Instant
-from protocol.units import C_MPS, PS_PER_S
+from protocol.units import PS_PER_S
 
 __all__ = ["MemberNode", "garble"]
 
 F64 = NDArray[np.float64]
-Cov6 = tuple[float, float, float, float, float, float]
 
 
 #: A two-way slot waits for the leader's beacon at most this fraction of the fix deadline.
@@ -86,6 +94,7 @@ class MemberNode(TdmaNode):
         self.clock = ClockModel(ClockConfig(), config.seed, own, self.span_s)
         self._off = [f for f in sc.faults if isinstance(f, Off) and f.touches(sysid)]
         gnss = GnssReceiver(config.k, config.model, config.seed, sysid)
+        self._gnss = gnss
         self._navigation = gnss.errors
         # the member's truth at every send time of the run, in one vectorised call
         t_send = np.array([self._send_time_ps(f) for f in self.frames]) / PS_PER_S
@@ -93,38 +102,48 @@ class MemberNode(TdmaNode):
         self._truth_p = states.position[:, self.index]
         self._truth_v = states.velocity[:, self.index]
         mask = denied(gnss_jammers(sc.faults), states.sysids, t_send, states.position)
-        #: its GNSS, or its dead reckoning while a GNSS jammer denies it
-        self._navigator = Navigator(
-            gnss, sc.sensors.inertial, frames=self.frames, denied_mask=mask[:, self.index],
-            frame_s=self.tdma.frame_s, seed=config.seed, sysid=sysid,
-        )  # fmt: skip
+        #: whether a GNSS jammer takes its fix, frame by frame
+        self._denied = mask[:, self.index]
         #: what GLOBAL_POSITION_INT reports of them, tabulated (no conversion a frame)
         self._geo = GeodeticTrack(self._truth_p)
         #: two-way ranging: when this member's clock read the leader's beacon, by frame
         self._leader_rx: dict[int, Instant] = {}
-        #: this member's truth for the leader's beacons, made at the first one
-        self._track: HermiteTrack | None = None
         self._leader = sc.leader.sysid
         #: two-way and both: the slot waits for the leader's beacon of its frame
         self._two_way = sc.ranging.mode.member_replies
         #: how long a slot waits for the leader's beacon of its frame (two-way), ps
         self._hold_ps = round(HOLD_FRACTION * config.fix_deadline_s * PS_PER_S)
-        #: [navigation] cooperative: its own filter from the ranges to the other members
-        self._coop: CooperativeNav | None = None
-        if sc.navigation.cooperative != "none":
-            self._track = HermiteTrack.uav(self.flight, self.index, *self.span_s)
-            first = self.frames.start
-            self._coop = CooperativeNav(
-                sysid=sysid, seed=config.seed, navigator=self._navigator, track=self._track,
-                motion=MotionModel.of(sc.sensors.inertial),
-                baro=Barometer(sc.sensors.baro, config.seed, self.span_s, self.tdma.frame_s,
-                               sysid=sysid),
-                radio=sc.radio, frame_s=self.tdma.frame_s,
-                start=gnss.fix(max(first - 1, 0), self._truth_p[0]),
-                start_sigma_m=max(config.k, 0.01),
-                channel=RadioChannel(sc.faults, sc.radio, config.seed, self.tdma.frame_s),
-                jammers=self.jammer_positions,
-            )  # fmt: skip
+        frame_s = self.tdma.frame_s
+        self.radio = MemberRadio(
+            sysid=sysid, seed=config.seed, clock=self.clock,
+            track=lambda: HermiteTrack.uav(self.flight, self.index, *self.span_s),
+            duration_s=flight.duration_s, radio=sc.radio,
+            channel=RadioChannel(sc.faults, sc.radio, config.seed, frame_s),
+            jammers=self.jammer_positions,
+        )  # fmt: skip
+        self.ins = InertialSensor.member(
+            sc.sensors.inertial, self._own_position, seed=config.seed,
+            sysid=sysid, frames=self.frames, frame_s=frame_s,
+        )  # fmt: skip
+        #: its own estimator ([navigation] cooperative, through the registry), started
+        #: from the fix before its first frame
+        first = self.frames.start
+        estimator = member_estimator(
+            sc.navigation.cooperative, sc.sensors.inertial,
+            gnss.fix(max(first - 1, 0), self._truth_p[0]), max(config.k, 0.01),
+        )  # fmt: skip
+        self.fsw = MemberFlightSoftware(
+            estimator, self.ins, frames=self.frames, frame_s=frame_s,
+            gnss_sigma_m=gnss.sigma_m, baro_sigma_m=sc.sensors.baro.sigma_m,
+        )  # fmt: skip
+        self._baro = Barometer(sc.sensors.baro, config.seed, self.span_s, frame_s, sysid=sysid)
+        #: the truth of its last step: (frame, position), for the inertial displacement
+        self._last_truth: tuple[int, F64] | None = None
+
+    def _own_position(self, t_s: F64) -> F64:
+        """Its true positions (T, 3) at true times (T,) s: the radio's track, made when
+        first needed."""
+        return self.radio.track.position(t_s)
 
     def _hold_until_ps(self, frame: int, due_ps: int) -> int:
         if not self._two_way or frame in self._leader_rx:
@@ -157,31 +176,20 @@ class MemberNode(TdmaNode):
     def _on_events(self, events: list[Event], now_s: float) -> None:
         """The leader's beacon with its truth sidecar: this member's radio reads it (two-way);
         cooperative: every other member's beacon, a range."""
-        if self._coop is not None:
-            truths = {(e.sysid, e.frame): e for e in events if isinstance(e, Truth)}
-            for e in events:
-                if isinstance(e, Beacon) and e.sysid != self._leader:
-                    tr = truths.get((e.sysid, e.frame))
-                    if tr is not None:
-                        self._coop.hear(e, tr)
-        beacon = next(
-            (e for e in events if isinstance(e, Beacon) and e.sysid == self._leader), None
-        )
-        truth = next((e for e in events if isinstance(e, Truth) and e.sysid == self._leader), None)
-        if beacon is None or truth is None or truth.frame != beacon.frame:
-            return
-        if beacon.frame not in self.frames or beacon.frame < self._next_frame:
-            return
-        t_tx = Instant(truth.t_ps, truth.t_frac_ps)
-        p_tx = np.asarray(truth.position)
-        if self._track is None:  # tabulated once: the flight's own states cost a millisecond
-            self._track = HermiteTrack.uav(self.flight, self.index, *self.span_s)
-        tau = 0.0
-        for _ in range(2):  # light time, the member moving while the signal flies
-            t = min(max(t_tx.plus(tau).seconds, 0.0), self.flight.duration_s)
-            p_rx = self._track.position(np.array([t]))[0]
-            tau = float(norm(p_rx - p_tx)) / C_MPS
-        self._leader_rx[beacon.frame] = self.clock.read(t_tx.plus(tau))
+        truths = {(e.sysid, e.frame): e for e in events if isinstance(e, Truth)}
+        for e in events:
+            if not isinstance(e, Beacon):
+                continue
+            tr = truths.get((e.sysid, e.frame))
+            if tr is None:
+                continue
+            if e.sysid == self._leader:
+                if e.frame in self.frames and e.frame >= self._next_frame:
+                    self._leader_rx[e.frame] = self.radio.leader_beacon(tr)
+            elif self.fsw.cooperative:
+                heard = self.radio.hear(e, tr)
+                if heard is not None:
+                    self.fsw.hear(heard)
 
     def _transmit(self, frame: int) -> None:
         sysid = self.config.sysid
@@ -193,8 +201,9 @@ class MemberNode(TdmaNode):
         t_true, p_true, v_true = self._true_send(frame, t_ps)
         t_signal = t_true.plus(delay_s)  # DELAYED and SIM_JAM_NOISE act on the signal
         k = frame - self.frames.start
-        gnss_denied = bool(self._navigator.denied_mask[k])
-        coop_fix, (reported, accuracy, covariance) = self._position(frame, t_s, p_true, gnss_denied)
+        gnss_denied = bool(self._denied[k])
+        own = self._position(frame, t_s, p_true, gnss_denied)
+        reported = own.position
         for f in self._false_position:  # a false position, offset and ramp
             reported = reported + f.position_offset_m(t_s)
         if self.clock.ideal:  # the tabulated truth: its geodetic table, moved by the error
@@ -216,8 +225,8 @@ class MemberNode(TdmaNode):
             )  # fmt: skip
             events += self._due_status(frame, extras)
         events.append(GlobalPosition(sysid, boot_ms, lat, lon, alt, ned))
-        if coop_fix is not None:
-            events += self._fix_events(frame, t_ps, coop_fix, ned)
+        if own.fix is not None:
+            events += self._fix_events(frame, t_ps, own.fix, ned)
         rx = self._leader_rx.pop(frame, None)
         if lost:
             # a runtime link fault silences the ranging link only: the vehicle stays
@@ -232,11 +241,11 @@ class MemberNode(TdmaNode):
                 self.tdma.slot_of(sysid),
                 t_ps,
                 as_vec3(reported),
-                accuracy,
+                own.accuracy_m,
                 rx.ps if rx is not None else 0,
                 rx.frac if rx is not None else 0.0,
                 gnss_denied,
-                covariance,
+                own.covariance_m2,
             ),
             Truth(sysid, frame, t_signal.ps, t_signal.frac, as_vec3(p_true), as_vec3(v_true), 0.0),
         ]
@@ -245,38 +254,36 @@ class MemberNode(TdmaNode):
             data = garble(data)
         leader = self.peers.uav(self.config.scenario.leader.sysid)
         self._out += [(leader, data), (self.peers.ground, data)]
-        if self._coop is not None:  # every other member hears it too
+        if self.fsw.cooperative:  # every other member hears it too
             others = (m.sysid for m in self.config.scenario.members if m.sysid != sysid)
             self._out += [(self.peers.uav(s), data) for s in others]
 
-    def _position(
-        self, frame: int, t_s: float, p_true: F64, gnss_denied: bool
-    ) -> tuple[tuple[F64, F64] | None, tuple[F64, float, Cov6 | None]]:
-        """Its cooperative fix (None: not cooperative), and what its beacon reports: its
-        GNSS fix or, denied, its own solution (the cooperative fix, else its dead
-        reckoning), with the 1-sigma per axis and the covariance it states."""
-        fix = None if gnss_denied else p_true + self._navigation.error(frame)
-        coop_fix = None if self._coop is None else self._coop.step(frame, t_s, p_true, fix)
-        if fix is not None:
-            return coop_fix, (fix, self.config.k, None)
-        if coop_fix is not None:
-            pos, c = coop_fix
-            sigma = float(np.sqrt(max(c[0, 0], c[1, 1], c[2, 2])))
-            cov = (c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
-            return coop_fix, (pos, sigma, cov)
-        nav = self._navigator.report(frame, p_true)
-        var = nav.sigma_m * nav.sigma_m
-        return None, (nav.position, nav.sigma_m, (var, 0.0, 0.0, var, 0.0, var))
+    def _position(self, frame: int, t_s: float, p_true: F64, gnss_denied: bool) -> Reported:
+        """What its beacon reports: its devices read at ``p_true`` (its GNSS fix unless
+        denied, its inertial displacement since the last step, its baro), handed to its
+        flight software."""
+        gnss = None if gnss_denied else self._gnss.fix(frame, p_true)
+        displacement = None
+        if self.fsw.needs_motion(gnss_denied) and self._last_truth is not None:
+            f0, p0 = self._last_truth
+            start = self.frames.start
+            drift = self.ins.drift_m(frame - start) - self.ins.drift_m(f0 - start)
+            displacement = p_true - p0 + drift
+        baro = math.nan
+        if self.fsw.cooperative:
+            _, _, h_true = ecef2geodetic(p_true)
+            baro = self._baro.read(frame, t_s, h_true)
+        self._last_truth = (frame, p_true)
+        return self.fsw.step(frame, t_s, displacement, gnss, baro)
 
     def _fix_events(
         self, frame: int, t_ps: int, fix: tuple[F64, F64], ned: tuple[float, float, float]
     ) -> list[Event]:
         """Its cooperative fix: TELEMETRIC_FIX from its own sysid, and GPS_RAW_INT of it."""
-        assert self._coop is not None
         pos, cov = fix
         h, v = sigma_hv(cov, pos)  # as the leader's fix states them
         sigma_h, sigma_v = float(h), float(v)
-        used = self._coop.used
+        used = self.fsw.used
         nan = float("nan")
         report = FixReport(self.config.sysid, frame, t_ps, as_vec3(pos), nan, nan, nan, nan,
                            nan, nan, 0, used, used, sigma_h, sigma_v)  # fmt: skip

@@ -1,7 +1,9 @@
-"""The leader's emulated radio: truth in, measurements out.
+"""The leader's emulated radio: truth in, measurements out; and the light time every radio solves.
 
-It takes each member's beacon with its truth sidecar, solves the true
-arrival time from truth (light time, the leader moving while the signal
+:func:`light_time` is the one solution of the signal's flight for a moving
+receiver, the leader's and the members' alike. The leader's radio takes
+each member's beacon with its truth sidecar, solves the true arrival time
+from truth (light time, the leader moving while the signal
 flies), applies the channel and the runtime link faults, reads the arrival
 on the leader's clock, strips the truth and hands the flight software a
 :class:`RangeMeasurement`. The flight software never sees truth.
@@ -19,17 +21,40 @@ from numpy.typing import NDArray
 from emulator.devices.channel import RadioChannel
 from emulator.devices.clock import ClockModel
 from emulator.devices.faults import RuntimeFaults
-from emulator.devices.inertial import LeaderTruth
+from emulator.devices.inertial import TruthTrack
 from emulator.truth.portable import norm
 from protocol.events import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
-__all__ = ["LeaderRadio", "RangeMeasurement"]
+__all__ = ["LIGHT_TIME_ITERATIONS", "LeaderRadio", "RangeMeasurement", "light_time"]
 
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
+
+#: Each iteration shrinks the error by v/c ~ 3e-7: from the receiver's 0.24 mm of
+#: motion while the signal flies, the second leaves 7e-11 m.
+LIGHT_TIME_ITERATIONS = 2
+
+
+def light_time(
+    receiver_at: Callable[[F64], F64], p_tx: F64, iterations: int = LIGHT_TIME_ITERATIONS
+) -> tuple[F64, F64]:
+    """The light time tau (...,) s of signals sent from ``p_tx`` (..., 3) ECEF m to a
+    moving receiver, |p_rx(t_tx + tau) - p_tx| = c tau by fixed-point iteration from
+    tau = 0, and the receiver's position then.
+
+    ``receiver_at(tau)`` is the receiver's true position (..., 3) at each send time
+    plus ``tau``: the caller states how its times are kept (floats, Instants) and
+    where its track ends.
+    """
+    tau = np.zeros(np.shape(p_tx)[:-1])
+    p_rx = np.asarray(p_tx)
+    for _ in range(iterations):
+        p_rx = receiver_at(tau)
+        tau = np.asarray(norm(p_rx - p_tx) / C_MPS)
+    return tau, p_rx
 
 
 @dataclass(frozen=True)
@@ -57,7 +82,7 @@ class LeaderRadio:
 
     def __init__(
         self,
-        leader_position: LeaderTruth,
+        leader_position: TruthTrack,
         clock: ClockModel,
         *,
         channel: RadioChannel | None = None,
@@ -73,16 +98,11 @@ class LeaderRadio:
         self.seed = seed
         self.lost = 0
 
-    def arrival_delays(self, t_tx_s: F64, p_tx: F64, iterations: int = 1) -> F64:
-        """Light time tau (n,) s: |p_leader(t_tx + tau) - p_tx| = c tau, by iteration.
-
-        Each iteration shrinks the error by v/c ~ 3e-7: from the leader's 0.24 mm
-        of motion while the signal flies, one leaves 7e-11 m.
-        """
-        tau = norm(self.leader_position(t_tx_s) - p_tx) / C_MPS
-        for _ in range(iterations):
-            tau = norm(self.leader_position(t_tx_s + tau) - p_tx) / C_MPS
-        return np.asarray(tau)
+    def arrival_delays(self, t_tx_s: F64, p_tx: F64) -> F64:
+        """Light time tau (n,) s from each member's send (t_tx_s (n,), p_tx (n, 3)) to the
+        leader: :func:`light_time` on the leader's track."""
+        tau, _ = light_time(lambda dt: self.leader_position(t_tx_s + dt), p_tx)
+        return tau
 
     def receive(self, pairs: list[tuple[Beacon, Truth]]) -> list[RangeMeasurement]:
         """Measurements of one batch of member beacons (each with its truth)."""

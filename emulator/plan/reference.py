@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
 from emulator.devices.fault_plan import Fault
+from emulator.fix.registry import member_methods
 from emulator.plan.scenario import Scenario
 from emulator.truth.config import EXTENDS
 
@@ -131,6 +132,15 @@ def _tables_in(tp: Any) -> type | None:
     return None
 
 
+def _member_methods() -> str:
+    names = [f'"{n}"' for n in member_methods()]
+    return f"{', '.join(names)} or package.module:Class"
+
+
+#: keys whose values the registry names (emulator.fix.registry), not a Literal
+_REGISTERED = {("navigation", "cooperative"): _member_methods}
+
+
 def keys(cls: type = Scenario, table: str = "") -> Iterator[Key]:
     """Every key of a scenario file, table by table (the top level first); the faults
     stop at their table (docs/FAULTS.md has a table per kind)."""
@@ -156,7 +166,9 @@ def keys(cls: type = Scenario, table: str = "") -> Iterator[Key]:
             default = _toml(f.default_factory())
         else:
             default = "required"
-        yield Key(table, f.name, _type(tp), _unit(f.name), default, docs.get(f.name, ""))
+        kind = _REGISTERED.get((table, f.name))
+        text = _type(tp) if kind is None else kind()
+        yield Key(table, f.name, text, _unit(f.name), default, docs.get(f.name, ""))
     for name, inner in nested:
         if issubclass(inner, Fault):
             continue

@@ -28,6 +28,7 @@ from emulator.devices.config import (
 )
 from emulator.devices.fault_plan import MAX_FAULTS, Fault
 from emulator.fix.config import FixConfig
+from emulator.fix.registry import MethodError, check_member
 from emulator.truth.config import ConfigError, build, read_extended, read_toml
 from emulator.truth.flightplan import FlightConfig, TurnConfig, UavConfig
 from emulator.truth.formation import FormationConfig, expand
@@ -154,6 +155,10 @@ class Scenario:
                     raise ConfigError(
                         "", f"faults[{i}].sysids", f"sysid {s} is not in the scenario {sysids}"
                     )
+        try:  # the member's own estimator: through the one registry (emulator.fix.registry)
+            check_member(self.navigation.cooperative)
+        except MethodError as exc:
+            raise ConfigError("", "navigation.cooperative", str(exc)) from None
         lead = self.leader.start_ecef_m
         h_lead = float(ecef2geodetic(lead)[2])
         for i, m in enumerate(self.members):

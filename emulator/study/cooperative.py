@@ -1,7 +1,7 @@
 """The cooperative study: the whole formation positioned under GNSS jamming, against its bound.
 
 A draw (:func:`draw`) flies the scenario's formation and measures what every
-UAV measures (emulator.fix.network's model): ranges between every pair at
+UAV measures (emulator.fix.coop.network's model): ranges between every pair at
 the radio's link-budget accuracy, each UAV's GNSS where no ``gnss_jammer``
 denies it, its baro and its inertial displacement; B draws at once (common
 truth, independent errors from the seed). The estimators
@@ -9,7 +9,7 @@ truth, independent errors from the seed). The estimators
 (:func:`run`) and scored (:func:`score`) against truth and the bounds:
 
 - the snapshot bound, each epoch's network Cramér-Rao bound from that
-  epoch's measurements alone (emulator.fix.network.snapshot_information);
+  epoch's measurements alone (emulator.fix.coop.network.snapshot_information);
 - the motion bound, the posterior Cramér-Rao bound of the whole formation
   with the inertial model (:func:`motion_bound`): for this linear-Gaussian
   motion with nonlinear measurements it is the Kalman recursion of the
@@ -38,15 +38,15 @@ from emulator.devices.channel import link_range_sigma_m
 from emulator.devices.config import RadioConfig
 from emulator.devices.fault_plan import GnssJammer
 from emulator.devices.gnss import denied
-from emulator.devices.inertial import gauss_markov
 from emulator.devices.navigation import ErrorModel
-from emulator.fix.network import (
+from emulator.devices.streams import cooperative_study_rng
+from emulator.fix.coop.network import (
     CooperativeEstimator,
-    MotionModel,
     NetworkEpoch,
     all_pairs,
     snapshot_information,
 )
+from emulator.models.inertial import MODELLED, InertialConfig
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
 from emulator.truth.trajectory import FlightTruth, FormationFlight
 
@@ -58,7 +58,6 @@ __all__ = [
     "Score",
     "Track",
     "draw",
-    "gnss_jammers_of",
     "jam_all_but",
     "motion_bound",
     "nees_band",
@@ -73,8 +72,6 @@ log = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 B8 = NDArray[np.bool_]
 
-#: the study's random streams: (seed, this salt, draw)
-SALT = 0xC00B
 #: an information matrix beyond this condition number has no bound (a free direction)
 SINGULAR_COND = 1e12
 
@@ -86,7 +83,7 @@ class CoopSetup:
     k_m: float = 0.5
     model: ErrorModel = "white"
     baro_sigma_m: float = 1.0
-    motion: MotionModel = field(default_factory=MotionModel)
+    motion: InertialConfig = MODELLED
     radio: RadioConfig = field(default_factory=RadioConfig)
     #: every range's 1-sigma, m (None: the radio's link budget, per pair and epoch)
     range_sigma_m: float | None = None
@@ -106,11 +103,6 @@ class CoopSetup:
             raise ValueError(f"rate_hz {self.rate_hz}, duration_s {self.duration_s}: expected > 0")
         if self.seeds < 1:
             raise ValueError(f"seeds: expected at least 1, got {self.seeds}")
-
-
-def gnss_jammers_of(faults: Sequence[object]) -> tuple[GnssJammer, ...]:
-    """A scenario's GNSS jammers."""
-    return tuple(f for f in faults if isinstance(f, GnssJammer))
 
 
 def jam_all_but(
@@ -163,7 +155,7 @@ def draw(flight: FormationFlight, setup: CoopSetup) -> Draw:
         sig_r = link_range_sigma_m(dist, setup.radio)
     off = denied(setup.jammers, truth.sysids, t, pos)
     scale = 0.0 if setup.exact else 1.0
-    rngs = [np.random.default_rng([setup.seed, SALT, s]) for s in range(b)]
+    rngs = [cooperative_study_rng(setup.seed, s) for s in range(b)]
     w_r = np.stack([r.standard_normal(dist.shape) for r in rngs])
     if setup.model == "white":
         w_g = np.stack([r.standard_normal(pos.shape) for r in rngs])
@@ -173,12 +165,7 @@ def draw(flight: FormationFlight, setup: CoopSetup) -> Draw:
     w_v = np.stack([r.standard_normal(pos.shape) for r in rngs])
     m = setup.motion
     bias = np.stack(
-        [
-            gauss_markov(r, (n * 3, n_t), m.bias_sigma_mps, m.bias_tau_s, dt)
-            .reshape(n, 3, n_t)
-            .transpose(2, 0, 1)
-            for r in rngs
-        ]
+        [m.draw_bias(r, (n * 3, n_t), dt).reshape(n, 3, n_t).transpose(2, 0, 1) for r in rngs]
     )  # (B, T, N, 3)
     ranges = dist[None] + scale * sig_r[None] * w_r
     gnss = pos[None] + scale * setup.k_m * w_g
@@ -291,47 +278,30 @@ def motion_bound(d: Draw, setup: CoopSetup) -> MotionBound:
     pos = d.truth.position
     n_t, n = pos.shape[:2]
     pairs = all_pairs(n)
-    m = setup.motion
     dt = 1.0 / setup.rate_hz
     dim = 6 * n
-    a = m.decay(dt)
-    f = np.eye(dim)
-    q = np.zeros((dim, dim))
-    for i in range(n):
-        for k in range(3):
-            f[6 * i + k, 6 * i + 3 + k] = -dt
-            f[6 * i + 3 + k, 6 * i + 3 + k] = a
-            q[6 * i + k, 6 * i + k] = m.displacement_var(dt)
-            q[6 * i + 3 + k, 6 * i + 3 + k] = m.bias_drive_var(dt)
-    ups = enu_rotation(pos)[..., 2, :]  # (T, N, 3)
+    f6, q6 = setup.motion.transition(dt)
+    f, q = np.kron(np.eye(n), f6), np.kron(np.eye(n), q6)
+    at = np.concatenate([np.arange(6 * i, 6 * i + 3) for i in range(n)])  # the positions
     out = np.empty((n_t, n, 3, 3))
     relative = np.empty(n_t)
     info = np.zeros((dim, dim))
     for i in range(n):
-        k0 = 0.0 if d.denied[0, i] else 1.0 / setup.k_m**2
         # a UAV without GNSS at the start: the estimators' start, a 1 km prior
-        info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = np.eye(3) * (k0 if k0 else 1e-6)
-        info[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = np.eye(3) / m.bias_sigma_mps**2
-    cov = np.linalg.inv(info)
+        info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] = np.eye(3) * (1e-6 if d.denied[0, i] else 0.0)
+        info[6 * i + 3 : 6 * i + 6, 6 * i + 3 : 6 * i + 6] = (
+            np.eye(3) / setup.motion.bias_sigma_mps**2
+        )
+    cov = np.zeros((dim, dim))
     for t in range(n_t):
         if t > 0:
             cov = f @ cov @ f.T + q
             info = np.linalg.inv(cov)
-            for i in range(n):
-                if not d.denied[t, i]:
-                    info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] += np.eye(3) / setup.k_m**2
-        for i in range(n):
-            u = ups[t, i]
-            info[6 * i : 6 * i + 3, 6 * i : 6 * i + 3] += np.outer(u, u) / setup.baro_sigma_m**2
-        for qi, (i, j) in enumerate(pairs):
-            dvec = pos[t, i] - pos[t, j]
-            u = dvec / np.sqrt(dvec @ dvec)
-            blk = np.outer(u, u) / d.range_sigma_m[t, qi] ** 2
-            si, sj = slice(6 * i, 6 * i + 3), slice(6 * j, 6 * j + 3)
-            info[si, si] += blk
-            info[sj, sj] += blk
-            info[si, sj] -= blk
-            info[sj, si] -= blk
+        # the epoch's measurements: the same Fisher information as the snapshot bound's
+        gnss_sigma = np.where(d.denied[t], np.inf, setup.k_m)
+        info[np.ix_(at, at)] += snapshot_information(
+            pos[t], pairs, d.range_sigma_m[t], gnss_sigma, setup.baro_sigma_m
+        )
         cov = np.linalg.inv(info)
         cov = 0.5 * (cov + cov.T)
         for i in range(n):
@@ -341,8 +311,7 @@ def motion_bound(d: Draw, setup: CoopSetup) -> MotionBound:
             c_i0 = cov[6 * i : 6 * i + 3, 0:3]
             rel += float(np.trace(out[t, i] + out[t, 0] - c_i0 - c_i0.T))
         relative[t] = np.sqrt(rel / max(n - 1, 1))
-    keep = np.concatenate([np.arange(6 * i, 6 * i + 3) for i in range(n)])
-    return MotionBound(out, cov[np.ix_(keep, keep)], relative)
+    return MotionBound(out, cov[np.ix_(at, at)], relative)
 
 
 def _horizontal(cov_or_err: F64, rot: F64, *, is_cov: bool) -> F64:
@@ -441,7 +410,7 @@ class CaseResult:
 
 
 def _maker(
-    method: str, motion: MotionModel, options: dict[str, object]
+    method: str, motion: InertialConfig, options: dict[str, object]
 ) -> Callable[[], CooperativeEstimator]:
     from emulator.fix.registry import build_cooperative
 

@@ -1,7 +1,7 @@
 """The geometry study: how well each measurement set can position the leader, along the flight.
 
 For every epoch of the flight the Cramér-Rao bound of the leader's east,
-north and up position (:mod:`emulator.fix.bounds`) for one-way and two-way
+north and up position (:mod:`emulator.fix.snapshot.bounds`) for one-way and two-way
 ranging, with and without a baro height; and, for the formation at the
 start, what would help: the leader inside the formation (a pair of members
 mirrored through it) or the members stacked in height. Numbers from the
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.bounds import CONFIGURATIONS, Configuration, enu_sigma
+from emulator.fix.snapshot.bounds import CONFIGURATIONS, Configuration, enu_sigma
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.portable import dot, matmul, norm
 from emulator.truth.trajectory import FlightTruth

@@ -24,11 +24,11 @@ configuration: common random numbers):
   (:class:`~emulator.plan.scenario.InertialConfig`, :data:`STUDY_INERTIAL`).
 
 Estimators: the snapshot closed form (the default of the paper's system),
-height-aided least squares (:func:`emulator.fix.height.height_aided`, also
+height-aided least squares (:func:`emulator.fix.snapshot.height.height_aided`, also
 for two-way ranges with and without a baro) and the extended Kalman filter
-(:mod:`emulator.fix.ekf`), stepped at every epoch with one scalar update
+(:mod:`emulator.fix.filter.ekf`), stepped at every epoch with one scalar update
 per range, the baro and the inertial velocity. The bound of a snapshot is
-its measurement set's CRLB at the true geometry (:mod:`emulator.fix.bounds`);
+its measurement set's CRLB at the true geometry (:mod:`emulator.fix.snapshot.bounds`);
 the filter is compared with its own covariance (NEES) and with the snapshot
 bound of the same measurements (how much the filter gains).
 """
@@ -44,20 +44,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.clock import ClockModel
-from emulator.devices.config import ClockConfig, InertialConfig
+from emulator.devices.config import ClockConfig
 from emulator.devices.fault_plan import Fault
-from emulator.devices.inertial import gauss_markov
 from emulator.devices.navigation import ERROR_MODELS, ErrorModel, draw_errors
 from emulator.devices.streams import navigation_study_rng
 from emulator.fix import solve_fix
 from emulator.fix.api import Estimator
-from emulator.fix.bounds import Configuration, Ranging
-from emulator.fix.builtin import EkfEstimator, Settings, Snapshot, WlsBaro
-from emulator.fix.ekf import EkfConfig
-from emulator.fix.height import centre_start, start_at_height
-from emulator.fix.integrity import DEFAULT_FALSE_ALARM
+from emulator.fix.config import Settings
+from emulator.fix.filter.ekf import EkfConfig
+from emulator.fix.filter.ekf_estimator import EkfEstimator
 from emulator.fix.measurements import Measurements
 from emulator.fix.registry import build
+from emulator.fix.snapshot.bounds import Configuration, Ranging
+from emulator.fix.snapshot.estimators import Snapshot, WlsBaro
+from emulator.fix.snapshot.height import centre_start, start_at_height
+from emulator.fix.snapshot.integrity import DEFAULT_FALSE_ALARM
+from emulator.models.inertial import InertialConfig
 from emulator.truth.trajectory import FlightTruth
 from protocol.ranging import RangingMode
 
@@ -202,7 +204,7 @@ def draw(truth: FlightTruth, setup: Setup, k: float, model: ErrorModel, k_index:
         anchors.append(members + draw_errors(rng, k, model, t_n, n))
         baro.append(truth.geodetic[:, 0, 2] + setup.baro_sigma_m * rng.standard_normal(t_n))
         c = setup.inertial
-        u = gauss_markov(rng, (3, t_n), c.bias_sigma_mps, c.bias_tau_s, dt).T
+        u = c.draw_bias(rng, (3, t_n), dt).T
         noise = c.velocity_sigma_mps * rng.standard_normal((t_n, 3))
         vel.append(truth.velocity[:, 0] + u + noise)
         bias.append(base_bias if base_bias is not None else _bias(setup, setup.seed + s, truth.t_s))

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.fault_plan import ClockStep
-from emulator.fix.integrity import MIN_DOF_EXCLUSION, raim
+from emulator.fix.snapshot.integrity import MIN_DOF_EXCLUSION, raim
 from emulator.study.navigation import (
     SIGMA_FLOOR_M,
     Draws,

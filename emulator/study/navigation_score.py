@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from emulator.devices.navigation import ErrorModel
-from emulator.fix.bounds import enu_sigma
+from emulator.fix.snapshot.bounds import enu_sigma
 from emulator.study.navigation import (
     CONFIGURATIONS,
     SIGMA_FLOOR_M,

@@ -21,7 +21,7 @@ import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
 from emulator.truth.elementary import atan2, atan2_f, sincos, sincos_f
-from emulator.truth.portable import cross, norm
+from emulator.truth.portable import cross, norm, outer_sandwich
 
 __all__ = [
     "INV_A2",
@@ -43,6 +43,7 @@ __all__ = [
     "enu_rotation_one",
     "geodetic2ecef_rad",
     "radii_of_curvature",
+    "sigma_hv",
 ]
 
 F64 = NDArray[np.float64]
@@ -97,6 +98,16 @@ def enu_rotation(position: F64) -> F64:
     east /= norm(east)[..., None]
     north = cross(up, east)
     return np.stack([east, north, up], axis=-2)
+
+
+def sigma_hv(covariance: ArrayLike, position: ArrayLike) -> tuple[F64, F64]:
+    """Horizontal sqrt(east^2 + north^2) and vertical 1-sigma (...,) m of ECEF position
+    covariances (..., 3, 3) m^2 (a larger covariance: its first three rows) at ECEF
+    ``position`` (..., 3) m: what every fix states, the leader's and the members'."""
+    c = np.asarray(covariance, dtype=float)[..., :3, :3]
+    enu = outer_sandwich(enu_rotation(np.asarray(position, dtype=float)), c)
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(enu[..., 0, 0] + enu[..., 1, 1]), np.sqrt(enu[..., 2, 2])
 
 
 def enu_rotation_one(position: F64) -> F64:

@@ -1,11 +1,11 @@
-"""emulator/fix/coop_graph.py: the factor-graph smoother on exact data and by Monte Carlo."""
+"""emulator/fix/coop/smoother.py: the factor-graph smoother on exact data and by Monte Carlo."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from emulator.fix.coop_graph import FactorGraphSmoother
+from emulator.fix.coop.smoother import FactorGraphSmoother
 from emulator.study import cooperative as coop
 from tests import coop_draws
 

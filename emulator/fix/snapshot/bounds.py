@@ -23,7 +23,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.dop import safe_inv
+from emulator.fix.snapshot.dop import safe_inv
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.portable import gram, norm, outer_sandwich
 

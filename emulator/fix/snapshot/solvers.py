@@ -11,7 +11,7 @@ leading batch axes: ``anchors (..., n, 3)``, ``rho (..., n)``.
 - :func:`gauss_newton` is iterative (weighted) least squares.
 
 The two direct kernels return both roots of the quadratic (choosing one is
-:mod:`emulator.fix.solve`'s job); :func:`gauss_newton` refines one start
+:mod:`emulator.fix.snapshot.solve`'s job); :func:`gauss_newton` refines one start
 point and returns one solution.
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.closed_form4 import closed_form4
+from emulator.fix.snapshot.closed_form4 import closed_form4
 from emulator.truth.portable import at_b, at_v, cross, dot, norm, solve, svd_tall
 
 __all__ = [

@@ -23,8 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.fix.api import FrameInput
-from emulator.fix.height import covariance_at
-from emulator.fix.solve import Fix
+from emulator.fix.snapshot.height import covariance_at
+from emulator.fix.snapshot.solve import Fix
 from emulator.truth.geodesy import enu_rotation_one
 from emulator.truth.portable import dot, matvec
 from protocol.status import FixStatus

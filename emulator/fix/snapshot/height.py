@@ -9,7 +9,7 @@ the estimate minimises ``sum_i (rho_i - |p - a_i| - b)^2 / sigma_i^2 + (h -
 height(p))^2 / sigma_h^2`` by Levenberg-Marquardt damped Gauss-Newton
 (Marquardt 1963), with d height / dp the ellipsoid's normal at p. Its
 covariance at the solution is the Cramér-Rao bound of the set
-(:mod:`emulator.fix.bounds`). Batched over leading epoch axes.
+(:mod:`emulator.fix.snapshot.bounds`). Batched over leading epoch axes.
 
 Shapes: anchors (..., n, 3) ECEF m; rho (..., n) m; height (...) m.
 """
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.dop import safe_inv
+from emulator.fix.snapshot.dop import safe_inv
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 from emulator.truth.portable import at_b, at_v, gram, matvec, norm
 

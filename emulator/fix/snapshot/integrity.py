@@ -16,7 +16,7 @@ the subset's, flagged EXCLUDED. Where no subset passes, or leaving one out
 leaves no redundancy to test (dof 1: one-way ranges of four members and a
 baro), the fix is flagged INTEGRITY and is not used.
 
-Batched over leading epoch axes, like :func:`emulator.fix.height.height_aided`.
+Batched over leading epoch axes, like :func:`emulator.fix.snapshot.height.height_aided`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.height import HeightFix, best_of, height_aided, select
+from emulator.fix.snapshot.height import HeightFix, best_of, height_aided, select
 from emulator.truth.geodesy import ecef2geodetic_rad
 from emulator.truth.portable import norm
 

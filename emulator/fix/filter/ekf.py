@@ -5,8 +5,8 @@ State (11), ECEF, in metres and seconds::
     x = [p (3), v (3), u (3), b, d]
 
 p the leader's position, v its velocity, u the inertial sensor's velocity
-bias (a first-order Gauss-Markov process of ``ins_bias_sigma_mps`` and
-``ins_bias_tau_s``), b = c dt the clock bias and d = c d(dt)/dt its drift.
+bias (a first-order Gauss-Markov process, emulator.models.inertial), b = c dt
+the clock bias and d = c d(dt)/dt its drift.
 
 Process (over dt): p += v dt, v a white-acceleration random walk of spectral
 density ``accel_psd`` (m^2/s^3), u decays as exp(-dt / tau), and (b, d) the
@@ -44,10 +44,11 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.integrity import chi2_ppf_of
-from emulator.truth.elementary import exp
+from emulator.fix.kalman import scalar_update
+from emulator.fix.snapshot.integrity import chi2_ppf_of
+from emulator.models.inertial import MODELLED, InertialConfig
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
-from emulator.truth.portable import dot, matvec, norm, outer_sandwich, quad_form
+from emulator.truth.portable import matvec, norm, outer_sandwich, quad_form
 from protocol.units import C_MPS
 
 __all__ = ["N_STATE", "Ekf", "EkfConfig"]
@@ -61,8 +62,6 @@ P_, V_, U_, B_, D_ = slice(0, 3), slice(3, 6), slice(6, 9), 9, 10
 #: A clock jump is declared when a frame's NIS passes this quantile and,
 #: its common mean removed, stays below it.
 JUMP_QUANTILE = 1.0 - 1e-6
-#: The inertial velocity's sigma in the filter never goes below this, m/s.
-VELOCITY_FLOOR_MPS = 1e-3
 #: A common offset is told from one bad range with two ranges or more.
 JUMP_MIN_RANGES = 2
 
@@ -72,17 +71,6 @@ class OscillatorModel(Protocol):
 
     @property
     def allan(self) -> tuple[float, float]: ...
-
-
-class VelocitySensorModel(Protocol):
-    """The inertial velocity's error model (emulator.devices.config.InertialConfig)."""
-
-    @property
-    def velocity_sigma_mps(self) -> float: ...
-    @property
-    def bias_sigma_mps(self) -> float: ...
-    @property
-    def bias_tau_s(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -97,34 +85,26 @@ class EkfConfig:
     h_minus2: float = 0.0
     #: random walk of the clock drift the filter allows, m/s per sqrt(s)
     drift_walk_mps_per_sqrt_s: float = 0.01
-    #: inertial velocity: white noise per axis and its bias (Gauss-Markov)
-    ins_sigma_mps: float = 0.05
-    ins_bias_sigma_mps: float = 0.02
-    ins_bias_tau_s: float = 300.0
+    #: the inertial velocity's model: white noise per axis and its bias (Gauss-Markov)
+    inertial: InertialConfig = MODELLED
     #: priors of the first fix's clock drift, m/s (1 ppm is 300 m/s)
     drift_prior_mps: float = 30.0
 
     @classmethod
-    def for_sensors(cls, clock: OscillatorModel, inertial: VelocitySensorModel) -> EkfConfig:
-        """The filter's models of the leader's oscillator and inertial sensor, as configured.
-
-        The velocity's weight never exceeds that of :data:`VELOCITY_FLOOR_MPS`: an exact
-        sensor (the default) would otherwise make the covariance singular.
-        """
+    def for_sensors(cls, clock: OscillatorModel, inertial: InertialConfig) -> EkfConfig:
+        """The filter's models of the leader's oscillator and inertial sensor, as configured
+        (the velocity's white noise floored: :meth:`InertialConfig.floored`)."""
         h0, hm2 = clock.allan
-        return cls(
-            h0=h0,
-            h_minus2=hm2,
-            ins_sigma_mps=max(inertial.velocity_sigma_mps, VELOCITY_FLOOR_MPS),
-            ins_bias_sigma_mps=inertial.bias_sigma_mps,
-            ins_bias_tau_s=inertial.bias_tau_s,
-        )
+        return cls(h0=h0, h_minus2=hm2, inertial=inertial.floored())
 
     def __post_init__(self) -> None:
-        for name in ("accel_psd", "ins_sigma_mps", "ins_bias_tau_s", "drift_prior_mps"):
+        for name in ("accel_psd", "drift_prior_mps"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"EkfConfig.{name}: expected > 0, got {getattr(self, name)}")
-        for name in ("h0", "h_minus2", "drift_walk_mps_per_sqrt_s", "ins_bias_sigma_mps"):
+        if not self.inertial.velocity_sigma_mps > 0.0:
+            got = self.inertial.velocity_sigma_mps
+            raise ValueError(f"EkfConfig.inertial.velocity_sigma_mps: expected > 0, got {got}")
+        for name in ("h0", "h_minus2", "drift_walk_mps_per_sqrt_s"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"EkfConfig.{name}: expected >= 0, got {getattr(self, name)}")
 
@@ -136,7 +116,7 @@ def _transition(cfg: EkfConfig, dt: F64) -> tuple[F64, F64]:
     q = np.zeros((nb, N_STATE, N_STATE))
     i3 = np.arange(3)
     f[:, i3, 3 + i3] = dt[:, None]
-    decay = exp(-dt / cfg.ins_bias_tau_s)
+    decay = cfg.inertial.decay(dt)
     f[:, 6 + i3, 6 + i3] = decay[:, None]
     f[:, B_, D_] = dt
     qa = cfg.accel_psd
@@ -144,8 +124,7 @@ def _transition(cfg: EkfConfig, dt: F64) -> tuple[F64, F64]:
     q[:, i3, i3] = (qa * dt3 / 3.0)[:, None]
     q[:, i3, 3 + i3] = q[:, 3 + i3, i3] = (qa * dt**2 / 2.0)[:, None]
     q[:, 3 + i3, 3 + i3] = (qa * dt)[:, None]
-    sb = cfg.ins_bias_sigma_mps
-    q[:, 6 + i3, 6 + i3] = (sb * sb * (1.0 - decay**2))[:, None]
+    q[:, 6 + i3, 6 + i3] = cfg.inertial.bias_drive_var(dt)[:, None]
     q1, q2 = cfg.h0 / 2.0, 2.0 * math.pi * math.pi * cfg.h_minus2
     c2 = C_MPS**2
     q[:, B_, B_] = c2 * (q1 * dt + q2 * dt3 / 3.0)
@@ -190,9 +169,9 @@ class Ekf:
         idx = np.array([0, 1, 2, B_])
         p[:, idx[:, None], idx[None, :]] = cov
         i3 = np.arange(3)
-        sb2 = config.ins_bias_sigma_mps**2
+        sb2 = config.inertial.bias_sigma_mps**2
         # v = z - u - noise: its error is the bias's, negated, plus the noise
-        p[:, 3 + i3, 3 + i3] = config.ins_sigma_mps**2 + sb2
+        p[:, 3 + i3, 3 + i3] = config.inertial.velocity_sigma_mps**2 + sb2
         p[:, 6 + i3, 6 + i3] = max(sb2, 1e-12)
         p[:, 3 + i3, 6 + i3] = p[:, 6 + i3, 3 + i3] = -sb2
         p[:, D_, D_] = config.drift_prior_mps**2
@@ -215,15 +194,8 @@ class Ekf:
 
     def _update(self, h: F64, innovation: F64, var: F64, use: B8) -> F64:
         """Scalar update with rows h (B, 11), innovation (B,), variance (B,); NIS (B,)."""
-        ph = matvec(self.p, h)
-        s = dot(h, ph) + var
-        nis = innovation**2 / s
-        use = use & np.isfinite(innovation) & (s > 0.0)
-        k = np.where(use[:, None], ph / np.where(s > 0.0, s, 1.0)[:, None], 0.0)
-        self.x = self.x + k * np.where(use, innovation, 0.0)[:, None]
-        a = np.eye(N_STATE) - (k[:, :, None] * h[:, None, :])
-        self.p = outer_sandwich(a, self.p) + var[:, None, None] * (k[:, :, None] * k[:, None, :])
-        return np.where(use, nis, np.nan)
+        self.x, self.p, nis = scalar_update(self.x, self.p, h, innovation, var, use)
+        return nis
 
     def range_rows(self, anchor: F64, one_way: bool) -> tuple[F64, F64]:
         """Predicted range (B,) and its row (B, 11) to anchors (B, 3)."""

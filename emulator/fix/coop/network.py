@@ -17,8 +17,8 @@ The measurement model, shared by the estimators and the bound
 - baro ``h_i = height(p_i) + N(0, sigma_b^2)`` above the WGS-84 ellipsoid;
 - inertial ``d_i = p_i(t) - p_i(t - dt) + dt u_i + dt sigma_v N(0, I)``, with
   ``u_i`` the velocity bias, a first-order Gauss-Markov process of
-  ``bias_sigma_mps`` and ``bias_tau_s`` (:class:`MotionModel`, the same
-  sensor as the leader's, emulator.devices.inertial).
+  ``bias_sigma_mps`` and ``bias_tau_s`` (emulator.models.inertial, the same
+  sensor as the leader's).
 
 :func:`snapshot_information` is the Fisher information of one epoch's
 positions (3N x 3N); its inverse's diagonal blocks are the cooperative
@@ -38,19 +38,16 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.ekf import VelocitySensorModel
-from emulator.truth.elementary import exp_f
 from emulator.truth.geodesy import enu_rotation
 from emulator.truth.portable import norm
 
 __all__ = [
     "CooperativeEstimator",
-    "MotionModel",
+    "HeardRange",
+    "MemberEstimator",
     "NetworkEpoch",
     "NetworkFix",
     "all_pairs",
-    "horizontal_sigma",
-    "sigma_hv",
     "snapshot_information",
 ]
 
@@ -63,42 +60,6 @@ def all_pairs(n: int) -> I64:
     """Every pair (i, j), i < j, of ``n`` UAVs: (n (n - 1) / 2, 2), row by row."""
     i, j = np.triu_indices(n, k=1)
     return np.stack([i, j], axis=1).astype(np.int64)
-
-
-@dataclass(frozen=True)
-class MotionModel:
-    """The inertial sensor every UAV carries, as the estimators model it."""
-
-    #: white noise of a velocity reading, 1-sigma per axis, m/s
-    velocity_sigma_mps: float = 0.05
-    #: the velocity bias's 1-sigma per axis, m/s, and its correlation time, s
-    bias_sigma_mps: float = 0.02
-    bias_tau_s: float = 300.0
-
-    def __post_init__(self) -> None:
-        for name in ("velocity_sigma_mps", "bias_sigma_mps"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
-        if not self.bias_tau_s > 0.0:
-            raise ValueError(f"bias_tau_s: expected > 0, got {self.bias_tau_s}")
-
-    @classmethod
-    def of(cls, sensor: VelocitySensorModel) -> MotionModel:
-        """The model of a configured inertial unit (emulator.devices.config.InertialConfig)."""
-        return cls(sensor.velocity_sigma_mps, sensor.bias_sigma_mps, sensor.bias_tau_s)
-
-    def decay(self, dt_s: float) -> float:
-        """The bias's correlation over ``dt_s``: exp(-dt / tau)."""
-        return exp_f(-dt_s / self.bias_tau_s)
-
-    def displacement_var(self, dt_s: float) -> float:
-        """Variance per axis of an inertial displacement over ``dt_s``, m^2."""
-        return (self.velocity_sigma_mps * dt_s) ** 2
-
-    def bias_drive_var(self, dt_s: float) -> float:
-        """Variance per axis driving the bias over ``dt_s``, (m/s)^2."""
-        a = self.decay(dt_s)
-        return self.bias_sigma_mps**2 * (1.0 - a * a)
 
 
 @dataclass(frozen=True)
@@ -165,9 +126,41 @@ class NetworkFix:
 
 @runtime_checkable
 class CooperativeEstimator(Protocol):
-    """A cooperative estimator: stepped once an epoch, in order."""
+    """A cooperative estimator of the whole formation: stepped once an epoch, in order."""
 
     def step(self, epoch: NetworkEpoch) -> NetworkFix: ...
+
+
+#: One range a member heard: (range m, its variance m^2, the neighbour's broadcast
+#: position (3,) ECEF m brought to this epoch, its covariance (3, 3) m^2).
+HeardRange = tuple[float, float, F64, F64]
+
+
+@runtime_checkable
+class MemberEstimator(Protocol):
+    """One member's own estimator, run by its flight software (emulator.node.member_software)
+    once a frame in its slot, fed what this UAV measured since its last step."""
+
+    #: whether it uses the ranges (a member running it sends its fix as TELEMETRIC_FIX)
+    cooperative: bool
+
+    def needs_motion(self, denied: bool) -> bool:
+        """Whether this step needs the inertial displacement (it may cost a table)."""
+        ...
+
+    def step(
+        self,
+        dt: float,
+        displacement: F64,
+        gnss: F64 | None,
+        gnss_sigma_m: float,
+        baro_m: float,
+        baro_sigma_m: float,
+        ranges: list[HeardRange],
+    ) -> tuple[F64, F64]:
+        """Predict over ``dt`` s with ``displacement`` (3,) m, take the GNSS fix (None:
+        denied), the baro height and ``ranges``: its position (3,) and covariance (3, 3)."""
+        ...
 
 
 def _add_block(j: F64, i: int, k: int, block: F64) -> None:
@@ -211,26 +204,3 @@ def snapshot_information(
             up = enu_rotation(p[..., i, :])[..., 2, :]
             _add_block(j, i, i, w_b * (up[..., :, None] * up[..., None, :]))
     return j
-
-
-def sigma_hv(covariance: F64, position: F64) -> tuple[F64, F64]:
-    """Horizontal sqrt(east^2 + north^2) and vertical 1-sigma (...,) m of ECEF covariances
-    (..., 3, 3) at ``position`` (..., 3): the figures the leader's fix states
-    (emulator.fix.solve.Fix.sigma_hv_m)."""
-    rot = enu_rotation(np.asarray(position, dtype=float))
-    c = np.asarray(covariance, dtype=float)
-    var = []
-    for r in range(3):
-        row = rot[..., r, :]
-        total = np.zeros(c.shape[:-2])
-        for a in range(3):
-            for b in range(3):
-                total = total + row[..., a] * c[..., a, b] * row[..., b]
-        var.append(total)
-    return np.asarray(np.sqrt(var[0] + var[1])), np.asarray(np.sqrt(var[2]))
-
-
-def horizontal_sigma(covariance: F64, position: F64) -> F64:
-    """sqrt(east^2 + north^2) 1-sigma (...,) m of ECEF covariances (..., 3, 3) at
-    ``position`` (..., 3)."""
-    return sigma_hv(covariance, position)[0]

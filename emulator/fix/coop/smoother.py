@@ -2,7 +2,7 @@
 
 The leader gathers every epoch's measurements of the whole formation (every
 pair's range, every UAV's GNSS when it has one, baro and inertial
-displacement: emulator.fix.network) and keeps one factor graph over the
+displacement: emulator.fix.coop.network) and keeps one factor graph over the
 last ``window_s`` seconds of every UAV's position ``x_i(t)`` and inertial
 velocity bias ``u_i(t)``:
 
@@ -37,8 +37,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.coop_filter import FilterStart
-from emulator.fix.network import MotionModel, NetworkEpoch, NetworkFix
+from emulator.fix.coop.ci import FilterStart
+from emulator.fix.coop.network import NetworkEpoch, NetworkFix
+from emulator.models.inertial import MODELLED, InertialConfig
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation_one
 from emulator.truth.portable import norm
 from protocol.extras import require
@@ -114,7 +115,7 @@ class FactorGraphSmoother:
 
     def __init__(
         self,
-        motion: MotionModel | None = None,
+        motion: InertialConfig | None = None,
         *,
         window_s: float = DEFAULT_WINDOW_S,
         start: FilterStart | None = None,
@@ -129,7 +130,7 @@ class FactorGraphSmoother:
         self.covariance_every = covariance_every
         self._cov: tuple[int, F64] | None = None
         self.gtsam = gtsam_module()
-        self.motion = motion or MotionModel()
+        self.motion = motion or MODELLED
         self.window_s = window_s
         self.start = start
         params = self.gtsam.ISAM2Params()

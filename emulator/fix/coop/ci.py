@@ -1,7 +1,7 @@
 """The distributed cooperative filter: each UAV's own EKF, neighbours by covariance intersection.
 
 Every UAV runs a filter of its own state ``x_i = [p_i (3), u_i (3)]`` (ECEF
-position, inertial velocity bias; :class:`~emulator.fix.network.MotionModel`)
+position, inertial velocity bias; :class:`~emulator.models.inertial.InertialConfig`)
 and broadcasts its estimate and covariance in its beacon. An epoch, for each
 UAV, in this order:
 
@@ -37,9 +37,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.network import MotionModel, NetworkEpoch, NetworkFix
-from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
-from emulator.truth.portable import dot, inv_det, matmul, matvec, norm, quad_form
+from emulator.fix.coop.network import HeardRange, NetworkEpoch, NetworkFix
+from emulator.fix.coop.steps import own_sensors, predict, start_state
+from emulator.fix.kalman import symmetric
+from emulator.models.inertial import MODELLED, InertialConfig
+from emulator.truth.portable import inv_det, matmul, matvec, norm, quad_form
 
 __all__ = [
     "OMEGA_GRID",
@@ -47,10 +49,6 @@ __all__ = [
     "FilterStart",
     "MemberFilter",
     "ci_update",
-    "own_sensors",
-    "predict",
-    "scalar_update",
-    "start_state",
 ]
 
 F64 = NDArray[np.float64]
@@ -75,10 +73,6 @@ class FilterStart:
     sigma_m: float
 
 
-def _sym(p: F64) -> F64:
-    return np.asarray(0.5 * (p + np.swapaxes(p, -1, -2)))
-
-
 def _neighbours(n: int, pairs: I64) -> tuple[I64, I64]:
     """(N, N - 1) each UAV's neighbours and the pair index of the range to each."""
     index = {(int(a), int(b)): q for q, (a, b) in enumerate(pairs)}
@@ -95,12 +89,12 @@ class DistributedFilter:
 
     def __init__(
         self,
-        motion: MotionModel | None = None,
+        motion: InertialConfig | None = None,
         *,
         intersection: bool = True,
         start: FilterStart | None = None,
     ) -> None:
-        self.motion = motion or MotionModel()
+        self.motion = motion or MODELLED
         self.intersection = intersection
         self.start = start
         self._x: F64 | None = None
@@ -158,69 +152,6 @@ class DistributedFilter:
         return NetworkFix(x[..., :3].copy(), p[..., :3, :3].copy())
 
 
-# -- the steps, on arrays of any leading axes (..., 6) and (..., 6, 6) ------------------
-
-
-def start_state(pos: F64, sigma_m: F64, motion: MotionModel) -> tuple[F64, F64]:
-    """Filters started at ``pos`` (..., 3) with ``sigma_m`` (...) per axis, their bias
-    at 0 with its own variance: x (..., 6), P (..., 6, 6)."""
-    x = np.zeros((*pos.shape[:-1], 6))
-    x[..., :3] = pos
-    p = np.zeros((*pos.shape[:-1], 6, 6))
-    for a in range(3):
-        p[..., a, a] = sigma_m**2
-        p[..., 3 + a, 3 + a] = motion.bias_sigma_mps**2
-    return x, p
-
-
-def predict(x: F64, p: F64, d: F64, dt: float, motion: MotionModel) -> tuple[F64, F64]:
-    """The prediction over ``dt`` with the inertial displacement ``d`` (..., 3)."""
-    a = motion.decay(dt)
-    x = x.copy()
-    x[..., :3] = x[..., :3] + d - dt * x[..., 3:]
-    x[..., 3:] = a * x[..., 3:]
-    f = np.zeros(p.shape)
-    for k in range(3):
-        f[..., k, k] = 1.0
-        f[..., k, 3 + k] = -dt
-        f[..., 3 + k, 3 + k] = a
-    p = matmul(matmul(f, p), np.swapaxes(f, -1, -2))
-    q_p, q_u = motion.displacement_var(dt), motion.bias_drive_var(dt)
-    for k in range(3):
-        p[..., k, k] = p[..., k, k] + q_p
-        p[..., 3 + k, 3 + k] = p[..., 3 + k, 3 + k] + q_u
-    return x, _sym(p)
-
-
-def scalar_update(x: F64, p: F64, h: F64, innov: F64, var: F64) -> tuple[F64, F64]:
-    """One scalar update of every filter, Joseph form; ``var`` inf: no update."""
-    ph = matvec(p, h)
-    s = dot(h, ph) + var
-    ok = np.isfinite(s) & np.isfinite(innov)
-    k = np.where(ok[..., None], ph / np.where(ok, s, 1.0)[..., None], 0.0)
-    x = x + k * np.where(ok, innov, 0.0)[..., None]
-    ikh = np.broadcast_to(np.eye(6), p.shape) - k[..., :, None] * h[..., None, :]
-    p = matmul(matmul(ikh, p), np.swapaxes(ikh, -1, -2))
-    p = p + np.where(ok, var, 0.0)[..., None, None] * (k[..., :, None] * k[..., None, :])
-    return x, _sym(p)
-
-
-def own_sensors(
-    x: F64, p: F64, gnss: F64, gnss_sigma: F64, baro: F64, baro_sigma: float
-) -> tuple[F64, F64]:
-    """The update with a UAV's own GNSS fix (..., 3; NaN: none) and baro height (...)."""
-    var = np.where(np.isfinite(gnss).all(axis=-1), np.asarray(gnss_sigma) ** 2, np.inf)
-    for a in range(3):
-        h = np.zeros(x.shape)
-        h[..., a] = 1.0
-        x, p = scalar_update(x, p, h, gnss[..., a] - x[..., a], var)
-    _, _, height = ecef2geodetic_rad(x[..., :3])
-    up = enu_rotation(x[..., :3])[..., 2, :]
-    h = np.concatenate([up, np.zeros(up.shape)], axis=-1)
-    var = np.where(np.isfinite(baro), np.full(height.shape, baro_sigma**2), np.inf)
-    return scalar_update(x, p, h, baro - height, var)
-
-
 def ci_update(
     x: F64,
     p: F64,
@@ -260,14 +191,20 @@ def ci_update(
     best = np.argmin(np.where(np.isnan(tr), np.inf, tr), axis=0)[None]
     k_best = np.take_along_axis(k, best[..., None, None], axis=0)[0]
     p_best = np.take_along_axis(post, best[..., None, None], axis=0)[0]
-    return x + matvec(k_best, innov), _sym(p_best)
+    return x + matvec(k_best, innov), symmetric(p_best)
 
 
 class MemberFilter:
-    """One UAV's own cooperative filter (the flight software of a member): the same
-    steps as :class:`DistributedFilter`, fed what this UAV heard since its last step."""
+    """One UAV's own cooperative filter (a member estimator, emulator.fix.coop.network):
+    the same steps as :class:`DistributedFilter`, fed what this UAV heard since its last
+    step."""
 
-    def __init__(self, motion: MotionModel, start: F64, start_sigma_m: float) -> None:
+    cooperative = True
+
+    def needs_motion(self, denied: bool) -> bool:
+        return True
+
+    def __init__(self, motion: InertialConfig, start: F64, start_sigma_m: float) -> None:
         self.motion = motion
         self.x, self.p = start_state(np.asarray(start), np.asarray(start_sigma_m), motion)
 
@@ -279,7 +216,7 @@ class MemberFilter:
         gnss_sigma_m: float,
         baro_m: float,
         baro_sigma_m: float,
-        ranges: list[tuple[float, float, F64, F64]],
+        ranges: list[HeardRange],
     ) -> tuple[F64, F64]:
         """Predict over ``dt``, take its GNSS (None: denied), baro and ``ranges``
         ((range m, its variance m^2, the neighbour's position (3,) and covariance (3, 3))
