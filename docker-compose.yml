@@ -58,7 +58,7 @@ services:
   sync:
     <<: *tsitl
     # releases the start once all six are ready (what `tsitl up` does on one host)
-    entrypoint: ["python", "-m", "emulator.runtime.sync", "/sync", "6"]
+    entrypoint: ["python", "-m", "emulator.runtime.shells.sync", "/sync", "6"]
   keygen:
     <<: *build
     volumes: [sync:/sync]

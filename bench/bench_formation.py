@@ -40,8 +40,8 @@ from pathlib import Path
 
 from emulator.cli import main as tsitl
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 
 SCENARIOS = Path(DEFAULT_SCENARIO).parent
 

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from ground.rerun_view import rrd_rows
+from ground.outputs.rerun_view import rrd_rows
 from tests.cdp import Browser, CdpError
 from tests.conftest import free_base_port
 from tests.test_view_browser import SAVE

@@ -1,7 +1,7 @@
 """The ground's service for a shell: rows to the store, the live table, the summary.
 
-The shell (UDP, :func:`emulator.runtime.launcher.run_ground`, or the
-in-memory run, :func:`emulator.runtime.simulate.simulate`) calls
+The shell (UDP, :func:`emulator.runtime.processes.launcher.run_ground`, or the
+in-memory run, :func:`emulator.runtime.modes.simulate.simulate`) calls
 :meth:`GroundService.pump` after every call of the node and
 :meth:`GroundService.finish` at the end. This is where the ground's I/O
 lives: SQLite writes and the wall clock; the node itself does none.
@@ -25,11 +25,17 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
-from ground.node import GroundNode
-from ground.report import plot_members, plot_run, summarise, summarise_members, write_summary
-from ground.store import FixStore, RunRecord
-from ground.tlog import TlogWriter, epoch_us
-from ground.view import LiveView
+from ground.core.node import GroundNode
+from ground.core.store import FixStore, RunRecord
+from ground.core.tlog import TlogWriter, epoch_us
+from ground.outputs.report import (
+    plot_members,
+    plot_run,
+    summarise,
+    summarise_members,
+    write_summary,
+)
+from ground.outputs.view import LiveView
 
 __all__ = ["GroundService", "StoreFailedError"]
 
@@ -93,7 +99,7 @@ class GroundService:
         if resume_at_s is not None:
             self._resume(resume_at_s)  # the run's start: the earlier ground's
         #: every frame the ground received from the UAVs, stamped the run's start plus
-        #: its sim time (ground/tlog.py)
+        #: its sim time (ground/core/tlog.py)
         self.tlog = TlogWriter(run_dir / "flight.tlog", epoch_us(self.record.started_unix_s))
         self.store.write_run(self.record)
         self.progress = progress

@@ -266,7 +266,7 @@ class LockstepClock:
         """Take one report; the next grant (or the finish) when the run may go on."""
         if not 0 <= r.who < self.processes or len(r.sent) != self.processes:
             raise RejectedError(
-                "out of plan",
+                "out of layout",
                 f"report from process {r.who} with {len(r.sent)} counts; this run has "
                 f"{self.processes} processes",
             )

@@ -1,10 +1,10 @@
-"""The port plan of a run: one base port B moves every UDP port.
+"""The port layout of a run: one base port B moves every UDP port.
 
 UAV sysid N listens on B + N, the ground on B + 300 and the lockstep clock
 (in the ground's process) on B + 301; the default base is 14600 (UAVs
 14601..14855 for sysids 1..255, ground 14900, clock 14901), clear of a GCS's
 usual 14550. Every sysid MAVLink allows has its port, so formations of any
-size fit the plan.
+size fit the layout.
 
 Several runs on one host, like SITL's ``-I``/``--instance``: instance I moves
 the base by 1000 I and the ground's default GCS output to 14550 + I, so
@@ -80,11 +80,11 @@ def clock_port(base_port: int) -> int:
 
 
 def validate_base_port(base_port: int, sysids: tuple[int, ...]) -> None:
-    """Raise ValueError unless every port of the plan is a valid UDP port."""
+    """Raise ValueError unless every port of the layout is a valid UDP port."""
     top = max(uav_port(base_port, max(sysids, default=0)), clock_port(base_port))
     if base_port < 1 or top > MAX_PORT:
         raise ValueError(
-            f"--base-port {base_port}: the plan needs ports {base_port}..{top}, "
+            f"--base-port {base_port}: the port layout needs ports {base_port}..{top}, "
             f"expected them within 1..{MAX_PORT}"
         )
 
@@ -129,7 +129,7 @@ class Peers:
             raise ValueError(f"no address for sysid {sysid} (known: {sorted(self.uavs)})") from None
 
     @classmethod
-    def plan(
+    def layout(
         cls,
         sysids: Sequence[int],
         base_port: int = DEFAULT_BASE_PORT,
@@ -138,7 +138,7 @@ class Peers:
         ground_host: str = LOOPBACK,
         gcs: Sequence[Address] = (DEFAULT_GCS,),
     ) -> Peers:
-        """The port plan's addresses; ``uav_host`` may hold ``{sysid}`` (compose)."""
+        """The port layout's addresses; ``uav_host`` may hold ``{sysid}`` (compose)."""
         uavs = {s: (uav_host.format(sysid=s), uav_port(base_port, s)) for s in sysids}
         clock = (ground_host, clock_port(base_port))
         return cls(uavs, (ground_host, ground_port(base_port)), tuple(gcs), clock)

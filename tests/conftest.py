@@ -20,7 +20,7 @@ settings.register_profile("repeatable", derandomize=True, deadline=None, print_b
 settings.register_profile("explore", deadline=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
-#: UAV sysids of the paper's scenario (the port plan needs their ports and the ground's)
+#: UAV sysids of the paper's scenario (the port layout needs their ports and the ground's)
 PAPER_SYSIDS = (1, 2, 3, 4, 5)
 
 
@@ -47,9 +47,9 @@ def free_udp_port() -> int:
 
 
 def free_base_port(sysids: tuple[int, ...] = PAPER_SYSIDS, tries: int = 50) -> int:
-    """A base port whose whole plan (UAVs, ground, clock, and one for a GCS) is free now.
+    """A base port whose whole port layout (UAVs, ground, clock, and one for a GCS) is free now.
 
-    Asks the OS for a free port and checks that every port of the plan
+    Asks the OS for a free port and checks that every port of the layout
     binds; two checkouts testing at once get different bases.
     """
     for _ in range(tries):

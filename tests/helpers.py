@@ -7,12 +7,12 @@ from dataclasses import dataclass
 
 from emulator.node import LeaderNode, MemberNode, NodeConfig
 from emulator.plan.scenario import Scenario
-from emulator.runtime.memnet import InMemoryNetwork
-from emulator.runtime.options import ground_config
-from emulator.runtime.plan import RunPlan
+from emulator.runtime.run.layout import RunLayout
+from emulator.runtime.run.options import ground_config
+from emulator.runtime.shells.memnet import InMemoryNetwork
 from emulator.truth.trajectory import FormationFlight
-from ground.monitor import FixRow
-from ground.node import GroundNode
+from ground.core.monitor import FixRow
+from ground.core.node import GroundNode
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 
@@ -32,17 +32,17 @@ class MemoryRun:
         return node
 
 
-def plan_of(
+def layout_of(
     scenario: Scenario, flight: FormationFlight, *, start: float, duration: float, **node_kw: object
-) -> RunPlan:
-    """The in-memory plan of ``scenario`` (a scenario object, not a file: tests change
+) -> RunLayout:
+    """The in-memory layout of ``scenario`` (a scenario object, not a file: tests change
     them with dataclasses.replace), every UAV flying ``node_kw``."""
     nodes = {
         s: NodeConfig(scenario, s, start_s=start, duration_s=duration, **node_kw)  # type: ignore[arg-type]
         for s in scenario.sysids
     }
     gconf = ground_config(scenario, flight, nodes[scenario.leader.sysid], grace_s=0.0, speedup=1.0)
-    return RunPlan(scenario, flight, nodes, Peers.plan(scenario.sysids), gconf)
+    return RunLayout(scenario, flight, nodes, Peers.layout(scenario.sysids), gconf)
 
 
 def build(
@@ -55,11 +55,11 @@ def build(
     skip: Iterable[int] = (),
     **node_kw: object,
 ) -> MemoryRun:
-    """Every UAV of ``scenario`` (but ``skip``) and the ground at the port plan's addresses."""
-    plan = plan_of(scenario, flight, start=start, duration=duration, **node_kw)
+    """Every UAV of ``scenario`` (but ``skip``) and the ground at the port layout's addresses."""
+    layout = layout_of(scenario, flight, start=start, duration=duration, **node_kw)
     flying = [s for s in scenario.sysids if s not in set(skip)]
-    net, uavs, ground = plan.in_memory(dialect, uavs=flying)
-    return MemoryRun(net, plan.peers, uavs, ground, [])
+    net, uavs, ground = layout.in_memory(dialect, uavs=flying)
+    return MemoryRun(net, layout.peers, uavs, ground, [])
 
 
 def fly(

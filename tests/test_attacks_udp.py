@@ -23,8 +23,8 @@ from typing import Any
 
 import pytest
 
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 from protocol import lockstep
 from protocol.lockstep import Auth, Finish, Grant, Report
 from protocol.ports import clock_port, ground_port, uav_port
@@ -95,12 +95,12 @@ def test_forged_lockstep_traffic_changes_nothing_and_is_counted(tmp_path: Path) 
     assert s["digest"] == expected["digest"] and s["complete"] is True
     assert s["frames"] == 300 and s["lost_slots"] == 0 and s["lockstep"]["finished"]
     refused = s["rejected_total"]  # without the run's nonce its tags are "of another run"
-    for reason in ("other run", "malformed", "out of plan"):
+    for reason in ("other run", "malformed", "out of layout"):
         assert refused.get(f"lockstep {reason}", 0) > 0, reason
     # the UAVs' own refusals are in the summary too, by process
     uavs = s["processes"]
     assert set(uavs) == {f"uav{n}" for n in range(1, 6)}
-    assert all(p["lockstep_rejected"].get("out of plan", 0) > 0 for p in uavs.values())
+    assert all(p["lockstep_rejected"].get("out of layout", 0) > 0 for p in uavs.values())
     assert "refused:" in out.stdout
 
 

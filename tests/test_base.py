@@ -15,7 +15,7 @@ from protocol.ports import Peers
 def test_a_member_sends_in_its_slot_and_not_before(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    peers = Peers.plan(paper.sysids)
+    peers = Peers.layout(paper.sysids)
     node = make_node(NodeConfig(paper, 3, duration_s=0.3), flight, dialect, peers)
     # sysid 3 owns slot 2: frame 0 sends at 2 * 20 ms + the 1 ms guard
     assert node.next_timer() == pytest.approx(0.041)
@@ -37,7 +37,7 @@ def test_a_node_is_done_after_its_last_frame(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
     node = make_node(
-        NodeConfig(paper, 2, duration_s=0.2), flight, dialect, Peers.plan(paper.sysids)
+        NodeConfig(paper, 2, duration_s=0.2), flight, dialect, Peers.layout(paper.sysids)
     )
     for t in (0.021, 0.121):
         node.handle_timer(t)

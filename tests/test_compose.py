@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
-from emulator.runtime.sync import release, reset
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
+from emulator.runtime.shells.sync import release, reset
 from protocol.signing import new_key_file
 
 ROOT = Path(__file__).resolve().parent.parent

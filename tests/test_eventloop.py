@@ -1,4 +1,4 @@
-"""emulator/runtime/eventloop.py: the processes' loop is uvloop where installed, or asyncio's."""
+"""emulator/runtime/shells/eventloop.py: uvloop where installed, or asyncio's."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import importlib.util
 
 import pytest
 
-from emulator.runtime import eventloop
+from emulator.runtime.shells import eventloop
 
 
 async def _loop_name() -> str:
@@ -36,8 +36,8 @@ def test_without_uvloop_auto_falls_back_and_uvloop_is_an_error(
 def test_auto_is_uvloop_in_lockstep_and_asyncio_when_paced() -> None:
     """uvloop's timers are whole milliseconds: paced at 25 its fix latency p99 was 49.7 ms
     against asyncio's 8.5 ms (docs/BENCHMARKS.md); in lockstep no timer paces anything."""
-    from emulator.runtime.launcher import _loop
-    from emulator.runtime.options import UavOptions
+    from emulator.runtime.processes.launcher import _loop
+    from emulator.runtime.run.options import UavOptions
 
     assert _loop(UavOptions(sysid=1, lockstep=True)) == "auto"
     assert _loop(UavOptions(sysid=1, lockstep=False)) == "asyncio"

@@ -11,10 +11,10 @@ from emulator.devices.channel import packet_error_rate, timing_sigma_s
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig, RadioConfig
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.options import GroundOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import GroundOptions
 from emulator.truth.config import ConfigError
-from ground.store import FixStore
+from ground.core.store import FixStore
 from protocol.dialect import Dialect
 from protocol.units import C_MPS
 

@@ -17,10 +17,10 @@ from emulator.node.clock_line import line_fit
 from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import RangeMeasurement
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 from emulator.truth.config import ConfigError
-from ground.store import FixStore
+from ground.core.store import FixStore
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
 from protocol.timebase import Instant

@@ -10,8 +10,8 @@ import pytest
 
 from emulator.fix import dop
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 from emulator.truth.config import ConfigError
 from emulator.truth.formation import FormationConfig, offsets
 from emulator.truth.trajectory import FormationFlight

@@ -67,14 +67,14 @@ def beacons(
 ) -> list[tuple[Beacon, Truth, bool]]:
     """A member's beacons, their truth sidecars and its SYS_STATUS GPS health, frame by frame."""
     node = make_node(NodeConfig(scenario, sysid, start_s=0.0, duration_s=seconds), flight,
-                     dialect, Peers.plan(scenario.sysids))  # fmt: skip
+                     dialect, Peers.layout(scenario.sysids))  # fmt: skip
     out: list[tuple[Beacon, Truth, bool]] = []
     gps_ok = True
     decoder = Decoder(dialect)
     while (t := node.next_timer()) is not None:
         node.handle_timer(t)
         for addr, data in node.datagrams_to_send():
-            if addr[1] != Peers.plan(scenario.sysids).ground[1]:
+            if addr[1] != Peers.layout(scenario.sysids).ground[1]:
                 continue
             events = decoder.decode(data)
             for e in events:

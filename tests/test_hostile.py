@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
-from ground.report import digest, summarise
+from ground.outputs.report import digest, summarise
 from protocol.codec import Encoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, FixReport, Truth

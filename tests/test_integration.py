@@ -15,8 +15,8 @@ import pytest
 
 from emulator.cli import main
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 from protocol.ports import uav_port
 from tests.conftest import free_base_port, gcs_port
 
@@ -300,7 +300,7 @@ def test_a_killed_member_comes_back(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    from emulator.runtime.sync import release, reset
+    from emulator.runtime.shells.sync import release, reset
     from protocol.signing import new_key_file
 
     base = free_base_port()

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from emulator.plan.scenario import shipped_scenarios
-from emulator.runtime.verify import load_references
+from emulator.runtime.modes.verify import load_references
 
 DURATION_S = 30
 #: numpy 2.4 names its x86-64 levels; older numpy takes the features themselves
@@ -77,7 +77,7 @@ def test_the_blas_recorded_is_numpys_with_scipy_loaded_too() -> None:
     records numpy's all the same (its ground may run in a process without scipy)."""
     import scipy.linalg  # noqa: F401 - loads scipy's BLAS beside numpy's
 
-    from emulator.runtime.environment import blas
+    from emulator.runtime.run.environment import blas
 
     built = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
     if "version" not in built:

@@ -151,8 +151,8 @@ def test_the_checks_catch_what_they_forbid() -> None:
         "emulator.fix.snapshot.solve": {
             "emulator.devices.clock"
         },  # sideways between two layers of rank 2
-        "emulator.plan.scenario": {"ground.monitor"},  # the emulator into ground
-        "ground.monitor": {"emulator.fix.snapshot.solve"},  # ground into the emulator
+        "emulator.plan.scenario": {"ground.core.monitor"},  # the emulator into ground
+        "ground.core.monitor": {"emulator.fix.snapshot.solve"},  # ground into the emulator
         "emulator.node.a": {"emulator.node.b"},
         "emulator.node.b": {"emulator.node.a"},  # a cycle inside one layer
     }
@@ -160,9 +160,14 @@ def test_the_checks_catch_what_they_forbid() -> None:
     assert cycles(graph) == [["emulator.node.a", "emulator.node.b"]]
 
 
-@pytest.mark.parametrize("name", ["shell", "memnet", "sync", "options", "launcher", "simulate"])
-def test_runtime_modules_are_where_the_code_map_says(name: str) -> None:
-    assert (ROOT / "emulator" / "runtime" / f"{name}.py").exists()
+@pytest.mark.parametrize(
+    "path",
+    ["shells/shell", "shells/memnet", "shells/sync", "shells/lockstep", "run/options",
+     "run/layout", "processes/launcher", "modes/simulate", "modes/replay", "view/viewer"],
+)  # fmt: skip
+def test_runtime_modules_are_where_the_code_map_says(path: str) -> None:
+    """runtime/ by concern (docs/ARCHITECTURE.md's map)."""
+    assert (ROOT / "emulator" / "runtime" / f"{path}.py").exists()
 
 
 #: the packages whose every module has a test module of its own name
@@ -203,7 +208,7 @@ def test_a_process_of_a_run_starts_without_scipy_or_matplotlib() -> None:
     import sys
 
     code = (
-        "import sys, emulator.cli, emulator.runtime.launcher, ground.service; "
+        "import sys, emulator.cli, emulator.runtime.processes.launcher, ground.service; "
         "print(sorted(m for m in ('scipy', 'matplotlib') if m in sys.modules))"
     )
     out = subprocess.run(

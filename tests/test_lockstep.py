@@ -13,9 +13,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.lockstep import ClockDesk, LockstepNode, participants, run_auth
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import build_network, simulate
+from emulator.runtime.modes.simulate import build_network, simulate
+from emulator.runtime.run.layout import RunLayout
+from emulator.runtime.run.options import SimulateOptions
+from emulator.runtime.shells.lockstep import ClockDesk, LockstepNode, participants, run_auth
 from ground.service import GroundService
 from protocol import lockstep
 from protocol.lockstep import (
@@ -88,7 +89,7 @@ def test_bad_messages_are_named() -> None:
         lockstep.encode(Report(0, 1, 0, False, 0.0, (0, 0), (0,)), AUTH, 1)
     clock = LockstepClock(2, 0.1)
     with pytest.raises(
-        RejectedError, match="out of plan: report from process 2 with 2 counts; this run has 2"
+        RejectedError, match="out of layout: report from process 2 with 2 counts; this run has 2"
     ):
         clock.report(_report(2, 1, -1, [0, 0], [0, 0]))
     with pytest.raises(ValueError, match="window_s"):
@@ -119,7 +120,7 @@ def test_the_clock_waits_for_every_report_and_every_datagram() -> None:
 
 
 CLOCK: Address = ("127.0.0.1", 14901)
-#: where an attacker on the host sends from: no address of the run's plan
+#: where an attacker on the host sends from: no address of the run's layout
 ATTACKER: Address = ("127.0.0.1", 40000)
 
 #: an attacker: given the run's state, datagrams (destination index or -1 for the clock,
@@ -131,9 +132,9 @@ class _Run:
     """The nodes of a run under the clock, all as datagrams, on a slow shuffling network."""
 
     def __init__(self, opts: SimulateOptions, auth: Auth = AUTH) -> None:
-        self.net, self.ground = build_network(opts)
+        self.net, self.ground, _ = build_network(opts)
         scenario = opts.load_scenario()
-        self.addrs = participants(Peers.plan(scenario.sysids))
+        self.addrs = participants(Peers.layout(scenario.sysids))
         self.by_addr = {a: i for i, a in self.addrs.items()}
         frame_s = scenario.tdma.frame_ms / 1000.0
         self.nodes = {
@@ -161,7 +162,6 @@ def _lockstep_in_memory(
     and report for a random while (each pair's datagrams in order, as loopback);
     ``attack`` adds its datagrams to the control traffic at every turn."""
     run = _Run(opts)
-    scenario = opts.load_scenario()
     rng = random.Random(seed)
     data: dict[tuple[int, Address], collections.deque[bytes]] = collections.defaultdict(
         collections.deque
@@ -176,7 +176,7 @@ def _lockstep_in_memory(
         control.append((-1, run.addrs[i], run.nodes[i].report_datagram()))
 
     control.extend((-1, run.addrs[i], node.report_datagram()) for i, node in run.nodes.items())
-    with GroundService(run.ground, run_dir, opts.record(scenario), plots=False) as service:
+    with GroundService(run.ground, run_dir, RunLayout.of(opts).record, plots=False) as service:
         for _ in range(10_000_000):
             if run.clock.finished and not control:
                 break
@@ -293,7 +293,7 @@ def test_no_forged_replayed_or_altered_lockstep_message_moves_a_run(tmp_path: Pa
     refused = collections.Counter(run.desk.rejected)
     for node in run.nodes.values():
         refused.update(node.rejected)
-    assert {"forged", "replayed", "other run", "out of plan"} <= set(refused)
+    assert {"forged", "replayed", "other run", "out of layout"} <= set(refused)
     assert sum(refused.values()) >= sum(sent.values())
 
 
@@ -332,7 +332,7 @@ def test_a_key_holder_out_of_bounds_is_refused_too() -> None:
     assert node.control(seal(Grant(3, t + 0.15)), CLOCK) is None
     assert node.control(seal(Finish(0)), CLOCK) is None  # it is not done
     assert node.control(seal(Grant(1, t + 0.15)), ATTACKER) is None
-    assert node.rejected == {"out of bounds": 5, "out of plan": 1}
+    assert node.rejected == {"out of bounds": 5, "out of layout": 1}
 
 
 def test_run_auth_needs_the_key_when_there_is_one() -> None:
@@ -349,9 +349,9 @@ def test_a_clock_that_hears_nobody_gives_up_naming_what_it_waited_for() -> None:
     import asyncio
     import socket
 
-    from emulator.runtime.lockstep import LockstepError, serve_clock
+    from emulator.runtime.shells.lockstep import LockstepError, serve_clock
 
-    peers = Peers.plan((1, 2, 3), 30000)
+    peers = Peers.layout((1, 2, 3), 30000)
     peers = Peers(peers.uavs, peers.ground, peers.outputs, CLOCK)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))

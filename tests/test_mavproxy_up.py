@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from emulator.runtime.mavproxy import BOOT, MavProxyPlan, _interpreter, find_mavproxy
-from ground.tlog import read_tlog
+from emulator.runtime.processes.mavproxy import BOOT, MavProxyLaunch, _interpreter, find_mavproxy
+from ground.core.tlog import read_tlog
 from protocol.codec import Decoder
 from protocol.dialect import dialect_module_path, load_dialect
 from protocol.events import FixReport, Heartbeat
@@ -22,7 +22,7 @@ def test_the_command_is_mavproxys_own_under_its_own_python(
 ) -> None:
     script = tmp_path / "mavproxy.py"
     script.write_text(f"#!{sys.executable}\nprint('hello')\n")
-    plan = MavProxyPlan(script, ("127.0.0.1", 14550), tmp_path, key_hex="ab" * 32, console=True)
+    plan = MavProxyLaunch(script, ("127.0.0.1", 14550), tmp_path, key_hex="ab" * 32, console=True)
     cmd = plan.command()
     assert cmd[:4] == [sys.executable, str(BOOT), str(dialect_module_path()), str(script)]
     assert cmd[cmd.index("--master") + 1] == "udpin:127.0.0.1:14550"
@@ -31,7 +31,7 @@ def test_the_command_is_mavproxys_own_under_its_own_python(
     assert "--console" in cmd and "--map" not in cmd
     # a relative run directory: MAVProxy runs inside it and would nest a relative path
     monkeypatch.chdir(tmp_path)
-    relative = MavProxyPlan(script, ("127.0.0.1", 14550), Path("runs/x")).command()
+    relative = MavProxyLaunch(script, ("127.0.0.1", 14550), Path("runs/x")).command()
     assert relative[relative.index("--logfile") + 1] == str(tmp_path / "runs/x/mavproxy.tlog")
     assert relative[relative.index("--state-basedir") + 1] == str(tmp_path / "runs/x/mavproxy")
     env_script = tmp_path / "env.py"

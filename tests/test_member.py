@@ -16,7 +16,7 @@ def test_member_sends_its_slot_to_the_leader_and_the_ground_by_address(
 ) -> None:
     from protocol.codec import Decoder
 
-    peers = Peers.plan(paper.sysids, 20000)
+    peers = Peers.layout(paper.sysids, 20000)
     member = make_node(NodeConfig(paper, 3, start_s=0.0, duration_s=1.0), flight, dialect, peers)
     t_first = member.next_timer()
     assert t_first == pytest.approx(2 * 0.020 + 0.001)  # slot 2 of frame 0, after the guard
@@ -37,7 +37,7 @@ def test_member_sends_its_slot_to_the_leader_and_the_ground_by_address(
 def test_a_restarted_member_skips_only_slots_past_the_deadline(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    peers = Peers.plan(paper.sysids)
+    peers = Peers.layout(paper.sysids)
     cfg = NodeConfig(paper, 2, start_s=0.0, duration_s=10.0, fix_deadline_s=0.5)
     late = make_node(cfg, flight, dialect, peers)
     late.handle_timer(3.0)  # first call 3 s into the run: frames before 2.5 s are dropped

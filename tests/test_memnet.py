@@ -7,7 +7,7 @@ import time
 import pytest
 
 from emulator import FormationFlight, Scenario
-from emulator.runtime.memnet import InMemoryNetwork
+from emulator.runtime.shells.memnet import InMemoryNetwork
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
 from protocol.events import Event, Other

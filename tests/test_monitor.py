@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from ground.monitor import GroundMonitor, lost_slots
-from ground.node import GCS_DATAGRAM_BYTES, MAX_CLIENTS, STREAMS, GroundConfig, GroundNode
+from ground.core.monitor import GroundMonitor, lost_slots
+from ground.core.node import GCS_DATAGRAM_BYTES, MAX_CLIENTS, STREAMS, GroundConfig, GroundNode
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, FixReport, Heartbeat, Other, Truth
@@ -100,7 +100,7 @@ TDMA = TdmaSchedule.from_ms(100.0, 20.0, 1.0, (1, 2, 3, 4, 5))
 
 
 def ground(dialect: Dialect, expected: int = 2) -> tuple[GroundNode, Peers]:
-    peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=[("127.0.0.1", 30099)])
+    peers = Peers.layout((1, 2, 3, 4, 5), 30000, gcs=[("127.0.0.1", 30099)])
     cfg = GroundConfig(TDMA, expected, 0, 10.0, 0, "closed_form", grace_s=0.5)
     return GroundNode(cfg, dialect, peers), peers
 
@@ -186,7 +186,7 @@ def test_ground_forwards_uav_traffic_less_truth_and_ends_on_sim_time(dialect: Di
 
 def test_ground_forwards_to_every_output_and_ranging_only_when_asked(dialect: Dialect) -> None:
     outputs = [("127.0.0.1", 30099), ("127.0.0.1", 30098)]
-    peers = Peers.plan((1, 2, 3, 4, 5), 30000, gcs=outputs)
+    peers = Peers.layout((1, 2, 3, 4, 5), 30000, gcs=outputs)
     beacon = Beacon(2, 0, 1, 5_000_000, (1.0, 2.0, 3.0), 0.5)
     data = Encoder(dialect, 2).encode([Heartbeat(2), beacon, truth(0)])
     for forward, expected in ((False, [Heartbeat]), (True, [Heartbeat, Beacon, Truth])):
@@ -250,8 +250,8 @@ def test_the_ground_holds_back_only_the_uavs_periodic_streams(dialect: Dialect) 
 
 
 def test_a_members_row_is_its_beacon_against_its_truth_in_east_north_up() -> None:
-    from ground.monitor import member_row
-    from ground.report import summarise_members
+    from ground.core.monitor import member_row
+    from ground.outputs.report import summarise_members
 
     at = (6378137.0 + 1850.0, 0.0, 0.0)  # 0 N 0 E: east is +y, north +z, up +x
     reported = (at[0] + 3.0, 1.0, -2.0)

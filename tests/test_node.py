@@ -24,7 +24,7 @@ def ideal(scenario: Scenario) -> Scenario:
 
 
 def test_one_class_per_role(paper: Scenario, flight: FormationFlight, dialect: Dialect) -> None:
-    peers = Peers.plan(paper.sysids)
+    peers = Peers.layout(paper.sysids)
     leader = make_node(NodeConfig(paper, 1, duration_s=1.0), flight, dialect, peers)
     member = make_node(NodeConfig(paper, 3, duration_s=1.0), flight, dialect, peers)
     assert isinstance(leader, LeaderNode) and isinstance(member, MemberNode)
@@ -96,7 +96,7 @@ def test_leader_counts_garbage_and_ignores_foreign_beacons(
 ) -> None:
     from protocol.codec import Encoder
 
-    peers = Peers.plan(paper.sysids)
+    peers = Peers.layout(paper.sysids)
     leader = make_node(NodeConfig(paper, 1, start_s=0.0, duration_s=1.0), flight, dialect, peers)
     assert isinstance(leader, LeaderNode)
     src = ("127.0.0.1", 9)
@@ -119,7 +119,7 @@ def test_leader_counts_garbage_and_ignores_foreign_beacons(
 def test_a_restarted_leader_reports_only_frames_still_due(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
-    peers = Peers.plan(paper.sysids)
+    peers = Peers.layout(paper.sysids)
     cfg = NodeConfig(paper, 1, start_s=0.0, duration_s=10.0, fix_deadline_s=0.5)
     leader = make_node(cfg, flight, dialect, peers)
     assert isinstance(leader, LeaderNode)

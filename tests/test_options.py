@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from emulator.runtime.options import (
+from emulator.runtime.run.options import (
     GroundOptions,
     UavOptions,
     UpOptions,
@@ -125,7 +125,7 @@ def test_parse_address() -> None:
 
 
 def test_a_profiled_process_writes_its_profile_and_its_top_functions(tmp_path: Path) -> None:
-    from emulator.runtime.profiling import profiled, top_functions
+    from emulator.runtime.processes.profiling import profiled, top_functions
 
     def busy() -> int:
         return sum(i * i for i in range(200_000))
@@ -147,7 +147,7 @@ def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
     """[run] lockstep in the scenario, --lockstep / --no-lockstep over it; the start
     handshake compares it (a paced process cannot join a lockstep run)."""
     from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-    from emulator.runtime.options import RunOptions
+    from emulator.runtime.run.options import RunOptions
 
     locked = tmp_path / "locked.toml"
     locked.write_text(f'extends = "{DEFAULT_SCENARIO}"\nname = "locked"\n[run]\nlockstep = true\n')
@@ -164,7 +164,8 @@ def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
     assert paced.node_config(paper, 1).fix_deadline_s == pytest.approx(1.0)
     from emulator.truth.trajectory import FormationFlight
 
-    assert lockstep.ground_config(paper, FormationFlight(paper)).grace_s == 0.0
+    leader = lockstep.node_config(paper, 1)
+    assert lockstep.ground_config(paper, FormationFlight(paper), leader).grace_s == 0.0
 
 
 def test_members_error_says_what_the_figures_show() -> None:
@@ -172,7 +173,7 @@ def test_members_error_says_what_the_figures_show() -> None:
 
     from emulator.devices.config import NavigationConfig
     from emulator.plan.scenario import load_scenario
-    from emulator.runtime.options import members_error
+    from emulator.runtime.run.options import members_error
 
     paper = load_scenario()
     assert paper.navigation.k == 0.0  # the demo's flight

@@ -15,8 +15,8 @@ from emulator import FormationFlight, load_scenario
 from emulator.devices.config import ClockConfig
 from emulator.fix.api import EstimatorError, checked_covariance
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 from protocol.dialect import Dialect
 from protocol.status import FixStatus
 from tests.helpers import fly

@@ -123,7 +123,7 @@ ALLOWED = {
     # the plots' local frame, east and north from a fixed origin: never digested
     "emulator/truth/geodesy.py": {("pymap3d", "ecef2enu")},
     # the live view's sigma_h circles: drawn in the browser, never stored or digested
-    "ground/rerun_view.py": {("np", "cos"), ("np", "sin")},
+    "ground/outputs/rerun_view.py": {("np", "cos"), ("np", "sin")},
 }
 FORBIDDEN_IMPORTS = {"scipy.integrate", "scipy.optimize", "scipy.linalg", "numpy.linalg"}
 

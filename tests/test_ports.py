@@ -1,4 +1,4 @@
-"""protocol/ports.py: the port plan of a run, its instances, and its errors."""
+"""protocol/ports.py: the port layout of a run, its instances, and its errors."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from protocol.ports import (
 def test_the_plan_of_instance_zero() -> None:
     assert uav_port(DEFAULT_BASE_PORT, 3) == 14603 and ground_port(DEFAULT_BASE_PORT) == 14900
     assert clock_port(DEFAULT_BASE_PORT) == 14901 and default_gcs() == ("127.0.0.1", 14550)
-    peers = Peers.plan((1, 2, 3, 4, 5))
+    peers = Peers.layout((1, 2, 3, 4, 5))
     assert peers.uav(5) == ("127.0.0.1", 14605) and peers.ground == ("127.0.0.1", 14900)
     assert peers.gcs == ("127.0.0.1", 14550)
     with pytest.raises(ValueError, match=r"no address for sysid 9 \(known: \[1, 2, 3, 4, 5\]\)"):
@@ -35,5 +35,7 @@ def test_instances_move_every_port() -> None:
 
 def test_a_base_port_whose_plan_leaves_udp_is_refused() -> None:
     validate_base_port(DEFAULT_BASE_PORT, (1, 2, 3, 4, 5))
-    with pytest.raises(ValueError, match=r"--base-port 65400: the plan needs ports 65400..65701"):
+    with pytest.raises(
+        ValueError, match=r"--base-port 65400: the port layout needs ports 65400..65701"
+    ):
         validate_base_port(65400, (1, 2, 3, 4, 5))

@@ -13,9 +13,9 @@ import pytest
 
 from emulator.cli import main
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from ground.html import FIGURES
-from ground.monitor import FixRow
-from ground.report import frames_touched, lost_slot_warnings, summarise
+from ground.core.monitor import FixRow
+from ground.outputs.html import FIGURES
+from ground.outputs.report import frames_touched, lost_slot_warnings, summarise
 
 
 @pytest.fixture(scope="module")
@@ -136,8 +136,8 @@ def test_the_report_leads_with_its_verdict(run: Path) -> None:
 
 
 def test_a_shipped_run_is_matched_against_its_reference(tmp_path: Path) -> None:
-    from emulator.runtime.verify import reference_verdict
-    from ground.html import run_record, verdict
+    from emulator.runtime.modes.verify import reference_verdict
+    from ground.outputs.html import run_record, verdict
 
     out = tmp_path / "run"
     scenario = str(DEFAULT_SCENARIO.parent / "leader-centred.toml")
@@ -159,7 +159,7 @@ def test_a_shipped_run_is_matched_against_its_reference(tmp_path: Path) -> None:
 
 
 def test_values_are_for_people() -> None:
-    from ground.html import human
+    from ground.outputs.html import human
 
     assert human("started_unix_s", 0.0) == "1970-01-01 00:00:00 UTC"
     assert human("wall_s", 83.4) == "1 min 23 s" and human("wall_s", 7322.0) == "2 h 02 min"
@@ -187,7 +187,7 @@ def test_the_summary_says_what_the_members_error_was(run: Path) -> None:
 
 
 def test_cell_renders_each_kind_of_value() -> None:
-    from ground.html import cell
+    from ground.outputs.html import cell
 
     assert cell("error_rms_m", 0.125) == "0.125 m"
     assert cell("sysids", [2, 3]) == "2, 3"

@@ -13,9 +13,9 @@ import pytest
 
 from emulator.cli import main
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.rundir import RunDirError, claim, fresh_run_dir
-from emulator.runtime.sync import FRESH_S, HandshakeError, release, synchronise
-from ground.report import SummaryError, check_invariants
+from emulator.runtime.run.rundir import RunDirError, claim, fresh_run_dir
+from emulator.runtime.shells.sync import FRESH_S, HandshakeError, release, synchronise
+from ground.outputs.report import SummaryError, check_invariants
 
 SIM = ["simulate", "--duration", "2"]
 
@@ -95,13 +95,13 @@ def test_impossible_summaries_are_never_written(bad: dict[str, float]) -> None:
 
 
 def test_an_interrupted_run_reports_only_what_was_flown(tmp_path: Path) -> None:
-    from emulator.runtime.options import SimulateOptions
-    from emulator.runtime.simulate import build_network
+    from emulator.runtime.modes.simulate import build_network
+    from emulator.runtime.run.options import SimulateOptions
     from ground.service import GroundService
 
     opts = SimulateOptions(duration_s=30.0)
-    net, ground = build_network(opts)
-    with GroundService(ground, tmp_path, opts.record(opts.load_scenario())) as service:
+    net, ground, layout = build_network(opts)
+    with GroundService(ground, tmp_path, layout.record) as service:
         net.run(until_s=10.0)
         service.pump(net.now_s)
         summary = service.finish(net.now_s)
@@ -183,7 +183,7 @@ def test_a_ready_file_nobody_refreshes_is_ignored(tmp_path: Path) -> None:
         (["--speedup", "0"], "--speedup 0.0: expected a finite number > 0"),
         (["--speedup", "inf"], "--speedup inf: expected a finite number > 0"),
         (["--base-port", "70000"], "--base-port 70000: expected 1..65535"),
-        (["--base-port", "65500"], "--base-port 65500: the plan needs ports 65500..65801"),
+        (["--base-port", "65500"], "--base-port 65500: the port layout needs ports 65500..65801"),
         (["--seed", "-3"], "--seed -3: expected an integer >= 0"),
         (["--gcs", "127.0.0.1:99999"], "--out: expected HOST:PORT with a port in 1..65535"),
         (["--k", "-1"], "--k -1.0: expected a finite number >= 0"),

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from emulator.runtime.shell import bind_udp, serve
+from emulator.runtime.shells.shell import bind_udp, serve
 from protocol.ports import Address
 from protocol.timebase import Timebase
 

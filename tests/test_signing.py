@@ -9,8 +9,8 @@ import pytest
 
 from emulator import FormationFlight, Scenario
 from emulator.node import make_node
-from emulator.runtime.memnet import InMemoryNetwork
-from ground.report import digest
+from emulator.runtime.shells.memnet import InMemoryNetwork
+from ground.outputs.report import digest
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, Heartbeat, Other, Truth
@@ -34,7 +34,7 @@ def signed_run(
         signed = make_node(node.config, flight, dialect, run.peers, signing)
         run.uavs[sysid] = signed
         net.add(run.peers.uav(sysid), signed)
-    from ground.node import GroundNode
+    from ground.core.node import GroundNode
 
     run.ground = GroundNode(run.ground.config, dialect, run.peers, signing)
     net.add(run.peers.ground, run.ground)

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
-from ground.tlog import read_run_tlog
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
+from ground.core.tlog import read_run_tlog
 from protocol.signing import new_key_file
 
 SCENARIOS = Path(DEFAULT_SCENARIO).parent

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from ground.monitor import FixRow
-from ground.store import FixStore
+from ground.core.monitor import FixRow
+from ground.core.store import FixStore
 
 
 def row(frame: int, available: bool = True) -> FixRow:
@@ -76,7 +76,7 @@ def test_a_row_is_written_once(tmp_path: Path) -> None:
 
 
 def test_missed_frames_and_the_run_record(tmp_path: Path) -> None:
-    from ground.store import RunRecord, unfinished_run
+    from ground.core.store import RunRecord, unfinished_run
 
     path = tmp_path / "m.sqlite"
     store = FixStore(path)
@@ -112,7 +112,7 @@ def test_fix_flags_view_names_every_status_bit(tmp_path: Path) -> None:
 
 
 def test_members_rows_round_trip_and_are_kept_once(tmp_path: Path) -> None:
-    from ground.monitor import MemberRow
+    from ground.core.monitor import MemberRow
 
     store = FixStore(tmp_path / "m.sqlite")
     rows = [MemberRow(f, s, f * 0.1, f > 1, 0.1 * f, -0.2, float("nan"), 0.5 + f)

@@ -11,8 +11,8 @@ import pytest
 
 from emulator.cli import main
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from ground.store import FixStore
-from ground.tlog import TlogWriter, epoch_us, read_run_tlog, read_tlog
+from ground.core.store import FixStore
+from ground.core.tlog import TlogWriter, epoch_us, read_run_tlog, read_tlog
 from protocol import dialect as dialects
 from protocol.codec import Decoder, Encoder
 from protocol.dialect import Dialect, load_dialect

@@ -8,7 +8,7 @@ import pytest
 
 from emulator.cli import main
 from emulator.plan.scenario import shipped_scenarios
-from emulator.runtime import verify
+from emulator.runtime.modes import verify
 from emulator.truth.config import ConfigError
 
 

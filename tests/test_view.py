@@ -11,12 +11,12 @@ import numpy as np
 import pymap3d
 import pytest
 
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.show import find_run, finished_run
-from emulator.runtime.simulate import simulate
-from emulator.runtime.viewer import GUARD, offline_index
-from ground.export import KML_NS, write_geojson, write_kml, write_mcap
-from ground.view import LiveView, SceneBatch, fault_marks
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
+from emulator.runtime.view.show import find_run, finished_run
+from emulator.runtime.view.viewer import GUARD, offline_index
+from ground.outputs.export import KML_NS, write_geojson, write_kml, write_mcap
+from ground.outputs.view import LiveView, SceneBatch, fault_marks
 
 PAPER = Path(__file__).resolve().parents[1] / "emulator" / "scenarios" / "paper.toml"
 #: two members off from 1 s to 2 s: the leader hears two of four, so no fix there
@@ -238,7 +238,7 @@ def test_mcap_holds_every_frame_in_time_order(run_dir: Path, tmp_path: Path) -> 
 
 
 def test_rrd_holds_the_views_entities(run_dir: Path, tmp_path: Path) -> None:
-    from ground.rerun_view import ENTITIES, RerunView, rrd_rows
+    from ground.outputs.rerun_view import ENTITIES, RerunView, rrd_rows
 
     run = finished_run(run_dir)
     batch = run.batch()
@@ -282,8 +282,8 @@ def test_the_offline_page_drops_remote_links_and_loads_the_guard_first() -> None
 
 
 def test_the_figures_draw_the_gap_as_a_gap(run_dir: Path, tmp_path: Path) -> None:
-    from ground.figures import gaps, plot_run
-    from ground.store import FixStore
+    from ground.core.store import FixStore
+    from ground.outputs.figures import gaps, plot_run
 
     store = FixStore(run_dir / "metrics.sqlite")
     rows = store.all()
@@ -301,7 +301,7 @@ def test_the_figures_draw_the_gap_as_a_gap(run_dir: Path, tmp_path: Path) -> Non
 
 
 def test_along_and_cross_track_of_a_track_due_east() -> None:
-    from ground.figures import along_cross, units
+    from ground.outputs.figures import along_cross, units
 
     truth = np.stack([np.arange(5.0) * 10.0, np.zeros(5)], axis=-1)
     err = np.array([[1.0, 2.0]] * 5)
@@ -340,7 +340,7 @@ def test_the_error_panels_ceiling_ignores_the_start_up() -> None:
     """The paper's flight: a vertical sigma of 1e3-1e6 m over its first 4 s (the bias
     rate's start), then about 1.2 km; the ceiling is 5 times the median 3 sigma, so the
     start-up cannot set the axis once the run has flown a little longer than it."""
-    from ground.rerun_view import CLIP_FACTOR, Ceiling
+    from ground.outputs.rerun_view import CLIP_FACTOR, Ceiling
 
     ceiling = Ceiling()
     ramp = np.geomspace(2.4e3, 2.3e6, 35)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from ground.rerun_view import ENTITIES, rrd_rows
+from ground.outputs.rerun_view import ENTITIES, rrd_rows
 from tests.cdp import Browser, CdpError
 from tests.conftest import free_base_port
 
@@ -90,7 +90,7 @@ def _look(page_url: str, tmp_path: Path, frames: int, fixes: int) -> dict[str, A
 
 def _fixes(run_dir: Path) -> tuple[int, int]:
     """Frames and fixes in the run's store."""
-    from ground.store import FixStore
+    from ground.core.store import FixStore
 
     store = FixStore(run_dir / "metrics.sqlite")
     try:
@@ -158,8 +158,8 @@ def test_up_with_view_shows_the_formation_in_a_real_browser(tmp_path: Path) -> N
 def test_view_of_a_finished_run_in_a_real_browser(tmp_path: Path) -> None:
     if CHROMIUM is None:
         pytest.skip("Debian's chromium is not installed (make tools installs it)")
-    from emulator.runtime.options import SimulateOptions
-    from emulator.runtime.simulate import simulate
+    from emulator.runtime.modes.simulate import simulate
+    from emulator.runtime.run.options import SimulateOptions
 
     run_dir = tmp_path / "run"
     opts = SimulateOptions(scenario=_scenario(tmp_path), duration_s=6.0, run_dir=run_dir)
@@ -179,7 +179,7 @@ def test_view_of_a_finished_run_in_a_real_browser(tmp_path: Path) -> None:
 
 
 def test_the_view_listens_on_loopback_only(tmp_path: Path) -> None:
-    from emulator.runtime.viewer import ViewServer
+    from emulator.runtime.view.viewer import ViewServer
 
     with ViewServer.start(tmp_path / "view") as server:
         out = subprocess.run(["ss", "-ltnp"], capture_output=True, text=True, check=True).stdout

@@ -13,7 +13,7 @@ from typing import Any
 from emulator.cli.parsing import Help, Parser
 from emulator.devices.navigation import ErrorModel
 from emulator.fix.snapshot.solve import SNAPSHOT_METHODS as METHODS
-from emulator.runtime.options import (
+from emulator.runtime.run.options import (
     FlightOptions,
     GroundOptions,
     SimulateOptions,
@@ -22,7 +22,7 @@ from emulator.runtime.options import (
     add_flags,
     from_args,
 )
-from emulator.runtime.sync import HandshakeError
+from emulator.runtime.shells.sync import HandshakeError
 from emulator.truth.config import ConfigError
 from protocol.extras import MissingExtraError
 from protocol.mav import FAILURE_TYPES
@@ -131,7 +131,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
-    from ground.html import human
+    from ground.outputs.html import human
 
     print("summary: " + ", ".join(f"{k} {human(k, summary[k])}" for k in SUMMARY_KEYS))
     if summary.get("members_error"):
@@ -151,26 +151,26 @@ def _print_summary(summary: dict[str, Any]) -> None:
 
 
 def _cmd_uav(args: argparse.Namespace) -> int:
-    from emulator.runtime.launcher import run_uav
+    from emulator.runtime.processes.launcher import run_uav
 
     return run_uav(from_args(UavOptions, args))
 
 
 def _cmd_ground(args: argparse.Namespace) -> int:
-    from emulator.runtime.launcher import run_ground
+    from emulator.runtime.processes.launcher import run_ground
 
     _print_summary(run_ground(from_args(GroundOptions, args)))
     return 0
 
 
 def _cmd_up(args: argparse.Namespace) -> int:
-    from emulator.runtime.launcher import up
+    from emulator.runtime.processes.launcher import up
 
     return up(from_args(UpOptions, args), verbose=args.verbose)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from emulator.runtime.simulate import simulate
+    from emulator.runtime.modes.simulate import simulate
 
     _print_summary(simulate(from_args(SimulateOptions, args), processes=args.processes))
     return 0
@@ -356,8 +356,8 @@ def _run_parsers(sub: Any) -> None:
 def _cmd_replay(args: argparse.Namespace) -> int:
     import json
 
-    from emulator.runtime.replay import recorded_options, replay
-    from emulator.runtime.rundir import find_run
+    from emulator.runtime.modes.replay import recorded_options, replay
+    from emulator.runtime.run.rundir import find_run
 
     source = find_run(args.source)  # a demo's directory: its flight/
     opts = recorded_options(
@@ -393,7 +393,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_verify(args: argparse.Namespace) -> int:
     import json
 
-    from emulator.runtime import verify
+    from emulator.runtime.modes import verify
 
     args.file = args.file or verify.REFERENCE_FILE
     if args.duration is not None:  # no reference: this machine's digests, as JSON
@@ -419,9 +419,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from emulator.runtime.show import find_run
-    from emulator.runtime.verify import reference_verdict
-    from ground.html import write_report
+    from emulator.runtime.modes.verify import reference_verdict
+    from emulator.runtime.view.show import find_run
+    from ground.outputs.html import write_report
 
     run_dir = find_run(args.run_dir)  # the demo's directory: its flight/
     print(f"report -> {write_report(run_dir, args.out, reference=reference_verdict)}")
@@ -468,7 +468,7 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
 
     def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
-        from emulator.runtime.environment import versions
+        from emulator.runtime.run.environment import versions
 
         for name, value in versions().items():
             print(f"{name:<16} {value}")

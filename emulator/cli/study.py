@@ -218,13 +218,13 @@ def demo(
     ``speedup`` None flies in lockstep (no slot can be lost, the digest is the
     reference's); a number paces the flight at that many sim seconds per wall second.
     """
-    from emulator.runtime.launcher import up
-    from emulator.runtime.options import UpOptions
-    from emulator.runtime.rundir import claim
+    from emulator.runtime.processes.launcher import up
+    from emulator.runtime.run.options import UpOptions
+    from emulator.runtime.run.rundir import claim
 
     scenario = scenario_with(scenario_path)
     run_dir = claim(run_dir, overwrite=overwrite)
-    from emulator.runtime.options import members_error
+    from emulator.runtime.run.options import members_error
 
     print(f"tsitl demo: everything goes to {run_dir}", flush=True)
     print(f"tsitl demo: {scenario.name}, the members' error {members_error(scenario)}")
@@ -270,7 +270,7 @@ def demo(
 
 def _say_reference(summary_path: Path) -> None:
     """MATCH or DIFFER: the demo flight's digest against the shipped whole-flight reference."""
-    from emulator.runtime.verify import load_references
+    from emulator.runtime.modes.verify import load_references
 
     digest = json.loads(summary_path.read_text())["digest"]
     ref = next(r for r in load_references() if r.scenario == "paper.toml" and r.duration_s is None)

@@ -13,10 +13,10 @@ __all__ = ["parsers"]
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from emulator.runtime.lifetime import Interrupted, signals_interrupt
-    from emulator.runtime.show import finished_run
-    from emulator.runtime.viewer import ViewServer
-    from ground.rerun_view import RerunView
+    from emulator.runtime.processes.lifetime import Interrupted, signals_interrupt
+    from emulator.runtime.view.show import finished_run
+    from emulator.runtime.view.viewer import ViewServer
+    from ground.outputs.rerun_view import RerunView
 
     run = finished_run(args.run_dir)
     if not run.rows:
@@ -47,14 +47,14 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from emulator.runtime.show import finished_run
-    from ground.export import write_geojson, write_kml, write_mcap
+    from emulator.runtime.view.show import finished_run
+    from ground.outputs.export import write_geojson, write_kml, write_mcap
 
     run = finished_run(args.run_dir)
     fmt: str = args.format
     out: Path = args.out or run.run_dir / f"flight.{fmt}"
     if fmt == "rrd":
-        from ground.rerun_view import RerunView
+        from ground.outputs.rerun_view import RerunView
 
         if not run.rows:
             raise ValueError(f"{run.run_dir}: the run has no rows to export")
@@ -76,7 +76,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def parsers(sub: Any, add: Callable[..., argparse.ArgumentParser]) -> None:
     """The view and export subcommands, added with the CLI's own ``add``."""
-    from ground.export import FORMATS
+    from ground.outputs.export import FORMATS
 
     p = add(sub, "view", "a finished run in Rerun's viewer, in a browser on 127.0.0.1", _cmd_view)
     p.add_argument("run_dir", type=Path, help="the run directory (or the demo's: its flight/)")

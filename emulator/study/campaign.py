@@ -217,7 +217,7 @@ def load_grid(path: Path) -> Grid:
 
 def _check_options(cell: Cell) -> None:
     """The cell's own values (k, model, duration, seed, method's spelling) are valid."""
-    from emulator.runtime.options import SimulateOptions
+    from emulator.runtime.run.options import SimulateOptions
 
     try:
         SimulateOptions(**dict(cell.options))
@@ -226,7 +226,7 @@ def _check_options(cell: Cell) -> None:
 
 
 def _cell_options(scenario: Path, cell: Cell, run_dir: Path) -> Any:
-    from emulator.runtime.options import SimulateOptions
+    from emulator.runtime.run.options import SimulateOptions
 
     overlay = json.loads(cell.overlay)
     path = scenario
@@ -251,7 +251,7 @@ def _check_cell(grid: Grid, cell: Cell) -> None:
 
 def run_cell(cell: Cell, scenario: str) -> dict[str, Any]:
     """One cell, in memory, in a temporary folder: its row (axes, metrics, cpu_s)."""
-    from emulator.runtime.simulate import simulate
+    from emulator.runtime.modes.simulate import simulate
 
     t0 = time.process_time()
     with tempfile.TemporaryDirectory() as tmp:

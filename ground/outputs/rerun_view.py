@@ -1,4 +1,4 @@
-"""The live view's sink: a :class:`~ground.view.SceneBatch` into a Rerun recording.
+"""The live view's sink: a :class:`~ground.outputs.view.SceneBatch` into a Rerun recording.
 
 One timeline, ``sim_time`` (the run's sim seconds), and these entities:
 
@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ground.view import SceneBatch
+from ground.outputs.view import SceneBatch
 from protocol.extras import require
 
 __all__ = ["ENTITIES", "RerunView", "blueprint", "rerun_sdk", "rrd_rows"]

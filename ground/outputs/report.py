@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from ground.figures import plot_members, plot_run
-from ground.monitor import FixRow, MemberRow, lost_slots
+from ground.core.monitor import FixRow, MemberRow, lost_slots
+from ground.outputs.figures import plot_members, plot_run
 from protocol.status import FixStatus
 
 __all__ = [

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.truth.geodesy import ecef2geodetic, ecef2local_en
-from ground.monitor import FixRow, MemberRow
+from ground.core.monitor import FixRow, MemberRow
 
 __all__ = ["along_cross", "gaps", "plot_members", "plot_run", "units"]
 

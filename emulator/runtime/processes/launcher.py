@@ -29,9 +29,8 @@ from typing import Any
 
 from emulator.node import LeaderNode
 from emulator.plan.scenario import Scenario
-from emulator.runtime import eventloop
-from emulator.runtime.counters import counters, merge_counters
-from emulator.runtime.lifetime import (
+from emulator.runtime.processes.counters import counters, merge_counters
+from emulator.runtime.processes.lifetime import (
     PARENT_ENV,
     Interrupted,
     death_signal,
@@ -40,22 +39,29 @@ from emulator.runtime.lifetime import (
     stopping,
     terminate,
 )
-from emulator.runtime.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
-from emulator.runtime.mavproxy import MavProxyPlan, find_mavproxy
-from emulator.runtime.options import GroundOptions, RunOptions, UavOptions, UpOptions, write_options
-from emulator.runtime.plan import RunPlan
-from emulator.runtime.profiling import profiled
-from emulator.runtime.rundir import claim
-from emulator.runtime.shell import ShellStats, bind_udp, serve
-from emulator.runtime.show import flight_scene
-from emulator.runtime.supervisor import Child, Supervisor
-from emulator.runtime.sync import reset, run_token, synchronise
-from emulator.runtime.viewer import ViewServer
-from ground.node import GroundConfig, GroundNode
-from ground.report import write_summary
+from emulator.runtime.processes.mavproxy import MavProxyLaunch, find_mavproxy
+from emulator.runtime.processes.profiling import profiled
+from emulator.runtime.processes.supervisor import Child, Supervisor
+from emulator.runtime.run.layout import RunLayout
+from emulator.runtime.run.options import (
+    GroundOptions,
+    RunOptions,
+    UavOptions,
+    UpOptions,
+    write_options,
+)
+from emulator.runtime.run.rundir import claim
+from emulator.runtime.shells import eventloop
+from emulator.runtime.shells.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
+from emulator.runtime.shells.shell import ShellStats, bind_udp, serve
+from emulator.runtime.shells.sync import reset, run_token, synchronise
+from emulator.runtime.view.show import flight_scene
+from emulator.runtime.view.viewer import ViewServer
+from ground.core.node import GroundConfig, GroundNode
+from ground.core.store import RunRecord, unfinished_run
+from ground.outputs.report import write_summary
+from ground.outputs.view import LiveView
 from ground.service import GroundService
-from ground.store import RunRecord, unfinished_run
-from ground.view import LiveView
 from protocol.dialect import Dialect, load_dialect
 from protocol.lockstep import Auth
 from protocol.ports import Address, Peers, clock_port, ground_port, uav_port
@@ -89,11 +95,11 @@ def _bind(opts: RunOptions, port: int, who: str) -> socket.socket:
         ) from None
 
 
-def _auth(opts: RunOptions, plan: RunPlan) -> Auth:
+def _auth(opts: RunOptions, layout: RunLayout) -> Auth:
     """The run's lockstep authentication (after the handshake: its token)."""
     token = None if opts.sync_dir is None else run_token(opts.sync_dir)
-    fingerprint = json.dumps(opts.fingerprint(plan.scenario), sort_keys=True)
-    return run_auth(token, plan.signing_key, fingerprint)
+    fingerprint = json.dumps(opts.fingerprint(layout.scenario), sort_keys=True)
+    return run_auth(token, layout.signing_key, fingerprint)
 
 
 def _install_signals(stop: asyncio.Event) -> None:
@@ -127,14 +133,14 @@ async def _epoch(
 
 
 async def _uav_main(opts: UavOptions) -> int:
-    plan = RunPlan.of(opts)
-    scenario, config = plan.scenario, plan.nodes[opts.sysid]
+    layout = RunLayout.of(opts)
+    scenario, config = layout.scenario, layout.nodes[opts.sysid]
     dialect = load_dialect()
     port = uav_port(opts.ports_base, opts.sysid)
     # bound before it says it is ready: nothing sent to it after the start is lost
     sock = _bind(opts, port, f"uav {opts.sysid}")
-    node = plan.uav(opts.sysid, dialect, plan.signing(wall_10us(), wall_10us))
-    epoch = await _epoch(opts, f"uav{opts.sysid}", scenario, plan.ground)
+    node = layout.uav(opts.sysid, dialect, layout.signing(wall_10us(), wall_10us))
+    epoch = await _epoch(opts, f"uav{opts.sysid}", scenario, layout.ground)
     node.peers = resolve(node.peers)  # every peer is up now (compose: its name resolves)
     stop = asyncio.Event()
     _install_signals(stop)
@@ -149,8 +155,8 @@ async def _uav_main(opts: UavOptions) -> int:
             sock=sock,
             me=me,
             peers=node.peers,
-            auth=_auth(opts, plan),
-            window_s=plan.ground.frame_s,
+            auth=_auth(opts, layout),
+            window_s=layout.ground.frame_s,
             shutdown=stop,
             start_s=opts.start_s,
         )
@@ -192,10 +198,10 @@ def run_uav(opts: UavOptions) -> int:
 
 
 async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
-    plan = RunPlan.of(opts)
-    scenario, gconf = plan.scenario, plan.ground
+    layout = RunLayout.of(opts)
+    scenario, gconf = layout.scenario, layout.ground
     dialect = load_dialect()  # before the clock starts
-    record = opts.record(scenario)
+    record = layout.record
     earlier = None if opts.run_dir is None else unfinished_run(opts.run_dir / "metrics.sqlite")
     resume = earlier is not None and earlier.same_run(record) and not opts.overwrite
     if resume:
@@ -208,7 +214,7 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     clock_sock = (
         _bind(opts, clock_port(opts.ports_base), "the lockstep clock") if lockstep else None
     )
-    node = plan.ground_node(dialect, plan.signing(wall_10us(), wall_10us))
+    node = layout.ground_node(dialect, layout.signing(wall_10us(), wall_10us))
     epoch = await _epoch(opts, "ground", scenario, gconf)
     node.peers = resolve(node.peers)
     timebase = opts.timebase(epoch)
@@ -221,14 +227,14 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
         progress=opts.progress,
         resume_at_s=timebase.sim(time.time()) if resume else None,
         on_failure=stop.set,  # a full disk ends the run: one error naming the file
-        view=None if opts.view_url is None else _live_view(opts.view_url, plan, dialect, record),
+        view=None if opts.view_url is None else _live_view(opts.view_url, layout, dialect, record),
     )
     with service:
         extra: dict[str, Any] = {}
         try:
             if clock_sock is not None:  # lockstep: the clock beside the ground's own node
                 extra["lockstep"] = await _lockstep_ground(
-                    opts, plan, node, clock_sock, sock, stop, service
+                    opts, layout, node, clock_sock, sock, stop, service
                 )
             else:
                 await serve(
@@ -245,20 +251,20 @@ async def _ground_main(opts: GroundOptions) -> dict[str, Any]:
     return summary
 
 
-def _live_view(url: str, plan: RunPlan, dialect: Dialect, record: RunRecord) -> LiveView:
+def _live_view(url: str, layout: RunLayout, dialect: Dialect, record: RunRecord) -> LiveView:
     """The ground's live view: its scene, sent to the Rerun viewer at ``url``."""
-    from ground.rerun_view import RerunView  # rerun-sdk: only with a view
+    from ground.outputs.rerun_view import RerunView  # rerun-sdk: only with a view
 
     scene = flight_scene(
-        plan.flight, dialect, plan.ground.members, plan.scenario.faults, record.start_s
+        layout.flight, dialect, layout.ground.members, layout.scenario.faults, record.start_s
     )
-    rid = f"{plan.scenario.name}-seed{record.seed}-{time.strftime('%Y%m%dT%H%M%S')}"
+    rid = f"{layout.scenario.name}-seed{record.seed}-{time.strftime('%Y%m%dT%H%M%S')}"
     return LiveView(scene, RerunView.connect(url, scene.sysids, recording_id=rid))
 
 
 async def _lockstep_ground(
     opts: GroundOptions,
-    plan: RunPlan,
+    layout: RunLayout,
     node: GroundNode,
     clock_sock: socket.socket,
     sock: socket.socket,
@@ -270,9 +276,9 @@ async def _lockstep_ground(
     The clock ending (the run over, or every process silent) ends the ground's
     node too; a clock that gave up raises its LockstepError here.
     """
-    auth = _auth(opts, plan)
+    auth = _auth(opts, layout)
     clock = asyncio.ensure_future(
-        serve_clock(clock_sock, node.peers, plan.ground.frame_s, auth=auth, shutdown=stop)
+        serve_clock(clock_sock, node.peers, layout.ground.frame_s, auth=auth, shutdown=stop)
     )
     clock.add_done_callback(lambda _: stop.set())
     try:
@@ -282,7 +288,7 @@ async def _lockstep_ground(
             me=0,
             peers=node.peers,
             auth=auth,
-            window_s=plan.ground.frame_s,
+            window_s=layout.ground.frame_s,
             shutdown=stop,
             on_idle=service.pump,
             start_s=opts.start_s,
@@ -363,8 +369,8 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
     )
     config = write_options(shared, run_dir / "run.toml")
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
-    plan = RunPlan.of(shared)  # what every process will build from run.toml: checked here
-    frames = plan.leader.frames(plan.flight)
+    layout = RunLayout.of(shared)  # what every process will build from run.toml: checked here
+    frames = layout.leader.frames(layout.flight)
     sim_s = len(frames) * scenario.tdma.frame_ms / 1000.0
     pace = _pace(opts.speedup, sim_s) if not opts.is_lockstep(scenario) else LOCKSTEP_PACE
     print(
@@ -424,7 +430,7 @@ def _start_mavproxy(opts: UpOptions, run_dir: Path) -> subprocess.Popen[bytes]:
     key = None
     if opts.sign and opts.signing_key_file is not None:
         key = Path(opts.signing_key_file).read_text().strip()
-    plan = MavProxyPlan(
+    launch = MavProxyLaunch(
         script,
         opts.outputs[0],
         run_dir,
@@ -432,12 +438,14 @@ def _start_mavproxy(opts: UpOptions, run_dir: Path) -> subprocess.Popen[bytes]:
         console=opts.mavproxy_console,
         map=opts.mavproxy_map,
     )
-    print(f"tsitl up: MAVProxy ({script}) on udpin:{plan.master[0]}:{plan.master[1]}", flush=True)
+    print(
+        f"tsitl up: MAVProxy ({script}) on udpin:{launch.master[0]}:{launch.master[1]}", flush=True
+    )
     env = {**os.environ, "MAVLINK20": "1"}
-    proc = subprocess.Popen(plan.command(), env=env, cwd=run_dir, preexec_fn=death_signal())  # noqa: PLW1509
+    proc = subprocess.Popen(launch.command(), env=env, cwd=run_dir, preexec_fn=death_signal())  # noqa: PLW1509
     # MAVProxy opens its tlog after its link: once the file is there it takes every
     # frame, the run's first included (its start-up takes seconds on a busy machine)
-    tlog = plan.tlog
+    tlog = launch.tlog
     deadline = time.monotonic() + MAVPROXY_READY_S
     while not tlog.exists():
         if proc.poll() is not None:

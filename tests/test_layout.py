@@ -1,4 +1,4 @@
-"""One RunPlan per run: what simulate, replay, the processes and the tests start from."""
+"""One RunLayout per run: what simulate, replay, the processes and the tests start from."""
 
 from __future__ import annotations
 
@@ -11,25 +11,25 @@ import pytest
 from emulator.fix.registry import MethodError
 from emulator.node.config import schedule_of
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.options import SimulateOptions, UpOptions
-from emulator.runtime.plan import RunPlan
+from emulator.runtime.run.layout import RunLayout
+from emulator.runtime.run.options import SimulateOptions, UpOptions
 from protocol.dialect import load_dialect
 from protocol.ports import uav_port
 
 
 def test_the_in_memory_plan() -> None:
-    plan = RunPlan.of(SimulateOptions(duration_s=2.0, k=0.5))
+    layout = RunLayout.of(SimulateOptions(duration_s=2.0, k=0.5))
     sc = load_scenario()
-    assert tuple(plan.nodes) == sc.sysids and plan.leader.is_leader
-    assert all(c.k == 0.5 and c.duration_s == 2.0 for c in plan.nodes.values())
+    assert tuple(layout.nodes) == sc.sysids and layout.leader.is_leader
+    assert all(c.k == 0.5 and c.duration_s == 2.0 for c in layout.nodes.values())
     # the ground holds the run's TDMA schedule, not numbers of its own
-    assert plan.ground.tdma == schedule_of(sc) and plan.ground.members == 4
-    assert plan.ground.last_send_offset_s == pytest.approx(0.081)
-    assert plan.ground.grace_s == 0.0 and plan.ground.expected_frames == 20
-    assert plan.signing() is None
-    net, uavs, ground = plan.in_memory(load_dialect())
-    assert set(uavs) == set(sc.sysids) and ground.config is plan.ground
-    assert net.run() > 1.9  # the plan flies to its last frame, and every frame has its row
+    assert layout.ground.tdma == schedule_of(sc) and layout.ground.members == 4
+    assert layout.ground.last_send_offset_s == pytest.approx(0.081)
+    assert layout.ground.grace_s == 0.0 and layout.ground.expected_frames == 20
+    assert layout.signing() is None
+    net, uavs, ground = layout.in_memory(load_dialect())
+    assert set(uavs) == set(sc.sysids) and ground.config is layout.ground
+    assert net.run() > 1.9  # the layout flies to its last frame, and every frame has its row
     assert len(ground.take_rows()) == 20
 
 
@@ -37,24 +37,25 @@ def test_the_udp_plan_has_the_port_plan(tmp_path: Path) -> None:
     key = tmp_path / "k"
     key.write_text("a passphrase for the test\n")
     opts = UpOptions(duration_s=2.0, base_port=31000, signing_key_file=key)
-    plan = RunPlan.of(opts)
-    assert plan.peers.uav(3) == ("127.0.0.1", uav_port(31000, 3))
-    assert plan.ground.grace_s > 0.0  # over UDP a fix may come late
-    assert plan.signing() is not None
+    layout = RunLayout.of(opts)
+    assert layout.peers.uav(3) == ("127.0.0.1", uav_port(31000, 3))
+    assert layout.ground.grace_s > 0.0  # over UDP a fix may come late
+    assert layout.signing() is not None
 
 
 def test_a_plan_with_a_method_it_cannot_run_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "tw.toml"
     path.write_text('extends = "two-way-baro.toml"\n')
     with pytest.raises(MethodError, match="'closed_form' cannot run here"):
-        RunPlan.of(SimulateOptions(scenario=path, method="closed_form"))
-    RunPlan.of(SimulateOptions(scenario=path))  # its own wls_baro runs
+        RunLayout.of(SimulateOptions(scenario=path, method="closed_form"))
+    RunLayout.of(SimulateOptions(scenario=path))  # its own wls_baro runs
 
 
 def test_the_ground_loads_no_solver() -> None:
     """emulator/__init__.py is lazy: ground/ imports the geodesy, never scipy."""
     out = subprocess.run(
-        [sys.executable, "-X", "importtime", "-c", "import ground.monitor, ground.report"],
+        [sys.executable, "-X", "importtime", "-c",
+         "import ground.core.monitor, ground.outputs.report"],
         capture_output=True, text=True, check=True, cwd=Path(__file__).resolve().parent.parent,
     )  # fmt: skip
     modules = {line.split("|")[-1].strip() for line in out.stderr.splitlines() if "|" in line}

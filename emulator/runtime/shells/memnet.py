@@ -14,7 +14,7 @@ import logging
 from collections import Counter
 from collections.abc import Mapping
 
-from emulator.runtime.shell import Node
+from emulator.runtime.shells.shell import Node
 from protocol.ports import Address
 
 __all__ = ["InMemoryNetwork"]

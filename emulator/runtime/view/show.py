@@ -3,7 +3,7 @@
 Both read the run's own files, its store (metrics.sqlite: the fixes against
 truth) and its tlog (flight.tlog: the members' beacons), and its scenario for
 the formation's truth and the fault windows. What they show is what the live
-view showed while the run flew (ground/view.py).
+view showed while the run flew (ground/outputs/view.py).
 """
 
 from __future__ import annotations
@@ -18,15 +18,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.fault_plan import NEVER_S, Fault
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.replay import _check_scenario
-from emulator.runtime.rundir import find_run
+from emulator.runtime.modes.replay import _check_scenario
+from emulator.runtime.run.options import SimulateOptions
+from emulator.runtime.run.rundir import find_run
 from emulator.truth.trajectory import FormationFlight
-from ground.export import Tracks, tracks_of
-from ground.monitor import FixRow
-from ground.store import FixStore
-from ground.tlog import read_run_tlog
-from ground.view import Scene, SceneBatch, Truth, fault_marks
+from ground.core.monitor import FixRow
+from ground.core.store import FixStore
+from ground.core.tlog import read_run_tlog
+from ground.outputs.export import Tracks, tracks_of
+from ground.outputs.view import Scene, SceneBatch, Truth, fault_marks
 from protocol.dialect import Dialect, load_dialect
 
 __all__ = [

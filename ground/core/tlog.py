@@ -80,7 +80,7 @@ def read_tlog(path: Path, epoch_us: int = 0) -> Iterator[tuple[float, bytes]]:
 
 def read_run_tlog(run_dir: Path) -> tuple[list[tuple[float, bytes]], int]:
     """A run's flight.tlog in its sim time (the epoch from its store), and the bytes cut off."""
-    from ground.store import FixStore
+    from ground.core.store import FixStore
 
     store = FixStore(run_dir / "metrics.sqlite")
     try:

@@ -30,12 +30,12 @@ from emulator.devices.navigation import ErrorModel
 from emulator.fix.registry import BUILTIN, syntax_error
 from emulator.node.config import NodeConfig, schedule_of
 from emulator.plan.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
-from emulator.runtime.environment import versions
-from emulator.runtime.eventloop import EventLoop
+from emulator.runtime.run.environment import versions
+from emulator.runtime.shells.eventloop import EventLoop
 from emulator.truth.config import build, read_toml
 from emulator.truth.trajectory import FormationFlight
-from ground.node import GroundConfig
-from ground.store import RunRecord
+from ground.core.node import GroundConfig
+from ground.core.store import RunRecord
 from protocol.ports import (
     DEFAULT_BASE_PORT,
     MAX_PORT,
@@ -47,7 +47,7 @@ from protocol.ports import (
     instance_base_port,
     validate_base_port,
 )
-from protocol.signing import Signing, load_key
+from protocol.signing import load_key
 from protocol.timebase import Timebase
 from protocol.units import PS_PER_S
 
@@ -154,11 +154,6 @@ class FlightOptions:
         path = self.signing_key_file or scenario.security.signing_key_file
         return None if path is None else load_key(path)
 
-    def signing(self, scenario: Scenario, timestamp: int = 0) -> Signing | None:
-        """This process's signing (first timestamp ``timestamp``), or None."""
-        key = self.signing_key(scenario)
-        return None if key is None else Signing(key, timestamp_10us=timestamp)
-
     def node_config(self, scenario: Scenario, sysid: int) -> NodeConfig:
         fix, nav = scenario.fix, scenario.navigation
         return NodeConfig(
@@ -178,9 +173,10 @@ class FlightOptions:
             ),
         )
 
-    def ground_config(self, scenario: Scenario, flight: FormationFlight) -> GroundConfig:
-        """What the ground needs to know of the run."""
-        leader = self.node_config(scenario, scenario.leader.sysid)
+    def ground_config(
+        self, scenario: Scenario, flight: FormationFlight, leader: NodeConfig
+    ) -> GroundConfig:
+        """What the ground needs to know of the run whose leader flies ``leader``."""
         return ground_config(
             scenario,
             flight,
@@ -197,9 +193,9 @@ class FlightOptions:
         that of a run at speedup 1 (its grace is dropped where the run is built)."""
         return False
 
-    def record(self, scenario: Scenario) -> RunRecord:
-        """What made this run, for the store's run table."""
-        config = self.node_config(scenario, scenario.leader.sysid)
+    def record(self, leader: NodeConfig) -> RunRecord:
+        """What made this run whose leader flies ``leader``, for the store's run table."""
+        config = leader
         path = Path(self.scenario)
         return RunRecord(
             scenario_path=str(path.resolve()),
@@ -278,7 +274,7 @@ class RunOptions(FlightOptions):
 
     @property
     def ports_base(self) -> int:
-        """The base port of this run's instance: every port of the plan counts from it."""
+        """The base port of this run's instance: every port of the layout counts from it."""
         return instance_base_port(self.base_port, self.instance)
 
     @property
@@ -305,8 +301,8 @@ class RunOptions(FlightOptions):
         return scenario
 
     def peers(self, scenario: Scenario) -> Peers:
-        """The run's addresses by the port plan (host names not yet resolved)."""
-        return Peers.plan(
+        """The run's addresses by the port layout (host names not yet resolved)."""
+        return Peers.layout(
             scenario.sysids,
             self.ports_base,
             uav_host=self.uav_host,

@@ -1,10 +1,10 @@
-"""One run's plan, built once from its options: every node's configuration by address.
+"""One run's layout, built once from its options: every node's configuration by address.
 
-:class:`RunPlan` is what every way of running starts from: ``tsitl up`` (which
+:class:`RunLayout` is what every way of running starts from: ``tsitl up`` (which
 prints it and hands its options to the processes), each UAV and ground
-process (which builds the same plan and takes its own part), ``tsitl simulate``
-and ``tsitl replay`` (which put the plan's nodes on the in-memory network),
-lockstep (the plan's addresses are the participants) and the tests. It
+process (which builds the same layout and takes its own part), ``tsitl simulate``
+and ``tsitl replay`` (which put the layout's nodes on the in-memory network),
+lockstep (the layout's addresses are the participants) and the tests. It
 holds the scenario and its flight, each UAV's NodeConfig by sysid, the
 addresses (Peers: every UAV, the ground, the GCS outputs, the lockstep
 clock), the ground's configuration with the TDMA schedule, and the signing
@@ -20,19 +20,20 @@ from types import MappingProxyType
 
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
 from emulator.plan.scenario import Scenario
-from emulator.runtime.memnet import InMemoryNetwork
-from emulator.runtime.options import FlightOptions, RunOptions
+from emulator.runtime.run.options import FlightOptions, RunOptions
+from emulator.runtime.shells.memnet import InMemoryNetwork
 from emulator.truth.trajectory import FormationFlight
-from ground.node import GroundConfig, GroundNode
+from ground.core.node import GroundConfig, GroundNode
+from ground.core.store import RunRecord
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.signing import Signing
 
-__all__ = ["RunPlan"]
+__all__ = ["RunLayout"]
 
 
 @dataclass(frozen=True)
-class RunPlan:
+class RunLayout:
     """Everything one run is made of (module docstring)."""
 
     scenario: Scenario
@@ -42,25 +43,36 @@ class RunPlan:
     peers: Peers
     ground: GroundConfig
     signing_key: bytes | None = None
+    #: what made the run, for the store's run table (None: a layout made by hand)
+    made_by: RunRecord | None = None
 
     @classmethod
-    def of(cls, opts: FlightOptions, flight: FormationFlight | None = None) -> RunPlan:
-        """The plan of ``opts``: over UDP (RunOptions: the port plan's addresses, the
+    def of(cls, opts: FlightOptions, flight: FormationFlight | None = None) -> RunLayout:
+        """The layout of ``opts``: over UDP (RunOptions: the port layout's addresses, the
         ground's grace for late fixes) or in memory (the default addresses; nothing is
         late, so the ground ends when the last fix is due)."""
         scenario = opts.load_scenario()
         flight = flight if flight is not None else FormationFlight(scenario)
         nodes = {s: opts.node_config(scenario, s) for s in scenario.sysids}
-        ground = opts.ground_config(scenario, flight)
+        leader = nodes[scenario.leader.sysid]  # built once: the ground's and the record's
+        ground = opts.ground_config(scenario, flight, leader)
         if isinstance(opts, RunOptions):
             peers = opts.peers(scenario)
             ground = dataclasses.replace(ground, forward_ranging=opts.forward_ranging)
         else:
-            peers = Peers.plan(scenario.sysids)
+            peers = Peers.layout(scenario.sysids)
             ground = dataclasses.replace(ground, grace_s=0.0)
         return cls(
-            scenario, flight, MappingProxyType(nodes), peers, ground, opts.signing_key(scenario)
-        )
+            scenario, flight, MappingProxyType(nodes), peers, ground, opts.signing_key(scenario),
+            opts.record(leader),
+        )  # fmt: skip
+
+    @property
+    def record(self) -> RunRecord:
+        """What made the run (its options and the leader's configuration)."""
+        if self.made_by is None:
+            raise ValueError("this run layout was made by hand: it has no record of its options")
+        return self.made_by
 
     @property
     def leader(self) -> NodeConfig:
@@ -88,7 +100,7 @@ class RunPlan:
     def in_memory(
         self, dialect: Dialect, *, uavs: Iterable[int] | None = None, signed: bool = True
     ) -> tuple[InMemoryNetwork, dict[int, LeaderNode | MemberNode], GroundNode]:
-        """The plan's UAVs (all, or ``uavs``) and the ground on an in-memory network at
+        """The layout's UAVs (all, or ``uavs``) and the ground on an in-memory network at
         their addresses (``signed=False``: without the run's signing, as a replay of
         recorded frames)."""
         net = InMemoryNetwork()

@@ -19,7 +19,7 @@ from pathlib import Path
 from protocol.dialect import dialect_module_path
 from protocol.ports import Address
 
-__all__ = ["BOOT", "MavProxyPlan", "find_mavproxy"]
+__all__ = ["BOOT", "MavProxyLaunch", "find_mavproxy"]
 
 BOOT = Path(__file__).with_name("mavproxy_boot.py")
 
@@ -47,7 +47,7 @@ def _interpreter(script: Path) -> str:
 
 
 @dataclass(frozen=True)
-class MavProxyPlan:
+class MavProxyLaunch:
     """How MAVProxy is started for a run."""
 
     script: Path

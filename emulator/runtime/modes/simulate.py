@@ -1,7 +1,7 @@
 """The whole run on synthetic time: no sockets, no waiting.
 
 The same sans-I/O nodes as `tsitl up` (every UAV and the ground) at the
-addresses the port plan gives them, joined by the in-memory network. The
+addresses the port layout gives them, joined by the in-memory network. The
 same digest as over UDP without loss, as fast as the CPU. The fault
 experiments (docs/FAULTS.md) and many tests use it.
 
@@ -25,12 +25,12 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from emulator.runtime.memnet import InMemoryNetwork
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.plan import RunPlan
-from emulator.runtime.rundir import claim
+from emulator.runtime.run.layout import RunLayout
+from emulator.runtime.run.options import SimulateOptions
+from emulator.runtime.run.rundir import claim
+from emulator.runtime.shells.memnet import InMemoryNetwork
 from emulator.truth.trajectory import FormationFlight
-from ground.node import GroundNode
+from ground.core.node import GroundNode
 from ground.service import GroundService
 from protocol.dialect import load_dialect
 from protocol.ports import Address
@@ -48,10 +48,12 @@ Step = tuple[float, list[tuple[Address, bytes]]]
 
 def build_network(
     opts: SimulateOptions, flight: FormationFlight | None = None
-) -> tuple[InMemoryNetwork, GroundNode]:
-    """Every UAV node and the ground on an in-memory network, at their port-plan addresses."""
-    net, _, ground = RunPlan.of(opts, flight).in_memory(load_dialect())
-    return net, ground
+) -> tuple[InMemoryNetwork, GroundNode, RunLayout]:
+    """Every UAV node and the ground on an in-memory network, at their port-layout
+    addresses, and the run's layout."""
+    layout = RunLayout.of(opts, flight)
+    net, _, ground = layout.in_memory(load_dialect())
+    return net, ground, layout
 
 
 def simulate(
@@ -66,12 +68,11 @@ def simulate(
     ground in a second process (module docstring); the same result."""
     if processes not in (1, 2):
         raise ValueError(f"processes must be 1 or 2, got {processes}")
-    net, ground = build_network(opts, flight)
+    net, ground, layout = build_network(opts, flight)
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
     if processes == 2:  # noqa: PLR2004 - the ground's own process
         return _with_ground_process(net, ground, opts, flight, run_dir, plots)
-    record = opts.record(opts.load_scenario())
-    with GroundService(ground, run_dir, record, plots=plots) as service:
+    with GroundService(ground, run_dir, layout.record, plots=plots) as service:
         while net.step():
             service.pump(net.now_s)
         return service.finish()
@@ -170,15 +171,14 @@ def _ground_main(
     plots: bool,
     log_level: int,
 ) -> None:
-    """The ground's process: the plan's ground node, replayed step by step. What the
+    """The ground's process: the layout's ground node, replayed step by step. What the
     one-process run would raise for the run's files or options goes back to be raised
     there; anything else is a bug, its traceback here and the exit code there."""
     logging.basicConfig(level=log_level, format="%(levelname)s %(name)s: %(message)s")
     try:
-        plan = RunPlan.of(opts, flight)
-        ground = plan.ground_node(load_dialect(), plan.signing())
-        record = opts.record(plan.scenario)
-        with GroundService(ground, run_dir, record, plots=plots) as service:
+        layout = RunLayout.of(opts, flight)
+        ground = layout.ground_node(load_dialect(), layout.signing())
+        with GroundService(ground, run_dir, layout.record, plots=plots) as service:
             end_s = _replay(conn, ground, service)
             service.pump(end_s)
             summary = service.finish()

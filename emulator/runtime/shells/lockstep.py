@@ -2,7 +2,7 @@
 
 :mod:`protocol.lockstep` has the protocol and the clock's state machine; this
 module is the asyncio around them. :func:`serve_lockstep` replaces
-:func:`emulator.runtime.shell.serve` for one node: on a grant it fires the
+:func:`emulator.runtime.shells.shell.serve` for one node: on a grant it fires the
 node's timers up to the granted sim time, each at its own time and in order,
 as the in-memory network does; datagrams are handed to the node at the
 current sim time; after each of those it reports its counts to the clock.
@@ -13,7 +13,7 @@ silence after which a process gives up on a clock that is gone (and the
 clock on processes that are gone).
 
 Every message is authenticated under the run's :class:`protocol.lockstep.Auth`
-and taken only from the address the run's plan gives its sender (the clock's
+and taken only from the address the run's layout gives its sender (the clock's
 for grants, process i's for its reports) with a counter above the last one
 seen from there. What fails is counted by reason (``rejected``) and ignored.
 """
@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import cast
 
-from emulator.runtime.shell import Node, ShellStats, _Endpoint, first_of, send_all
+from emulator.runtime.shells.shell import Node, ShellStats, _Endpoint, first_of, send_all
 from protocol import lockstep
 from protocol.lockstep import (
     Auth,
@@ -160,10 +160,10 @@ class LockstepNode:
         for anything not from this run's clock, replayed, or out of bounds."""
         try:
             if addr != self.clock:
-                raise RejectedError("out of plan", "a lockstep message not from the run's clock")
+                raise RejectedError("out of layout", "a lockstep message not from the run's clock")
             msg, counter = lockstep.decode(data, self.auth)
             if isinstance(msg, Report):
-                raise RejectedError("out of plan", "a report sent to a process, not the clock")
+                raise RejectedError("out of layout", "a report sent to a process, not the clock")
             if not self.from_clock.fresh(counter):
                 raise RejectedError("replayed", f"counter {counter}")
             self.check(msg)
@@ -426,9 +426,13 @@ class ClockDesk:
         """The report in ``data`` if it is from its process of this run (else RejectedError)."""
         msg, counter = lockstep.decode(data, self.auth)
         if not isinstance(msg, Report):
-            raise RejectedError("out of plan", f"the clock takes reports, got {type(msg).__name__}")
+            raise RejectedError(
+                "out of layout", f"the clock takes reports, got {type(msg).__name__}"
+            )
         if self.addresses.get(msg.who) != addr:
-            raise RejectedError("out of plan", f"report of process {msg.who} from another address")
+            raise RejectedError(
+                "out of layout", f"report of process {msg.who} from another address"
+            )
         if not self.counters[msg.who].fresh(counter):
             raise RejectedError("replayed", f"process {msg.who}: counter {counter}")
         return msg, counter

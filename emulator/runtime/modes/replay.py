@@ -31,12 +31,12 @@ from pathlib import Path
 from typing import Any
 
 from emulator.fix.registry import names
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.plan import RunPlan
-from emulator.runtime.rundir import claim, find_run
-from ground.report import write_summary
+from emulator.runtime.run.layout import RunLayout
+from emulator.runtime.run.options import SimulateOptions
+from emulator.runtime.run.rundir import claim, find_run
+from ground.core.tlog import read_tlog_checked
+from ground.outputs.report import write_summary
 from ground.service import GroundService
-from ground.tlog import read_tlog_checked
 from protocol.codec import Decoder
 from protocol.dialect import load_dialect
 from protocol.events import Beacon, Truth
@@ -147,11 +147,13 @@ def _member_frames(
     return out
 
 
-def _check_times(tlog: Path, frames: dict[int, list[tuple[float, bytes]]], plan: RunPlan) -> None:
+def _check_times(
+    tlog: Path, frames: dict[int, list[tuple[float, bytes]]], layout: RunLayout
+) -> None:
     """Every record within the run's span (a record at t = 2^62 ps would never end)."""
-    lo, hi = plan.leader.frames(plan.flight).start, plan.leader.frames(plan.flight).stop
-    first_s = lo * plan.ground.frame_s - 1.0
-    last_s = hi * plan.ground.frame_s + plan.ground.deadline_s + 1.0
+    lo, hi = layout.leader.frames(layout.flight).start, layout.leader.frames(layout.flight).stop
+    first_s = lo * layout.ground.frame_s - 1.0
+    last_s = hi * layout.ground.frame_s + layout.ground.deadline_s + 1.0
     for sysid, own in frames.items():
         for t, _ in own:
             if not first_s <= t <= last_s:
@@ -174,25 +176,24 @@ def replay(
     elif not tlog.is_file():
         raise ValueError(f"--tlog {tlog}: no such file")
     t0 = time.perf_counter()
-    plan = RunPlan.of(opts)
-    scenario, peers = plan.scenario, plan.peers
+    layout = RunLayout.of(opts)
+    scenario, peers = layout.scenario, layout.peers
     dialect = load_dialect()
     members = frozenset(m.sysid for m in scenario.members)
     records, cut = read_tlog_checked(tlog)
     frames = _member_frames(records, members)
-    _check_times(tlog, frames, plan)
+    _check_times(tlog, frames, layout)
     if not frames:
         raise ValueError(
             f"{tlog}: no member RANGING_BEACON or SIM_TRUTH to replay (a GCS's recording "
             "holds them only when the ground forwards them: tsitl up --forward-ranging)"
         )
     leader = scenario.leader.sysid
-    net, _, ground = plan.in_memory(dialect, uavs=[leader], signed=False)
+    net, _, ground = layout.in_memory(dialect, uavs=[leader], signed=False)
     for sysid, own in sorted(frames.items()):
         net.add(peers.uav(sysid), RecordedMembers(own, peers.uav(leader)))
     run_dir = claim(opts.run_dir, overwrite=opts.overwrite)
-    record = opts.record(scenario)
-    with GroundService(ground, run_dir, record, progress=progress) as service:
+    with GroundService(ground, run_dir, layout.record, progress=progress) as service:
         while net.step():
             service.pump(net.now_s)
         summary = service.finish()

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from emulator.runtime.sync import release
+from emulator.runtime.shells.sync import release
 
 __all__ = ["MAX_RESTARTS", "Child", "Supervisor"]
 

@@ -1,6 +1,6 @@
 """The ground node, sans-I/O: what its shell feeds datagrams and timers.
 
-It joins fixes with truth (:class:`~ground.monitor.GroundMonitor`),
+It joins fixes with truth (:class:`~ground.core.monitor.GroundMonitor`),
 forwards the UAVs' MAVLink to the GCS and to every client that spoke to it,
 and routes what a GCS or client sends to the UAV named by ``target_system``
 (0: all). Answers come back from the UAV to the ground and go out like any
@@ -28,8 +28,8 @@ from collections import Counter, OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
-from ground.monitor import FixRow, GroundMonitor, MemberRow, member_rows
-from ground.runtime_faults import RuntimeFaultLog
+from ground.core.monitor import FixRow, GroundMonitor, MemberRow, member_rows
+from ground.core.runtime_faults import RuntimeFaultLog
 from protocol.codec import Decoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon, Event, FixReport, Heartbeat, Other, Truth

@@ -1,11 +1,11 @@
 """What the live view shows, sans-I/O: the run's rows and frames as columns of sim time.
 
 The ground has three things to show: its rows (the leader's fix of each frame
-against truth, ground/monitor.py), the frames it received from the UAVs (each
+against truth, ground/core/monitor.py), the frames it received from the UAVs (each
 member's reported position, in its beacon) and the formation's truth (the
 scenario's flight). :class:`Scene` takes the first two as they come and keeps
 the third; :meth:`Scene.take` turns what came since the last call into one
-:class:`SceneBatch` of arrays, which a sink (ground/rerun_view.py) sends in a
+:class:`SceneBatch` of arrays, which a sink (ground/outputs/rerun_view.py) sends in a
 few calls whatever the speedup.
 
 Two frames of reference, both local east/north/up with the axes of the run's
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.truth.geodesy import ecef2local_enu
-from ground.monitor import FixRow, lost_slots
+from ground.core.monitor import FixRow, lost_slots
 from protocol.codec import Decoder
 from protocol.dialect import Dialect
 from protocol.events import Beacon
@@ -230,7 +230,7 @@ class Scene:
 
 
 class Sink(Protocol):
-    """Where batches go (ground/rerun_view.py's RerunView)."""
+    """Where batches go (ground/outputs/rerun_view.py's RerunView)."""
 
     def send(self, batch: SceneBatch) -> None: ...
 

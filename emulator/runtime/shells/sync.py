@@ -12,7 +12,7 @@ an epoch left from an earlier run is never taken. If the fingerprints
 differ (a member started with another --speedup), the releaser writes an
 abort naming the difference instead, and every waiting process stops with
 it. `tsitl up` releases on one host; in docker compose the `sync` service
-runs ``python -m emulator.runtime.sync SYNC N``.
+runs ``python -m emulator.runtime.shells.sync SYNC N``.
 """
 
 from __future__ import annotations
@@ -212,7 +212,7 @@ def run_token(sync_dir: Path) -> bytes | None:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != len(("SYNC_DIR", "COUNT")) or not args[1].isdigit():
-        print("usage: python -m emulator.runtime.sync SYNC_DIR COUNT", file=sys.stderr)
+        print("usage: python -m emulator.runtime.shells.sync SYNC_DIR COUNT", file=sys.stderr)
         return 2
     try:
         epoch = release(Path(args[0]), int(args[1]))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ground.monitor import FixRow, MemberRow
+from ground.core.monitor import FixRow, MemberRow
 from protocol.status import FixStatus
 
 __all__ = ["FixStore", "RunRecord", "unfinished_run"]

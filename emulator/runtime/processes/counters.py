@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from emulator.node import LeaderNode, MemberNode
-from emulator.runtime.lockstep import LockstepStats
-from emulator.runtime.shell import ShellStats
-from ground.report import write_summary
+from emulator.runtime.shells.lockstep import LockstepStats
+from emulator.runtime.shells.shell import ShellStats
+from ground.outputs.report import write_summary
 
 __all__ = ["counters", "merge_counters"]
 

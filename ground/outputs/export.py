@@ -9,7 +9,7 @@ above the ellipsoid (m). MCAP holds every frame as a message in time order:
 ``/leader/error`` with the frame's error, its sigma, and the slots lost.
 Message times are the run's wall-clock start plus sim time, in ns.
 
-The rrd format (Rerun) is written by ground/rerun_view.py from the same scene.
+The rrd format (Rerun) is written by ground/outputs/rerun_view.py from the same scene.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.truth.geodesy import ecef2geodetic_deg
-from ground.monitor import FixRow, lost_slots
+from ground.core.monitor import FixRow, lost_slots
 from protocol.extras import require
 
 __all__ = ["FORMATS", "Tracks", "tracks_of", "write_geojson", "write_kml", "write_mcap"]

@@ -6,7 +6,7 @@ method, and the digest of the whole paper flight; each entry carries the
 command that makes it. `tsitl verify` flies them again and says MATCH or
 DIFFER with both values; `tsitl verify --write` makes the file anew (a change
 that moves a digest on purpose says so in its commit). A run's digest is the
-SHA-256 of its per-fix errors (ground/report.py), so equal digests mean
+SHA-256 of its per-fix errors (ground/outputs/report.py), so equal digests mean
 equal numbers to the last bit.
 """
 
@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
-from emulator.runtime.options import SimulateOptions
-from emulator.runtime.simulate import simulate
+from emulator.runtime.modes.simulate import simulate
+from emulator.runtime.run.options import SimulateOptions
 from emulator.truth.config import ConfigError, read_toml
 
 __all__ = [
