@@ -7,8 +7,7 @@ from dataclasses import dataclass
 
 from emulator.node import LeaderNode, MemberNode, NodeConfig
 from emulator.plan.scenario import Scenario
-from emulator.runtime.run.layout import RunLayout
-from emulator.runtime.run.options import ground_config
+from emulator.runtime.run.layout import RunLayout, ground_config
 from emulator.runtime.shells.memnet import InMemoryNetwork
 from emulator.truth.trajectory import FormationFlight
 from ground.core.monitor import FixRow

@@ -49,8 +49,8 @@ def test_help_shows_each_default(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         main(["sweep", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "Monte Carlo draws per k (default 20)" in out  # said once, not twice
-    assert "(default 20) (default" not in out
+    assert "Monte Carlo draws per k (default: 20)" in out  # said once, not twice
+    assert "(default: 20) (default" not in out
 
 
 @pytest.mark.slow

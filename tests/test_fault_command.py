@@ -11,7 +11,7 @@ from emulator.cli.fault import _set_result
 
 
 def _args(value: float, key: Path | None) -> argparse.Namespace:
-    return argparse.Namespace(sysid=1, name="SIM_CLK_PPM", value=value, signing_key=key)
+    return argparse.Namespace(sysid=1, name="SIM_CLK_PPM", value=value, signing_key_file=key)
 
 
 def test_an_unsigned_command_in_range_is_refused_for_signing(

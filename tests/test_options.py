@@ -8,21 +8,20 @@ from pathlib import Path
 
 import pytest
 
+from emulator.runtime.run.flags import add_flags, from_args, write_options
 from emulator.runtime.run.options import (
     GroundOptions,
+    RunOptions,
     UavOptions,
     UpOptions,
-    add_flags,
-    from_args,
     parse_address,
-    write_options,
 )
 from emulator.truth.config import ConfigError
 
 
 def parse(cls: type, argv: list[str]) -> object:
     p = argparse.ArgumentParser()
-    add_flags(p, cls)
+    add_flags(p, cls, config=True)
     return from_args(cls, p.parse_args(argv))
 
 
@@ -37,7 +36,7 @@ def test_flags_override_the_file_only_where_given(tmp_path: Path) -> None:
 
 def test_a_child_reads_what_up_wrote(tmp_path: Path) -> None:
     up = UpOptions(speedup=20.0, k=0.5, start_s=950.0, base_port=21000, run_dir=tmp_path)
-    path = write_options(up, tmp_path / "run.toml")
+    path = write_options(up, tmp_path / "run.toml", RunOptions)
     uav = parse(UavOptions, ["--config", str(path), "--sysid", "3"])
     assert isinstance(uav, UavOptions) and uav.sysid == 3
     assert (uav.speedup, uav.k, uav.start_s, uav.base_port) == (20.0, 0.5, 950.0, 21000)
@@ -48,7 +47,7 @@ def test_a_child_reads_what_up_wrote(tmp_path: Path) -> None:
 
 def test_one_declaration_gives_every_flag() -> None:
     p = argparse.ArgumentParser()
-    add_flags(p, UpOptions)
+    add_flags(p, UpOptions, config=True)
     flags = {s for a in p._actions for s in a.option_strings}
     for flag in ("--duration", "--start", "--base-port", "--no-align", "--no-progress", "--gcs"):
         assert flag in flags
@@ -71,7 +70,9 @@ def test_several_outputs_and_an_instance_move_the_plan(tmp_path: Path) -> None:
     assert peers.outputs == (("127.0.0.1", 14552),)
     # what `tsitl up` writes, a child reads back: both outputs, the instance
     path = write_options(
-        UpOptions(out=("127.0.0.1:1", "127.0.0.1:2"), instance=3), tmp_path / "r.toml"
+        UpOptions(out=("127.0.0.1:1", "127.0.0.1:2"), instance=3),
+        tmp_path / "r.toml",
+        RunOptions,
     )
     child = parse(UavOptions, ["--config", str(path), "--sysid", "2"])
     assert isinstance(child, UavOptions)
@@ -147,7 +148,6 @@ def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
     """[run] lockstep in the scenario, --lockstep / --no-lockstep over it; the start
     handshake compares it (a paced process cannot join a lockstep run)."""
     from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-    from emulator.runtime.run.options import RunOptions
 
     locked = tmp_path / "locked.toml"
     locked.write_text(f'extends = "{DEFAULT_SCENARIO}"\nname = "locked"\n[run]\nlockstep = true\n')
@@ -162,10 +162,8 @@ def test_lockstep_from_the_scenario_or_the_flag(tmp_path: Path) -> None:
     # no wall clock to lag behind: the fix deadline is three frames and the ground waits no grace
     assert lockstep.node_config(paper, 1).fix_deadline_s == pytest.approx(0.3)
     assert paced.node_config(paper, 1).fix_deadline_s == pytest.approx(1.0)
-    from emulator.truth.trajectory import FormationFlight
 
-    leader = lockstep.node_config(paper, 1)
-    assert lockstep.ground_config(paper, FormationFlight(paper), leader).grace_s == 0.0
+    assert lockstep.ground_grace_s(paper) == 0.0
 
 
 def test_members_error_says_what_the_figures_show() -> None:
@@ -173,7 +171,7 @@ def test_members_error_says_what_the_figures_show() -> None:
 
     from emulator.devices.config import NavigationConfig
     from emulator.plan.scenario import load_scenario
-    from emulator.runtime.run.options import members_error
+    from emulator.runtime.run.layout import members_error
 
     paper = load_scenario()
     assert paper.navigation.k == 0.0  # the demo's flight

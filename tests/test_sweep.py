@@ -116,4 +116,17 @@ def test_cli_sweep_rejects_unknown_method(
     with pytest.raises(SystemExit) as info:
         main(["sweep", "--k", "1", "--method", "magic", "--json", str(tmp_path / "x.json")])
     assert info.value.code == 2
-    assert "unknown method 'magic'" in capsys.readouterr().err
+    # the registry's one wording, whichever command names the method
+    err = capsys.readouterr().err
+    assert "method 'magic' cannot run in the k study" in err and "got 'magic'" in err
+
+
+def test_cli_sweep_names_a_method_it_cannot_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A registered method that is not a snapshot of the ranges alone: said why."""
+    with pytest.raises(SystemExit):
+        main(["sweep", "--k", "1", "--method", "ekf", "--json", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err
+    assert "method 'ekf' cannot run in the k study: it runs the snapshot methods" in err
+    assert "paper, closed_form, wls" in err

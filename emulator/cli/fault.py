@@ -61,7 +61,7 @@ def _set_result(args: argparse.Namespace, name: str, echoed: float) -> int:
         return 0
     if not in_range:
         why = f"(allowed {low:g}..{high:g})"
-    elif args.signing_key is None:
+    elif args.signing_key_file is None:
         # a signed run answers an unsigned PARAM_SET with the value it keeps
         why = f"({SIGNED_ONLY})"
     else:
@@ -83,8 +83,10 @@ def run_fault(args: argparse.Namespace) -> int:
     dialect = load_dialect()
     msgs, answer = _messages(dialect, args)
     signing = None
-    if args.signing_key is not None:
-        signing = Signing(load_key(args.signing_key), timestamp_10us=timestamp_10us(time.time()))
+    if args.signing_key_file is not None:
+        signing = Signing(
+            load_key(args.signing_key_file), timestamp_10us=timestamp_10us(time.time())
+        )
     encoder = Encoder(dialect, GCS_SYSID, signing=signing)
     dec = Decoder(dialect, signing=signing)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:

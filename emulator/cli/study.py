@@ -224,7 +224,7 @@ def demo(
 
     scenario = scenario_with(scenario_path)
     run_dir = claim(run_dir, overwrite=overwrite)
-    from emulator.runtime.run.options import members_error
+    from emulator.runtime.run.layout import members_error
 
     print(f"tsitl demo: everything goes to {run_dir}", flush=True)
     print(f"tsitl demo: {scenario.name}, the members' error {members_error(scenario)}")

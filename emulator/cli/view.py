@@ -9,10 +9,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["parsers"]
+__all__ = ["cmd_export", "cmd_view"]
 
 
-def _cmd_view(args: argparse.Namespace) -> int:
+def cmd_view(args: argparse.Namespace) -> int:
     from emulator.runtime.processes.lifetime import Interrupted, signals_interrupt
     from emulator.runtime.view.show import finished_run
     from emulator.runtime.view.viewer import ViewServer
@@ -46,7 +46,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 1
 
 
-def _cmd_export(args: argparse.Namespace) -> int:
+def cmd_export(args: argparse.Namespace) -> int:
     from emulator.runtime.view.show import finished_run
     from ground.outputs.export import write_geojson, write_kml, write_mcap
 
@@ -72,28 +72,3 @@ def _cmd_export(args: argparse.Namespace) -> int:
         writers[fmt](tracks, out)
     print(f"{fmt} -> {out}")
     return 0
-
-
-def parsers(sub: Any, add: Callable[..., argparse.ArgumentParser]) -> None:
-    """The view and export subcommands, added with the CLI's own ``add``."""
-    from ground.outputs.export import FORMATS
-
-    p = add(sub, "view", "a finished run in Rerun's viewer, in a browser on 127.0.0.1", _cmd_view)
-    p.add_argument("run_dir", type=Path, help="the run directory (or the demo's: its flight/)")
-    p.add_argument("--port", type=int, default=0, help="the page's port (default: a free one)")
-    p.add_argument(
-        "--for",
-        dest="for_s",
-        type=float,
-        default=None,
-        help="close after this many seconds (default: at Ctrl-C)",
-    )
-    p = add(sub, "export", "a run's tracks for other tools", _cmd_export)
-    p.add_argument("run_dir", type=Path, help="the run directory (or the demo's: its flight/)")
-    p.add_argument(
-        "--format",
-        choices=FORMATS,
-        required=True,
-        help="rrd (Rerun), mcap (Foxglove), kml (Google Earth), geojson (QGIS)",
-    )
-    p.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/flight.FORMAT")

@@ -60,6 +60,7 @@ __all__ = [
     "member_methods",
     "names",
     "resolve",
+    "snapshot_methods",
     "syntax_error",
 ]
 
@@ -375,6 +376,12 @@ def check_member(method: str) -> Spec | None:
             f"(a member flies one of: {', '.join(member_methods())})"
         )
     return spec
+
+
+def snapshot_methods() -> tuple[str, ...]:
+    """The leader's built-ins that fix a frame from its ranges alone (what the k study
+    runs): those that need what :class:`~emulator.fix.snapshot.estimators.Snapshot` does."""
+    return tuple(s.name for s in _BUILTINS if s.needs == Snapshot.needs)
 
 
 def member_methods() -> tuple[str, ...]:

@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,10 +29,20 @@ from emulator.truth.geodesy import ecef2geodetic_deg
 from ground.core.monitor import FixRow, lost_slots
 from protocol.extras import require
 
-__all__ = ["FORMATS", "Tracks", "tracks_of", "write_geojson", "write_kml", "write_mcap"]
+__all__ = [
+    "FORMATS",
+    "ExportFormat",
+    "Tracks",
+    "tracks_of",
+    "write_geojson",
+    "write_kml",
+    "write_mcap",
+]
 
 F64 = NDArray[np.float64]
-FORMATS = ("geojson", "kml", "mcap", "rrd")
+#: What `tsitl export` writes.
+ExportFormat = Literal["geojson", "kml", "mcap", "rrd"]
+FORMATS: tuple[str, ...] = get_args(ExportFormat)
 KML_NS = "http://www.opengis.net/kml/2.2"
 
 

@@ -42,13 +42,13 @@ from emulator.runtime.processes.lifetime import (
 from emulator.runtime.processes.mavproxy import MavProxyLaunch, find_mavproxy
 from emulator.runtime.processes.profiling import profiled
 from emulator.runtime.processes.supervisor import Child, Supervisor
+from emulator.runtime.run.flags import write_options
 from emulator.runtime.run.layout import RunLayout
 from emulator.runtime.run.options import (
     GroundOptions,
     RunOptions,
     UavOptions,
     UpOptions,
-    write_options,
 )
 from emulator.runtime.run.rundir import claim
 from emulator.runtime.shells import eventloop
@@ -367,7 +367,7 @@ def up(opts: UpOptions, *, verbose: bool = False) -> int:
         command=command,
         view_url=view.url if view is not None else opts.view_url,
     )
-    config = write_options(shared, run_dir / "run.toml")
+    config = write_options(shared, run_dir / "run.toml", RunOptions)
     exe = [sys.executable, "-m", "emulator.cli"] + (["-v"] if verbose else [])
     layout = RunLayout.of(shared)  # what every process will build from run.toml: checked here
     frames = layout.leader.frames(layout.flight)

@@ -17,8 +17,10 @@ import dataclasses
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Any
 
 from emulator.node import LeaderNode, MemberNode, NodeConfig, make_node
+from emulator.node.config import schedule_of
 from emulator.plan.scenario import Scenario
 from emulator.runtime.run.options import FlightOptions, RunOptions
 from emulator.runtime.shells.memnet import InMemoryNetwork
@@ -28,8 +30,9 @@ from ground.core.store import RunRecord
 from protocol.dialect import Dialect
 from protocol.ports import Peers
 from protocol.signing import Signing
+from protocol.units import PS_PER_S
 
-__all__ = ["RunLayout"]
+__all__ = ["RunLayout", "fault_windows", "ground_config", "members_error"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +58,10 @@ class RunLayout:
         flight = flight if flight is not None else FormationFlight(scenario)
         nodes = {s: opts.node_config(scenario, s) for s in scenario.sysids}
         leader = nodes[scenario.leader.sysid]  # built once: the ground's and the record's
-        ground = opts.ground_config(scenario, flight, leader)
+        ground = ground_config(
+            scenario, flight, leader, grace_s=opts.ground_grace_s(scenario),
+            speedup=opts.sim_per_wall,
+        )  # fmt: skip
         if isinstance(opts, RunOptions):
             peers = opts.peers(scenario)
             ground = dataclasses.replace(ground, forward_ranging=opts.forward_ranging)
@@ -114,3 +120,55 @@ class RunLayout:
         ground = self.ground_node(dialect, signing)
         net.add(self.peers.ground, ground)
         return net, nodes, ground
+
+
+def ground_config(
+    scenario: Scenario,
+    flight: FormationFlight,
+    leader: NodeConfig,
+    *,
+    grace_s: float,
+    speedup: float,
+) -> GroundConfig:
+    """The ground's view of a run whose leader flies ``leader``; ``grace_s`` in sim s."""
+    frames = leader.frames(flight)
+    tdma = schedule_of(scenario)
+    return GroundConfig(
+        tdma=tdma,
+        expected_frames=len(frames),
+        first_frame=frames.start,
+        end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + leader.fix_deadline_s,
+        seed=leader.seed,
+        method=leader.method,
+        grace_s=grace_s,
+        speedup=speedup,
+        deadline_s=leader.fix_deadline_s,
+        windows=fault_windows(scenario, flight.duration_s),
+        members_error=members_error(scenario),
+    )
+
+
+def members_error(scenario: Scenario) -> str:
+    """The members' navigation error in words: what a run's figures and summary show."""
+    nav = scenario.navigation
+    if nav.k == 0.0:
+        return (
+            "k = 0 m: the members report their true positions and the ranges are exact, so "
+            "the fix error is the solver's rounding (the paper's Figure 10 case)"
+        )
+    drawn = "a new draw every frame" if nav.model == "white" else "held for the whole flight"
+    return f"k = {nav.k:g} m per ECEF axis, {drawn} ({nav.model})"
+
+
+def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any], ...]:
+    """The scenario's fault windows, clipped to the flight, for the summary."""
+    return tuple(
+        {
+            "index": i,
+            "kind": f.kind,
+            "start_s": f.start_s,
+            "end_s": min(f.end_s, duration_s),
+            "sysids": list(f.sysids),
+        }
+        for i, f in enumerate(scenario.faults)
+    )

@@ -10,30 +10,23 @@ left unset (None) fall back to the scenario.
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import hashlib
 import importlib.metadata
 import json
 import math
 import sys
 import time
-import types
-import typing
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, TypeVar, get_args, get_origin
-
-import tomli_w
+from typing import Literal
 
 from emulator.devices.navigation import ErrorModel
 from emulator.fix.registry import BUILTIN, syntax_error
-from emulator.node.config import NodeConfig, schedule_of
+from emulator.node.config import NodeConfig
 from emulator.plan.scenario import DEFAULT_SCENARIO, Scenario, load_scenario
 from emulator.runtime.run.environment import versions
+from emulator.runtime.run.flags import opt
 from emulator.runtime.shells.eventloop import EventLoop
-from emulator.truth.config import build, read_toml
-from emulator.truth.trajectory import FormationFlight
 from ground.core.node import GroundConfig
 from ground.core.store import RunRecord
 from protocol.ports import (
@@ -49,7 +42,6 @@ from protocol.ports import (
 )
 from protocol.signing import load_key
 from protocol.timebase import Timebase
-from protocol.units import PS_PER_S
 
 __all__ = [
     "FlightOptions",
@@ -58,14 +50,8 @@ __all__ = [
     "SimulateOptions",
     "UavOptions",
     "UpOptions",
-    "add_flags",
-    "from_args",
-    "ground_config",
     "parse_address",
-    "write_options",
 ]
-
-OptionsT = TypeVar("OptionsT", bound="FlightOptions")
 
 #: Wall seconds of lag a beacon may have before the leader gives up on its frame.
 WALL_LAG_S = 1.0
@@ -73,13 +59,6 @@ WALL_LAG_S = 1.0
 DEADLINE_FRAMES = 3
 #: Wall seconds the ground waits after the last fix is due.
 GROUND_GRACE_S = 1.0
-
-
-def opt(default: Any, help: str, *, flag: str | tuple[str, ...] | None = None) -> Any:
-    """A field that is also a command-line flag (``--name`` from the field name, or
-    ``flag``: one or several spellings, the first the main one). A ``tuple[str, ...]``
-    field's flag may be given several times."""
-    return field(default=default, metadata={"help": help, "flag": flag})
 
 
 #: MAVProxy's spellings of an address the ground sends to (``--out udp:HOST:PORT``)
@@ -173,19 +152,10 @@ class FlightOptions:
             ),
         )
 
-    def ground_config(
-        self, scenario: Scenario, flight: FormationFlight, leader: NodeConfig
-    ) -> GroundConfig:
-        """What the ground needs to know of the run whose leader flies ``leader``."""
-        return ground_config(
-            scenario,
-            flight,
-            leader,
-            grace_s=0.0
-            if self._paced_by_messages(scenario)
-            else GROUND_GRACE_S * self.sim_per_wall,
-            speedup=self.sim_per_wall,
-        )
+    def ground_grace_s(self, scenario: Scenario) -> float:
+        """Sim seconds the ground waits after the last fix is due (none when paced by
+        messages)."""
+        return 0.0 if self._paced_by_messages(scenario) else GROUND_GRACE_S * self.sim_per_wall
 
     def _paced_by_messages(self, scenario: Scenario) -> bool:
         """No wall clock to lag behind (a lockstep run over UDP): the fix deadline is
@@ -218,6 +188,11 @@ class SimulateOptions(FlightOptions):
 
     run_dir: Path | None = opt(None, "where the run goes (default: a fresh runs/<time>)")
     overwrite: bool = opt(False, "replace the run already in --run-dir")
+    processes: Literal[1, 2] | None = opt(
+        None,
+        "2: the ground (store, tlog, plots) in a process of its own beside the UAVs, the same "
+        "result sooner; 1: all in one (default: 2 on 2 cores or more)",
+    )
 
 
 @dataclass(frozen=True)
@@ -415,119 +390,3 @@ def _version() -> str:
         return importlib.metadata.version("telemetric-sitl")
     except importlib.metadata.PackageNotFoundError:  # pragma: no cover - run from a bare tree
         return "unknown"
-
-
-def ground_config(
-    scenario: Scenario,
-    flight: FormationFlight,
-    leader: NodeConfig,
-    *,
-    grace_s: float,
-    speedup: float,
-) -> GroundConfig:
-    """The ground's view of a run whose leader flies ``leader``; ``grace_s`` in sim s."""
-    frames = leader.frames(flight)
-    tdma = schedule_of(scenario)
-    return GroundConfig(
-        tdma=tdma,
-        expected_frames=len(frames),
-        first_frame=frames.start,
-        end_s=tdma.frame_end_ps(frames.stop - 1) / PS_PER_S + leader.fix_deadline_s,
-        seed=leader.seed,
-        method=leader.method,
-        grace_s=grace_s,
-        speedup=speedup,
-        deadline_s=leader.fix_deadline_s,
-        windows=fault_windows(scenario, flight.duration_s),
-        members_error=members_error(scenario),
-    )
-
-
-def members_error(scenario: Scenario) -> str:
-    """The members' navigation error in words: what a run's figures and summary show."""
-    nav = scenario.navigation
-    if nav.k == 0.0:
-        return (
-            "k = 0 m: the members report their true positions and the ranges are exact, so "
-            "the fix error is the solver's rounding (the paper's Figure 10 case)"
-        )
-    drawn = "a new draw every frame" if nav.model == "white" else "held for the whole flight"
-    return f"k = {nav.k:g} m per ECEF axis, {drawn} ({nav.model})"
-
-
-def fault_windows(scenario: Scenario, duration_s: float) -> tuple[dict[str, Any], ...]:
-    """The scenario's fault windows, clipped to the flight, for the summary."""
-    return tuple(
-        {
-            "index": i,
-            "kind": f.kind,
-            "start_s": f.start_s,
-            "end_s": min(f.end_s, duration_s),
-            "sysids": list(f.sysids),
-        }
-        for i, f in enumerate(scenario.faults)
-    )
-
-
-# -- flags and files, from the declarations above -----------------------------------
-
-
-def _flags(f: dataclasses.Field[Any]) -> tuple[str, ...]:
-    flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")
-    return (flag,) if isinstance(flag, str) else tuple(flag)
-
-
-def _base_type(tp: Any) -> Any:
-    """``X | None`` -> X."""
-    if get_origin(tp) in (typing.Union, types.UnionType):
-        args = [a for a in get_args(tp) if a is not type(None)]
-        return args[0]
-    return tp
-
-
-def add_flags(parser: argparse.ArgumentParser, cls: type[FlightOptions]) -> None:
-    """One flag per option of ``cls``, and ``--config FILE``; every default is None."""
-    parser.add_argument("--config", type=Path, default=None, help="options TOML file")
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        tp = _base_type(hints[f.name])
-        text = str(f.metadata.get("help") or "")
-        if "default" not in text.lower() and f.default not in (None, dataclasses.MISSING, ()):
-            # the flag's own default is None (a config file may set it); say the option's
-            shown = "on" if f.default is True else "off" if f.default is False else f.default
-            text = f"{text} (default: {shown})"
-        kw: dict[str, Any] = {"dest": f.name, "default": None, "help": text}
-        if tp is bool:
-            kw["action"] = argparse.BooleanOptionalAction
-        elif get_origin(tp) is Literal:
-            kw["choices"] = get_args(tp)
-        elif get_origin(tp) is tuple:
-            kw["action"], kw["type"] = "append", get_args(tp)[0]
-        else:
-            kw["type"] = tp
-        parser.add_argument(*_flags(f), **kw)
-
-
-def from_args(cls: type[OptionsT], args: argparse.Namespace) -> OptionsT:
-    """The options of ``cls``: the ``--config`` file, then the flags given."""
-    table: dict[str, object] = {}
-    source = "command line"
-    config = getattr(args, "config", None)
-    if config is not None:
-        table = read_toml(config)
-        source = str(config)
-    names = {f.name for f in dataclasses.fields(cls)}
-    given = {n: v for n, v in vars(args).items() if n in names and v is not None}
-    return build(cls, table, source=source, overrides=given)
-
-
-def write_options(opts: FlightOptions, path: Path, cls: type[FlightOptions] | None = None) -> Path:
-    """Write the fields of ``cls`` from ``opts`` as TOML (None left out): a child's --config."""
-    table: dict[str, Any] = {}
-    for f in dataclasses.fields(cls or RunOptions):
-        v = getattr(opts, f.name)
-        if v is not None:
-            table[f.name] = str(v) if isinstance(v, Path) else v
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(tomli_w.dumps(table).encode())
-    return path
