@@ -31,7 +31,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from emulator.cli import main as tsitl
-from emulator.runtime.processes.profiling import top_functions
+from emulator.processes.profiling import top_functions
 
 
 def run(

@@ -39,8 +39,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from emulator.cli import main as tsitl
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 
 SCENARIOS = Path(DEFAULT_SCENARIO).parent

@@ -1,7 +1,7 @@
 """The ground's service for a shell: rows to the store, the live table, the summary.
 
-The shell (UDP, :func:`emulator.runtime.processes.launcher.run_ground`, or the
-in-memory run, :func:`emulator.runtime.modes.simulate.simulate`) calls
+The shell (UDP, :func:`emulator.processes.launcher.run_ground`, or the
+in-memory run, :func:`emulator.modes.simulate.simulate`) calls
 :meth:`GroundService.pump` after every call of the node and
 :meth:`GroundService.finish` at the end. This is where the ground's I/O
 lives: SQLite writes and the wall clock; the node itself does none.

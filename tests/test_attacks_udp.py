@@ -23,7 +23,7 @@ from typing import Any
 
 import pytest
 
-from emulator.runtime.modes.simulate import simulate
+from emulator.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from protocol import lockstep
 from protocol.lockstep import Auth, Finish, Grant, Report

@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from emulator.cli import main
-from emulator.runtime.modes.simulate import simulate
+from emulator.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from emulator.study.campaign import load_grid, run_campaign
 from emulator.truth.config import ConfigError

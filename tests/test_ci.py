@@ -1,11 +1,11 @@
-"""emulator/fix/coop/ci.py: the distributed filter on exact data and by Monte Carlo."""
+"""emulator/coop/ci.py: the distributed filter on exact data and by Monte Carlo."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from emulator.fix.coop.ci import DistributedFilter, FilterStart
+from emulator.coop.ci import DistributedFilter, FilterStart
 from emulator.study import cooperative as coop
 from tests import coop_draws
 

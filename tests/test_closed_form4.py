@@ -1,10 +1,10 @@
-"""emulator/fix/snapshot/closed_form4.py: the n = 4 closed form in float lists."""
+"""emulator/kernels/closed_form4.py: the n = 4 closed form in float lists."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from emulator.fix.snapshot.closed_form4 import solve4
+from emulator.kernels.closed_form4 import solve4
 
 
 def test_solve4_matches_lapack() -> None:
@@ -19,7 +19,7 @@ def test_solve4_matches_lapack() -> None:
 def test_fix4_on_exact_data_is_the_truth() -> None:
     """Formations near level (a few tens of metres of height spread, as flown): the root
     it chooses is the truth, and the bias with it."""
-    from emulator.fix.snapshot.closed_form4 import fix4
+    from emulator.kernels.closed_form4 import fix4
 
     rng = np.random.default_rng(3)
     leader = np.array([3_979_000.0, 1_418_000.0, 4_765_000.0])

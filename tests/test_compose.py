@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from emulator.runtime.modes.simulate import simulate
+from emulator.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from emulator.runtime.shells.sync import release, reset
 from protocol.signing import new_key_file

@@ -1,4 +1,4 @@
-"""emulator/fix/coop/dead_reckoning.py: a member's GNSS pass-through and dead reckoning."""
+"""emulator/coop/dead_reckoning.py: a member's GNSS pass-through and dead reckoning."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from emulator.fix.coop.dead_reckoning import DeadReckoning
-from emulator.fix.coop.network import MemberEstimator
+from emulator.coop.dead_reckoning import DeadReckoning
+from emulator.coop.network import MemberEstimator
 from emulator.models.inertial import InertialConfig
 
 FIX = np.array([4e6, 1e6, 4.7e6])

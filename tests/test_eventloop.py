@@ -36,7 +36,7 @@ def test_without_uvloop_auto_falls_back_and_uvloop_is_an_error(
 def test_auto_is_uvloop_in_lockstep_and_asyncio_when_paced() -> None:
     """uvloop's timers are whole milliseconds: paced at 25 its fix latency p99 was 49.7 ms
     against asyncio's 8.5 ms (docs/BENCHMARKS.md); in lockstep no timer paces anything."""
-    from emulator.runtime.processes.launcher import _loop
+    from emulator.processes.launcher import _loop
     from emulator.runtime.run.options import UavOptions
 
     assert _loop(UavOptions(sysid=1, lockstep=True)) == "auto"

@@ -10,8 +10,8 @@ import pytest
 from emulator.devices.channel import packet_error_rate, timing_sigma_s
 from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig, RadioConfig
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import GroundOptions
 from emulator.truth.config import ConfigError
 from ground.core.store import FixStore

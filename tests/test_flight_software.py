@@ -13,11 +13,11 @@ from emulator.devices.clock import ClockModel
 from emulator.devices.config import ClockConfig
 from emulator.devices.inertial import InertialSensor
 from emulator.models.inertial import InertialConfig
+from emulator.modes.simulate import simulate
 from emulator.node.clock_line import line_fit
 from emulator.node.flight_software import FlightSoftware
 from emulator.node.radio import RangeMeasurement
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from emulator.truth.config import ConfigError
 from ground.core.store import FixStore

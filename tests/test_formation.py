@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from emulator.fix import dop
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from emulator.truth.config import ConfigError
 from emulator.truth.formation import FormationConfig, offsets

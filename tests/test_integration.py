@@ -14,8 +14,8 @@ from typing import Any
 import pytest
 
 from emulator.cli import main
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from protocol.ports import uav_port
 from tests.conftest import free_base_port, gcs_port

@@ -1,11 +1,11 @@
-"""emulator/fix/kalman.py: the one scalar update, against the textbook form."""
+"""emulator/models/kalman.py: the one scalar update, against the textbook form."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from emulator.fix.kalman import scalar_update, symmetric
+from emulator.models.kalman import scalar_update, symmetric
 
 RNG = np.random.default_rng(7)
 

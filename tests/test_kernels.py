@@ -16,8 +16,8 @@ import sys
 import numpy as np
 import pytest
 
+from emulator.modes.verify import load_references
 from emulator.plan.scenario import shipped_scenarios
-from emulator.runtime.modes.verify import load_references
 
 DURATION_S = 30
 #: numpy 2.4 names its x86-64 levels; older numpy takes the features themselves

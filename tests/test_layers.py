@@ -1,10 +1,11 @@
 """The layers' imports point one way only, and no module imports itself back.
 
-protocol <- emulator.truth <- emulator.models <- emulator.devices, emulator.fix <- emulator.plan
-<- emulator.node <- emulator.runtime <- emulator.study <- emulator.cli. ground sits beside the
-node layer: it may import protocol and emulator.truth.geodesy (the one ENU
-source) and nothing else of the emulator; of the emulator only runtime and cli
-import ground. Every import counts, inside functions too.
+protocol <- emulator.truth <- emulator.models, kernels <- emulator.devices, coop <- emulator.fix
+<- emulator.plan <- emulator.node <- emulator.runtime <- modes <- view <- processes
+<- emulator.study <- emulator.cli. ground sits beside the node layer: it may
+import protocol and emulator.truth.geodesy (the one ENU source) and nothing
+else of the emulator; of the emulator only the run's packages (runtime, modes,
+view, processes) and cli import ground. Every import counts, inside functions too.
 """
 
 from __future__ import annotations
@@ -22,20 +23,31 @@ LAYERS: dict[str, int] = {
     "protocol": 0,
     "emulator.truth": 1,
     "emulator.scenarios": 1,  # data: the scenario files shipped with the package
-    "emulator.models": 2,  # the sensors' error models, read by devices, fix, bounds
+    "emulator.models": 2,  # the sensors' error models and the Kalman update, shared by all
+    "emulator.kernels": 2,  # the fix's arithmetic kernels (pure functions of arrays)
     "emulator.devices": 3,
-    "emulator.fix": 3,
-    "emulator.plan": 4,  # the scenario loader: composes the devices' and the fix's configs
-    "emulator.node": 5,
-    "ground": 5,
-    "emulator.runtime": 6,
-    "emulator.study": 7,
-    "emulator.cli": 8,
-    "emulator": 9,  # the package's facade, emulator/__init__.py
+    "emulator.coop": 3,  # the cooperative estimators
+    "emulator.fix": 4,  # the leader's estimators and the one registry of both kinds
+    "emulator.plan": 5,  # the scenario loader: composes the devices' and the fix's configs
+    "emulator.node": 6,
+    "ground": 6,
+    "emulator.runtime": 7,  # the run (options, layout, directory) and its shells
+    "emulator.modes": 8,  # simulate, replay, verify
+    "emulator.view": 9,  # the live and the finished run's view
+    "emulator.processes": 10,  # the processes of a run over UDP
+    "emulator.study": 11,
+    "emulator.cli": 12,
+    "emulator": 13,  # the package's facade, emulator/__init__.py
 }
 #: the one exception to "ground imports only protocol"
 GROUND_MAY_IMPORT = ("emulator.truth.geodesy",)
-IMPORTS_GROUND = ("emulator.runtime", "emulator.cli")
+IMPORTS_GROUND = (
+    "emulator.runtime",
+    "emulator.modes",
+    "emulator.view",
+    "emulator.processes",
+    "emulator.cli",
+)
 
 
 def module_name(path: Path) -> str:
@@ -84,7 +96,7 @@ def violations(graph: dict[str, set[str]]) -> list[str]:
             ld = layer(dst)
             if dst.startswith("ground") and not src.startswith("ground"):
                 if not src.startswith(IMPORTS_GROUND):
-                    bad.append(f"{src} -> {dst}: only runtime and cli import ground")
+                    bad.append(f"{src} -> {dst}: only the run's packages and cli import ground")
                 continue
             if src.startswith("ground") and not dst.startswith(("ground", "protocol")):
                 if dst not in GROUND_MAY_IMPORT:
@@ -148,9 +160,7 @@ def test_no_import_cycles() -> None:
 def test_the_checks_catch_what_they_forbid() -> None:
     graph = {
         "protocol.codec": {"emulator.node.base"},  # upwards
-        "emulator.fix.snapshot.solve": {
-            "emulator.devices.clock"
-        },  # sideways between two layers of rank 2
+        "emulator.coop.ci": {"emulator.devices.clock"},  # sideways between two of rank 3
         "emulator.plan.scenario": {"ground.core.monitor"},  # the emulator into ground
         "ground.core.monitor": {"emulator.fix.snapshot.solve"},  # ground into the emulator
         "emulator.node.a": {"emulator.node.b"},
@@ -162,12 +172,13 @@ def test_the_checks_catch_what_they_forbid() -> None:
 
 @pytest.mark.parametrize(
     "path",
-    ["shells/shell", "shells/memnet", "shells/sync", "shells/lockstep", "run/options",
-     "run/layout", "processes/launcher", "modes/simulate", "modes/replay", "view/viewer"],
+    ["runtime/shells/shell", "runtime/shells/memnet", "runtime/shells/sync",
+     "runtime/shells/lockstep", "runtime/run/options", "runtime/run/layout",
+     "processes/launcher", "modes/simulate", "modes/replay", "view/viewer"],
 )  # fmt: skip
 def test_runtime_modules_are_where_the_code_map_says(path: str) -> None:
-    """runtime/ by concern (docs/ARCHITECTURE.md's map)."""
-    assert (ROOT / "emulator" / "runtime" / f"{path}.py").exists()
+    """The run's code by concern (docs/ARCHITECTURE.md's map)."""
+    assert (ROOT / "emulator" / f"{path}.py").exists()
 
 
 #: the packages whose every module has a test module of its own name
@@ -176,7 +187,7 @@ TESTED_ONE_BY_ONE = (
     "emulator/fix",
     "emulator/fix/snapshot",
     "emulator/fix/filter",
-    "emulator/fix/coop",
+    "emulator/coop",
     "emulator/models",
     "protocol",
 )
@@ -208,7 +219,7 @@ def test_a_process_of_a_run_starts_without_scipy_or_matplotlib() -> None:
     import sys
 
     code = (
-        "import sys, emulator.cli, emulator.runtime.processes.launcher, ground.service; "
+        "import sys, emulator.cli, emulator.processes.launcher, ground.service; "
         "print(sorted(m for m in ('scipy', 'matplotlib') if m in sys.modules))"
     )
     out = subprocess.run(

@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from emulator.modes.simulate import build_network, simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.modes.simulate import build_network, simulate
 from emulator.runtime.run.layout import RunLayout
 from emulator.runtime.run.options import SimulateOptions
 from emulator.runtime.shells.lockstep import ClockDesk, LockstepNode, participants, run_auth

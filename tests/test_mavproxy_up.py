@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from emulator.runtime.processes.mavproxy import BOOT, MavProxyLaunch, _interpreter, find_mavproxy
+from emulator.processes.mavproxy import BOOT, MavProxyLaunch, _interpreter, find_mavproxy
 from ground.core.tlog import read_tlog
 from protocol.codec import Decoder
 from protocol.dialect import dialect_module_path, load_dialect

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from emulator import FormationFlight, Scenario
+from emulator.coop.ci import MemberFilter
+from emulator.coop.dead_reckoning import DeadReckoning
 from emulator.devices.config import NavigationConfig, SensorsConfig
 from emulator.devices.fault_plan import GnssJammer
-from emulator.fix.coop.ci import MemberFilter
-from emulator.fix.coop.dead_reckoning import DeadReckoning
 from emulator.models.inertial import InertialConfig
 from emulator.node import MemberNode
 from emulator.node.member_software import BEACON_AGE_FRAMES

@@ -174,7 +174,7 @@ def test_the_study_measures_the_flown_wls_baro(flight: FormationFlight, tmp_path
     """One-way + baro at k 0.5 white over the flight's first 10 s: the study's horizontal
     RMS is the flown leader's within Monte Carlo spread (they were two copies that
     disagreed: the study said 35 m while the flown one lost 98% of its fixes)."""
-    from emulator.runtime.modes.simulate import simulate
+    from emulator.modes.simulate import simulate
     from emulator.runtime.run.options import SimulateOptions
     from ground.core.store import FixStore
 

@@ -1,4 +1,4 @@
-"""emulator/fix/coop/network.py: every pair, the network Fisher information, the epoch."""
+"""emulator/coop/network.py: every pair, the network Fisher information, the epoch."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from emulator.fix.coop.network import (
+from emulator.coop.network import (
     NetworkEpoch,
     all_pairs,
     snapshot_information,

@@ -126,7 +126,7 @@ def test_parse_address() -> None:
 
 
 def test_a_profiled_process_writes_its_profile_and_its_top_functions(tmp_path: Path) -> None:
-    from emulator.runtime.processes.profiling import profiled, top_functions
+    from emulator.processes.profiling import profiled, top_functions
 
     def busy() -> int:
         return sum(i * i for i in range(200_000))

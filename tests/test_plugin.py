@@ -14,8 +14,8 @@ import pytest
 from emulator import FormationFlight, load_scenario
 from emulator.devices.config import ClockConfig
 from emulator.fix.api import EstimatorError, checked_covariance
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from protocol.dialect import Dialect
 from protocol.status import FixStatus

@@ -136,7 +136,7 @@ def test_the_report_leads_with_its_verdict(run: Path) -> None:
 
 
 def test_a_shipped_run_is_matched_against_its_reference(tmp_path: Path) -> None:
-    from emulator.runtime.modes.verify import reference_verdict
+    from emulator.modes.verify import reference_verdict
     from ground.outputs.html import run_record, verdict
 
     out = tmp_path / "run"

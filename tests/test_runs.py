@@ -95,7 +95,7 @@ def test_impossible_summaries_are_never_written(bad: dict[str, float]) -> None:
 
 
 def test_an_interrupted_run_reports_only_what_was_flown(tmp_path: Path) -> None:
-    from emulator.runtime.modes.simulate import build_network
+    from emulator.modes.simulate import build_network
     from emulator.runtime.run.options import SimulateOptions
     from ground.service import GroundService
 

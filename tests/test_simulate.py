@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from ground.core.tlog import read_run_tlog
 from protocol.signing import new_key_file

@@ -1,4 +1,4 @@
-"""The one-epoch closed form (emulator/fix/snapshot/single.py) is the batch path to the last bit."""
+"""The one-epoch closed form (emulator/kernels/single.py) is the batch path to the last bit."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from emulator import FormationFlight
 from emulator.fix import Fix, dop, solve_fix
-from emulator.fix.snapshot.solvers import line_of_sight_matrix
+from emulator.kernels.solvers import line_of_sight_matrix
 from protocol.status import FixStatus
 
 CENTRE = np.array([3979461.0, 1418527.0, 4764761.0])

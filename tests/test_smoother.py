@@ -1,11 +1,11 @@
-"""emulator/fix/coop/smoother.py: the factor-graph smoother on exact data and by Monte Carlo."""
+"""emulator/coop/smoother.py: the factor-graph smoother on exact data and by Monte Carlo."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from emulator.fix.coop.smoother import FactorGraphSmoother
+from emulator.coop.smoother import FactorGraphSmoother
 from emulator.study import cooperative as coop
 from tests import coop_draws
 

@@ -1,4 +1,4 @@
-"""emulator/fix/snapshot/solvers.py: both roots (closed form, the paper's), the Jacobian."""
+"""emulator/kernels/solvers.py: both roots (closed form, the paper's), the Jacobian."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def _geometry(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 def test_one_of_the_closed_form_roots_is_the_truth() -> None:
-    from emulator.fix.snapshot.solvers import closed_form_roots, paper_roots
+    from emulator.kernels.solvers import closed_form_roots, paper_roots
 
     for n in (4, 6):
         anchors, leader, bias = _geometry(n, n)
@@ -38,7 +38,7 @@ def test_one_of_the_closed_form_roots_is_the_truth() -> None:
 
 
 def test_the_jacobian_is_the_lines_of_sight_and_one() -> None:
-    from emulator.fix.snapshot.solvers import line_of_sight_matrix
+    from emulator.kernels.solvers import line_of_sight_matrix
 
     anchors, leader, _ = _geometry(1, 5)
     h = line_of_sight_matrix(leader, anchors)

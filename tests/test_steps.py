@@ -1,10 +1,10 @@
-"""emulator/fix/coop/steps.py: the cooperative filters' prediction, the model's step."""
+"""emulator/coop/steps.py: the cooperative filters' prediction, the model's step."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from emulator.fix.coop.steps import predict, start_state
+from emulator.coop.steps import predict, start_state
 from emulator.models.inertial import MODELLED
 
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from emulator.cli import main
+from emulator.modes import verify
 from emulator.plan.scenario import shipped_scenarios
-from emulator.runtime.modes import verify
 from emulator.truth.config import ConfigError
 
 

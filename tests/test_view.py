@@ -11,10 +11,10 @@ import numpy as np
 import pymap3d
 import pytest
 
-from emulator.runtime.modes.simulate import simulate
+from emulator.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
-from emulator.runtime.view.show import find_run, finished_run
-from emulator.runtime.view.viewer import GUARD, offline_index
+from emulator.view.show import find_run, finished_run
+from emulator.view.viewer import GUARD, offline_index
 from ground.outputs.export import KML_NS, write_geojson, write_kml, write_mcap
 from ground.outputs.view import LiveView, SceneBatch, fault_marks
 

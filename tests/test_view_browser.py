@@ -158,7 +158,7 @@ def test_up_with_view_shows_the_formation_in_a_real_browser(tmp_path: Path) -> N
 def test_view_of_a_finished_run_in_a_real_browser(tmp_path: Path) -> None:
     if CHROMIUM is None:
         pytest.skip("Debian's chromium is not installed (make tools installs it)")
-    from emulator.runtime.modes.simulate import simulate
+    from emulator.modes.simulate import simulate
     from emulator.runtime.run.options import SimulateOptions
 
     run_dir = tmp_path / "run"
@@ -179,7 +179,7 @@ def test_view_of_a_finished_run_in_a_real_browser(tmp_path: Path) -> None:
 
 
 def test_the_view_listens_on_loopback_only(tmp_path: Path) -> None:
-    from emulator.runtime.view.viewer import ViewServer
+    from emulator.view.viewer import ViewServer
 
     with ViewServer.start(tmp_path / "view") as server:
         out = subprocess.run(["ss", "-ltnp"], capture_output=True, text=True, check=True).stdout

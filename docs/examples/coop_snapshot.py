@@ -3,7 +3,7 @@
 Every epoch, weighted Gauss-Newton on every UAV's position at once from
 that epoch's measurements alone: the ranges between every pair, the GNSS
 fixes of the UAVs that have one and the baro heights. Its covariance is the
-inverse of the Fisher information (emulator.fix.coop.network.snapshot_information),
+inverse of the Fisher information (emulator.coop.network.snapshot_information),
 so on the study's draws it sits on the snapshot bound (Patwari et al.,
 "Locating the nodes", IEEE Signal Processing Magazine 22(4), 2005). It forgets
 everything between epochs, which is what the inertial estimators improve on.
@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.coop.network import NetworkEpoch, NetworkFix, snapshot_information
+from emulator.coop.network import NetworkEpoch, NetworkFix, snapshot_information
 from emulator.models.inertial import InertialConfig
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
 

@@ -107,26 +107,26 @@ def print_summary(summary: dict[str, Any]) -> None:
 
 
 def cmd_uav(args: argparse.Namespace) -> int:
-    from emulator.runtime.processes.launcher import run_uav
+    from emulator.processes.launcher import run_uav
 
     return run_uav(from_args(UavOptions, args))
 
 
 def cmd_ground(args: argparse.Namespace) -> int:
-    from emulator.runtime.processes.launcher import run_ground
+    from emulator.processes.launcher import run_ground
 
     print_summary(run_ground(from_args(GroundOptions, args)))
     return 0
 
 
 def cmd_up(args: argparse.Namespace) -> int:
-    from emulator.runtime.processes.launcher import up
+    from emulator.processes.launcher import up
 
     return up(from_args(UpOptions, args), verbose=args.verbose)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from emulator.runtime.modes.simulate import simulate
+    from emulator.modes.simulate import simulate
 
     opts = from_args(SimulateOptions, args)
     cores = os.cpu_count() or 1
@@ -165,7 +165,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     import json
 
-    from emulator.runtime.modes.replay import recorded_options, replay
+    from emulator.modes.replay import recorded_options, replay
     from emulator.runtime.run.rundir import find_run
 
     source = find_run(args.source)  # a demo's directory: its flight/
@@ -202,7 +202,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_verify(args: argparse.Namespace) -> int:
     import json
 
-    from emulator.runtime.modes import verify
+    from emulator.modes import verify
 
     args.file = args.file or verify.REFERENCE_FILE
     if args.duration is not None:  # no reference: this machine's digests, as JSON
@@ -228,8 +228,8 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from emulator.runtime.modes.verify import reference_verdict
-    from emulator.runtime.view.show import find_run
+    from emulator.modes.verify import reference_verdict
+    from emulator.view.show import find_run
     from ground.outputs.html import write_report
 
     run_dir = find_run(args.run_dir)  # the demo's directory: its flight/

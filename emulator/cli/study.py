@@ -218,7 +218,7 @@ def demo(
     ``speedup`` None flies in lockstep (no slot can be lost, the digest is the
     reference's); a number paces the flight at that many sim seconds per wall second.
     """
-    from emulator.runtime.processes.launcher import up
+    from emulator.processes.launcher import up
     from emulator.runtime.run.options import UpOptions
     from emulator.runtime.run.rundir import claim
 
@@ -270,7 +270,7 @@ def demo(
 
 def _say_reference(summary_path: Path) -> None:
     """MATCH or DIFFER: the demo flight's digest against the shipped whole-flight reference."""
-    from emulator.runtime.modes.verify import load_references
+    from emulator.modes.verify import load_references
 
     digest = json.loads(summary_path.read_text())["digest"]
     ref = next(r for r in load_references() if r.scenario == "paper.toml" and r.duration_s is None)

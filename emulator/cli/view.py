@@ -13,9 +13,9 @@ __all__ = ["cmd_export", "cmd_view"]
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from emulator.runtime.processes.lifetime import Interrupted, signals_interrupt
-    from emulator.runtime.view.show import finished_run
-    from emulator.runtime.view.viewer import ViewServer
+    from emulator.runtime.lifetime import Interrupted, signals_interrupt
+    from emulator.view.show import finished_run
+    from emulator.view.viewer import ViewServer
     from ground.outputs.rerun_view import RerunView
 
     run = finished_run(args.run_dir)
@@ -47,7 +47,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from emulator.runtime.view.show import finished_run
+    from emulator.view.show import finished_run
     from ground.outputs.export import write_geojson, write_kml, write_mcap
 
     run = finished_run(args.run_dir)

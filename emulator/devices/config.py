@@ -160,7 +160,7 @@ class NavigationConfig:
     #: "fixed": one draw per member for the whole flight; "white": a new draw every frame
     model: Literal["fixed", "white"] = "fixed"
     #: each member's own estimator from the ranges to the other members: a cooperative
-    #: method of the registry that a member can fly ("coop_ci": emulator.fix.coop.ci,
+    #: method of the registry that a member can fly ("coop_ci": emulator.coop.ci,
     #: or a plug-in's); "none": a denied member dead-reckons. Checked by the scenario.
     cooperative: str = "none"
 

@@ -3,7 +3,7 @@
 - :mod:`emulator.fix.snapshot`: one frame's fix (the paper's closed form,
   least squares, the baro-aided fix), its DOP, bounds and residual test;
 - :mod:`emulator.fix.filter`: the leader's tracking filter (EKF);
-- :mod:`emulator.fix.coop`: the formation's cooperative estimators and the
+- :mod:`emulator.coop`: the formation's cooperative estimators and the
   members' own;
 - :mod:`emulator.fix.registry`: every method by name, built-in or plug-in, of
   either kind; :mod:`emulator.fix.api` what a leader's method implements.

@@ -9,7 +9,7 @@ model: each algorithm one file, one registration line here):
   :func:`check` says whether a scenario can run it and :func:`build` makes
   the object the leader, replay and the study drive (:mod:`emulator.fix.api`).
 - ``cooperative``: the whole formation's positions from the ranges between
-  its UAVs (:mod:`emulator.fix.coop.network`): one of :data:`COOPERATIVE`, a
+  its UAVs (:mod:`emulator.coop.network`): one of :data:`COOPERATIVE`, a
   ``package.module:Class`` or an entry point of :data:`COOPERATIVE_GROUP`;
   :func:`build_cooperative` makes it for the study and the bench, and
   ``[navigation] cooperative`` flies the member's own estimator of one that
@@ -30,11 +30,11 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal
 
+from emulator.coop.ci import DistributedFilter, FilterStart, MemberFilter
+from emulator.coop.dead_reckoning import DeadReckoning
+from emulator.coop.network import CooperativeEstimator, MemberEstimator
 from emulator.fix.api import Estimator, Needs
 from emulator.fix.config import Settings
-from emulator.fix.coop.ci import DistributedFilter, FilterStart, MemberFilter
-from emulator.fix.coop.dead_reckoning import DeadReckoning
-from emulator.fix.coop.network import CooperativeEstimator, MemberEstimator
 from emulator.fix.filter.ekf_estimator import EkfEstimator
 from emulator.fix.snapshot.estimators import Snapshot, WlsBaro
 from emulator.fix.snapshot.solve import SnapshotMethod
@@ -191,7 +191,7 @@ def _coop_ci(intersection: bool) -> CoopFactory:
 def _coop_smoother(
     motion: InertialConfig, start: FilterStart | None, options: Mapping[str, object]
 ) -> CooperativeEstimator:
-    from emulator.fix.coop.smoother import FactorGraphSmoother  # GTSAM: only when asked for
+    from emulator.coop.smoother import FactorGraphSmoother  # GTSAM: only when asked for
 
     opts = _options(
         "coop_smoother",

@@ -3,7 +3,7 @@
 It never sees truth: it gets the beacons its radio heard (emulator.node.member_radio),
 its inertial displacement since its last step, its GNSS fix (None while a
 ``gnss_jammer`` denies it) and its baro height, and steps its estimator once a
-frame in its slot (emulator.fix.coop.network.MemberEstimator: covariance
+frame in its slot (emulator.coop.network.MemberEstimator: covariance
 intersection with ``[navigation] cooperative = "coop_ci"``, else dead
 reckoning). What its beacon then reports: its GNSS fix while it has one,
 else its own solution with the covariance it states.
@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.coop.network import HeardRange, MemberEstimator
 from emulator.devices.inertial import InertialSensor
-from emulator.fix.coop.network import HeardRange, MemberEstimator
 from emulator.node.member_radio import Heard
 from protocol.covariance import Cov6, pack_covariance
 

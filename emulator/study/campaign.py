@@ -251,7 +251,7 @@ def _check_cell(grid: Grid, cell: Cell) -> None:
 
 def run_cell(cell: Cell, scenario: str) -> dict[str, Any]:
     """One cell, in memory, in a temporary folder: its row (axes, metrics, cpu_s)."""
-    from emulator.runtime.modes.simulate import simulate
+    from emulator.modes.simulate import simulate
 
     t0 = time.process_time()
     with tempfile.TemporaryDirectory() as tmp:

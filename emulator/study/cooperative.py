@@ -1,7 +1,7 @@
 """The cooperative study: the whole formation positioned under GNSS jamming, against its bound.
 
 A draw (:func:`draw`) flies the scenario's formation and measures what every
-UAV measures (emulator.fix.coop.network's model): ranges between every pair at
+UAV measures (emulator.coop.network's model): ranges between every pair at
 the radio's link-budget accuracy, each UAV's GNSS where no ``gnss_jammer``
 denies it, its baro and its inertial displacement; B draws at once (common
 truth, independent errors from the seed). The estimators
@@ -9,7 +9,7 @@ truth, independent errors from the seed). The estimators
 (:func:`run`) and scored (:func:`score`) against truth and the bounds:
 
 - the snapshot bound, each epoch's network Cramér-Rao bound from that
-  epoch's measurements alone (emulator.fix.coop.network.snapshot_information);
+  epoch's measurements alone (emulator.coop.network.snapshot_information);
 - the motion bound, the posterior Cramér-Rao bound of the whole formation
   with the inertial model (:func:`motion_bound`): for this linear-Gaussian
   motion with nonlinear measurements it is the Kalman recursion of the
@@ -34,18 +34,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from emulator.coop.network import (
+    CooperativeEstimator,
+    NetworkEpoch,
+    all_pairs,
+    snapshot_information,
+)
 from emulator.devices.channel import link_range_sigma_m
 from emulator.devices.config import RadioConfig
 from emulator.devices.fault_plan import GnssJammer
 from emulator.devices.gnss import denied
 from emulator.devices.navigation import ErrorModel
 from emulator.devices.streams import cooperative_study_rng
-from emulator.fix.coop.network import (
-    CooperativeEstimator,
-    NetworkEpoch,
-    all_pairs,
-    snapshot_information,
-)
 from emulator.models.inertial import MODELLED, InertialConfig
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
 from emulator.truth.trajectory import FlightTruth, FormationFlight

@@ -111,7 +111,7 @@ def verdict(
     summary: dict[str, Any], record: dict[str, Any], reference: Reference = _no_reference
 ) -> Verdict:
     """The verdict of a run from its summary and its record; ``reference`` says whether its
-    digest is the shipped one (emulator.runtime.modes.verify.reference_verdict)."""
+    digest is the shipped one (emulator.modes.verify.reference_verdict)."""
     warnings = list(summary.get("warnings", []))
     complete = bool(summary.get("complete"))
     frames, planned = int(summary.get("frames", 0)), int(summary.get("frames_planned", 0))

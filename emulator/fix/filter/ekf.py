@@ -44,9 +44,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.kalman import scalar_update
 from emulator.fix.snapshot.integrity import chi2_ppf_of
 from emulator.models.inertial import MODELLED, InertialConfig
+from emulator.models.kalman import scalar_update
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_basis
 from emulator.truth.portable import matvec, norm, outer_sandwich, quad_form
 from protocol.units import C_MPS

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.snapshot.solvers import line_of_sight_matrix
+from emulator.kernels.solvers import line_of_sight_matrix
 from emulator.truth.geodesy import enu_rotation, enu_rotation_one
 from emulator.truth.portable import gram, inv_det_one, outer_sandwich, safe_inv
 

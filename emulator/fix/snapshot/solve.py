@@ -1,7 +1,7 @@
 """The telemetric fix: the leader's position and clock bias, with diagnostics.
 
 :func:`solve_fix` is the public entry point. It validates its input, runs a
-kernel from :mod:`emulator.fix.snapshot.solvers`, chooses one of the two roots, and
+kernel from :mod:`emulator.kernels.solvers`, chooses one of the two roots, and
 returns a :class:`Fix` with the dilution of precision (DOP) and the
 Cramér-Rao covariance available per epoch.
 
@@ -18,10 +18,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from emulator.fix.snapshot.closed_form4 import CHUNK, fix4
 from emulator.fix.snapshot.dop import Dop, crb, dop
-from emulator.fix.snapshot.single import check_one, fix4_one, residuals_one
-from emulator.fix.snapshot.solvers import (
+from emulator.kernels.closed_form4 import CHUNK, fix4
+from emulator.kernels.single import check_one, fix4_one, residuals_one
+from emulator.kernels.solvers import (
     EARTH_RADIUS_PAPER_M,
     closed_form_roots,
     gauss_newton,
@@ -236,7 +236,7 @@ def _choose(
     """Pick one of the two roots y (..., 2, 4); returns chosen, other, status.
 
     For "paper" (n = 4): the Earth-radius test. For "closed_form" this serves
-    n > 4 only; n = 4 chooses inside :func:`emulator.fix.snapshot.closed_form4.fix4`.
+    n > 4 only; n = 4 chooses inside :func:`emulator.kernels.closed_form4.fix4`.
     """
     p, b = y[..., :3], y[..., 3]
     ranges = rho[..., None, :] - b[..., None]  # (..., 2, n)
@@ -293,7 +293,7 @@ def solve_fix(
     method : "paper", "closed_form" or "wls"
         "paper" is the paper's section 2.3 (only the first four anchors, the
         Earth-radius root test; the prior is not used); "closed_form" the exact
-        algebraic solution of :func:`emulator.fix.snapshot.solvers.closed_form_roots`;
+        algebraic solution of :func:`emulator.kernels.solvers.closed_form_roots`;
         "wls" Gauss-Newton weighted least squares started from it.
     sigma_m : scalar or (..., n) m
         Range noise standard deviation: the weights of "wls", the chi-square
@@ -365,7 +365,7 @@ def _solve_one4(
     a: F64, pseudoranges: ArrayLike, prior: ArrayLike | None, sigma_m: ArrayLike
 ) -> Fix:
     """:func:`solve_fix` of one epoch of four anchors, closed form, in Python floats
-    (:mod:`emulator.fix.snapshot.single`): the batch path's answer without its per-array cost."""
+    (:mod:`emulator.kernels.single`): the batch path's answer without its per-array cost."""
     r = np.asarray(pseudoranges, dtype=float)
     if r.shape != (MIN_RANGES,):
         raise ValueError(

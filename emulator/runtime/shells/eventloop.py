@@ -3,7 +3,7 @@
 uvloop is a drop-in asyncio loop on libuv; the shells use only what both
 offer (datagram endpoints, call_later, signal handlers). Its timers are whole
 milliseconds, coarse for a paced run whose slot lasts under one, so the
-launcher's ``auto`` takes uvloop in lockstep only (emulator/runtime/processes/launcher.py).
+launcher's ``auto`` takes uvloop in lockstep only (emulator/processes/launcher.py).
 """
 
 from __future__ import annotations

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from emulator.modes.simulate import simulate
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario, shipped_scenarios
-from emulator.runtime.modes.simulate import simulate
 from emulator.runtime.run.options import SimulateOptions
 from emulator.truth.config import ConfigError, read_toml
 

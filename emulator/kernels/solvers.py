@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.snapshot.closed_form4 import closed_form4
+from emulator.kernels.closed_form4 import closed_form4
 from emulator.truth.portable import at_b, at_v, cross, dot, norm, solve, svd_tall
 
 __all__ = [

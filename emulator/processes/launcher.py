@@ -29,8 +29,11 @@ from typing import Any
 
 from emulator.node import LeaderNode
 from emulator.plan.scenario import Scenario
-from emulator.runtime.processes.counters import counters, merge_counters
-from emulator.runtime.processes.lifetime import (
+from emulator.processes.counters import counters, merge_counters
+from emulator.processes.mavproxy import MavProxyLaunch, find_mavproxy
+from emulator.processes.profiling import profiled
+from emulator.processes.supervisor import Child, Supervisor
+from emulator.runtime.lifetime import (
     PARENT_ENV,
     Interrupted,
     death_signal,
@@ -39,9 +42,6 @@ from emulator.runtime.processes.lifetime import (
     stopping,
     terminate,
 )
-from emulator.runtime.processes.mavproxy import MavProxyLaunch, find_mavproxy
-from emulator.runtime.processes.profiling import profiled
-from emulator.runtime.processes.supervisor import Child, Supervisor
 from emulator.runtime.run.flags import write_options
 from emulator.runtime.run.layout import RunLayout
 from emulator.runtime.run.options import (
@@ -55,8 +55,8 @@ from emulator.runtime.shells import eventloop
 from emulator.runtime.shells.lockstep import run_auth, serve_clock, serve_lockstep, uav_index
 from emulator.runtime.shells.shell import ShellStats, bind_udp, serve
 from emulator.runtime.shells.sync import reset, run_token, synchronise
-from emulator.runtime.view.show import flight_scene
-from emulator.runtime.view.viewer import ViewServer
+from emulator.view.show import flight_scene
+from emulator.view.viewer import ViewServer
 from ground.core.node import GroundConfig, GroundNode
 from ground.core.store import RunRecord, unfinished_run
 from ground.outputs.report import write_summary

@@ -3,7 +3,7 @@
 While its GNSS has a fix, the member reports it with the receiver's ``k^2 I``.
 Denied, it adds its inertial displacement of each epoch to the last solution
 and predicts the covariance of ``[p, u]`` with the inertial model's step
-(emulator.fix.coop.steps.predict, the same prediction as every cooperative
+(emulator.coop.steps.predict, the same prediction as every cooperative
 filter's): from the last fix's ``k^2`` and the bias's own variance, it grows
 with the time since the fix (the velocity noise as a random walk of the
 position, the bias as its integrated drift).
@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.coop.network import HeardRange
-from emulator.fix.coop.steps import predict, start_state
+from emulator.coop.network import HeardRange
+from emulator.coop.steps import predict, start_state
 from emulator.models.inertial import InertialConfig
 
 __all__ = ["DeadReckoning"]

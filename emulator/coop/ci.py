@@ -37,10 +37,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.coop.network import HeardRange, NetworkEpoch, NetworkFix
-from emulator.fix.coop.steps import own_sensors, predict, start_state
-from emulator.fix.kalman import symmetric
+from emulator.coop.network import HeardRange, NetworkEpoch, NetworkFix
+from emulator.coop.steps import own_sensors, predict, start_state
 from emulator.models.inertial import MODELLED, InertialConfig
+from emulator.models.kalman import symmetric
 from emulator.truth.portable import inv_det, matmul, matvec, norm, quad_form
 
 __all__ = [
@@ -195,7 +195,7 @@ def ci_update(
 
 
 class MemberFilter:
-    """One UAV's own cooperative filter (a member estimator, emulator.fix.coop.network):
+    """One UAV's own cooperative filter (a member estimator, emulator.coop.network):
     the same steps as :class:`DistributedFilter`, fed what this UAV heard since its last
     step."""
 

@@ -4,9 +4,9 @@ A UAV's state is ``x = [p (3), u (3)]`` (ECEF position, inertial velocity
 bias) with covariance ``P (6, 6)``: :func:`start_state` starts it,
 :func:`predict` moves it over an epoch with the inertial displacement (the
 model's step, emulator.models.inertial), :func:`own_sensors` takes its own
-GNSS fix and baro height (emulator.fix.kalman's scalar update). Covariance
-intersection (emulator.fix.coop.ci) and dead reckoning
-(emulator.fix.coop.dead_reckoning) are made of them.
+GNSS fix and baro height (emulator.models.kalman's scalar update). Covariance
+intersection (emulator.coop.ci) and dead reckoning
+(emulator.coop.dead_reckoning) are made of them.
 
 Only bit-portable arithmetic (emulator.truth.portable).
 """
@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.kalman import scalar_update, symmetric
 from emulator.models.inertial import InertialConfig
+from emulator.models.kalman import scalar_update, symmetric
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation
 from emulator.truth.portable import outer_sandwich
 
@@ -49,7 +49,7 @@ def predict(x: F64, p: F64, d: F64, dt: float, motion: InertialConfig) -> tuple[
 
 
 def _update(x: F64, p: F64, h: F64, innov: F64, var: F64) -> tuple[F64, F64]:
-    """One scalar update of every filter (emulator.fix.kalman); ``var`` inf: no update."""
+    """One scalar update of every filter (emulator.models.kalman); ``var`` inf: no update."""
     x, p, _ = scalar_update(x, p, h, innov, var)
     return x, symmetric(p)
 

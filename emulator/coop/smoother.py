@@ -2,7 +2,7 @@
 
 The leader gathers every epoch's measurements of the whole formation (every
 pair's range, every UAV's GNSS when it has one, baro and inertial
-displacement: emulator.fix.coop.network) and keeps one factor graph over the
+displacement: emulator.coop.network) and keeps one factor graph over the
 last ``window_s`` seconds of every UAV's position ``x_i(t)`` and inertial
 velocity bias ``u_i(t)``:
 
@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.fix.coop.ci import FilterStart
-from emulator.fix.coop.network import NetworkEpoch, NetworkFix
+from emulator.coop.ci import FilterStart
+from emulator.coop.network import NetworkEpoch, NetworkFix
 from emulator.models.inertial import MODELLED, InertialConfig
 from emulator.truth.geodesy import ecef2geodetic_rad, enu_rotation_one
 from emulator.truth.portable import norm

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
-from emulator.runtime.processes.lifetime import death_signal, terminate
+from emulator.runtime.lifetime import death_signal, terminate
 from protocol.extras import require
 
 __all__ = ["GUARD", "OfflinePage", "ViewServer", "free_tcp_port", "offline_index"]

@@ -3,7 +3,7 @@
 The leader solves one epoch per frame. Through numpy that is a batch of one,
 and every array operation costs its fixed overhead (about a microsecond) on
 four numbers: the batch path spends about 0.5 ms per fix on overhead alone.
-This module is :func:`emulator.fix.snapshot.closed_form4.fix4` for a single epoch,
+This module is :func:`emulator.kernels.closed_form4.fix4` for a single epoch,
 written operation for operation in the same order on Python floats, so its
 results are the batch path's to the last bit (IEEE-754 +, -, *, / and sqrt are
 correctly rounded in both; ``tests/test_single.py`` holds them equal).
@@ -19,7 +19,7 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple, cast
 
-from emulator.fix.snapshot.closed_form4 import det3, differenced, line_quadratic, solve4
+from emulator.kernels.closed_form4 import det3, differenced, line_quadratic, solve4
 from emulator.truth.geodesy import INV_A2, INV_B2
 
 __all__ = ["One4", "check_one", "fix4_one", "residuals_one"]

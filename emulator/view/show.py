@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from emulator.devices.fault_plan import NEVER_S, Fault
-from emulator.runtime.modes.replay import _check_scenario
+from emulator.modes.replay import _check_scenario
 from emulator.runtime.run.options import SimulateOptions
 from emulator.runtime.run.rundir import find_run
 from emulator.truth.trajectory import FormationFlight
