@@ -35,6 +35,7 @@ from emulator import FormationFlight
 from emulator.coop.network import all_pairs
 from emulator.plan.scenario import DEFAULT_SCENARIO, load_scenario
 from emulator.study import cooperative as coop
+from emulator.study import cooperative_bounds as bounds
 
 METHODS = ("coop_smoother", "coop_ci", "coop_naive")
 JAM_AT_S, SCORE_FROM_S = 10.0, 30.0
@@ -55,7 +56,7 @@ def flight_of(geometry: str) -> FormationFlight:
         return FormationFlight(load_scenario(path))
 
 
-def case(args: tuple[str, str, float, int, float]) -> coop.CaseResult:
+def case(args: tuple[str, str, float, int, float]) -> bounds.CaseResult:
     geometry, gnss, k, seeds, duration = args
     flight = flight_of(geometry)
     sysids = flight.states([0.0]).sysids
@@ -66,7 +67,7 @@ def case(args: tuple[str, str, float, int, float]) -> coop.CaseResult:
         duration_s=duration,
         seeds=seeds,
     )
-    return coop.evaluate(
+    return bounds.evaluate(
         f"{geometry}, {gnss}, k {k:g}", flight, setup, METHODS, from_s=SCORE_FROM_S
     )
 
@@ -76,7 +77,7 @@ def verdict(ok: bool) -> str:
 
 
 def report_main(
-    results: dict[tuple[str, str, float], coop.CaseResult], seeds: int
+    results: dict[tuple[str, str, float], bounds.CaseResult], seeds: int
 ) -> list[dict[str, object]]:
     rows: list[dict[str, object]] = []
     for geometry in ("paper", "ring of 8"):
@@ -121,7 +122,7 @@ def report_main(
 
 
 def report_none(
-    results: dict[tuple[str, str, float], coop.CaseResult], seeds: int
+    results: dict[tuple[str, str, float], bounds.CaseResult], seeds: int
 ) -> list[dict[str, object]]:
     """The targets with no UAV keeping GNSS: relative positions, drift, NEES."""
     from scipy.stats import chi2
@@ -156,7 +157,9 @@ def report_none(
     return rows
 
 
-def report_table(results: dict[tuple[str, str, float], coop.CaseResult]) -> list[dict[str, object]]:
+def report_table(
+    results: dict[tuple[str, str, float], bounds.CaseResult],
+) -> list[dict[str, object]]:
     print("\nThe denied UAVs' horizontal RMS, m (mean over them), two members keeping GNSS:")
     print(
         f"{'formation':<11} {'k m':>5} {'snapshot CRB':>13} {'motion CRB':>11} "
@@ -199,7 +202,7 @@ def cost_of_ranges() -> list[dict[str, float]]:
             flight = FormationFlight(load_scenario(path))
         n = members + 1
         setup = coop.CoopSetup(duration_s=20.0, seeds=1)
-        r = coop.evaluate(
+        r = bounds.evaluate(
             f"ring {members}", flight, setup, ("coop_smoother", "coop_ci"), from_s=5.0
         )
         pairs = len(all_pairs(n))
@@ -229,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs += [(g, "none keep", 0.5, args.seeds, args.duration) for g in ("paper", "ring of 8")]
     if args.only == "none-keep":
         jobs = [j for j in jobs if j[1] == "none keep"]
-    results: dict[tuple[str, str, float], coop.CaseResult] = {}
+    results: dict[tuple[str, str, float], bounds.CaseResult] = {}
     with concurrent.futures.ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = {pool.submit(case, j): j for j in jobs}
         for i, fut in enumerate(concurrent.futures.as_completed(futures), 1):

@@ -9,6 +9,7 @@ import numpy as np
 from emulator import FormationFlight
 from emulator.plan.scenario import load_scenario
 from emulator.study import cooperative as coop
+from emulator.study import cooperative_bounds as bounds
 
 KEEP = (4, 5)  # the two members that keep their GNSS in these tests
 
@@ -35,4 +36,4 @@ def noisy() -> tuple[coop.CoopSetup, coop.Draw, np.ndarray, coop.MotionBound]:
     """40 s, 6 draws, k = 0.5 white, three UAVs losing GNSS at 5 s, and the bounds."""
     setup = coop.CoopSetup(jammers=(jammed(),), duration_s=40.0, seeds=6)
     d = coop.draw(paper_flight(), setup)
-    return setup, d, coop.snapshot_bound(d, setup), coop.motion_bound(d, setup)
+    return setup, d, bounds.snapshot_bound(d, setup), bounds.motion_bound(d, setup)

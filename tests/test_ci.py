@@ -7,6 +7,7 @@ import pytest
 
 from emulator.coop.ci import DistributedFilter, FilterStart
 from emulator.study import cooperative as coop
+from emulator.study import cooperative_bounds as bounds
 from tests import coop_draws
 
 
@@ -56,6 +57,6 @@ def test_with_no_gnss_at_all_the_filter_holds_the_formation() -> None:
                            seeds=4)  # fmt: skip
     d = coop.draw(flight, setup)
     track = coop.run(lambda: DistributedFilter(setup.motion), d, batched=True)
-    s = coop.score(d, track, coop.snapshot_bound(d, setup), coop.motion_bound(d, setup),
+    s = coop.score(d, track, bounds.snapshot_bound(d, setup), bounds.motion_bound(d, setup),
                    from_s=15.0)  # fmt: skip
     assert s.relative_rms_m < 1.0 and s.nees < s.nees_band[1]

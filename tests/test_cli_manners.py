@@ -96,7 +96,7 @@ def test_the_final_table_fits_without_a_terminal(tmp_path: Path) -> None:
 
 
 def test_a_long_paced_run_says_how_to_shorten_it() -> None:
-    from emulator.processes.launcher import _pace
+    from emulator.processes.up import _pace
 
     # the whole paper flight at speedup 1: 19 minutes, and the way out is named
     assert _pace(1.0, 1125.0) == (

@@ -15,6 +15,7 @@ from emulator.devices.fault_plan import GnssJammer
 from emulator.devices.gnss import GNSS_SIGNAL_DBM, denied, jamming_to_signal_db
 from emulator.fix.registry import COOPERATIVE, MethodError, build_cooperative
 from emulator.study import cooperative as coop
+from emulator.study import cooperative_bounds as bounds
 from emulator.truth.config import ConfigError
 from protocol.units import C_MPS
 from tests import coop_draws
@@ -147,5 +148,5 @@ def _old_motion_bound(d: coop.Draw, setup: coop.CoopSetup) -> np.ndarray:
 def test_the_motion_bound_keeps_its_old_figures_with_the_one_fisher_builder() -> None:
     setup = coop.CoopSetup(jammers=(coop_draws.jammed(start_s=1.0),), duration_s=3.0, seeds=1)
     d = coop.draw(coop_draws.paper_flight(), setup)
-    new = coop.motion_bound(d, setup).marginal
+    new = bounds.motion_bound(d, setup).marginal
     np.testing.assert_allclose(new, _old_motion_bound(d, setup), rtol=1e-8, atol=1e-12)

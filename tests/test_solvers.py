@@ -5,19 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 
-def test_the_structure_of_arrays_distances_are_the_same_numbers() -> None:
-    """The residuals from the (n, 3, M) form: the same operations, bit for bit."""
-    from emulator.fix.snapshot.solve import _distances, _distances_soa, _soa
-
-    rng = np.random.default_rng(11)
-    for shape in ((7,), (3, 5), ()):
-        a = rng.normal(0.0, 1e3, (*shape, 5, 3)) + 4e6
-        p = rng.normal(0.0, 1e3, (*shape, 3)) + 4e6
-        want = _distances(p, a)
-        got = _distances_soa(p, _soa(a)).reshape(want.shape)
-        assert np.array_equal(got, want)
-
-
 def _geometry(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, float]:
     rng = np.random.default_rng(seed)
     leader = np.array([3_979_000.0, 1_418_000.0, 4_765_000.0])

@@ -120,7 +120,7 @@ def cmd_ground(args: argparse.Namespace) -> int:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
-    from emulator.processes.launcher import up
+    from emulator.processes.up import up
 
     return up(from_args(UpOptions, args), verbose=args.verbose)
 
@@ -151,7 +151,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from emulator.cli.study import demo
+    from emulator.cli.demo import demo
 
     return demo(
         args.scenario,

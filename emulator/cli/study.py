@@ -25,9 +25,7 @@ from emulator.plan.scenario import Scenario, load_scenario
 from emulator.truth.trajectory import FormationFlight
 
 __all__ = [
-    "DEMO_KS",
     "cooperative_geometry",
-    "demo",
     "geometry",
     "scenario_with",
     "sweep",
@@ -35,8 +33,6 @@ __all__ = [
 ]
 
 #: The k values of the demo's short study (the paper's 0.5 and 3, and exact data).
-DEMO_KS = (0.0, 0.5, 3.0)
-DEMO_DRAWS = 10
 #: The sweep's table is at least this wide, so that no column wraps.
 TABLE_WIDTH = 120
 
@@ -205,85 +201,6 @@ def geometry(
     return 0
 
 
-def demo(
-    scenario_path: Path | None,
-    run_dir: Path | None,
-    *,
-    speedup: float | None,
-    base_port: int,
-    overwrite: bool = False,
-) -> int:
-    """The main job: the paper's flight as UAV processes and the ground, then the k study.
-
-    ``speedup`` None flies in lockstep (no slot can be lost, the digest is the
-    reference's); a number paces the flight at that many sim seconds per wall second.
-    """
-    from emulator.processes.launcher import up
-    from emulator.runtime.run.options import UpOptions
-    from emulator.runtime.run.rundir import claim
-
-    scenario = scenario_with(scenario_path)
-    run_dir = claim(run_dir, overwrite=overwrite)
-    from emulator.runtime.run.layout import members_error
-
-    print(f"tsitl demo: everything goes to {run_dir}", flush=True)
-    print(f"tsitl demo: {scenario.name}, the members' error {members_error(scenario)}")
-    code = trajectory(
-        scenario, rate_hz=10.0, csv=run_dir / "truth.csv", plot=run_dir / "tracks.png"
-    )
-    if code != 0:
-        return code
-    flight_opts = UpOptions(
-        speedup=speedup or 1.0,
-        lockstep=speedup is None,
-        base_port=base_port,
-        run_dir=run_dir / "flight",
-    )
-    if scenario_path is not None:
-        flight_opts = dataclasses.replace(flight_opts, scenario=scenario_path)
-    code = up(flight_opts)
-    if code != 0:
-        return code
-    code = sweep(
-        scenario,
-        ks=DEMO_KS,
-        methods=METHODS,
-        draws=DEMO_DRAWS,
-        model="fixed",
-        seed=None,
-        rate_hz=1.0,
-        json_path=run_dir / "sweep.json",
-        plots=run_dir / "sweep",
-        command=f"tsitl sweep --k {','.join(f'{k:g}' for k in DEMO_KS)} --draws {DEMO_DRAWS}",
-    )
-    print(
-        f"what it shows: {run_dir}/flight/error.png and tracks.png, the leader's fix minus "
-        "truth over the flight; consistency.png, that error against the fix's own sigma; "
-        f"{run_dir}/sweep/, the same geometry with member errors of k = "
-        f"{', '.join(f'{k:g}' for k in DEMO_KS)} m, where the paper's one-way ranging "
-        "amplifies them (README: which configuration to pick)"
-    )
-    if scenario_path is None:  # the shipped paper flight: it has a reference digest
-        _say_reference(run_dir / "flight" / "summary.json")
-    return code
-
-
-def _say_reference(summary_path: Path) -> None:
-    """MATCH or DIFFER: the demo flight's digest against the shipped whole-flight reference."""
-    from emulator.modes.verify import load_references
-
-    digest = json.loads(summary_path.read_text())["digest"]
-    ref = next(r for r in load_references() if r.scenario == "paper.toml" and r.duration_s is None)
-    if digest == ref.digest:
-        print(f"reference digest: MATCH ({digest[:16]}, emulator/scenarios/digests.toml)")
-    else:
-        print(
-            f"reference digest: DIFFER (reference {ref.digest[:16]}, this run {digest[:16]}): "
-            "a paced run that lost slots, or this machine computes other numbers; "
-            "`tsitl verify` tells which"
-        )
-
-
 def campaign(
     grid_path: Path,
     out: Path,
@@ -344,6 +261,7 @@ def cooperative_geometry(
     from emulator.devices.gnss import gnss_jammers
     from emulator.models.inertial import MODELLED
     from emulator.study import cooperative as coop
+    from emulator.study import cooperative_bounds as bounds
 
     if not (k_m > 0.0 and rate_hz > 0.0):
         raise ValueError(f"--k {k_m} and --rate {rate_hz}: expected numbers > 0")
@@ -363,7 +281,7 @@ def cooperative_geometry(
         k_m=k_m, baro_sigma_m=scenario.sensors.baro.sigma_m, motion=motion,
         radio=scenario.radio, jammers=jammers, rate_hz=rate_hz, duration_s=duration, seeds=1,
     )  # fmt: skip
-    b = coop.network_bounds(flight, setup)
+    b = bounds.network_bounds(flight, setup)
     console = Console(width=max(TABLE_WIDTH, Console().width))
     title = (
         f"{scenario.name}: every UAV's cooperative bound, GNSS k {k_m:g} m, baro "

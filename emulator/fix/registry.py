@@ -23,21 +23,20 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
-import inspect
-import re
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any
 
 from emulator.coop.ci import DistributedFilter, FilterStart, MemberFilter
 from emulator.coop.dead_reckoning import DeadReckoning
 from emulator.coop.network import CooperativeEstimator, MemberEstimator
-from emulator.fix.api import Estimator, Needs
+from emulator.fix.api import Estimator
 from emulator.fix.config import Settings
 from emulator.fix.filter.ekf_estimator import EkfEstimator
+from emulator.fix.plugins import PLUGIN_NAME, load_plugin
 from emulator.fix.snapshot.estimators import Snapshot, WlsBaro
 from emulator.fix.snapshot.solve import SnapshotMethod
+from emulator.fix.spec import KIND_WORD, CoopFactory, Factory, Kind, MethodError, Spec
 from emulator.models.inertial import MODELLED, InertialConfig
 
 __all__ = [
@@ -73,48 +72,9 @@ ENTRY_POINT_GROUP = "telemetric_sitl.estimators"
 COOPERATIVE_GROUP = "telemetric_sitl.cooperative"
 #: ``[navigation] cooperative``: no cooperation, a denied member dead-reckons.
 NO_COOPERATION = "none"
+_GROUP: dict[Kind, str] = {"leader": ENTRY_POINT_GROUP, "cooperative": COOPERATIVE_GROUP}
 #: The leader's sensors a scenario fits today (both always: emulator.devices).
 SENSORS = ("baro", "inertial")
-
-_SPEC = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*")
-
-#: The two kinds of estimator.
-Kind = Literal["leader", "cooperative"]
-_KIND_WORD: dict[Kind, str] = {"leader": "method", "cooperative": "cooperative method"}
-_GROUP: dict[Kind, str] = {"leader": ENTRY_POINT_GROUP, "cooperative": COOPERATIVE_GROUP}
-
-#: A leader's method is built from the built-ins' settings and ``[fix.options]`` ...
-Factory = Callable[[Settings, Mapping[str, object]], Estimator]
-#: ... a cooperative one from the inertial model, its start and its options ...
-CoopFactory = Callable[
-    [InertialConfig, FilterStart | None, Mapping[str, object]], CooperativeEstimator
-]
-#: ... and a member's own estimator from the model, its start (3,) and its 1-sigma, m.
-MemberFactory = Callable[[InertialConfig, Any, float], MemberEstimator]
-
-
-class MethodError(ValueError):
-    """A method that does not exist, cannot be loaded, or cannot run in this scenario."""
-
-
-@dataclass(frozen=True)
-class Spec:
-    """One estimator: its name and kind, what it needs, how it is built.
-
-    ``factory`` is a :data:`Factory` (leader) or a :data:`CoopFactory`
-    (cooperative); a cooperative one may also have ``member``, the member's own
-    estimator that flies it, and be ``batched`` (one object steps a batch of
-    formations at once: the study's seeds).
-    """
-
-    name: str
-    kind: Kind
-    summary: str
-    factory: Callable[..., Any]
-    needs: Needs = field(default_factory=Needs)
-    batched: bool = False
-    member: MemberFactory | None = None
-    builtin: bool = True
 
 
 def _no_options(name: str, options: Mapping[str, object]) -> None:
@@ -238,82 +198,11 @@ def names(kind: Kind = "leader") -> tuple[str, ...]:
 def syntax_error(method: str, kind: Kind = "leader") -> str | None:
     """Why ``method`` cannot name an estimator of ``kind`` at all (None: it may), without
     importing it."""
-    if method in _REGISTRY[kind] or _SPEC.fullmatch(method) is not None:
+    if method in _REGISTRY[kind] or PLUGIN_NAME.fullmatch(method) is not None:
         return None
     if method in names(kind):
         return None
     return f"expected one of {', '.join(names(kind))} or package.module:Class, got {method!r}"
-
-
-def _load_class(spec: str, target: str, kind: Kind) -> type:
-    word = _KIND_WORD[kind]
-    module_name, _, name = target.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise MethodError(f"{word} {spec!r}: cannot import {module_name}: {exc}") from None
-    cls = getattr(module, name, None)
-    if cls is None:
-        raise MethodError(f"{word} {spec!r}: {module_name} has no {name}")
-    if not inspect.isclass(cls):  # os:system, sys:exit: never called
-        what = type(cls).__name__
-        raise MethodError(f"{word} {spec!r}: {name} is a {what}, not an estimator class")
-    method = "fix" if kind == "leader" else "step"
-    if not callable(getattr(cls, method, None)):
-        raise MethodError(f"{word} {spec!r}: {name} has no {method}(...) method")
-    return cls
-
-
-def _plugin(spec: str, target: str, kind: Kind) -> Spec:
-    cls = _load_class(spec, target, kind)
-    doc = (cls.__doc__ or "").strip().splitlines()
-    summary = doc[0] if doc else ""
-    name = cls.__name__
-    if kind == "cooperative":
-        return _coop_plugin(spec, cls, summary)
-    needs = getattr(cls, "needs", Needs())
-    if not isinstance(needs, Needs):
-        raise MethodError(f"method {spec!r}: {name}.needs is not an emulator.fix.api.Needs")
-
-    def make(settings: Settings, options: Mapping[str, object]) -> Estimator:
-        try:
-            estimator = cls(**options)
-        except TypeError as exc:
-            raise MethodError(
-                f"method {spec!r}: [fix.options] do not build {name}: {exc}"
-            ) from None
-        if not isinstance(estimator, Estimator):
-            raise MethodError(f"method {spec!r}: {name}(...) has no fix(frame) method")
-        return estimator
-
-    return Spec(spec, "leader", summary, make, needs, builtin=False)
-
-
-def _coop_plugin(spec: str, cls: type, summary: str) -> Spec:
-    """A cooperative plug-in: ``cls(motion, start=..., **options)`` (docs/PLUGINS.md)."""
-    name = cls.__name__
-
-    def make(
-        motion: InertialConfig, start: FilterStart | None, options: Mapping[str, object]
-    ) -> CooperativeEstimator:
-        try:
-            estimator = cls(motion, start=start, **options)
-        except TypeError as exc:
-            raise MethodError(
-                f"cooperative method {spec!r}: its options do not build {name}: {exc}"
-            ) from None
-        if not isinstance(estimator, CooperativeEstimator):
-            raise MethodError(f"cooperative method {spec!r}: {name}(...) has no step(epoch)")
-        return estimator
-
-    member = getattr(cls, "member", None)
-    if member is not None and not callable(member):
-        raise MethodError(f"cooperative method {spec!r}: {name}.member is not callable")
-    batched = getattr(cls, "batched", False)
-    if not isinstance(batched, bool):
-        raise MethodError(f"cooperative method {spec!r}: {name}.batched is not a bool")
-    return Spec(spec, "cooperative", summary, make, batched=batched, member=member,
-                builtin=False)  # fmt: skip
 
 
 def resolve(method: str, kind: Kind = "leader") -> Spec:
@@ -322,12 +211,12 @@ def resolve(method: str, kind: Kind = "leader") -> Spec:
     builtin = _REGISTRY[kind]
     if method in builtin:
         return builtin[method]
-    if _SPEC.fullmatch(method) is not None:
-        return _plugin(method, method, kind)
+    if PLUGIN_NAME.fullmatch(method) is not None:
+        return load_plugin(method, method, kind)
     for ep in importlib.metadata.entry_points(group=_GROUP[kind]):
         if ep.name == method:
-            return _plugin(method, ep.value, kind)
-    raise MethodError(f"{_KIND_WORD[kind]}: {syntax_error(method, kind)}")
+            return load_plugin(method, ep.value, kind)
+    raise MethodError(f"{KIND_WORD[kind]}: {syntax_error(method, kind)}")
 
 
 def check(method: str, mode: Any, sensors: Sequence[str] = SENSORS) -> Spec:

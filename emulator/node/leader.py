@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,7 +25,7 @@ from emulator.fix.filter.ekf import EkfConfig
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.flight_software import FixOutput, FlightSoftware
-from emulator.node.radio import LeaderRadio, RangeMeasurement
+from emulator.node.radio import LeaderRadio, PendingFrame, RangeMeasurement
 from emulator.node.twr import ds_twr_range_m
 from emulator.node.vehicle import MSG_GPS_RAW_INT, gps_raw, status_messages
 from emulator.truth.geodesy import GeodeticTrack, ecef2geodetic
@@ -54,39 +53,6 @@ __all__ = ["LeaderNode"]
 log = logging.getLogger(__name__)
 
 F64 = NDArray[np.float64]
-
-
-@dataclass
-class _Pending:
-    """One frame's beacons and truth sidecars by member sysid."""
-
-    pairs: dict[int, tuple[Beacon | None, Truth | None]] = field(default_factory=dict)
-    #: members for which two different beacons or sidecars came: left out
-    contested: set[int] = field(default_factory=set)
-
-    def add(self, ev: Beacon | Truth) -> str | None:
-        """Keep ``ev``; a reason when it is a repeat or contradicts what came before."""
-        if ev.sysid in self.contested:
-            return "contested slot"
-        beacon, truth = self.pairs.get(ev.sysid, (None, None))
-        old = beacon if isinstance(ev, Beacon) else truth
-        if old is not None:
-            if old == ev:
-                return "repeated"  # the same datagram twice: harmless
-            self.contested.add(ev.sysid)  # never first-come-wins
-            self.pairs.pop(ev.sysid, None)
-            return "contested slot"
-        self.pairs[ev.sysid] = (ev, truth) if isinstance(ev, Beacon) else (beacon, ev)
-        return None
-
-    def complete(self, members: int) -> bool:
-        whole = sum(1 for b, t in self.pairs.values() if b and t)
-        return whole + len(self.contested) >= members
-
-    def measured(self) -> list[tuple[Beacon, Truth]]:
-        """The members with both halves, by sysid."""
-        pairs = [(b, t) for b, t in self.pairs.values() if b is not None and t is not None]
-        return sorted(pairs, key=lambda bt: bt[0].sysid)
 
 
 class LeaderNode(TdmaNode):
@@ -151,7 +117,7 @@ class LeaderNode(TdmaNode):
         #: frames in which a member's slot was contested
         self.suspect_frames = 0
         self.fixes = 0
-        self._pending: dict[int, _Pending] = {}
+        self._pending: dict[int, PendingFrame] = {}
         #: two-way ranging ([ranging] mode): frames measured, waiting for the next one
         self.mode = sc.ranging.mode
         self.two_way = self.mode.leader_beacons
@@ -299,7 +265,7 @@ class LeaderNode(TdmaNode):
             self.early += isinstance(ev, Beacon)
             self.rejected["early"] += 1
             return
-        why = self._pending.setdefault(ev.frame, _Pending()).add(ev)
+        why = self._pending.setdefault(ev.frame, PendingFrame()).add(ev)
         if why is not None:
             self.rejected[why] += 1
 
@@ -316,7 +282,7 @@ class LeaderNode(TdmaNode):
             return True
         if not self._ready(frame, now_s, expire):
             return False
-        pend = self._pending.pop(frame, _Pending())
+        pend = self._pending.pop(frame, PendingFrame())
         self._measured[frame] = (self.radio.receive(pend.measured()), len(pend.contested))
         return True
 
@@ -354,7 +320,7 @@ class LeaderNode(TdmaNode):
             frame = self._to_solve
             if not self._ready(frame, now_s, expire):
                 return
-            pend = self._pending.pop(frame, _Pending())
+            pend = self._pending.pop(frame, PendingFrame())
             out = self.fsw.solve(frame, self.radio.receive(pend.measured()))
             out = self._heard_contested(out, len(pend.contested))
             self.suspect_frames += bool(pend.contested)

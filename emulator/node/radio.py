@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,7 +27,13 @@ from protocol.events import Beacon, Truth
 from protocol.timebase import Instant
 from protocol.units import C_MPS
 
-__all__ = ["LIGHT_TIME_ITERATIONS", "LeaderRadio", "RangeMeasurement", "light_time"]
+__all__ = [
+    "LIGHT_TIME_ITERATIONS",
+    "LeaderRadio",
+    "PendingFrame",
+    "RangeMeasurement",
+    "light_time",
+]
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +76,40 @@ class RangeMeasurement:
     accuracy_m: float = 0.0
     #: two-way: the member's clock reading of the leader's beacon of this frame
     t_rx_leader: Instant | None = None
+
+
+@dataclass
+class PendingFrame:
+    """One frame's member beacons and their truth sidecars as they come, by sysid: what
+    the radio reads once the frame is whole (a slot two senders claim is left out)."""
+
+    pairs: dict[int, tuple[Beacon | None, Truth | None]] = field(default_factory=dict)
+    #: members for which two different beacons or sidecars came: left out
+    contested: set[int] = field(default_factory=set)
+
+    def add(self, ev: Beacon | Truth) -> str | None:
+        """Keep ``ev``; a reason when it is a repeat or contradicts what came before."""
+        if ev.sysid in self.contested:
+            return "contested slot"
+        beacon, truth = self.pairs.get(ev.sysid, (None, None))
+        old = beacon if isinstance(ev, Beacon) else truth
+        if old is not None:
+            if old == ev:
+                return "repeated"  # the same datagram twice: harmless
+            self.contested.add(ev.sysid)  # never first-come-wins
+            self.pairs.pop(ev.sysid, None)
+            return "contested slot"
+        self.pairs[ev.sysid] = (ev, truth) if isinstance(ev, Beacon) else (beacon, ev)
+        return None
+
+    def complete(self, members: int) -> bool:
+        whole = sum(1 for b, t in self.pairs.values() if b and t)
+        return whole + len(self.contested) >= members
+
+    def measured(self) -> list[tuple[Beacon, Truth]]:
+        """The members with both halves, by sysid."""
+        pairs = [(b, t) for b, t in self.pairs.values() if b is not None and t is not None]
+        return sorted(pairs, key=lambda bt: bt[0].sysid)
 
 
 class LeaderRadio:

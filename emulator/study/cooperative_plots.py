@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from emulator.study.cooperative import NetworkBounds
+from emulator.study.cooperative_bounds import NetworkBounds
 from emulator.study.figures import save_figure
 
 __all__ = ["plot_network_bounds"]
