@@ -100,3 +100,22 @@ def test_extends_takes_a_regular_file_of_a_scenario_s_size(tmp_path: Path, targe
     why = "more than a scenario's" if target == "big" else "not a regular file"
     with pytest.raises(ConfigError, match=f"s.toml: extends: .*{why}"):
         read_extended(path)
+
+
+def test_the_range_checks_name_the_first_bad_field() -> None:
+    from dataclasses import dataclass
+
+    from emulator.truth.config import non_negative, positive
+
+    @dataclass
+    class C:
+        a: float = 1.0
+        b: float | None = None
+        c: float = -0.0
+
+    positive(C(), "a", "b")  # None: the field's own default meaning
+    non_negative(C(), "a", "b", "c")
+    with pytest.raises(ConfigError, match="c: expected > 0, got -0.0"):
+        positive(C(), "a", "c")
+    with pytest.raises(ConfigError, match="a: expected >= 0, got nan"):
+        non_negative(C(a=float("nan")), "a")

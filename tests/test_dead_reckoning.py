@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from emulator.coop.dead_reckoning import DeadReckoning
-from emulator.coop.network import MemberEstimator
+from emulator.coop.network import MemberEstimator, MemberStep
 from emulator.models.inertial import InertialConfig
 
 FIX = np.array([4e6, 1e6, 4.7e6])
@@ -36,35 +36,35 @@ def test_it_is_a_member_estimator_that_sends_no_cooperative_fix() -> None:
 
 def test_with_gnss_it_reports_the_fix_and_the_receivers_sigma() -> None:
     dr = DeadReckoning(InertialConfig(velocity_sigma_mps=0.1), FIX, 0.5)
-    pos, cov = dr.step(0.1, np.full(3, np.nan), FIX + 1.0, 0.5, math.nan, 1.0, [])
+    pos, cov = dr.step(MemberStep(0.1, np.full(3, np.nan), FIX + 1.0, 0.5, math.nan, 1.0))
     np.testing.assert_array_equal(pos, FIX + 1.0)
     np.testing.assert_array_equal(cov, 0.25 * np.eye(3))
 
 
 def test_an_exact_inertial_unit_keeps_the_last_fix_and_its_covariance() -> None:
     dr = DeadReckoning(InertialConfig(), FIX, 0.5)
-    dr.step(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0, [])
+    dr.step(MemberStep(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0))
     for _ in range(7):
-        pos, cov = dr.step(0.1, np.zeros(3), None, 0.5, math.nan, 1.0, [])
+        pos, cov = dr.step(MemberStep(0.1, np.zeros(3), None, 0.5, math.nan, 1.0))
         np.testing.assert_allclose(pos, FIX, atol=1e-9)
         np.testing.assert_allclose(cov, 0.25 * np.eye(3), rtol=1e-12)
 
 
 def test_denied_it_adds_the_displacements_to_the_last_fix() -> None:
     dr = DeadReckoning(InertialConfig(velocity_sigma_mps=0.1), FIX, 0.5)
-    dr.step(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0, [])
+    dr.step(MemberStep(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0))
     step = np.array([8.61, -0.5, 0.25])
     for _ in range(10):
-        pos, _ = dr.step(0.1, step, None, 0.5, math.nan, 1.0, [])
+        pos, _ = dr.step(MemberStep(0.1, step, None, 0.5, math.nan, 1.0))
     np.testing.assert_allclose(pos, FIX + 10 * step, atol=1e-8)
 
 
 def test_dead_reckoning_variance_is_the_inertial_models() -> None:
     # white velocity noise alone: after n frames the variance is k^2 + n (sigma_v dt)^2
     dr = DeadReckoning(InertialConfig(velocity_sigma_mps=0.1), FIX, 0.5)
-    dr.step(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0, [])
+    dr.step(MemberStep(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0))
     for _ in range(100):
-        _, cov = dr.step(0.1, np.zeros(3), None, 0.5, math.nan, 1.0, [])
+        _, cov = dr.step(MemberStep(0.1, np.zeros(3), None, 0.5, math.nan, 1.0))
     assert math.sqrt(cov[0, 0]) == pytest.approx(math.sqrt(0.25 + 100 * 0.01**2), rel=1e-12)
 
 
@@ -72,9 +72,9 @@ def test_dead_reckoning_variance_is_the_inertial_models() -> None:
 def test_with_a_bias_it_gives_the_old_recursions_figures(steps: int) -> None:
     ins = InertialConfig(velocity_sigma_mps=0.05, bias_sigma_mps=0.02, bias_tau_s=300.0)
     dr = DeadReckoning(ins, FIX, 0.5)
-    dr.step(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0, [])
+    dr.step(MemberStep(0.1, np.zeros(3), FIX, 0.5, math.nan, 1.0))
     for _ in range(steps):
-        _, cov = dr.step(0.1, np.zeros(3), None, 0.5, math.nan, 1.0, [])
+        _, cov = dr.step(MemberStep(0.1, np.zeros(3), None, 0.5, math.nan, 1.0))
     want = old_variance(0.5, ins, 0.1, steps)
     np.testing.assert_allclose(np.diag(cov), want, rtol=1e-12)
     assert cov[0, 1] == cov[0, 2] == cov[1, 2] == 0.0

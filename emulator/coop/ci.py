@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.coop.network import HeardRange, NetworkEpoch, NetworkFix
+from emulator.coop.network import MemberStep, NetworkEpoch, NetworkFix
 from emulator.coop.steps import own_sensors, predict, start_state
 from emulator.models.inertial import MODELLED, InertialConfig
 from emulator.models.kalman import symmetric
@@ -208,23 +208,16 @@ class MemberFilter:
         self.motion = motion
         self.x, self.p = start_state(np.asarray(start), np.asarray(start_sigma_m), motion)
 
-    def step(
-        self,
-        dt: float,
-        displacement: F64,
-        gnss: F64 | None,
-        gnss_sigma_m: float,
-        baro_m: float,
-        baro_sigma_m: float,
-        ranges: list[HeardRange],
-    ) -> tuple[F64, F64]:
-        """Predict over ``dt``, take its GNSS (None: denied), baro and ``ranges``
-        ((range m, its variance m^2, the neighbour's position (3,) and covariance (3, 3))
-        each, the neighbour's position brought to this epoch); its position and covariance."""
-        x, p = (self.x, self.p) if dt <= 0.0 else predict(self.x, self.p, displacement,
+    def step(self, measured: MemberStep) -> tuple[F64, F64]:
+        """Predict over the step, take its GNSS (None: denied), baro and ranges (the
+        neighbours' positions brought to this epoch); its position and covariance."""
+        m, dt = measured, measured.dt_s
+        x, p = (self.x, self.p) if dt <= 0.0 else predict(self.x, self.p, m.displacement_m,
                                                           dt, self.motion)  # fmt: skip
-        g = np.full(3, np.nan) if gnss is None else gnss
-        x, p = own_sensors(x, p, g, np.asarray(gnss_sigma_m), np.asarray(baro_m), baro_sigma_m)
+        g = np.full(3, np.nan) if m.gnss_ecef_m is None else m.gnss_ecef_m
+        x, p = own_sensors(x, p, g, np.asarray(m.gnss_sigma_m), np.asarray(m.baro_m),
+                           m.baro_sigma_m)  # fmt: skip
+        ranges = m.ranges
         if ranges:
             z = np.array([r[0] for r in ranges])
             var = np.array([r[1] for r in ranges])

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.coop.network import HeardRange
+from emulator.coop.network import MemberStep
 from emulator.coop.steps import predict, start_state
 from emulator.models.inertial import InertialConfig
 
@@ -37,20 +37,13 @@ class DeadReckoning:
         """Whether a step needs the displacement: only while it dead-reckons."""
         return denied
 
-    def step(
-        self,
-        dt: float,
-        displacement: F64,
-        gnss: F64 | None,
-        gnss_sigma_m: float,
-        baro_m: float,
-        baro_sigma_m: float,
-        ranges: list[HeardRange],
-    ) -> tuple[F64, F64]:
-        """Take the GNSS fix, or move by ``displacement`` over ``dt`` when denied (None);
-        its position (3,) and covariance (3, 3)."""
-        if gnss is not None:
-            self.x, self.p = start_state(np.asarray(gnss), np.asarray(gnss_sigma_m), self.motion)
-        elif dt > 0.0:
-            self.x, self.p = predict(self.x, self.p, displacement, dt, self.motion)
+    def step(self, measured: MemberStep) -> tuple[F64, F64]:
+        """Take the GNSS fix, or move by the displacement when denied; its position (3,)
+        and covariance (3, 3) (the baro and the ranges are not used)."""
+        m = measured
+        if m.gnss_ecef_m is not None:
+            sigma = np.asarray(m.gnss_sigma_m)
+            self.x, self.p = start_state(np.asarray(m.gnss_ecef_m), sigma, self.motion)
+        elif m.dt_s > 0.0:
+            self.x, self.p = predict(self.x, self.p, m.displacement_m, m.dt_s, self.motion)
         return self.x[:3].copy(), self.p[:3, :3].copy()

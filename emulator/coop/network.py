@@ -45,6 +45,7 @@ __all__ = [
     "CooperativeEstimator",
     "HeardRange",
     "MemberEstimator",
+    "MemberStep",
     "NetworkEpoch",
     "NetworkFix",
     "all_pairs",
@@ -136,6 +137,22 @@ class CooperativeEstimator(Protocol):
 HeardRange = tuple[float, float, F64, F64]
 
 
+@dataclass(frozen=True)
+class MemberStep:
+    """What a member measured since its last step (nothing of truth): the interval
+    ``dt_s`` and its inertial displacement (3,) m over it, its GNSS fix (3,) ECEF m
+    (None: denied) with its 1-sigma per axis, its baro height above the ellipsoid
+    (NaN: none) with its 1-sigma, and the ranges to its neighbours."""
+
+    dt_s: float
+    displacement_m: F64
+    gnss_ecef_m: F64 | None
+    gnss_sigma_m: float
+    baro_m: float
+    baro_sigma_m: float
+    ranges: tuple[HeardRange, ...] = ()
+
+
 @runtime_checkable
 class MemberEstimator(Protocol):
     """One member's own estimator, run by its flight software (emulator.node.member_software)
@@ -148,18 +165,9 @@ class MemberEstimator(Protocol):
         """Whether this step needs the inertial displacement (it may cost a table)."""
         ...
 
-    def step(
-        self,
-        dt: float,
-        displacement: F64,
-        gnss: F64 | None,
-        gnss_sigma_m: float,
-        baro_m: float,
-        baro_sigma_m: float,
-        ranges: list[HeardRange],
-    ) -> tuple[F64, F64]:
-        """Predict over ``dt`` s with ``displacement`` (3,) m, take the GNSS fix (None:
-        denied), the baro height and ``ranges``: its position (3,) and covariance (3, 3)."""
+    def step(self, measured: MemberStep) -> tuple[F64, F64]:
+        """Predict over the step, take what was measured: its position (3,) and
+        covariance (3, 3)."""
         ...
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from emulator.models.inertial import InertialConfig
-from emulator.truth.config import ConfigError
+from emulator.truth.config import ConfigError, non_negative, positive
 from protocol.ranging import RangingMode
 
 __all__ = [
@@ -59,14 +59,10 @@ class ClockConfig:
     h_minus2: float | None = None
 
     def __post_init__(self) -> None:
-        if not self.noise_s >= 0.0:
-            raise ConfigError("", "noise_s", f"expected >= 0, got {self.noise_s}")
+        non_negative(self, "noise_s")
         if not abs(self.drift) < MAX_DRIFT:
             raise ConfigError("", "drift", f"expected |drift| < 1e-3, got {self.drift}")
-        for name in ("h0", "h_minus2"):
-            v = getattr(self, name)
-            if v is not None and not v >= 0.0:
-                raise ConfigError("", name, f"expected >= 0, got {v}")
+        non_negative(self, "h0", "h_minus2")
 
     @property
     def allan(self) -> tuple[float, float]:
@@ -100,13 +96,10 @@ class RadioConfig:
     timing_floor_ps: float = 33.0
 
     def __post_init__(self) -> None:
-        for name in ("frequency_mhz", "bandwidth_mhz", "integration_us", "bit_rate_kbps"):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError("", name, f"expected > 0, got {getattr(self, name)}")
+        positive(self, "frequency_mhz", "bandwidth_mhz", "integration_us", "bit_rate_kbps")
         if self.packet_bits < 1:
             raise ConfigError("", "packet_bits", f"expected >= 1, got {self.packet_bits}")
-        if not self.timing_floor_ps >= 0.0:
-            raise ConfigError("", "timing_floor_ps", f"expected >= 0, got {self.timing_floor_ps}")
+        non_negative(self, "timing_floor_ps")
 
 
 @dataclass(frozen=True)
@@ -121,12 +114,8 @@ class BaroConfig:
     walk_m_per_sqrt_s: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.sigma_m > 0.0:
-            raise ConfigError("", "sigma_m", f"expected > 0, got {self.sigma_m}")
-        if not self.walk_m_per_sqrt_s >= 0.0:
-            raise ConfigError(
-                "", "walk_m_per_sqrt_s", f"expected >= 0, got {self.walk_m_per_sqrt_s}"
-            )
+        positive(self, "sigma_m")
+        non_negative(self, "walk_m_per_sqrt_s")
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from typing import overload
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.truth.config import ConfigError
+from emulator.truth.config import non_negative, positive
 from emulator.truth.elementary import exp, exp_f
 
 __all__ = ["MODELLED", "VELOCITY_FLOOR_MPS", "InertialConfig"]
@@ -52,11 +52,8 @@ class InertialConfig:
     bias_tau_s: float = 300.0
 
     def __post_init__(self) -> None:
-        for name in ("velocity_sigma_mps", "bias_sigma_mps"):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError("", name, f"expected >= 0, got {getattr(self, name)}")
-        if not self.bias_tau_s > 0.0:
-            raise ConfigError("", "bias_tau_s", f"expected > 0, got {self.bias_tau_s}")
+        non_negative(self, "velocity_sigma_mps", "bias_sigma_mps")
+        positive(self, "bias_tau_s")
 
     @property
     def exact(self) -> bool:

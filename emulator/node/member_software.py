@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from emulator.coop.network import HeardRange, MemberEstimator
+from emulator.coop.network import HeardRange, MemberEstimator, MemberStep
 from emulator.devices.inertial import InertialSensor
 from emulator.node.member_radio import Heard
 from protocol.covariance import Cov6, pack_covariance
@@ -108,8 +108,9 @@ class MemberFlightSoftware:
                 ranges.append((h.range_m, h.range_var_m2, h.position + moved, h.covariance))
             for old in [f for f in self._heard if f < frame - BEACON_AGE_FRAMES]:
                 del self._heard[old]
-        pos, cov = self.estimator.step(dt, disp, gnss, self.gnss_sigma_m, baro_m,
-                                       self.baro_sigma_m, ranges)  # fmt: skip
+        measured = MemberStep(dt, disp, gnss, self.gnss_sigma_m, baro_m, self.baro_sigma_m,
+                              tuple(ranges))  # fmt: skip
+        pos, cov = self.estimator.step(measured)
         self._last_frame = frame
         self.used = len(ranges)
         fix = (pos, cov) if self.cooperative else None

@@ -29,7 +29,7 @@ from emulator.devices.config import (
 from emulator.devices.fault_plan import MAX_FAULTS, Fault
 from emulator.fix.config import FixConfig
 from emulator.fix.registry import MethodError, check_member
-from emulator.truth.config import ConfigError, build, read_extended, read_toml
+from emulator.truth.config import ConfigError, build, positive, read_extended, read_toml
 from emulator.truth.flightplan import FlightConfig, TurnConfig, UavConfig
 from emulator.truth.formation import FormationConfig, expand
 from emulator.truth.geodesy import ecef2geodetic
@@ -81,9 +81,7 @@ class TdmaConfig:
     guard_ms: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("frame_ms", "slot_ms"):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError("", name, f"expected > 0, got {getattr(self, name)}")
+        positive(self, "frame_ms", "slot_ms")
         if not 0.0 <= self.guard_ms < self.slot_ms:
             raise ConfigError(
                 "", "guard_ms", f"expected 0 <= guard_ms < slot_ms, got {self.guard_ms}"

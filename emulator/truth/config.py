@@ -28,7 +28,15 @@ from typing import Any, Literal, TypeVar, get_args, get_origin
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "build", "load_toml", "read_extended", "read_toml"]
+__all__ = [
+    "ConfigError",
+    "build",
+    "load_toml",
+    "non_negative",
+    "positive",
+    "read_extended",
+    "read_toml",
+]
 
 
 class ConfigError(ValueError):
@@ -40,6 +48,24 @@ class ConfigError(ValueError):
         self.message = message
         where = f"{source}: {key}" if key else source
         super().__init__(f"{where}: {message}")
+
+
+def positive(config: object, *names: str) -> None:
+    """ConfigError naming the first of the fields ``names`` of ``config`` not > 0 (NaN
+    included); None is left to the field's own meaning (a default)."""
+    for name in names:
+        v = getattr(config, name)
+        if v is not None and not v > 0.0:
+            raise ConfigError("", name, f"expected > 0, got {v}")
+
+
+def non_negative(config: object, *names: str) -> None:
+    """ConfigError naming the first of the fields ``names`` of ``config`` not >= 0 (NaN
+    included); None is left to the field's own meaning (a default)."""
+    for name in names:
+        v = getattr(config, name)
+        if v is not None and not v >= 0.0:
+            raise ConfigError("", name, f"expected >= 0, got {v}")
 
 
 def _describe(value: object) -> str:
