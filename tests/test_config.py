@@ -115,7 +115,7 @@ def test_the_range_checks_name_the_first_bad_field() -> None:
 
     positive(C(), "a", "b")  # None: the field's own default meaning
     non_negative(C(), "a", "b", "c")
-    with pytest.raises(ConfigError, match="c: expected > 0, got -0.0"):
+    with pytest.raises(ConfigError, match=r"c: expected > 0, got -0\.0"):
         positive(C(), "a", "c")
-    with pytest.raises(ConfigError, match="a: expected >= 0, got nan"):
+    with pytest.raises(ConfigError, match=r"a: expected >= 0, got nan"):
         non_negative(C(a=float("nan")), "a")
