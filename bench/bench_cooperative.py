@@ -4,7 +4,7 @@ Run with ``make bench-cooperative`` (or ``.venv/bin/python bench/bench_cooperati
 [--seeds 4] [--duration 300] [--json FILE]``). Two formations, the paper's
 (Tables 1-2, the first 300 s: the straight leg) and a ring of 8 members
 around the leader (``[formation] pattern = "leader_centred"``, 300 m), each
-UAV with a 1 m baro, the inertial sensor of emulator.coop.network.MotionModel,
+UAV with a 1 m baro, the inertial sensor of emulator.models.inertial.MODELLED,
 GNSS of k = 0.5 m white, two-way ranging between every pair at the radio's
 link budget. A GNSS jammer takes every UAV's GNSS at 10 s but, in the first
 case, two members' (the first two); in the second, everyone's. Scored from
