@@ -150,3 +150,11 @@ def test_the_motion_bound_keeps_its_old_figures_with_the_one_fisher_builder() ->
     d = coop.draw(coop_draws.paper_flight(), setup)
     new = bounds.motion_bound(d, setup).marginal
     np.testing.assert_allclose(new, _old_motion_bound(d, setup), rtol=1e-8, atol=1e-12)
+
+
+def test_the_studys_draws_come_from_the_streams_table_and_keep_their_key() -> None:
+    """devices/streams.py holds the study's stream now: the same key it always drew from."""
+    from emulator.devices.streams import cooperative_study_rng
+
+    got = cooperative_study_rng(7, 3).standard_normal(4)
+    np.testing.assert_array_equal(got, np.random.default_rng([7, 0xC00B, 3]).standard_normal(4))

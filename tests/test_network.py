@@ -51,3 +51,19 @@ def test_a_bad_epoch_names_its_field() -> None:
     with pytest.raises(ValueError, match="gnss_ecef_m"):
         NetworkEpoch(0.0, 0.1, (1, 2), all_pairs(2), np.zeros(1), np.ones(1), np.zeros((3, 3)),
                      np.ones(2), np.zeros(2), 1.0, np.zeros((2, 3)))  # fmt: skip
+
+
+def test_the_one_sigma_hv_gives_the_old_network_figures() -> None:
+    """The cooperative code's own sigma_hv before the one in truth/geodesy.py: the row by
+    row quadratic forms, the same figures to rounding."""
+    from emulator.truth.geodesy import enu_rotation
+
+    rng = np.random.default_rng(5)
+    a = rng.standard_normal((6, 3, 3))
+    cov = a @ np.swapaxes(a, -1, -2)
+    at = np.array([3_979_000.0, 1_418_000.0, 4_765_000.0]) + rng.normal(0.0, 500.0, (6, 3))
+    rot = enu_rotation(at)
+    var = [np.einsum("...a,...ab,...b->...", rot[..., r, :], cov, rot[..., r, :]) for r in range(3)]
+    h, v = sigma_hv(cov, at)
+    np.testing.assert_allclose(h, np.sqrt(var[0] + var[1]), rtol=1e-13)
+    np.testing.assert_allclose(v, np.sqrt(var[2]), rtol=1e-13)

@@ -28,7 +28,7 @@ from emulator.devices.fault_plan import FalsePosition, MemberClock, Off
 from emulator.devices.gnss import GnssReceiver, denied, gnss_jammers
 from emulator.devices.inertial import InertialSensor
 from emulator.devices.navigation import MemberNavigation
-from emulator.fix.registry import member_estimator
+from emulator.fix.registry import check_member, member_estimator
 from emulator.node.base import TdmaNode
 from emulator.node.config import NodeConfig
 from emulator.node.member_radio import MemberRadio
@@ -170,7 +170,7 @@ class MemberNode(TdmaNode):
 
     def _streams(self) -> dict[int, int]:
         # cooperative: GPS_RAW_INT with every fix (called before __init__ ends: its config)
-        cooperative = self.config.scenario.navigation.cooperative != "none"
+        cooperative = check_member(self.config.scenario.navigation.cooperative) is not None
         return {MSG_GPS_RAW_INT: 1} if cooperative else {}
 
     def _on_events(self, events: list[Event], now_s: float) -> None:
