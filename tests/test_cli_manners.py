@@ -103,3 +103,15 @@ def test_a_long_paced_run_says_how_to_shorten_it() -> None:
         "at speedup 1 (~1125 s after start-up, 19 min: --lockstep or --duration S for less)"
     )
     assert _pace(25.0, 1125.0) == "at speedup 25 (~45 s after start-up)"
+
+
+def test_the_demo_says_its_reference_verdict_for_the_shipped_flight_only() -> None:
+    """`tsitl demo`'s --scenario defaults to the shipped paper flight, named or not: its
+    digest is compared with the reference; another scenario's is not."""
+    from emulator.cli.demo import flies_the_reference
+    from emulator.cli.options import DemoOptions
+    from emulator.plan.scenario import DEFAULT_SCENARIO
+
+    assert flies_the_reference(DemoOptions().scenario) and flies_the_reference(None)
+    assert flies_the_reference(DEFAULT_SCENARIO.parent / "." / DEFAULT_SCENARIO.name)
+    assert not flies_the_reference(DEFAULT_SCENARIO.with_name("two-way-ekf.toml"))

@@ -8,8 +8,9 @@ from pathlib import Path
 
 from emulator.cli.study import scenario_with, sweep, trajectory
 from emulator.fix.registry import snapshot_methods
+from emulator.plan.scenario import DEFAULT_SCENARIO
 
-__all__ = ["DEMO_DRAWS", "DEMO_KS", "demo"]
+__all__ = ["DEMO_DRAWS", "DEMO_KS", "demo", "flies_the_reference"]
 
 #: the demo's k study: the paper's exact case, its Figure 13 case, and a large error
 DEMO_KS = (0.0, 0.5, 3.0)
@@ -74,9 +75,15 @@ def demo(
         f"{', '.join(f'{k:g}' for k in DEMO_KS)} m, where the paper's one-way ranging "
         "amplifies them (README: which configuration to pick)"
     )
-    if scenario_path is None:  # the shipped paper flight: it has a reference digest
+    if flies_the_reference(scenario_path):
         _say_reference(run_dir / "flight" / "summary.json")
     return code
+
+
+def flies_the_reference(scenario_path: Path | None) -> bool:
+    """Whether the demo flies the shipped paper flight, whose whole flight has a reference
+    digest (emulator/scenarios/digests.toml)."""
+    return scenario_path is None or Path(scenario_path).resolve() == DEFAULT_SCENARIO.resolve()
 
 
 def _say_reference(summary_path: Path) -> None:
