@@ -34,8 +34,9 @@ from emulator.fix.api import Estimator
 from emulator.fix.config import Settings
 from emulator.fix.filter.ekf_estimator import EkfEstimator
 from emulator.fix.plugins import PLUGIN_NAME, load_plugin
-from emulator.fix.snapshot.estimators import Snapshot, WlsBaro
+from emulator.fix.snapshot.estimators import Snapshot
 from emulator.fix.snapshot.solve import SnapshotMethod
+from emulator.fix.snapshot.wls_baro import WlsBaro
 from emulator.fix.spec import KIND_WORD, CoopFactory, Factory, Kind, MethodError, Spec
 from emulator.models.inertial import MODELLED, InertialConfig
 

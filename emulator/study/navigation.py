@@ -56,9 +56,10 @@ from emulator.fix.filter.ekf_estimator import EkfEstimator
 from emulator.fix.measurements import Measurements
 from emulator.fix.registry import build
 from emulator.fix.snapshot.bounds import Configuration, Ranging
-from emulator.fix.snapshot.estimators import Snapshot, WlsBaro
+from emulator.fix.snapshot.estimators import Snapshot
 from emulator.fix.snapshot.height import centre_start, start_at_height
 from emulator.fix.snapshot.integrity import DEFAULT_FALSE_ALARM
+from emulator.fix.snapshot.wls_baro import WlsBaro
 from emulator.models.inertial import InertialConfig
 from emulator.truth.trajectory import FlightTruth
 from protocol.ranging import RangingMode

@@ -21,9 +21,9 @@ from emulator.fix.api import EstimatorFix, FrameInput, Needs
 from emulator.fix.config import ALL_MODES, RANGE_SIGMA_FLOOR_M, Settings
 from emulator.fix.filter.ekf import JUMP_MIN_RANGES, Ekf
 from emulator.fix.measurements import Measurements, answer, one_root_fix
-from emulator.fix.snapshot.estimators import WlsBaro
 from emulator.fix.snapshot.integrity import chi2_isf
 from emulator.fix.snapshot.solve import Fix
+from emulator.fix.snapshot.wls_baro import WlsBaro
 from emulator.truth.portable import norm
 from protocol.ranging import RangingMode
 from protocol.status import FixStatus
