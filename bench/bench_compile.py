@@ -8,6 +8,12 @@ then times ``fix4_one`` over the same epochs in the interpreted module and in
 both builds, and checks that every build gives the interpreted bits.
 
     python bench/bench_compile.py [--epochs N]
+    python bench/bench_compile.py --path [--duration S]
+
+``--path`` compiles the per-frame path (the codec, the nodes, their radios and
+flight software, the kernel, the in-memory network: :data:`PATH_MODULES`)
+with mypyc in a copy of the tree and flies ``tsitl simulate`` in both trees:
+wall seconds and the digest of each.
 
 It needs mypy (the test extra: mypyc comes with it) and Cython (not a
 dependency of the project: ``pip install cython`` to try it); a compiler that
@@ -35,6 +41,21 @@ SOURCE = ROOT / "emulator" / "kernels" / "single.py"
 #: what every build is compiled with: no FMA contraction, no fast-math
 CFLAGS = "-O2 -ffp-contract=off -fno-fast-math"
 
+#: the per-frame path that mypyc compiles as it stands (``--path``); the ground's join
+#: is left out: its rows' int fields take SQLite's floats, which compiled code refuses
+PATH_MODULES = (
+    "protocol/timebase.py", "protocol/tdma.py", "protocol/events.py", "protocol/codec.py",
+    "emulator/kernels/single.py", "emulator/node/base.py", "emulator/node/leader.py",
+    "emulator/node/member.py", "emulator/node/radio.py", "emulator/node/flight_software.py",
+    "emulator/node/member_radio.py", "emulator/node/member_software.py",
+    "emulator/runtime/shells/memnet.py",
+)  # fmt: skip
+SETUP_PATH = """
+import os
+from setuptools import setup
+from mypyc.build import mypycify
+setup(name="tsitl-path", ext_modules=mypycify(os.environ["MODULES"].split(), opt_level="2"))
+"""
 SETUP_MYPYC = """
 from setuptools import setup
 from mypyc.build import mypycify
@@ -98,10 +119,49 @@ def _time(
     return (time.perf_counter() - t0) / len(epochs), answers
 
 
+def _simulate(tree: Path, duration: float | None) -> tuple[float, str]:
+    """``tsitl simulate`` in ``tree`` (its modules first on the path): wall s and digest."""
+    argv = [sys.executable, "-m", "emulator.cli", "simulate", "--processes", "1", "--overwrite",
+            "--run-dir", str(tree / "bench-run")]  # fmt: skip
+    if duration is not None:
+        argv += ["--duration", f"{duration:g}"]
+    t0 = time.perf_counter()
+    out = subprocess.run(argv, cwd=tree, capture_output=True, text=True, check=True).stdout
+    wall = time.perf_counter() - t0
+    digest = next(ln.split()[1] for ln in out.splitlines() if ln.startswith("digest "))
+    return wall, digest
+
+
+def compiled_path(duration: float | None) -> int:
+    """The per-frame path through mypyc: the same flight in both trees (``--path``)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "clone", "-q", str(ROOT), str(tree)], check=True)
+        (tree / "pyproject.toml").unlink()  # the build reads no project metadata
+        (tree / "mypy.ini").write_text("[mypy]\nignore_missing_imports = True\n")
+        (tree / "setup_path.py").write_text(SETUP_PATH)
+        env = {**os.environ, "CFLAGS": CFLAGS, "MODULES": " ".join(PATH_MODULES)}
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "setup_path.py", "build_ext", "--inplace"], cwd=tree,
+                       env=env, capture_output=True, check=True)  # fmt: skip
+        print(f"mypyc: {len(PATH_MODULES)} modules built in {time.perf_counter() - t0:.0f} s"
+              f" ({CFLAGS})")  # fmt: skip
+        what = "the whole flight" if duration is None else f"{duration:g} s of flight"
+        plain = ROOT
+        for name, where in (("interpreted", plain), ("mypyc", tree)):
+            wall, digest = _simulate(where, duration)
+            print(f"{name:<12} tsitl simulate, {what}: {wall:6.1f} s all in, digest {digest[:16]}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--epochs", type=int, default=20_000, help="epochs timed (default 20000)")
+    ap.add_argument("--path", action="store_true", help="the per-frame path through mypyc")
+    ap.add_argument("--duration", type=float, default=None, help="--path: sim s (default: all)")
     args = ap.parse_args(argv)
+    if args.path:
+        return compiled_path(args.duration)
     from emulator.kernels import single
 
     epochs = _epochs(args.epochs)
