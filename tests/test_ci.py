@@ -11,6 +11,7 @@ from emulator.study import cooperative_bounds as bounds
 from tests import coop_draws
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("intersection", [True, False])
 def test_the_filter_is_exact_on_exact_data(intersection: bool) -> None:
     d = coop_draws.exact()
@@ -32,6 +33,7 @@ def test_the_filter_starts_a_uav_without_gnss_from_its_start() -> None:
     assert float(err.max()) < 1e-3  # exact ranges and the two anchors pull it in
 
 
+@pytest.mark.slow
 def test_the_distributed_filter_is_consistent_only_with_intersection() -> None:
     setup, d, snap, bound = coop_draws.noisy()
     ci = coop.score(d, coop.run(lambda: DistributedFilter(setup.motion), d, batched=True),
@@ -49,6 +51,7 @@ def test_the_distributed_filter_is_consistent_only_with_intersection() -> None:
     assert np.all(ci.rms_h_m >= 0.7 * ci.motion_h_m)
 
 
+@pytest.mark.slow
 def test_with_no_gnss_at_all_the_filter_holds_the_formation() -> None:
     """The weights near 1 keep covariance intersection from inflating the free directions
     (translation, rotation) ten times a second: the formation's shape holds."""

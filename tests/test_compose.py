@@ -20,6 +20,7 @@ from protocol.signing import new_key_file
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_compose_file_is_valid() -> None:
     # `make test` installs Debian's docker-compose where it can (the `tools` target)
     exe = shutil.which("docker-compose")

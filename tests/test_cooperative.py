@@ -55,6 +55,7 @@ def test_denial_keeps_to_the_window_the_reach_and_the_sysids() -> None:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", list(COOPERATIVE))
 def test_every_registered_method_is_exact_on_exact_data(method: str) -> None:
     d = coop_draws.exact()
@@ -72,6 +73,7 @@ def test_an_unknown_method_or_option_is_named() -> None:
         build_cooperative("coop_smoother", options={"window_s": "long"})
 
 
+@pytest.mark.slow
 def test_the_bound_along_the_flight_is_the_motion_recursion(tmp_path: Path) -> None:
     """`tsitl geometry --cooperative`: the table, the JSON and the plot; the denied UAVs'
     snapshot bound above the anchors', the motion bound below every snapshot."""

@@ -5,9 +5,12 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 from protocol import dialect
 
 
+@pytest.mark.slow
 def test_dialect_regenerates_from_xml(tmp_path: Path) -> None:
     path = dialect.generate(tmp_path)
     spec = importlib.util.spec_from_file_location("regenerated", path)

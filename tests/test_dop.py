@@ -46,6 +46,7 @@ def test_dop_hand_computed() -> None:
     assert float(d.gdop) == pytest.approx(2.0)
 
 
+@pytest.mark.slow
 def test_cramer_rao_matches_monte_carlo() -> None:
     rng = np.random.default_rng(7)
     anchors = CENTRE + rng.uniform(-2e4, 2e4, size=(6, 3))

@@ -25,6 +25,7 @@ def piece(flight: FormationFlight, t0: float, seconds: float, rate: float = 10.0
 EXACT = InertialConfig()  # exact inertial velocity
 
 
+@pytest.mark.slow
 def test_exact_data_tracks_the_truth_to_a_micrometre(flight: FormationFlight) -> None:
     """Exact ranges, baro and velocity, the filter started at the truth: it stays there."""
     truth = piece(flight, 100.0, 20.0)
@@ -54,6 +55,7 @@ def test_exact_data_tracks_the_truth_to_a_micrometre(flight: FormationFlight) ->
         assert worst <= 1e-6, f"one_way={one_way}: {worst:.2e} m"
 
 
+@pytest.mark.slow
 def test_two_way_filter_is_consistent_and_beats_the_snapshot(flight: FormationFlight) -> None:
     """Monte Carlo (20 seeds, 60 s, k 0.5 white): NEES near 3, RMS under the snapshot bound."""
     truth = piece(flight, 200.0, 60.0)
@@ -66,6 +68,7 @@ def test_two_way_filter_is_consistent_and_beats_the_snapshot(flight: FormationFl
     assert row.rms_h_m < 0.5 * row.bound_h_m  # 600 epochs of ranges averaged
 
 
+@pytest.mark.slow
 def test_fixed_member_errors_make_the_filter_overconfident(flight: FormationFlight) -> None:
     """The filter assumes white range errors; errors held over the flight (the paper's
     model) are a bias it cannot see: its NEES leaves the band (NAVIGATION.md says so)."""

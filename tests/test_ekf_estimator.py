@@ -16,6 +16,7 @@ from protocol.ranging import RangingMode
 from tests.estimator_frames import SPANS, draws, frame_input
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("span", SPANS)
 @pytest.mark.parametrize("mode", ["one_way", "two_way"])
 def test_the_filter_is_one_implementation(

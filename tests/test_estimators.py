@@ -15,6 +15,7 @@ from protocol.ranging import RangingMode
 from tests.estimator_frames import SPANS, draws, frame_input
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("span", SPANS)
 @pytest.mark.parametrize(
     ("method", "mode"),

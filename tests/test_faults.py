@@ -45,6 +45,7 @@ def window(rows: list, t0: float, t1: float) -> list:  # type: ignore[type-arg]
     return [r for r in rows if t0 <= r.frame * 0.1 < t1]
 
 
+@pytest.mark.slow
 def test_loss_on_one_member_lowers_availability_by_the_rate(tmp_path: Path) -> None:
     faults = (
         '[[faults]]\nkind = "loss"\nstart_s = 10.0\nend_s = 40.0\nsysids = [3]\nprobability = 0.3\n'
@@ -61,6 +62,7 @@ def test_loss_on_one_member_lowers_availability_by_the_rate(tmp_path: Path) -> N
     assert summary["lost_slots"] == round((1 - w["availability"]) * 300)
 
 
+@pytest.mark.slow
 def test_member_off_and_back(tmp_path: Path) -> None:
     faults = '[[faults]]\nkind = "off"\nstart_s = 20.0\nend_s = 30.0\nsysids = [4]\n'
     summary, rows = fly(tmp_path, faults, duration=40.0)
@@ -71,6 +73,7 @@ def test_member_off_and_back(tmp_path: Path) -> None:
     assert np.mean([r.err_m for r in back]) < 0.01
 
 
+@pytest.mark.slow
 def test_burst_loss_matches_the_gilbert_elliott_stationary_rate(tmp_path: Path) -> None:
     faults = (
         '[[faults]]\nkind = "burst_loss"\nstart_s = 0.0\nend_s = 100.0\nsysids = [2]\n'
@@ -84,6 +87,7 @@ def test_burst_loss_matches_the_gilbert_elliott_stationary_rate(tmp_path: Path) 
     assert runs.mean() > 2.5
 
 
+@pytest.mark.slow
 def test_range_noise_raises_the_error_and_clearing_restores_it(tmp_path: Path) -> None:
     faults = '[[faults]]\nkind = "range_noise"\nstart_s = 10.0\nend_s = 20.0\nsigma_m = 0.05\n'
     summary, rows = fly(tmp_path, faults, duration=40.0)
@@ -95,6 +99,7 @@ def test_range_noise_raises_the_error_and_clearing_restores_it(tmp_path: Path) -
     assert summary["fault_windows"][0]["error_mean_m"] == pytest.approx(inside, rel=0.02)
 
 
+@pytest.mark.slow
 def test_leader_clock_ppm_moves_the_bias_at_the_injected_rate(tmp_path: Path) -> None:
     faults = '[[faults]]\nkind = "clock_ppm"\nstart_s = 10.0\nend_s = 30.0\nppm = 1.0\n'
     _, rows = fly(tmp_path, faults, duration=50.0)
@@ -111,6 +116,7 @@ def test_leader_clock_ppm_moves_the_bias_at_the_injected_rate(tmp_path: Path) ->
     assert np.mean([r.err_m for r in after]) < 0.05
 
 
+@pytest.mark.slow
 def test_member_clock_drift_raises_the_error(tmp_path: Path) -> None:
     # the common-bias model cannot absorb one member's clock
     faults = '[[faults]]\nkind = "member_clock"\nstart_s = 10.0\nsysids = [2]\nppm = 1e-4\n'
@@ -121,6 +127,7 @@ def test_member_clock_drift_raises_the_error(tmp_path: Path) -> None:
     assert late > 0.1
 
 
+@pytest.mark.slow
 def test_a_near_jammer_degrades_and_a_far_one_does_not(tmp_path: Path) -> None:
     def jammer(at: str) -> str:
         return f'[[faults]]\nkind = "jammer"\nposition_ecef_km = {at}\npower_dbm = 40.0\n'
@@ -184,6 +191,7 @@ def test_fault_validation_names_the_problem(tmp_path: Path) -> None:
         assert info.value.key == key and message in info.value.message, (text, info.value)
 
 
+@pytest.mark.slow
 def test_leader_clock_step_and_ramp(tmp_path: Path) -> None:
     faults = (
         '[[faults]]\nkind = "clock_step"\nstart_s = 10.0\nstep_s = 1e-6\n'
@@ -201,6 +209,7 @@ def test_leader_clock_step_and_ramp(tmp_path: Path) -> None:
     assert curvature == pytest.approx(C * 0.01e-6, rel=0.05)  # b'' = 3.0 m/s^2
 
 
+@pytest.mark.slow
 def test_a_jammer_carried_by_a_member(tmp_path: Path) -> None:
     faults = '[[faults]]\nkind = "jammer"\nstart_s = 5.0\nend_s = 10.0\ncarrier_sysid = 5\n'
     faults += "power_dbm = 40.0\n"

@@ -178,6 +178,7 @@ def test_flown_wls_baro_keeps_its_fixes_on_the_paper_formation(seed: int) -> Non
     assert all(r.members_used == r.members_heard - 1 for r in excluded)
 
 
+@pytest.mark.slow
 def test_a_singular_vee_is_degenerate_with_its_planned_bound(tmp_path: Path) -> None:
     """A flat vee of 8, one-way + baro: the planned geometry is singular (along-track and
     clock bias one unknown); each fix said sigma_h 11-665 m and status 0. Now every
@@ -199,6 +200,7 @@ def test_a_singular_vee_is_degenerate_with_its_planned_bound(tmp_path: Path) -> 
     assert all(not r.sigma_h_m < 1000.0 for r in degenerate)  # km and more, or inf
 
 
+@pytest.mark.slow
 def test_the_paper_formation_is_not_degenerate(tmp_path: Path) -> None:
     """The check leaves a weak but regular geometry alone: one-way + baro on Table 1."""
     path = tmp_path / "wb.toml"

@@ -99,6 +99,7 @@ def test_the_paper_scenarios_are_as_they_were() -> None:
     assert sc.tdma.slot_ms == 20.0
 
 
+@pytest.mark.slow
 def test_every_member_is_used_and_more_members_fix_better(tmp_path: Path) -> None:
     """A ring of 8 and of 16 around the leader with a baro: every member's range in
     every fix, the error shrinking as the members multiply (one-way, k = 0.5)."""

@@ -40,6 +40,7 @@ def test_the_shipped_leader_centred_scenario_is_that_formation() -> None:
     assert sorted(np.sign(ahead)) == [-1.0, -1.0, 1.0, 1.0]  # two on each side of the leader
 
 
+@pytest.mark.slow
 def test_weighted_least_squares_reaches_the_two_way_plus_baro_bound() -> None:
     """Monte Carlo of the bound's own model: Gauss-Newton on ranges and a height."""
     rng = np.random.default_rng(4)
@@ -66,6 +67,7 @@ def test_weighted_least_squares_reaches_the_two_way_plus_baro_bound() -> None:
     assert rms == pytest.approx(bound, rel=0.1)  # within 10% of its bound, per axis
 
 
+@pytest.mark.slow
 def test_cli_geometry_writes_json_and_plot(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

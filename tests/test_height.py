@@ -72,6 +72,7 @@ def test_baro_model() -> None:
     assert walk.read(999, 99.9, 0.0) != walk.read(0, 0.0, 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("k", "model"), [(0.0, "fixed"), (0.5, "white")])
 def test_the_leader_inside_with_a_baro_flies_at_its_bound(
     dialect: Dialect, k: float, model: str

@@ -82,6 +82,7 @@ def test_no_redundancy_is_an_error() -> None:
         )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_study_rates_leader_centred(flight: FormationFlight) -> None:
     """The study's integrity figures on a short piece: false alarms near 1e-3, detection."""
     from emulator.plan.scenario import DEFAULT_SCENARIO
@@ -127,6 +128,7 @@ def line_of_sight(flight: FormationFlight, t_s: float, index: int) -> tuple[floa
     return tuple(float(x) for x in u)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["meaconer", "false_position"])
 def test_flown_faults_are_flagged_never_silently_used(
     paper: Scenario, flight: FormationFlight, dialect: Dialect, kind: str

@@ -11,6 +11,7 @@ view, processes) and cli import ground. Every import counts, inside functions to
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -78,6 +79,7 @@ def imports_of(path: Path) -> set[str]:
     return out
 
 
+@functools.cache
 def project_graph() -> dict[str, set[str]]:
     files = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")]
     modules = {module_name(p): p for p in files}

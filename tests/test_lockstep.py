@@ -210,6 +210,7 @@ def _lockstep_in_memory(
         return service.finish(), run
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("scenario", "duration"),
     [(SCENARIOS / "paper.toml", 20.0), (SCENARIOS / "two-way-ekf.toml", 10.0)],
@@ -278,6 +279,7 @@ def _attacker(seed: int) -> tuple[Attack, collections.Counter[str]]:
     return attack, sent
 
 
+@pytest.mark.slow
 def test_no_forged_replayed_or_altered_lockstep_message_moves_a_run(tmp_path: Path) -> None:
     """An attacker on the host (issue 19: forged grants, done reports and finishes, a
     seq of 0xFFFFFFFF, replays, bit flips, another run's traffic) gets every message

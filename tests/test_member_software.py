@@ -39,6 +39,7 @@ def test_a_step_uses_the_beacons_two_frames_back_and_keeps_nothing_older(
     assert fsw.used == 3 and min(fsw._heard) >= 3 - BEACON_AGE_FRAMES
 
 
+@pytest.mark.slow
 def test_jammed_members_report_their_cooperative_fix_within_its_sigma(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:

@@ -35,6 +35,7 @@ def by_name(name: str) -> nav.NavConfig:
     return next(c for c in nav.CONFIGURATIONS if c.name == name)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("name", "formation"),
     [("two-way + baro", "paper"), ("leader-centred one-way + baro", "leader-centred")],
@@ -67,6 +68,7 @@ def test_exact_data_snapshots_are_exact(flight: FormationFlight) -> None:
         assert float(err.max()) <= 1e-6, name
 
 
+@pytest.mark.slow
 def test_one_way_on_the_paper_formation_stays_far_from_usable(flight: FormationFlight) -> None:
     """The reason for the study: one-way + baro on the paper's formation has a bound of
     ~35 m (Table 1's geometry), and its error is of that scale."""
@@ -85,6 +87,7 @@ def test_one_way_on_the_paper_formation_stays_far_from_usable(flight: FormationF
     assert math.isnan(row.rms_over_bound)  # never under the 10 m limit: no ratio claimed
 
 
+@pytest.mark.slow
 def test_recovery_after_an_outage(flight: FormationFlight) -> None:
     truth = piece(flight, 500.0, 100.0, 10.0)
     rec = checks.recovery(
@@ -117,6 +120,7 @@ def test_gauss_markov_has_its_sigma_and_correlation() -> None:
     assert r == pytest.approx(math.exp(-1.0), abs=0.05)
 
 
+@pytest.mark.slow
 def test_cli_navigation_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "nav.json"
     code = main(
@@ -146,6 +150,7 @@ def configured(paper: Scenario, mode: str, method: str) -> Scenario:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["one_way", "two_way"])
 def test_flown_ekf_reports_its_covariance_and_tracks(
     paper: Scenario, flight: FormationFlight, dialect: Dialect, mode: str

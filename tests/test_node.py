@@ -34,6 +34,7 @@ def test_one_class_per_role(paper: Scenario, flight: FormationFlight, dialect: D
         LeaderNode(NodeConfig(paper, 2, duration_s=1.0), flight, dialect, peers)
 
 
+@pytest.mark.slow
 def test_k0_ideal_clock_through_a_turn_is_exact(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:

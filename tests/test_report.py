@@ -27,6 +27,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_every_figure_renders(run: Path) -> None:
     for name in FIGURES:
         img = mpimg.imread(run / name)
@@ -34,6 +35,7 @@ def test_every_figure_renders(run: Path) -> None:
         assert float(np.std(img[..., :3])) > 0.05  # something is drawn on it
 
 
+@pytest.mark.slow
 def test_the_report_is_one_self_contained_page(run: Path) -> None:
     assert main(["report", str(run)]) == 0
     page = (run / "report.html").read_text()
@@ -105,6 +107,7 @@ def test_a_fault_window_counts_every_frame_it_touches() -> None:
     assert list(frames_touched(2.05, 2.05, 0.1)) == [20]  # a clock step: its own frame
 
 
+@pytest.mark.slow
 def test_the_report_shows_the_warning(
     run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -122,6 +125,7 @@ def test_the_report_shows_the_warning(
     assert page.index("class='verdict'") < page.index("<h2>Summary</h2>")
 
 
+@pytest.mark.slow
 def test_the_report_leads_with_its_verdict(run: Path) -> None:
     assert main(["report", str(run)]) == 0
     page = (run / "report.html").read_text()
@@ -135,6 +139,7 @@ def test_the_report_leads_with_its_verdict(run: Path) -> None:
     assert "No warnings." in head
 
 
+@pytest.mark.slow
 def test_a_shipped_run_is_matched_against_its_reference(tmp_path: Path) -> None:
     from emulator.modes.verify import reference_verdict
     from ground.outputs.html import run_record, verdict
@@ -170,6 +175,7 @@ def test_values_are_for_people() -> None:
     assert human("fix_latency_p99_ms", 3.25) == "3.25 ms"
 
 
+@pytest.mark.slow
 def test_the_report_shows_nested_values_as_tables_not_json(run: Path) -> None:
     assert main(["report", str(run)]) == 0
     page = (run / "report.html").read_text()
@@ -180,6 +186,7 @@ def test_the_report_shows_nested_values_as_tables_not_json(run: Path) -> None:
     assert "<th>fix_error_h_rms_m</th>" in page and "<th>numpy</th>" in page
 
 
+@pytest.mark.slow
 def test_the_summary_says_what_the_members_error_was(run: Path) -> None:
     summary = json.loads((run / "summary.json").read_text())
     # two-way-ekf.toml flies k = 0.5 m, a new draw every frame

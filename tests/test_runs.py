@@ -20,6 +20,7 @@ from ground.outputs.report import SummaryError, check_invariants
 SIM = ["simulate", "--duration", "2"]
 
 
+@pytest.mark.slow
 def test_a_second_run_into_the_same_directory_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -38,6 +39,7 @@ def test_a_second_run_into_the_same_directory_is_refused(
         assert db.execute("SELECT COUNT(*) FROM fixes").fetchone()[0] == 20
 
 
+@pytest.mark.slow
 def test_without_run_dir_each_run_is_fresh_and_latest_points_at_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -64,6 +66,7 @@ def test_overwrite_removes_only_the_runs_own_files(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_the_run_table_says_what_made_the_run(tmp_path: Path) -> None:
     import hashlib
 
@@ -94,6 +97,7 @@ def test_impossible_summaries_are_never_written(bad: dict[str, float]) -> None:
         check_invariants(good | bad)
 
 
+@pytest.mark.slow
 def test_an_interrupted_run_reports_only_what_was_flown(tmp_path: Path) -> None:
     from emulator.modes.simulate import build_network
     from emulator.runtime.run.options import SimulateOptions
@@ -121,6 +125,7 @@ def _ready(sync: Path, name: str, fingerprint: dict[str, object], out: dict[str,
         out[name] = exc
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("releaser_first", [True, False], ids=["releaser-first", "releaser-late"])
 def test_the_handshake_does_not_depend_on_who_starts_first(
     tmp_path: Path, releaser_first: bool

@@ -48,6 +48,7 @@ def _dop_rtol(fix_or_info: Fix | np.ndarray) -> float:
     return 1e-12 + 100.0 * float(np.linalg.cond(fix_or_info)) * np.finfo(float).eps
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -10,6 +10,7 @@ from emulator.study import cooperative as coop
 from tests import coop_draws
 
 
+@pytest.mark.slow
 def test_the_smoother_is_exact_on_exact_data() -> None:
     d = coop_draws.exact()
     track = coop.run(FactorGraphSmoother, d, batched=False)

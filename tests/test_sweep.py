@@ -70,6 +70,7 @@ def test_k_zero_is_exact(truth) -> None:  # type: ignore[no-untyped-def]
         assert row.error_rms_m <= 1e-6
 
 
+@pytest.mark.slow
 def test_error_grows_with_k_and_results_depend_on_the_seed_only(truth) -> None:  # type: ignore[no-untyped-def]
     ks = [0.05, 0.5, 3.0]
     rows, _ = run_sweep(truth, ks, ["wls"], draws=4, model="fixed", seed=9)
@@ -88,6 +89,7 @@ def test_sweep_rejects_bad_values(truth) -> None:  # type: ignore[no-untyped-def
         run_sweep(truth, [1.0], ["wls"], draws=0, model="fixed", seed=0)
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_json_and_plots(tmp_path: Path) -> None:
     out = tmp_path / "sweep.json"
     plots = tmp_path / "plots"

@@ -47,6 +47,7 @@ def test_records_round_trip_in_order_with_their_sim_time(tmp_path: Path, dialect
         list(read_tlog(path))
 
 
+@pytest.mark.slow
 def test_a_run_writes_every_uav_frame_to_its_tlog(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert main(["simulate", "--duration", "3", "--run-dir", str(run)]) == 0
@@ -104,6 +105,7 @@ def summary(run: Path) -> dict:  # type: ignore[type-arg]
     return json.loads((run / "summary.json").read_text())  # type: ignore[no-any-return]
 
 
+@pytest.mark.slow
 def test_replay_reproduces_the_recording_and_runs_another_estimator(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -130,6 +132,7 @@ def test_replay_reproduces_the_recording_and_runs_another_estimator(
     assert replayed["replay_sim_s_per_wall_s"] > 0.0  # its speed is bench_gcs.py's figure
 
 
+@pytest.mark.slow
 def test_replay_names_what_is_missing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["replay", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
@@ -173,6 +176,7 @@ def test_a_udp_recording_replays_to_its_digest(tmp_path: Path) -> None:
     assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "udp")["digest"]
 
 
+@pytest.mark.slow
 def test_replay_runs_nothing_a_recording_names_by_itself(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -200,6 +204,7 @@ def test_replay_runs_nothing_a_recording_names_by_itself(
     assert main([*argv, "--scenario", str(scenario)]) == 0
 
 
+@pytest.mark.slow
 def test_replay_flies_the_recorded_alignment(tmp_path: Path) -> None:
     """A run flown with --no-align replays with it (it was not recorded: replay used the
     scenario's, and its digest differed)."""
@@ -209,6 +214,7 @@ def test_replay_flies_the_recorded_alignment(tmp_path: Path) -> None:
     assert summary(tmp_path / "rep")["digest"] == summary(tmp_path / "rec")["digest"]
 
 
+@pytest.mark.slow
 def test_replay_refuses_a_record_outside_the_run_and_warns_of_a_cut_tlog(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -71,6 +71,7 @@ def two_way(scenario: Scenario) -> Scenario:
     )
 
 
+@pytest.mark.slow
 def test_the_paper_formation_with_two_way_and_baro_is_exact(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:
@@ -81,6 +82,7 @@ def test_the_paper_formation_with_two_way_and_baro_is_exact(
     assert np.sqrt(np.mean(horizontal**2)) < 0.01  # exact ranges: millimetres (the baro: 1 m up)
 
 
+@pytest.mark.slow
 def test_two_way_reaches_its_bound_and_ignores_the_leader_clock(
     paper: Scenario, flight: FormationFlight, dialect: Dialect
 ) -> None:

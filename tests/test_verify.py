@@ -47,6 +47,7 @@ def test_a_malformed_reference_names_its_field(tmp_path: Path, body: str, names:
     assert names in str(exc.value)
 
 
+@pytest.mark.slow
 def test_verify_says_match_and_differ_with_both_values(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -281,6 +281,7 @@ def test_the_offline_page_drops_remote_links_and_loads_the_guard_first() -> None
     assert out.index(GUARD) < out.index("re_viewer.js")
 
 
+@pytest.mark.slow
 def test_the_figures_draw_the_gap_as_a_gap(run_dir: Path, tmp_path: Path) -> None:
     from ground.core.store import FixStore
     from ground.outputs.figures import gaps, plot_run

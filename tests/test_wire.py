@@ -73,6 +73,7 @@ def _signing(signed: bool, link: int, ts: int) -> Signing | None:
     return Signing(KEY, link, ts) if signed else None
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     sysid=st.integers(1, 250),
@@ -132,6 +133,7 @@ def _state(dec: Decoder) -> Any:
         max_size=8,
     ),
 )
+@pytest.mark.slow
 def test_the_fast_decoder_reads_what_pymavlink_reads(
     batches: list[tuple[int, list[Event]]],
     signed: bool,
