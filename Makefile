@@ -85,11 +85,11 @@ test-unit: $(EXTRAS)
 
 # the fast suite: everything in memory, on every core (target: under 60 s on 2 cores)
 test-fast: $(EXTRAS) tools
-	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto --durations=5
+	$(BIN)/python -m pytest -q -ra -m "not slow" -n auto --durations=30
 
 # real processes and sockets, two tests at a time (each run is built to hold under load)
 test-slow: $(EXTRAS) tools
-	$(BIN)/python -m pytest -q -ra -m "slow and not compose" -n 2 --dist loadgroup --durations=12
+	$(BIN)/python -m pytest -q -ra -m "slow and not compose" -n 2 --dist loadgroup --durations=30
 
 # the image from a wheelhouse of the lock (no index inside the build)
 WHEELHOUSE := build/wheelhouse

@@ -171,7 +171,7 @@ def test_flown_ekf_reports_its_covariance_and_tracks(
     assert np.sqrt(np.mean(h**2)) < 0.3
     sigma = np.array([r.sigma_h_m for r in late])
     assert np.all(np.isfinite(sigma)) and np.all(sigma < 0.3)
-    assert np.mean(h <= 3.0 * np.sqrt(2.0) * sigma) > 0.95  # sigma_h is per axis
+    assert np.mean(h <= 3.0 * sigma) > 0.95  # sigma_h is the horizontal one, sqrt(e^2 + n^2)
 
 
 @pytest.mark.slow
