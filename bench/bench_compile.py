@@ -119,10 +119,11 @@ def _time(
     return (time.perf_counter() - t0) / len(epochs), answers
 
 
-def _simulate(tree: Path, duration: float | None) -> tuple[float, str]:
-    """``tsitl simulate`` in ``tree`` (its modules first on the path): wall s and digest."""
+def _simulate(tree: Path, run_dir: Path, duration: float | None) -> tuple[float, str]:
+    """``tsitl simulate`` in ``tree`` (its modules first on the path) into ``run_dir`` (never
+    inside a tree: the project's own is a git checkout): wall s and digest."""
     argv = [sys.executable, "-m", "emulator.cli", "simulate", "--processes", "1", "--overwrite",
-            "--run-dir", str(tree / "bench-run")]  # fmt: skip
+            "--run-dir", str(run_dir)]  # fmt: skip
     if duration is not None:
         argv += ["--duration", f"{duration:g}"]
     t0 = time.perf_counter()
@@ -147,9 +148,8 @@ def compiled_path(duration: float | None) -> int:
         print(f"mypyc: {len(PATH_MODULES)} modules built in {time.perf_counter() - t0:.0f} s"
               f" ({CFLAGS})")  # fmt: skip
         what = "the whole flight" if duration is None else f"{duration:g} s of flight"
-        plain = ROOT
-        for name, where in (("interpreted", plain), ("mypyc", tree)):
-            wall, digest = _simulate(where, duration)
+        for name, where in (("interpreted", ROOT), ("mypyc", tree)):
+            wall, digest = _simulate(where, Path(tmp) / f"run-{name}", duration)
             print(f"{name:<12} tsitl simulate, {what}: {wall:6.1f} s all in, digest {digest[:16]}")
     return 0
 
