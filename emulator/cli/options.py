@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from emulator.fix.registry import MethodError, snapshot_methods
+from emulator.fix.registry import MethodError, resolve, snapshot_methods
 from emulator.runtime.run.flags import opt, reuse
 from emulator.runtime.run.options import FlightOptions, RunOptions, SimulateOptions
 from ground.outputs.export import ExportFormat
@@ -66,15 +66,16 @@ def snapshot_method_list(text: str) -> tuple[str, ...]:
     out = tuple(m.strip() for m in text.split(",") if m.strip())
     allowed = snapshot_methods()
     for m in out:
-        if m not in allowed:
-            try:
-                why = f"it runs the snapshot methods of the ranges alone: {', '.join(allowed)}"
-                from emulator.fix.registry import resolve
-
-                resolve(m)
-            except MethodError as exc:
-                why = str(exc)
-            raise argparse.ArgumentTypeError(f"method {m!r} cannot run in the k study: {why}")
+        if m in allowed:
+            continue
+        try:
+            resolve(m)  # not a method at all: the registry's own words
+        except MethodError as exc:
+            raise argparse.ArgumentTypeError(
+                f"method {m!r} cannot run in the k study: {exc}"
+            ) from None
+        why = f"it runs the snapshot methods of the ranges alone: {', '.join(allowed)}"
+        raise argparse.ArgumentTypeError(f"method {m!r} cannot run in the k study: {why}")
     return out
 
 
